@@ -17,6 +17,7 @@ PUSHER_RIGHT = "pusher_r"  # the paper's q3, at -y
 PUSHERS = (PUSHER_LEFT, PUSHER_RIGHT)
 ROBOTS = (WATCHER, PUSHER_LEFT, PUSHER_RIGHT)
 SIMULATOR = "sim"
+LAUNCHER = "launcher"  # `pushwatch run`: carries out process faults, says so on events/launcher
 
 
 def check_chunk(chunk: str) -> str:
@@ -99,6 +100,20 @@ class RunKeys:
     @property
     def everything(self) -> str:
         return f"{self.prefix}/**"
+
+
+def sender_of(key_rel: str) -> str | None:
+    """Who publishes on a key (relative to the run's prefix), or None for a key of anyone.
+
+    ``sim/**`` and ``truth/**`` are the simulator's, ``agent/<robot>/**`` that robot's,
+    ``events/<p>`` and ``faults/<p>`` process ``p``'s.
+    """
+    chunks = key_rel.split("/")
+    if chunks[0] in ("sim", "truth"):
+        return SIMULATOR
+    if chunks[0] in ("agent", "events", "faults") and len(chunks) > 1:
+        return chunks[1]
+    return None
 
 
 def matches(pattern: str, key: str) -> bool:

@@ -43,6 +43,12 @@ class TickBuffer(Generic[T]):
                 del by_tick[old]
         self._low = floor
 
+    def clear(self) -> None:
+        """Forget everything, as if new (a restarted sender's old messages mean nothing)."""
+        self._by_tick.clear()
+        self._low = None
+        self.latest_tick = -1
+
     def get(self, tick: int) -> T | None:
         return self._by_tick.get(tick)
 

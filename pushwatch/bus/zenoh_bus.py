@@ -14,7 +14,7 @@ import sys
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager, suppress
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -186,17 +186,28 @@ class Bus:
         return await asyncio.to_thread(collect)
 
     def watch_alive(self, key_expr: str, handler: LivelinessHandler) -> None:
-        """``handler(key, alive)`` on the loop for each token appearing (True) or vanishing."""
+        """``handler(key, alive)`` on the loop for each token appearing (True) or vanishing.
 
-        def on_change(sample: zenoh.Sample) -> None:
+        Through the same inbox as the messages: a token that vanished before a message arrived
+        is seen before that message. Lockstep agents rely on it (a partner's death, seen before
+        the simulator's next tick, is what lets them stop waiting for it deterministically).
+        """
+        inbox = self._inbox
+
+        def deliver(batch: list[tuple[str, bytes]]) -> None:
+            for key, flag in batch:
+                handler(key, flag == _ALIVE)
+
+        def on_change(sample: zenoh.Sample) -> None:  # Zenoh thread: hand over, nothing else
             alive = sample.kind == zenoh.SampleKind.PUT
-            key = str(sample.key_expr)
-            with suppress(RuntimeError):
-                self._loop.call_soon_threadsafe(handler, key, alive)
+            inbox.put(deliver, str(sample.key_expr), _ALIVE if alive else _GONE)
 
         self._keep.append(
             self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
         )
+
+
+_ALIVE, _GONE = b"1", b"0"
 
 
 @contextmanager
