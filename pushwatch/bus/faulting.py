@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable
 
+from bus_schemas.keys import sender_of
 from pushwatch.faults.engine import relative_key
 from pushwatch.faults.inbox import FaultInbox, peek_header
 
@@ -69,4 +70,9 @@ class FaultFilter:
             self._withheld = {(k, t) for k, t in self._withheld if t >= floor}
 
     def withheld(self, key: str, tick: int) -> bool:
-        return (key, tick) in self._withheld
+        """True when the message of (key, tick) will not be handed on: dropped or held, or its
+        sender (or this receiver) is frozen then, so that it is never even sent or heard."""
+        if (key, tick) in self._withheld:
+            return True
+        sender = sender_of(relative_key(key, self._prefix))
+        return sender is not None and self._inbox.engine.silent(sender, tick)

@@ -22,7 +22,7 @@ from bus_schemas.keys import matches
 from pushwatch.faults.draws import Draws, GilbertElliottChain
 from pushwatch.faults.plan import PROCESSES, RECORDER, Delay, FaultPlan, GilbertElliott, Rule
 
-FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition"]
+FaultKind = Literal["drop", "delay", "duplicate", "reorder", "partition", "frozen"]
 
 
 class Action(StrEnum):
@@ -244,8 +244,53 @@ class PartitionRule(CompiledRule):
         return Effect(self.fault("partition", what, msg), drop=True)
 
 
+class FreezeRule(CompiledRule):
+    """A frozen process seen from one receiver, over the freeze's window of message time.
+
+    A SIGSTOPped process neither acts nor hears: whatever it sends stamped in the window (after
+    SIGCONT it catches up on those ticks) is lost to the others, and whatever it receives
+    stamped in the window is lost to it. So in lockstep the frozen ticks are settled for
+    everyone at once, and the process resumes at the tick the freeze ends — the same run every
+    time, however long the freeze took on the wall clock.
+    """
+
+    def __init__(self, rule: Rule, receiver: str, seed: int, cut_from: frozenset[str]) -> None:
+        super().__init__(rule, receiver, seed)
+        assert rule.freeze is not None
+        self.process = rule.freeze.process
+        self.start_s, self.end_s = freeze_window(rule)
+        self.cut_from = cut_from
+
+    def matches(self, key: str, sender: str) -> bool:
+        return sender in self.cut_from
+
+    def decide(self, msg: MessageId) -> Effect | None:
+        return Effect(self.fault("frozen", f"lost ({self.process} frozen)", msg), drop=True)
+
+
+def freeze_window(rule: Rule) -> tuple[float, float]:
+    assert rule.freeze is not None
+    return rule.freeze.at_s, rule.freeze.at_s + rule.freeze.for_s
+
+
+def freeze_peers(rule: Rule, receiver: str) -> frozenset[str]:
+    """The senders whose messages ``receiver`` loses while ``rule``'s process is frozen."""
+    assert rule.freeze is not None
+    frozen = rule.freeze.process
+    if receiver == RECORDER:
+        return frozenset()  # the recording keeps what was really sent, stamps and all
+    if receiver == frozen:
+        return frozenset(p for p in PROCESSES if p not in (frozen, RECORDER))
+    return frozenset({frozen})
+
+
 def compile_rule(rule: Rule, receiver: str, seed: int, control_hz: int) -> CompiledRule | None:
     """The rule as ``receiver`` applies it, or None when it can never touch this receiver."""
+    if rule.freeze is not None:
+        cut = freeze_peers(rule, receiver)
+        return FreezeRule(rule, receiver, seed, cut) if cut else None
+    if rule.kill is not None:
+        return None  # liveliness tells everyone; no message is decided by it
     if rule.partition is not None:
         cut = partition_peers(rule, receiver)
         return PartitionRule(rule, receiver, seed, cut) if cut else None
@@ -263,7 +308,7 @@ def compile_rule(rule: Rule, receiver: str, seed: int, control_hz: int) -> Compi
     if rule.reorder is not None:
         r = rule.reorder
         return ReorderRule(rule, receiver, seed, r.probability, r.max_hold_ticks)
-    return None  # a process fault: not decided per message
+    return None
 
 
 def partition_peers(rule: Rule, receiver: str) -> frozenset[str]:
@@ -324,14 +369,25 @@ class FaultEngine:
         self.plan = plan
         self.receiver = receiver
         self.seed = seed + plan.seed_offset
-        compiled = (compile_rule(r, receiver, self.seed, control_hz) for r in plan.message_rules)
+        compiled = (compile_rule(r, receiver, self.seed, control_hz) for r in plan.rules)
         self._rules = tuple(c for c in compiled if c is not None)
         self._by_key: dict[tuple[str, str], tuple[CompiledRule, ...]] = {}
+        self._period_ns = 1_000_000_000 // control_hz
+        self._freezes = tuple(r for r in self._rules if isinstance(r, FreezeRule))
 
     @property
     def active(self) -> bool:
         """False when no rule can ever touch this receiver: the caller may skip the engine."""
         return bool(self._rules)
+
+    def silent(self, sender: str, tick: int) -> bool:
+        """True when nothing ``sender`` sends stamped at ``tick`` can reach this receiver.
+
+        A frozen process sends nothing while it is stopped, so a lockstep receiver cannot learn
+        from a dropped message that the tick is settled: it asks here instead.
+        """
+        t = tick * self._period_ns / 1e9  # the stamp the simulator gives tick ``tick``
+        return any(f.active_at(t) and sender in f.cut_from for f in self._freezes)
 
     def rules_for(self, key_rel: str, sender: str) -> tuple[CompiledRule, ...]:
         # Keys repeat every tick: match each (key, sender) against the plan only once.

@@ -17,7 +17,7 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import msgspec
 from msgspec import Meta
@@ -30,6 +30,9 @@ PROCESSES = (SIMULATOR, WATCHER, PUSHER_LEFT, PUSHER_RIGHT, RECORDER)
 DEFAULT_RECEIVERS = tuple(p for p in PROCESSES if p != RECORDER)
 
 ProcessName = Literal["sim", "watcher", "pusher_l", "pusher_r", "recorder"]
+# Only agents are killed or frozen: the simulator is the run's clock and the recorder its
+# witness; killing either ends what the run is for (a recorder restart would clobber its file).
+AgentName = Literal["watcher", "pusher_l", "pusher_r"]
 Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
 Seconds = Annotated[float, Meta(ge=0.0)]  # inf allowed: "for ever"
 PositiveSeconds = Annotated[float, Meta(gt=0.0, le=1.0e6)]
@@ -100,7 +103,7 @@ class Partition(Spec, frozen=True, kw_only=True):
 
 
 class Kill(Spec, frozen=True, kw_only=True):
-    process: ProcessName
+    process: AgentName
     at_s: Seconds
     restart_after_s: PositiveSeconds | None = None  # None: killed for good
 
@@ -108,7 +111,7 @@ class Kill(Spec, frozen=True, kw_only=True):
 class Freeze(Spec, frozen=True, kw_only=True):
     """SIGSTOP at ``at_s``, SIGCONT ``for_s`` later: a process that hangs and comes back."""
 
-    process: ProcessName
+    process: AgentName
     at_s: Seconds
     for_s: PositiveSeconds
 
@@ -219,6 +222,18 @@ def loads(text: str, source: str = "<fault plan>") -> FaultPlan:
     return _decode(text.encode(), source)
 
 
+_PROCESS_FIELD = re.compile(r"\.(kill|freeze|partition)\.(process|others)(\[\d+\])?`$")
+
+
+def _with_choices(message: str) -> str:
+    """msgspec says a name is not allowed; say which names are."""
+    found = _PROCESS_FIELD.search(message)
+    if "Invalid enum value" not in message or found is None:
+        return message
+    names = get_args(AgentName) if found.group(1) in PROCESS_ACTIONS else get_args(ProcessName)
+    return f"{message} (expected one of: {', '.join(names)})"
+
+
 def _decode(raw: bytes, source: str) -> FaultPlan:
     try:
         tables: dict[str, Any] = tomllib.loads(raw.decode("utf-8"))
@@ -227,7 +242,7 @@ def _decode(raw: bytes, source: str) -> FaultPlan:
     try:
         plan = msgspec.convert(tables, FaultPlan)
     except msgspec.ValidationError as err:
-        raise FaultPlanError(f"{source}: {err}") from None
+        raise FaultPlanError(f"{source}: {_with_choices(str(err))}") from None
     problem = _first_problem(plan)
     if problem is not None:
         field, what = problem

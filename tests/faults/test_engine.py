@@ -329,9 +329,50 @@ def test_rules_compose_drop_wins_delays_add() -> None:
     assert d.action is Action.DROP and [f.rule for f in d.faults] == ["loss"]
 
 
-def test_process_rules_are_not_message_rules() -> None:
+def test_a_kill_decides_no_message() -> None:
     text = '[[rule]]\nname = "k"\nkill = { process = "watcher", at_s = 1 }'
-    assert not FaultEngine(plan(text), 0, "watcher").active
+    for receiver in ("watcher", "pusher_l", "sim"):
+        assert not FaultEngine(plan(text), 0, receiver).active  # liveliness tells everyone
+
+
+FREEZE = '[[rule]]\nname = "hang"\nfreeze = { process = "pusher_r", at_s = 12, for_s = 1.5 }'
+
+
+def test_a_freeze_loses_what_the_frozen_process_sends_and_hears_in_its_window() -> None:
+    frozen = FaultEngine(plan(FREEZE), 0, "pusher_r")
+    partner = FaultEngine(plan(FREEZE), 0, "pusher_l")
+    sim = FaultEngine(plan(FREEZE), 0, "sim")
+    for t in (120, 134):  # [12 s, 13.5 s)
+        heard = decide(frozen, t, key="sim/clock", sender="sim")
+        assert heard.action is Action.DROP and heard.faults[0].kind == "frozen"
+        said = decide(sim, t, key="agent/pusher_r/cmd", sender="pusher_r")
+        assert said.action is Action.DROP and said.faults[0].event_kind == "fault_frozen"
+        assert decide(partner, t, key="agent/pusher_r/state", sender="pusher_r").action is (
+            Action.DROP
+        )
+        # Between the others nothing changes.
+        assert decide(partner, t, key=PERCEPTION, sender="watcher") is DELIVER
+    for t in (119, 135):
+        assert decide(frozen, t, key="sim/clock", sender="sim") is DELIVER
+        assert decide(sim, t, key="agent/pusher_r/cmd", sender="pusher_r") is DELIVER
+
+
+def test_a_freeze_spares_the_recorder() -> None:
+    recorder = FaultEngine(plan(FREEZE), 0, "recorder")
+    assert not recorder.active
+    assert decide(recorder, 125, key="agent/pusher_r/cmd", sender="pusher_r") is DELIVER
+
+
+def test_silent_says_which_ticks_of_a_sender_never_come() -> None:
+    """What a lockstep receiver asks instead of waiting: a stopped process sends nothing."""
+    partner = FaultEngine(plan(FREEZE), 0, "pusher_l")
+    frozen = FaultEngine(plan(FREEZE), 0, "pusher_r")
+    assert [t for t in range(115, 140) if partner.silent("pusher_r", t)] == list(range(120, 135))
+    assert not any(partner.silent("watcher", t) for t in range(115, 140))
+    # The frozen one hears nobody over the same ticks (the recorder sends nothing to hear).
+    for sender in ("sim", "watcher", "pusher_l"):
+        assert [t for t in range(115, 140) if frozen.silent(sender, t)] == list(range(120, 135))
+    assert not FaultEngine(plan(""), 0, "sim").silent("pusher_r", 125)
 
 
 def test_bad_receivers_are_refused() -> None:

@@ -27,6 +27,7 @@ SHIPPED = [
     "perception_loss_10",
     "perception_loss_30",
     "perception_loss_50",
+    "pusher_freeze",
     "pusher_restart",
     "watcher_killed",
     "watcher_partition_3s",
@@ -272,10 +273,17 @@ BAD: list[tuple[str, str, str]] = [
         "overlaps `$.rule[0]`",
     ),
     (
-        RULE + 'freeze = { process = "sim", at_s = 50, for_s = 1 }\n'
-        '[[rule]]\nname = "s"\nkill = { process = "sim", at_s = 4 }',
+        RULE + 'freeze = { process = "pusher_r", at_s = 50, for_s = 1 }\n'
+        '[[rule]]\nname = "s"\nkill = { process = "pusher_r", at_s = 4 }',
         "$.rule[0]",
         "overlaps `$.rule[1]`",
+    ),
+    # The clock and the witness of a run are not killed: only agents.
+    (RULE + 'kill = { process = "sim", at_s = 4 }', "$.rule[0].kill.process", "watcher"),
+    (
+        RULE + 'freeze = { process = "recorder", at_s = 4, for_s = 1 }',
+        "$.rule[0].freeze.process",
+        "pusher_l",
     ),
     ("seed_offset = 1.5", "$.seed_offset", "int"),
     ("rule = 3", "$.rule", "array"),
