@@ -21,17 +21,19 @@ from typing import Literal, TypeVar
 from agents import strategy as core
 from agents.shell import (
     Inbound,
+    Membership,
     RunControl,
     advance_faults,
     inputs_state,
     pose2,
     pose_of,
     publish_stop,
+    report_membership,
     report_rejections,
     withheld,
 )
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
+from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, ROBOTS, WATCHER, RunKeys, partner_of
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickBuffer
@@ -48,6 +50,7 @@ class Pusher:
     keys: RunKeys
     view: AgentView
     name: str
+    first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
 
     def __post_init__(self) -> None:
         self.partner = partner_of(self.name)
@@ -60,15 +63,15 @@ class Pusher:
         self.clocks: TickBuffer[m.ClockTick] = TickBuffer()
         self.partner_states: TickBuffer[m.AgentState] = TickBuffer()
         self.perceptions: TickBuffer[m.Perception] = TickBuffer()
-        self.alive: set[str] = set()
+        self.members = Membership()
         self._stepping = False
         self.used_perception_tick = -1  # tick of the perception the last decision used
-        self.gone: set[str] = set()  # seen alive, then its liveliness token vanished
+        self.synced_returns = 0  # the partner's restarts this pusher has re-formed with
         self.starts = {robot: self._start_pose(robot) for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
         self.state = core.initial_formation_state(
             self.starts[PUSHER_LEFT], self.starts[PUSHER_RIGHT]
         )
-        self.next_tick = 0
+        self.next_tick = self.first_tick or 0
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
         self.state_key = self.keys.state(self.name)
@@ -97,14 +100,24 @@ class Pusher:
 
         return put
 
+    @property
+    def gone(self) -> set[str]:
+        return self.members.gone
+
+    def _reportable(self, key: str) -> bool:
+        """A robot lost or back while the run goes on (at its end everyone leaves: not news)."""
+        return key.rsplit("/", 1)[-1] in ROBOTS and not self.control.finished.is_set()
+
     def _on_alive(self, key: str, alive: bool) -> None:
-        name = key.rsplit("/", 1)[-1]
-        if alive:
-            self.alive.add(name)
-            self.gone.discard(name)
-        elif name in self.alive:
-            self.alive.discard(name)
-            self.gone.add(name)
+        returns = self.members.returns.get(self.partner, 0)
+        change = self.members.on_alive(key, alive)
+        if change is not None and self._reportable(key):
+            report_membership(
+                self.out, self.keys, self.name, change, key.rsplit("/", 1)[-1], self.next_tick,
+                self.view.sim.control_hz,
+            )  # fmt: skip
+        if self.members.returns.get(self.partner, 0) != returns:
+            self.partner_states.clear()  # the poses of its previous life are nobody's now
         self.step_ready()
 
     # ---- readiness
@@ -121,14 +134,18 @@ class Pusher:
             return True
         # Only a sender seen alive and then lost is not waited for: one whose token has not
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
+        # A later tick of the same key settles it too (one sender's key arrives in order): a
+        # restarted sender's first message says that its earlier ticks will never come.
         k = self.keys
         partner_ok = (
             self.partner_states.has(tick - 1)
+            or self.partner_states.latest_tick >= tick
             or self.partner in self.gone
             or withheld(self.bus, k.state(self.partner), tick - 1)
         )
         watcher_ok = (
             self.perceptions.has(tick - 1)
+            or self.perceptions.latest_tick >= tick
             or WATCHER in self.gone
             or withheld(self.bus, k.perception, tick - 1)
         )
@@ -149,12 +166,16 @@ class Pusher:
             if newest > self.next_tick and self._own_ready(newest):
                 self.next_tick = newest  # realtime: act on the newest tick, skip the backlog
         while True:
+            told = self.first_tick is not None
+            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
             advance_faults(self.bus, tick)
             own = self._own_state(tick)
             if own == "wait":
                 return
-            if own == "blind":
+            self.members.handled(tick)
+            # Blind, or the first tick of a restarted pusher: it knows nothing of tick-1.
+            if own == "blind" or self.members.rejoining(tick):
                 self.publish_state(tick)
                 publish_stop(self.out, self.command_key, self.name, tick, self.view.sim.control_hz)
                 self.next_tick += 1
@@ -243,6 +264,18 @@ class Pusher:
             obstacle_points=self.shared_points.of(p.obstacle_points),
         )
 
+    def _reform_after_partner_restart(self, tick: int) -> None:
+        """A restarted partner starts from the initial formation state: so does this pusher,
+        at the first decision that sees the partner's new life (its state of tick-1). Both then
+        run the same function on the same inputs again and agree without negotiating."""
+        returns = self.members.returns.get(self.partner, 0)
+        if returns == self.synced_returns or not self.partner_states.has(tick - 1):
+            return
+        self.synced_returns = returns
+        self.state = core.initial_formation_state(
+            self.starts[PUSHER_LEFT], self.starts[PUSHER_RIGHT]
+        )
+
     def _start_pose(self, robot: str) -> core.Pose:
         start = getattr(self.view.robots, robot)
         return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
@@ -251,6 +284,7 @@ class Pusher:
         pose_msg, box_msg, clock = self.poses.get(tick), self.boxes.get(tick), self.clocks.get(tick)
         assert pose_msg and box_msg and clock
         v = self.view
+        self._reform_after_partner_restart(tick)
         left, right, partner_ok = self.snapshot(tick)
         perception = self.perception_view(tick)
         self.state = core.formation_step(
@@ -307,7 +341,7 @@ class SharedPoints:
 async def serve(args: argparse.Namespace, view: AgentView, name: str) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
-        pusher = Pusher(bus, RunKeys(args.run_id), view, name)
+        pusher = Pusher(bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick)
         process.install_faults(bus, args, name, pusher.keys)
         if bus.faults is not None:
             bus.faults.on_withheld(pusher.step_ready)

@@ -22,6 +22,68 @@ S = TypeVar("S", bound=m.Message)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name or TOML file (agents read only their part)")
     process.add_bus_options(parser)
+    parser.add_argument(
+        "--first-tick",
+        type=_tick,
+        default=None,
+        metavar="K",
+        help="join a run at tick K (a restarted agent; default: the first tick it sees)",
+    )
+
+
+def _tick(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= 2**53:
+        raise argparse.ArgumentTypeError("must be in 0..2**53")
+    return value
+
+
+@dataclass
+class Membership:
+    """Who of the team is alive, who was lost, and when this agent itself joined the run.
+
+    ``gone`` holds the processes seen alive and then lost: one whose token has not reached us
+    yet is not gone (not waiting for it would make a lockstep run depend on timing).
+    ``returns`` counts, per process, how often it came back after being lost (a restart).
+    """
+
+    alive: set[str] = field(default_factory=set)
+    gone: set[str] = field(default_factory=set)
+    returns: dict[str, int] = field(default_factory=dict)
+    joined_tick: int | None = None  # the first tick this agent handled
+
+    def on_alive(self, key: str, alive: bool) -> str | None:
+        """Record a token change; returns "peer_lost" / "peer_back" when one went or came back."""
+        name = key.rsplit("/", 1)[-1]
+        change = None
+        if alive:
+            if name in self.gone:
+                self.returns[name] = self.returns.get(name, 0) + 1
+                change = "peer_back"
+            self.alive.add(name)
+            self.gone.discard(name)
+        elif name in self.alive:
+            self.alive.discard(name)
+            self.gone.add(name)
+            change = "peer_lost"
+        return change
+
+    def next_tick(self, next_tick: int, newest_clock_tick: int, told: bool) -> int:
+        """The tick to handle next. Before this agent has handled any, one started late by hand
+        (not ``told`` its first tick with ``--first-tick``) joins at the newest tick the clock
+        has shown: in lockstep the simulator cannot have released a later tick than the first
+        without this agent's answer, unless it was not waiting for it."""
+        if self.joined_tick is None and not told and newest_clock_tick > next_tick:
+            return newest_clock_tick
+        return next_tick
+
+    def handled(self, tick: int) -> None:
+        if self.joined_tick is None:
+            self.joined_tick = tick
+
+    def rejoining(self, tick: int) -> bool:
+        """True at the tick a restarted (or late) agent joins: it has no history to act on."""
+        return self.joined_tick is not None and tick == self.joined_tick and tick > 0
 
 
 @dataclass
@@ -91,6 +153,24 @@ def publish_stop(out: Outbox, key: str, robot: str, tick: int, control_hz: int) 
         key,
         m.WheelCommand(
             header=out.header(key, tick, stamp), robot=robot, phi_l_radps=0.0, phi_r_radps=0.0
+        ),
+    )
+
+
+def report_membership(
+    out: Outbox, keys: RunKeys, sender: str, change: str, peer: str, tick: int, control_hz: int
+) -> None:
+    """An event when a peer is lost or comes back, stamped with the tick this agent is at:
+    the recording then shows when each agent noticed (``pushwatch info``, the fault tests)."""
+    key = keys.events(sender)
+    what = "lost its liveliness token" if change == "peer_lost" else "is back"
+    out.put(
+        key,
+        m.Event(
+            header=out.header(key, tick, tick * (1_000_000_000 // control_hz)),
+            kind=change,
+            source=sender,
+            detail=f"{peer} {what}",
         ),
     )
 

@@ -15,6 +15,7 @@ from typing import TypeVar
 from agents import strategy as core
 from agents.shell import (
     Inbound,
+    Membership,
     RunControl,
     add_arguments,
     advance_faults,
@@ -22,10 +23,11 @@ from agents.shell import (
     pose2,
     pose_of,
     publish_stop,
+    report_membership,
     report_rejections,
 )
 from bus_schemas import messages as m
-from bus_schemas.keys import WATCHER, RunKeys
+from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickBuffer
@@ -42,6 +44,7 @@ class Watcher:
     bus: Bus
     keys: RunKeys
     view: AgentView
+    first_tick: int | None = None  # --first-tick: a restarted watcher joins the run there
 
     def __post_init__(self) -> None:
         self.out = Outbox(self.bus, WATCHER)
@@ -52,7 +55,8 @@ class Watcher:
         self.sightings: TickBuffer[m.TargetSighting] = TickBuffer()
         self.clocks: TickBuffer[m.ClockTick] = TickBuffer()
         self.memory = core.initial_watcher_memory(self.view.strategy)
-        self.next_tick = 0
+        self.next_tick = self.first_tick or 0
+        self.members = Membership()
         self._stepping = False
         self.mode_name = "start"
         # Per-tick constants, made once: the keys, and the shared map points as message
@@ -70,8 +74,22 @@ class Watcher:
             k.target(WATCHER), i.handler(m.TargetSighting, self._store(self.sightings))
         )
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._store(self.clocks)))
+        self.bus.watch_alive(k.all_alive, self._on_alive)
         self.control.wire(self.bus, k, i)
         self.bus.declare_alive(k.alive(WATCHER))  # last: everything above is ready to receive
+
+    def _reportable(self, key: str) -> bool:
+        """A robot lost or back while the run goes on (at its end everyone leaves: not news)."""
+        return key.rsplit("/", 1)[-1] in ROBOTS and not self.control.finished.is_set()
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        change = self.members.on_alive(key, alive)
+        if change is not None and self._reportable(key):
+            report_membership(
+                self.out, self.keys, WATCHER, change, key.rsplit("/", 1)[-1], self.next_tick,
+                self.view.sim.control_hz,
+            )  # fmt: skip
+        self.step_ready()
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
         def put(msg: M) -> None:
@@ -95,6 +113,8 @@ class Watcher:
         if newest and newest.clock == "realtime" and newest.header.tick > self.next_tick:
             self.next_tick = newest.header.tick
         while True:
+            told = self.first_tick is not None
+            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
             advance_faults(self.bus, tick)
             k = self.keys
@@ -110,9 +130,11 @@ class Watcher:
             )
             if own == "wait":
                 return
+            self.members.handled(tick)
             if own == "blind":  # stop, and still share what it knows: pushers wait for it
-                publish_stop(self.out, self.command_key, WATCHER, tick, self.view.sim.control_hz)
-                self.publish_perception(tick, tick * (1_000_000_000 // self.view.sim.control_hz))
+                hz = self.view.sim.control_hz
+                self.publish_perception(tick, tick * (1_000_000_000 // hz))
+                publish_stop(self.out, self.command_key, WATCHER, tick, hz)  # last, as in step
             else:
                 self.step(tick)
             self.next_tick += 1
@@ -137,34 +159,41 @@ class Watcher:
         dt_s = clock.control_period_ns / 1e9
         params = self.view.strategy
         self.memory = core.watcher_perceive(self.memory, pose, scan, sighting, tick, dt_s, params)
-        wheels, self.memory = core.watcher_step(
-            self.memory, pose, params, self.view.robot, self.view.sensors
-        )
-        # The command first: the simulator waits for it; the perception is only used by the
-        # pushers at tick + 1, and it still reaches them before the simulator releases it.
-        key = self.command_key
-        self.out.put(
-            key,
-            m.WheelCommand(
-                header=self.out.header(key, tick, stamp),
-                robot=WATCHER,
-                phi_l_radps=wheels.phi_l_radps,
-                phi_r_radps=wheels.phi_r_radps,
-            ),
-        )
-        self.publish_perception(tick, stamp)
-        key = self.state_key
-        self.out.put(
-            key,
-            m.AgentState(
-                header=self.out.header(key, tick, stamp),
-                robot=WATCHER,
-                pose=pose2(pose),
-                pose_tick=tick,
-                mode=str(self.memory.mode),
-                perception_tick=tick,
-            ),
-        )
+        lost = sorted(self.members.gone & set(PUSHERS))
+        if lost:  # fail safe: leading the formation on alone would only lose it
+            wheels = core.WheelSpeeds(phi_l_radps=0.0, phi_r_radps=0.0)
+        else:
+            wheels, self.memory = core.watcher_step(
+                self.memory, pose, params, self.view.robot, self.view.sensors
+            )
+        # One burst, the command last: when the simulator has the command, everything else of
+        # the tick has left this process too, so a fault that kills or freezes it between two
+        # ticks never loses half a tick (and the encoding is done before the first put).
+        with self.out.burst():
+            self.publish_perception(tick, stamp)
+            key = self.state_key
+            mode = f"hold ({', '.join(lost)} gone)" if lost else str(self.memory.mode)
+            self.out.put(
+                key,
+                m.AgentState(
+                    header=self.out.header(key, tick, stamp),
+                    robot=WATCHER,
+                    pose=pose2(pose),
+                    pose_tick=tick,
+                    mode=mode,
+                    perception_tick=tick,
+                ),
+            )
+            key = self.command_key
+            self.out.put(
+                key,
+                m.WheelCommand(
+                    header=self.out.header(key, tick, stamp),
+                    robot=WATCHER,
+                    phi_l_radps=wheels.phi_l_radps,
+                    phi_r_radps=wheels.phi_r_radps,
+                ),
+            )
 
     def publish_perception(self, tick: int, stamp: int) -> None:
         view = core.watcher_perception(self.memory)
@@ -199,7 +228,7 @@ class Watcher:
 async def serve(args: argparse.Namespace, view: AgentView) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
-        watcher = Watcher(bus, RunKeys(args.run_id), view)
+        watcher = Watcher(bus, RunKeys(args.run_id), view, first_tick=args.first_tick)
         process.install_faults(bus, args, WATCHER, watcher.keys)
         if bus.faults is not None:
             bus.faults.on_withheld(watcher.step_ready)

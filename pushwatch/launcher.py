@@ -26,6 +26,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router
+from pushwatch.launcher_faults import ProcessFaultExecutor
 from pushwatch.progress import ProgressView
 from sim.scenario import Scenario, ScenarioError, load
 
@@ -107,12 +108,21 @@ class Child:
 
 @dataclass
 class Team:
-    """The child processes of one run, started and stopped together."""
+    """The child processes of one run, started and stopped together.
+
+    ``children`` are the current ones; a child killed by a fault plan moves to ``retired``
+    (its end is planned, not a failure), and a restart starts its command again.
+    """
 
     children: list[Child] = field(default_factory=list)
+    retired: list[Child] = field(default_factory=list)
+    argv: dict[str, list[str]] = field(default_factory=dict)
+    frozen: set[str] = field(default_factory=set)
+    program: list[str] = field(default_factory=lambda: [sys.executable, "-m", "pushwatch"])
 
     def start(self, name: str, argv: list[str]) -> None:
-        cmd = [sys.executable, "-m", "pushwatch", *argv, "--parent-pid", str(os.getpid())]
+        self.argv.setdefault(name, argv)
+        cmd = [*self.program, *argv, "--parent-pid", str(os.getpid())]
         popen = subprocess.Popen(
             cmd,
             stdin=subprocess.DEVNULL,
@@ -121,11 +131,46 @@ class Team:
         )
         self.children.append(Child(name, popen))
 
+    def child(self, name: str) -> Child | None:
+        return next((c for c in self.children if c.name == name), None)
+
+    def kill(self, name: str) -> None:
+        """SIGKILL, as a crash: no clean-up, the liveliness token goes with the connection."""
+        child = self.child(name)
+        if child is None:
+            return
+        self.resume(name)
+        if child.poll() is None:
+            child.popen.kill()
+        child.wait(time.monotonic() + KILL_GRACE_S)
+        self.children.remove(child)
+        self.retired.append(child)
+
+    def restart(self, name: str, first_tick: int) -> None:
+        if self.child(name) is None:
+            self.start(name, [*self.argv[name], "--first-tick", str(first_tick)])
+
+    def freeze(self, name: str) -> None:
+        child = self.child(name)
+        if child is not None and child.poll() is None:
+            child.popen.send_signal(signal.SIGSTOP)
+            self.frozen.add(name)
+            _wait_stopped(child.popen.pid)
+
+    def resume(self, name: str) -> None:
+        child = self.child(name)
+        if child is not None and name in self.frozen:
+            self.frozen.discard(name)
+            if child.poll() is None:
+                child.popen.send_signal(signal.SIGCONT)
+
     def exited(self) -> list[Child]:
         return [c for c in self.children if c.poll() is not None]
 
     def stop(self, grace_s: float = CHILD_EXIT_GRACE_S) -> None:
         """Wait for a clean exit, then SIGTERM, then SIGKILL: no child outlives the launcher."""
+        for name in list(self.frozen):
+            self.resume(name)  # a stopped process would not even see its SIGTERM
         deadline = time.monotonic() + grace_s
         for child in self.children:
             child.wait(deadline)
@@ -141,6 +186,36 @@ class Team:
 
     def pids(self) -> dict[str, int]:
         return {c.name: c.popen.pid for c in self.children}
+
+    def peak_rss_mb(self) -> dict[str, float | None]:
+        """Per process name, the highest of its lives."""
+        out: dict[str, float | None] = {}
+        for c in [*self.retired, *self.children]:
+            known = [v for v in (out.get(c.name), c.peak_rss_mb) if v is not None]
+            out[c.name] = max(known) if known else None
+        return out
+
+    def cpu_s(self) -> dict[str, float | None]:
+        """Per process name, the CPU time of all its lives."""
+        out: dict[str, float | None] = {}
+        for c in [*self.retired, *self.children]:
+            known = [v for v in (out.get(c.name), c.cpu_s) if v is not None]
+            out[c.name] = sum(known) if known else None
+        return out
+
+
+def _wait_stopped(pid: int, timeout_s: float = 1.0) -> None:
+    """Until the kernel reports the process stopped (state T), so nothing more leaves it."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat", "rb") as f:
+                state = f.read().rsplit(b")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            return
+        if state in (b"T", b"t"):
+            return
+        time.sleep(0.001)
 
 
 @dataclass
@@ -206,14 +281,23 @@ def check_fault_plan(args: argparse.Namespace) -> str | None:
     from pushwatch.faults.plan import FaultPlanError, load, resolve
 
     try:
-        plan = load(args.faults)
+        load(args.faults)
         args.faults = str(resolve(args.faults).resolve())
     except FaultPlanError as err:
         return str(err)
-    if plan.process_rules:
-        names = ", ".join(r.name for r in plan.process_rules)
-        return f"{args.faults}: kill/freeze rules ({names}) are not wired into `pushwatch run` yet"
     return None
+
+
+def process_fault_executor(
+    args: argparse.Namespace, team: Team, keys: RunKeys
+) -> ProcessFaultExecutor | None:
+    """The plan's kill/freeze steps, carried out on the team when the simulator says so."""
+    if not args.faults:
+        return None
+    from pushwatch.faults.plan import load
+
+    plan = load(args.faults)
+    return ProcessFaultExecutor(plan, team, keys) if plan.process_rules else None
 
 
 def recording_path(args: argparse.Namespace, run_id: str) -> Path | None:
@@ -286,6 +370,9 @@ async def supervise(
     with open_bus(BusConfig(connect=(endpoint,)), loop) as bus:
         monitor = Monitor(keys, view)
         monitor.wire(bus)
+        executor = process_fault_executor(args, team, keys)
+        if executor is not None:
+            executor.wire(bus)
         try:
             for name, argv in child_commands(args, run_id, endpoint, record).items():
                 team.start(name, argv)
@@ -300,8 +387,8 @@ async def supervise(
     stepping_s = None
     if monitor.first_tick_at is not None and monitor.summary_at is not None:
         stepping_s = monitor.summary_at - monitor.first_tick_at
-    rss = {c.name: c.peak_rss_mb for c in team.children}
-    cpu = {c.name: c.cpu_s for c in team.children}
+    rss = team.peak_rss_mb()
+    cpu = team.cpu_s()
     rejected = dict(sorted(monitor.rejected.items()))
     if monitor.summary is not None:
         rejected["sim"] = monitor.summary.rejected_messages

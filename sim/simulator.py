@@ -25,7 +25,9 @@ from bus_schemas.keys import PUSHERS, ROBOTS, SIMULATOR, WATCHER, RunKeys
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.faults.schedule import ProcessTimeline
 from sim.metrics import DeviationTracker
+from sim.process_faults import ProcessFaultError, ProcessFaults
 from sim.scenario import Scenario, ScenarioError, load
 from sim.world import World
 
@@ -46,6 +48,7 @@ class Options:
     rate: float
     wait_for: tuple[str, ...]
     lockstep_deadline_s: float = LOCKSTEP_DEADLINE_S
+    process_faults: ProcessTimeline | None = None  # the plan's kill/freeze steps, if any
 
 
 @dataclass
@@ -107,12 +110,25 @@ class Simulator:
         self.collisions_reported = 0
         self.agents_lost: list[str] = []
         self.unresponsive: set[str] = set()  # missed a lockstep deadline; not waited for
+        self.nemesis: ProcessFaults | None = None
+        if opts.process_faults is not None:
+            self.nemesis = ProcessFaults(
+                bus,
+                self.keys,
+                opts.process_faults,
+                lockstep=opts.clock == "lockstep",
+                alive=self.liveness.alive,
+                on_alive=self.liveness.on_change,
+                emit=self.process_fault_event,
+            )
 
     # ---- bus wiring
     def wire(self) -> None:
         for robot in ROBOTS:
             self.bus.subscribe(self.keys.command(robot), self.commands.on_message)
         self.bus.watch_alive(self.keys.all_alive, self.liveness.on_change)
+        if self.nemesis is not None:
+            self.nemesis.wire()
         self.bus.declare_alive(self.keys.alive(SIMULATOR))
 
     async def wait_for_team(self) -> None:
@@ -171,6 +187,19 @@ class Simulator:
             key,
             m.Event(
                 header=self.pub.header(key, tick, self.stamp_ns),
+                kind=kind,
+                source=SIMULATOR,
+                detail=detail,
+            ),
+        )
+
+    def process_fault_event(self, kind: str, detail: str) -> None:
+        """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
+        key = self.keys.faults(SIMULATOR)
+        self.pub.put(
+            key,
+            m.Event(
+                header=self.pub.header(key, self.world.tick, self.stamp_ns),
                 kind=kind,
                 source=SIMULATOR,
                 detail=detail,
@@ -354,6 +383,9 @@ class Simulator:
         while True:
             tick = self.world.tick
             self.commands.current_tick = tick
+            if self.nemesis is not None:  # before the tick: who is there to see it is settled
+                await self.nemesis.at(self.stamp_ns / 1e9)
+                self.report_losses()
             self.publish_sensors()
             if self.world.goal_reached():
                 success, reason = True, "box delivered to the truck"
@@ -412,7 +444,10 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
             bus.faults.on_withheld(sim.commands.arrived.set)
         sim.wire()
         await sim.wait_for_team()
-        summary = await sim.run()
+        try:
+            summary = await sim.run()
+        except ProcessFaultError as err:
+            raise process.Failed(str(err)) from None
         sim.event("run_finished", summary.reason)
         sim.pub.put(opts.keys.summary, summary)
         await asyncio.sleep(SUMMARY_LINGER_S)
@@ -441,6 +476,17 @@ def main(args: argparse.Namespace) -> int:
     except ScenarioError as err:
         print(f"pushwatch sim: {err}", file=__import__("sys").stderr)
         return 2
+    timeline = None
+    if args.faults:
+        from pushwatch.faults.plan import FaultPlanError
+        from pushwatch.faults.plan import load as load_plan
+
+        try:
+            plan = load_plan(args.faults)
+        except FaultPlanError as err:
+            print(f"pushwatch sim: {err}", file=__import__("sys").stderr)
+            return 2
+        timeline = ProcessTimeline(plan) if plan.process_rules else None
     opts = Options(
         scenario=scenario,
         keys=RunKeys(args.run_id),
@@ -448,5 +494,6 @@ def main(args: argparse.Namespace) -> int:
         clock=args.clock,
         rate=args.rate,
         wait_for=tuple(args.wait_for),
+        process_faults=timeline,
     )
     return process.run(lambda: serve(args, opts), args.parent_pid)

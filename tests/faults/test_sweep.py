@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import functools
 import json
-import subprocess
 import sys
 import threading
 import time
@@ -229,21 +227,8 @@ def test_bad_inputs_exit_2_before_any_run(
     assert not list(tmp_path.iterdir())
 
 
-@functools.cache
-def _run_has_faults() -> bool:
-    help_text = subprocess.run(
-        [sys.executable, "-m", "pushwatch", "run", "--help"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    ).stdout
-    return "--faults" in help_text
-
-
 def test_sweep_end_to_end(tmp_path: Path) -> None:
-    """Two cells, one seed, real runs: to be enabled by `pushwatch run --faults`."""
-    if not _run_has_faults():
-        pytest.skip("pushwatch run has no --faults yet")
+    """Two cells, one seed, real runs."""
     out = tmp_path / "sweep"
     args = parse(
         "paper_static",
@@ -269,17 +254,8 @@ def test_sweep_end_to_end(tmp_path: Path) -> None:
     ]
 
 
-def test_sweep_drives_real_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The subprocess, JSON and report path with real `pushwatch run`s, minus the plan itself."""
-    real = sweep.run_command
-
-    def without_faults(
-        scenario: str, seed: int, plan: Path, *, clock: str = "lockstep"
-    ) -> list[str]:
-        cmd = real(scenario, seed, plan, clock=clock)
-        return cmd if _run_has_faults() else cmd[: cmd.index("--faults")]
-
-    monkeypatch.setattr(sweep, "run_command", without_faults)
+def test_sweep_passes_each_seed_to_its_run(tmp_path: Path) -> None:
+    """The subprocess, JSON and report path with real `pushwatch run`s, one per seed."""
     out = tmp_path / "sweep"
     args = parse("paper_static", "--seeds", "2", "--jobs", "2", "--no-progress", "--out", str(out))
     assert sweep.main(args) == 0

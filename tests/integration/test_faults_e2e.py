@@ -79,14 +79,6 @@ def test_same_seed_and_plan_give_the_same_run_and_the_same_payloads(
     assert runs[0][1] == runs[1][1]
 
 
-@pytest.mark.parametrize("plan", ["pusher_restart", "watcher_killed"])
-def test_process_fault_plans_are_refused_until_wired(plan: str, run_id: str, endpoint: str) -> None:
-    result = faulted_run(plan, run_id, endpoint)
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "not wired" in lines[0]
-
-
 def test_a_bad_fault_plan_is_refused_before_anything_starts(
     tmp_path: Path, run_id: str, endpoint: str
 ) -> None:

@@ -1,0 +1,121 @@
+"""The simulator's side of process faults (kill, restart, freeze, resume).
+
+The simulator is the run's clock, so it says *when*: at the first tick whose time has come it
+publishes the step on ``faults/sim`` (so the recording has it) and the launcher, which owns the
+processes, carries it out and acknowledges on ``events/launcher``. In lockstep the simulator
+waits for the acknowledgement, and for a killed agent's liveliness token to vanish (or a
+restarted one's to appear), before it publishes the tick: every agent then sees the same world
+at the same tick, run after run. In realtime nothing waits; the clock goes on as it would.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from bus_schemas import codec
+from bus_schemas import messages as m
+from bus_schemas.keys import LAUNCHER, RunKeys
+from pushwatch.bus.zenoh_bus import Bus
+from pushwatch.faults.schedule import ProcessStep, ProcessTimeline
+
+ACK_TIMEOUT_S = 30.0  # the launcher only sends a signal (or starts an interpreter: see below)
+RESTART_TIMEOUT_S = 60.0  # a fresh interpreter with zenoh, numpy and the strategy imported
+POLL_S = 0.01
+DONE_KIND = "process_fault_done"  # the launcher's acknowledgement, detail = the step's detail
+
+Emit = Callable[[str, str], None]  # (kind, detail) published on faults/sim
+
+
+class ProcessFaultError(Exception):
+    """A step was not carried out in time (no launcher, or a process that does not come)."""
+
+
+@dataclass
+class Acknowledgements:
+    done: set[str] = field(default_factory=set)
+
+    def on_event(self, _key: str, payload: bytes) -> None:
+        try:
+            event = codec.decode(m.Event, payload)
+        except codec.DecodeError:
+            return
+        if event.source == LAUNCHER and event.kind == DONE_KIND:
+            self.done.add(event.detail)
+
+
+class ProcessFaults:
+    """Fires the plan's process steps at their ticks and, in lockstep, waits until they are done.
+
+    ``alive`` is the simulator's own view of the liveliness tokens, kept by ``on_alive(key,
+    up)``; a query of the bus stands in for a token notification that is slow to come.
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        keys: RunKeys,
+        timeline: ProcessTimeline,
+        *,
+        lockstep: bool,
+        alive: set[str],
+        on_alive: Callable[[str, bool], None],
+        emit: Emit,
+    ) -> None:
+        self.bus = bus
+        self.keys = keys
+        self.timeline = timeline
+        self.lockstep = lockstep
+        self.alive = alive
+        self.on_alive = on_alive
+        self.emit = emit
+        self.acks = Acknowledgements()
+        self.fired: list[ProcessStep] = []
+
+    def wire(self) -> None:
+        self.bus.subscribe(self.keys.events(LAUNCHER), self.acks.on_event)
+
+    async def at(self, sim_time_s: float) -> None:
+        for step in self.timeline.due(sim_time_s):
+            self.emit(step.event_kind, step.detail)
+            self.fired.append(step)
+            if self.lockstep:
+                await self._carried_out(step)
+
+    async def _carried_out(self, step: ProcessStep) -> None:
+        await _until(
+            lambda: step.detail in self.acks.done,
+            ACK_TIMEOUT_S,
+            f"no launcher carried out `{step.detail}` (process faults need `pushwatch run`)",
+        )
+        if step.op == "kill":
+            await _until(
+                lambda: step.process not in self.alive,
+                ACK_TIMEOUT_S,
+                f"{step.process} was killed but its liveliness token stayed",
+            )
+        elif step.op == "restart":
+            await self._came_back(step.process)
+
+    async def _came_back(self, process: str) -> None:
+        key = self.keys.alive(process)
+        deadline = time.monotonic() + RESTART_TIMEOUT_S
+        next_query = time.monotonic() + 1.0
+        while process not in self.alive:
+            if time.monotonic() > deadline:
+                raise ProcessFaultError(f"{process} did not come back within {RESTART_TIMEOUT_S} s")
+            if time.monotonic() > next_query:
+                if key in await self.bus.query_alive(key):
+                    self.on_alive(key, True)
+                next_query = time.monotonic() + 1.0
+            await asyncio.sleep(POLL_S)
+
+
+async def _until(condition: Callable[[], bool], timeout_s: float, failure: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise ProcessFaultError(failure)
+        await asyncio.sleep(POLL_S)

@@ -1,0 +1,165 @@
+"""Process faults, piece by piece: the agents' membership, the launcher's executor and team."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from agents.shell import Membership
+from bus_schemas import codec
+from bus_schemas import messages as m
+from bus_schemas.keys import RunKeys, sender_of
+from pushwatch.bus.ticks import TickBuffer
+from pushwatch.faults.schedule import process_faults, process_steps
+from pushwatch.launcher import Team
+from pushwatch.launcher_faults import ProcessFaultExecutor
+from sim.process_faults import DONE_KIND
+from tests.faults.helpers import plan
+
+KEYS = RunKeys("r1")
+CRASH = '[[rule]]\nname = "crash"\nkill = { process = "pusher_l", at_s = 10, restart_after_s = 2 }'
+
+
+def alive(name: str) -> str:
+    return KEYS.alive(name)
+
+
+def test_membership_knows_lost_and_returned_peers() -> None:
+    team = Membership()
+    assert team.on_alive(alive("pusher_l"), False) is None  # never seen: not gone
+    assert team.on_alive(alive("pusher_l"), True) is None
+    assert team.on_alive(alive("pusher_l"), False) == "peer_lost"
+    assert team.gone == {"pusher_l"} and team.returns == {}
+    assert team.on_alive(alive("pusher_l"), True) == "peer_back"
+    assert team.gone == set() and team.returns == {"pusher_l": 1}
+
+
+def test_a_late_agent_joins_at_the_newest_tick_unless_told() -> None:
+    late = Membership()
+    assert late.next_tick(0, newest_clock_tick=-1, told=False) == 0  # nothing seen yet
+    assert late.next_tick(0, newest_clock_tick=57, told=False) == 57
+    late.handled(57)
+    assert late.rejoining(57) and not late.rejoining(58)
+    assert late.next_tick(58, newest_clock_tick=90, told=False) == 58  # joined: no more jumps
+    told = Membership()
+    assert told.next_tick(120, newest_clock_tick=121, told=True) == 120
+    first = Membership()
+    first.handled(0)
+    assert not first.rejoining(0)  # tick 0 is everyone's start, not a rejoin
+
+
+def test_a_cleared_tick_buffer_is_as_new() -> None:
+    buf: TickBuffer[str] = TickBuffer()
+    for t in range(5):
+        buf.put(t, f"m{t}")
+    buf.clear()
+    assert buf.latest_tick == -1 and buf.latest() is None and not buf.has(3)
+    assert buf.latest_at_or_before(10) is None
+    buf.put(7, "new")
+    assert buf.latest_at_or_before(10) == (7, "new")
+
+
+def test_sender_of_a_key() -> None:
+    assert sender_of("sim/pusher_l/pose") == "sim"
+    assert sender_of("truth/state") == "sim"
+    assert sender_of("agent/watcher/perception") == "watcher"
+    assert sender_of("events/launcher") == "launcher"
+    assert sender_of("alive/sim") is None
+
+
+class FakeTeam:
+    """The launcher's team as the executor sees it: what was done, in order."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, str, int | None]] = []
+
+    def kill(self, name: str) -> None:
+        self.calls.append(("kill", name, None))
+
+    def restart(self, name: str, first_tick: int) -> None:
+        self.calls.append(("restart", name, first_tick))
+
+    def freeze(self, name: str) -> None:
+        self.calls.append(("freeze", name, None))
+
+    def resume(self, name: str) -> None:
+        self.calls.append(("resume", name, None))
+
+
+class FakeBus:
+    def __init__(self) -> None:
+        self.puts: list[tuple[str, bytes]] = []
+
+    def subscribe(self, key: str, handler: object) -> None:
+        pass
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.puts.append((key, payload))
+
+
+def request(kind: str, detail: str, tick: int) -> bytes:
+    header = m.Header(sender="sim", seq=0, tick=tick, stamp_ns=tick * 100_000_000)
+    return codec.encode(m.Event(header=header, kind=kind, source="sim", detail=detail))
+
+
+def test_the_executor_does_each_planned_step_once_and_acknowledges_it() -> None:
+    team, bus = FakeTeam(), FakeBus()
+    executor = ProcessFaultExecutor(plan(CRASH), team, KEYS)
+    executor.wire(bus)  # type: ignore[arg-type]
+    kill, restart = process_steps(process_faults(plan(CRASH)))
+    executor.on_request("k", request(kill.event_kind, kill.detail, 100))
+    executor.on_request("k", request(kill.event_kind, kill.detail, 100))  # repeated: once
+    executor.on_request("k", request(restart.event_kind, restart.detail, 120))
+    assert team.calls == [("kill", "pusher_l", None), ("restart", "pusher_l", 120)]
+    acks = [codec.decode(m.Event, p) for k, p in bus.puts if k == KEYS.events("launcher")]
+    assert [(a.kind, a.detail, a.header.tick) for a in acks] == [
+        (DONE_KIND, kill.detail, 100),
+        (DONE_KIND, kill.detail, 100),
+        (DONE_KIND, restart.detail, 120),
+    ]
+
+
+def test_the_executor_ignores_what_the_plan_does_not_say() -> None:
+    team, bus = FakeTeam(), FakeBus()
+    executor = ProcessFaultExecutor(plan(CRASH), team, KEYS)
+    executor.wire(bus)  # type: ignore[arg-type]
+    (kill, _) = process_steps(process_faults(plan(CRASH)))
+    executor.on_request("k", request("fault_kill", "crash: kill watcher at 10 s", 100))
+    executor.on_request("k", request("fault_freeze", kill.detail, 100))  # wrong kind
+    executor.on_request("k", b"junk")
+    assert team.calls == [] and bus.puts == []
+
+
+def _state(pid: int) -> str:
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat.rsplit(")", 1)[1].split()[0]
+
+
+def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
+    # A sleeper stands in for `python -m pushwatch ...` (the arguments are ignored by it).
+    team = Team(program=[sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        team.start("x", ["agent", "pusher_l"])
+        first = team.child("x")
+        assert first is not None
+        team.freeze("x")
+        assert _state(first.popen.pid) in ("T", "t")  # stopped before freeze() returns
+        team.resume("x")
+        deadline = time.monotonic() + 5
+        while _state(first.popen.pid) in ("T", "t") and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert _state(first.popen.pid) not in ("T", "t")
+        team.freeze("x")
+        team.kill("x")  # a frozen child dies too
+        assert team.child("x") is None and first.popen.returncode == -9
+        assert team.exited() == []  # a planned death is not the run's failure
+        team.restart("x", first_tick=120)
+        second = team.child("x")
+        assert second is not None and second.popen.pid != first.popen.pid
+        assert second.popen.args[-4:-2] == ["--first-tick", "120"]  # type: ignore[index]
+        team.freeze("x")
+    finally:
+        team.stop(grace_s=0.0)  # resumes the frozen one so that SIGTERM reaches it
+    assert all(c.poll() is not None for c in team.children)
+    assert set(team.cpu_s()) == {"x"} and all(v is not None for v in team.cpu_s().values())

@@ -1,0 +1,170 @@
+"""Issue 4 over the real bus: agents killed (and restarted) and frozen by a fault plan.
+
+Levels that must deliver the box (README, Faults): a pusher killed and restarted 2 s later, a
+pusher frozen for 1.5 s. Beyond them — the watcher killed for good — the team stops safely.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import TypeVar
+
+from bus_schemas import codec
+from bus_schemas import messages as m
+from pushwatch.recording import iter_messages
+from sim.scenario import load_agent_view
+from tests.integration.runs import RunResult, pushwatch, wait_until_gone
+
+M = TypeVar("M", bound=m.Message)
+
+VOLATILE = {
+    "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
+    "recording", "ticks_per_s", "stepping_s",
+}  # fmt: skip
+
+
+def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path) -> RunResult:
+    result = pushwatch(
+        "run", "paper_static", "--json", "--no-progress", "--faults", plan,
+        "--run-id", run_id, "--listen", endpoint, "--record", str(recording),
+    )  # fmt: skip
+    assert wait_until_gone(run_id) == [], "processes outlived the run"
+    return result
+
+
+class Recorded:
+    """A run's recording by key (relative to the run's prefix), payloads decoded on demand."""
+
+    def __init__(self, path: Path, run_id: str) -> None:
+        prefix = f"pushwatch/{run_id}/"
+        self.payloads: dict[str, list[bytes]] = defaultdict(list)
+        self.log_ns: dict[str, list[int]] = defaultdict(list)
+        for msg in iter_messages(path):
+            if msg.topic.startswith(prefix):
+                key = msg.topic.removeprefix(prefix)
+                self.payloads[key].append(msg.payload)
+                self.log_ns[key].append(msg.log_time_ns)
+
+    def decoded(self, kind: type[M], key: str) -> list[M]:
+        return [codec.decode(kind, p) for p in self.payloads[key]]
+
+    def commands(self, robot: str) -> list[m.WheelCommand]:
+        return self.decoded(m.WheelCommand, f"agent/{robot}/cmd")
+
+    def events(self, key: str) -> list[m.Event]:
+        return self.decoded(m.Event, key)
+
+
+def assert_safe(result: RunResult) -> dict[str, object]:
+    assert result.returncode in (0, 1), result.stderr[-3000:]
+    summary = result.summary
+    assert summary["obstacle_collisions"] == 0, summary
+    assert summary["wheel_limit_violations"] == 0, summary
+    assert summary["deterministic"] is True, summary  # no lockstep deadline tripped
+    return summary
+
+
+def moving(cmd: m.WheelCommand) -> bool:
+    return cmd.phi_l_radps != 0.0 or cmd.phi_r_radps != 0.0
+
+
+def test_a_pusher_killed_and_restarted_rejoins_and_the_box_is_delivered(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    recording = tmp_path / "run.mcap"
+    result = faulted_run("pusher_restart", run_id, endpoint, recording)  # kill 10 s, back 12 s
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary["success"] is True, summary
+    rec = Recorded(recording, run_id)
+    steps = [(e.kind, e.header.tick) for e in rec.events("faults/sim")]
+    assert steps == [("fault_kill", 100), ("fault_restart", 120)]
+    acks = rec.events("events/launcher")
+    assert [a.kind for a in acks] == ["process_fault_done"] * 2
+    # pusher_l says nothing while it is dead; its second life starts at the restart tick with
+    # fresh sequence numbers.
+    ticks = [c.header.tick for c in rec.commands("pusher_l")]
+    assert not any(100 <= t < 120 for t in ticks)
+    second_life = [c for c in rec.commands("pusher_l") if c.header.tick >= 120]
+    assert second_life[0].header.tick == 120 and second_life[0].header.seq == 0
+    assert not moving(second_life[0])  # its first tick: no history to act on
+    # Fail safe while it is gone: the partner and the watcher hold still.
+    for robot in ("pusher_r", "watcher"):
+        held = [c for c in rec.commands(robot) if 100 <= c.header.tick < 120]
+        assert len(held) == 20 and not any(moving(c) for c in held), robot
+    # ...and both noticed it: one event each, at the tick the kill happened.
+    for robot in ("pusher_r", "watcher"):
+        lost = [e for e in rec.events(f"events/{robot}") if e.kind == "peer_lost"]
+        assert [(e.header.tick, e.detail.split()[0]) for e in lost] == [(100, "pusher_l")]
+    # Together again: the formation moves on after the restart.
+    after = [c for c in rec.commands("pusher_r") if c.header.tick > 121]
+    assert any(moving(c) for c in after)
+
+
+def test_the_watcher_killed_for_good_leaves_the_pushers_stopped_safely(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    recording = tmp_path / "run.mcap"
+    result = faulted_run("watcher_killed", run_id, endpoint, recording)  # kill at 15 s
+    summary = assert_safe(result)
+    assert result.returncode == 1 and summary["success"] is False
+    assert summary["reason"] == "time limit reached"
+    rec = Recorded(recording, run_id)
+    assert [(e.kind, e.header.tick) for e in rec.events("faults/sim")] == [("fault_kill", 150)]
+    assert not [c for c in rec.commands("watcher") if c.header.tick >= 150]
+    # The pushers go on with the last perception until it is stale, then stop for good.
+    stale = load_agent_view("paper_static").strategy.perception_stale_ticks
+    stop_from = 150 + stale + 1
+    for robot in ("pusher_l", "pusher_r"):
+        cmds = rec.commands(robot)
+        assert any(moving(c) for c in cmds if c.header.tick < 150), robot
+        late = [c for c in cmds if c.header.tick >= stop_from]
+        assert late and not any(moving(c) for c in late), robot
+    # ...and the box stays where they left it.
+    truth = rec.decoded(m.GroundTruth, "truth/state")
+    settled = [t.box for t in truth if t.header.tick >= stop_from + 10]
+    assert settled
+    assert max(abs(b.x_m - settled[0].x_m) + abs(b.y_m - settled[0].y_m) for b in settled) < 1e-3
+
+
+def test_a_frozen_pusher_misses_its_ticks_and_the_team_resumes(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    recording = tmp_path / "run.mcap"
+    result = faulted_run("pusher_freeze", run_id, endpoint, recording)  # 12 s, for 1.5 s
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary["success"] is True, summary
+    rec = Recorded(recording, run_id)
+    events = rec.events("faults/sim")
+    steps = [(e.kind, e.header.tick) for e in events if e.kind != "fault_frozen"]
+    assert steps == [("fault_freeze", 120), ("fault_resume", 135)]
+    # After SIGCONT it caught up on the frozen ticks; what it said about them reached nobody
+    # (each loss is an event of the receiver), and the recorder has it all.
+    for receiver in ("sim", "pusher_l"):
+        lost = [e for e in rec.events(f"faults/{receiver}") if e.kind == "fault_frozen"]
+        assert lost and all(120 <= e.header.tick < 135 for e in lost), receiver
+        assert all("from pusher_r" in e.detail for e in lost), receiver
+    late = [c.header.tick for c in rec.commands("pusher_r") if 120 <= c.header.tick < 135]
+    assert late == list(range(120, 135))
+    frozen = rec.commands("pusher_r")
+    assert not any(moving(c) for c in frozen if 120 <= c.header.tick < 135)
+    assert any(moving(c) for c in frozen if c.header.tick >= 135)
+
+
+def test_the_same_kill_and_restart_give_the_same_run_and_the_same_payloads(
+    run_id: str, tmp_path: Path
+) -> None:
+    from tests.conftest import free_port
+
+    runs = []
+    for i in range(2):
+        rid = f"{run_id}{i}"
+        path = tmp_path / f"r{i}.mcap"
+        result = faulted_run("pusher_restart", rid, f"tcp/127.0.0.1:{free_port()}", path)
+        assert result.returncode == 0, result.stderr[-3000:]
+        summary = {k: v for k, v in result.summary.items() if k not in VOLATILE}
+        runs.append((summary, dict(Recorded(path, rid).payloads)))
+    assert runs[0][0] == runs[1][0]
+    assert runs[0][1].keys() == runs[1][1].keys()
+    for key in runs[0][1]:
+        assert runs[0][1][key] == runs[1][1][key], key
