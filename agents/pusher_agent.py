@@ -67,6 +67,8 @@ class Pusher:
         self._stepping = False
         self.used_perception_tick = -1  # tick of the perception the last decision used
         self.synced_returns = 0  # the partner's restarts this pusher has re-formed with
+        self.box_seen_tick: int | None = None  # the last tick its fan saw the box
+        self.box_lost = False
         self.starts = {robot: self._start_pose(robot) for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
         self.state = core.initial_formation_state(
             self.starts[PUSHER_LEFT], self.starts[PUSHER_RIGHT]
@@ -264,6 +266,30 @@ class Pusher:
             obstacle_points=self.shared_points.of(p.obstacle_points),
         )
 
+    def _box_lost(self, tick: int, view: core.BoxView) -> bool:
+        """The box-lost fail safe, with an event each time it starts or ends."""
+        if core.box_seen(view):
+            self.box_seen_tick = tick
+        # Never seen yet: counted from the tick this pusher joined (it may start off the box).
+        since = self.box_seen_tick if self.box_seen_tick is not None else self.members.joined_tick
+        lost = core.box_lost(tick, since, self.view.strategy)
+        if lost != self.box_lost:
+            self.box_lost = lost
+            key = self.keys.events(self.name)
+            stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
+            self.out.put(
+                key,
+                m.Event(
+                    header=self.out.header(key, tick, stamp),
+                    kind="box_lost" if lost else "box_found",
+                    source=self.name,
+                    detail=f"box not seen since tick {self.box_seen_tick}"
+                    if lost
+                    else "box seen again",
+                ),
+            )
+        return lost
+
     def _reform_after_partner_restart(self, tick: int) -> None:
         """A restarted partner starts from the initial formation state: so does this pusher,
         at the first decision that sees the partner's new life (its state of tick-1). Both then
@@ -302,6 +328,8 @@ class Pusher:
         wheels = core.pusher_wheels(
             self.state, self.side, own, partner, box_view, v.strategy, v.robot, v.box
         )
+        if self._box_lost(tick, box_view):
+            wheels = core.WheelSpeeds(0.0, 0.0)
         key = self.command_key
         self.out.put(
             key,

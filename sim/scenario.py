@@ -130,6 +130,10 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # A pusher stops when the newest perception / partner state is older than this (2 s at 10 Hz).
     perception_stale_ticks: Annotated[int, Meta(ge=1, le=100000)] = 20
     partner_stale_ticks: Annotated[int, Meta(ge=1, le=100000)] = 20
+    # A pusher whose front fan has not seen the box for longer than this stops its wheels: it
+    # has lost the box, and pushing on would only drive it away (1 s at 10 Hz; in every shipped
+    # scenario the box is in view on every tick).
+    box_lost_ticks: Annotated[int, Meta(ge=1, le=100000)] = 10
 
 
 class Scenario(Spec, frozen=True, kw_only=True):

@@ -33,6 +33,8 @@ from agents.strategy.mapping import (
 from agents.strategy.modes import Event, Mode, WatcherMode
 from agents.strategy.pusher import (
     BoxView,
+    box_lost,
+    box_seen,
     is_stale,
     partner_stale,
     perception_stale,
@@ -65,6 +67,8 @@ __all__ = [
     "WatcherMemory",
     "WatcherMode",
     "WheelSpeeds",
+    "box_lost",
+    "box_seen",
     "cluster_points",
     "formation_step",
     "initial_formation_state",

@@ -71,6 +71,17 @@ def partner_stale(tick: int, last_tick: int | None, params: StrategyParams) -> b
     return is_stale(tick, last_tick, params.partner_stale_ticks)
 
 
+def box_seen(view: BoxView) -> bool:
+    """Some ray of the fan hits the box."""
+    return any(0.0 <= rng < view.range_max_m for rng in view.ranges_m)
+
+
+def box_lost(tick: int, last_seen_tick: int | None, params: StrategyParams) -> bool:
+    """The fail safe for a pusher that has lost the box (sparse perception, a partner gone
+    for long, a box knocked aside): not seen for longer than ``box_lost_ticks`` ⇒ stop."""
+    return is_stale(tick, last_seen_tick, params.box_lost_ticks)
+
+
 # ---------------------------------------------------------------------- wheel speeds
 
 

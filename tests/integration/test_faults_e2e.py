@@ -79,6 +79,49 @@ def test_same_seed_and_plan_give_the_same_run_and_the_same_payloads(
     assert runs[0][1] == runs[1][1]
 
 
+def test_beyond_the_levels_the_team_stops_safely_instead_of_running_off(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """98 % perception loss (README sweep: success falls above 95 %): the box slips out of the
+    formation, each pusher stops once it has lost the box, nobody collides."""
+    plan = tmp_path / "p98.toml"
+    plan.write_text(
+        '[[rule]]\nname = "sweep"\nkeys = ["agent/watcher/perception"]\n'
+        "drop = { probability = 0.98 }\n"
+    )
+    recording = tmp_path / "run.mcap"
+    result = faulted_run(str(plan), run_id, endpoint, "--record", str(recording))
+    assert result.returncode == 1, result.stderr[-3000:]
+    summary = result.summary
+    assert summary["success"] is False and summary["reason"] == "time limit reached"
+    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
+    prefix = f"pushwatch/{run_id}/"
+    seen: dict[str, set[int]] = {"pusher_l": set(), "pusher_r": set()}
+    moving: dict[str, list[int]] = {"pusher_l": [], "pusher_r": []}
+    lost_box: set[str] = set()
+    for msg in iter_messages(recording):
+        topic = msg.topic.removeprefix(prefix)
+        if topic.startswith("sim/pusher") and topic.endswith("/box"):
+            box = codec.decode(m.BoxSensing, msg.payload)
+            if any(0.0 <= r < box.range_max_m for r in box.ranges_m):
+                seen[box.robot].add(box.header.tick)
+        elif topic.startswith("agent/pusher") and topic.endswith("/cmd"):
+            cmd = codec.decode(m.WheelCommand, msg.payload)
+            if cmd.phi_l_radps != 0.0 or cmd.phi_r_radps != 0.0:
+                moving[cmd.robot].append(cmd.header.tick)
+        elif topic.startswith("events/pusher"):
+            event = codec.decode(m.Event, msg.payload)
+            if event.kind == "box_lost":
+                lost_box.add(event.source)
+    assert lost_box, "a pusher noticed that it lost the box"
+    # A pusher drives only while it has seen the box within the bound (box_lost_ticks = 10).
+    for robot, ticks in moving.items():
+        blind = [t for t in ticks if not seen[robot] & set(range(t - 10, t + 1))]
+        assert blind == [], (robot, blind[:10])
+    # Stopped near the box, not driven off to the truck without it.
+    assert summary["max_deviation_m"] < 1.5
+
+
 def test_a_bad_fault_plan_is_refused_before_anything_starts(
     tmp_path: Path, run_id: str, endpoint: str
 ) -> None:

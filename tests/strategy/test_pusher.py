@@ -15,6 +15,8 @@ from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
     BoxView,
     box_gap_m,
+    box_lost,
+    box_seen,
     is_stale,
     mode_wheels,
     partner_stale,
@@ -164,6 +166,15 @@ def test_staleness_is_a_function_of_ticks() -> None:
         100, 100 - p_lim, PARAMS
     )
     assert partner_stale(100, 99 - q_lim, PARAMS) and not partner_stale(100, 100 - q_lim, PARAMS)
+
+
+def test_a_pusher_that_has_not_seen_the_box_for_too_long_has_lost_it() -> None:
+    assert box_seen(fan(0.3, False)) and box_seen(fan(0.0, True))
+    assert not box_seen(BoxView(FAN[0], FAN[1], 1.0, (1.0,) * 5, False))  # all at range_max
+    limit = PARAMS.box_lost_ticks
+    assert not box_lost(100, 100 - limit, PARAMS)  # exactly the limit: not yet
+    assert box_lost(100, 99 - limit, PARAMS)
+    assert box_lost(100, None, PARAMS)  # never seen
 
 
 def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
