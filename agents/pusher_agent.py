@@ -277,17 +277,12 @@ class Pusher:
             self.box_lost = lost
             key = self.keys.events(self.name)
             stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
-            self.out.put(
-                key,
-                m.Event(
-                    header=self.out.header(key, tick, stamp),
-                    kind="box_lost" if lost else "box_found",
-                    source=self.name,
-                    detail=f"box not seen since tick {self.box_seen_tick}"
-                    if lost
-                    else "box seen again",
-                ),
+            kind, detail = (
+                ("box_lost", f"not seen since tick {since}")
+                if lost
+                else ("box_found", "box seen again")
             )
+            self.out.event(key, tick, stamp, kind, detail)
         return lost
 
     def _reform_after_partner_restart(self, tick: int) -> None:

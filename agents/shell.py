@@ -164,29 +164,12 @@ def report_membership(
     the recording then shows when each agent noticed (``pushwatch info``, the fault tests)."""
     key = keys.events(sender)
     what = "lost its liveliness token" if change == "peer_lost" else "is back"
-    out.put(
-        key,
-        m.Event(
-            header=out.header(key, tick, tick * (1_000_000_000 // control_hz)),
-            kind=change,
-            source=sender,
-            detail=f"{peer} {what}",
-        ),
-    )
+    out.event(key, tick, tick * (1_000_000_000 // control_hz), change, f"{peer} {what}")
 
 
 def report_rejections(out: Outbox, keys: RunKeys, sender: str, inbound: Inbound) -> None:
     """A last event with how many inbound messages failed validation (for the run summary)."""
-    key = keys.events(sender)
-    out.put(
-        key,
-        m.Event(
-            header=out.header(key, 0, 0),
-            kind="rejected_messages",
-            source=sender,
-            detail=str(inbound.rejected),
-        ),
-    )
+    out.event(keys.events(sender), 0, 0, "rejected_messages", str(inbound.rejected))
 
 
 def pose_of(msg: m.Pose2) -> core.Pose:

@@ -18,6 +18,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
@@ -189,19 +190,22 @@ class Team:
 
     def peak_rss_mb(self) -> dict[str, float | None]:
         """Per process name, the highest of its lives."""
-        out: dict[str, float | None] = {}
-        for c in [*self.retired, *self.children]:
-            known = [v for v in (out.get(c.name), c.peak_rss_mb) if v is not None]
-            out[c.name] = max(known) if known else None
-        return out
+        return self._over_lives(lambda c: c.peak_rss_mb, max)
 
     def cpu_s(self) -> dict[str, float | None]:
         """Per process name, the CPU time of all its lives."""
-        out: dict[str, float | None] = {}
+        return self._over_lives(lambda c: c.cpu_s, sum)
+
+    def _over_lives(
+        self, value: Callable[[Child], float | None], combine: Callable[[list[float]], float]
+    ) -> dict[str, float | None]:
+        known: dict[str, list[float]] = {}
         for c in [*self.retired, *self.children]:
-            known = [v for v in (out.get(c.name), c.cpu_s) if v is not None]
-            out[c.name] = sum(known) if known else None
-        return out
+            v = value(c)
+            known.setdefault(c.name, [])
+            if v is not None:
+                known[c.name].append(v)
+        return {name: combine(vs) if vs else None for name, vs in known.items()}
 
 
 def _wait_stopped(pid: int, timeout_s: float = 1.0) -> None:

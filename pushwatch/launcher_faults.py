@@ -69,12 +69,4 @@ class ProcessFaultExecutor:
     def _acknowledge(self, step: ProcessStep, request: m.Header) -> None:
         assert self._out is not None, "wire() first"
         key = self.keys.events(LAUNCHER)
-        self._out.put(
-            key,
-            m.Event(
-                header=self._out.header(key, request.tick, request.stamp_ns),
-                kind=DONE_KIND,
-                source=LAUNCHER,
-                detail=step.detail,
-            ),
-        )
+        self._out.event(key, request.tick, request.stamp_ns, DONE_KIND, step.detail)

@@ -181,30 +181,11 @@ class Simulator:
         )
 
     def event(self, kind: str, detail: str) -> None:
-        key = self.keys.events(SIMULATOR)
-        tick = self.world.tick
-        self.pub.put(
-            key,
-            m.Event(
-                header=self.pub.header(key, tick, self.stamp_ns),
-                kind=kind,
-                source=SIMULATOR,
-                detail=detail,
-            ),
-        )
+        self.pub.event(self.keys.events(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
 
     def process_fault_event(self, kind: str, detail: str) -> None:
         """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
-        key = self.keys.faults(SIMULATOR)
-        self.pub.put(
-            key,
-            m.Event(
-                header=self.pub.header(key, self.world.tick, self.stamp_ns),
-                kind=kind,
-                source=SIMULATOR,
-                detail=detail,
-            ),
-        )
+        self.pub.event(self.keys.faults(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
 
     def publish_sensors(self) -> None:
         with self.pub.burst():

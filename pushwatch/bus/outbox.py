@@ -26,6 +26,11 @@ class Outbox:
             seq = self._seq[key] = Sequencer(self._sender)
         return seq.header(tick, stamp_ns)
 
+    def event(self, key: str, tick: int, stamp_ns: int, kind: str, detail: str) -> None:
+        """An Event from this sender (the details are bounded: a message has a size limit)."""
+        header = self.header(key, tick, stamp_ns)
+        self.put(key, m.Event(header=header, kind=kind, source=self._sender, detail=detail[:4000]))
+
     def put(self, key: str, msg: m.Struct) -> None:
         payload = codec.encode(msg)
         if self._burst is None:

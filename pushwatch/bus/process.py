@@ -16,7 +16,6 @@ import signal
 import sys
 from collections.abc import Awaitable, Callable
 
-from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, RunKeys, check_chunk
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError
 
@@ -178,8 +177,7 @@ def install_faults(bus: Bus, args: argparse.Namespace, receiver: str, keys: RunK
     key = keys.faults(receiver)
 
     def emit(kind: str, tick: int, stamp_ns: int, detail: str) -> None:
-        header = out.header(key, tick, stamp_ns)
-        out.put(key, m.Event(header=header, kind=kind, source=receiver, detail=detail[:4000]))
+        out.event(key, tick, stamp_ns, kind, detail)
 
     bus.faults = FaultFilter(inbox, emit, bus.loop, keys.prefix + "/")
 
