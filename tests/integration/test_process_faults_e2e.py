@@ -24,10 +24,10 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path) -> RunResult:
+def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path, *extra: str) -> RunResult:
     result = pushwatch(
         "run", "paper_static", "--json", "--no-progress", "--faults", plan,
-        "--run-id", run_id, "--listen", endpoint, "--record", str(recording),
+        "--run-id", run_id, "--listen", endpoint, "--record", str(recording), *extra,
     )  # fmt: skip
     assert wait_until_gone(run_id) == [], "processes outlived the run"
     return result
@@ -168,3 +168,22 @@ def test_the_same_kill_and_restart_give_the_same_run_and_the_same_payloads(
     assert runs[0][1].keys() == runs[1][1].keys()
     for key in runs[0][1]:
         assert runs[0][1][key] == runs[1][1][key], key
+
+
+def test_in_realtime_a_killed_pusher_is_restarted_and_the_box_still_arrives(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """Realtime: nothing waits for the launcher; the restarted pusher joins whatever tick it
+    first sees (its interpreter takes a while) and the pair forms again from there."""
+    recording = tmp_path / "run.mcap"
+    result = faulted_run(
+        "pusher_restart", run_id, endpoint, recording, "--clock", "realtime", "--rate", "4"
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = result.summary
+    assert summary["success"] is True and summary["clock"] == "realtime", summary
+    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
+    rec = Recorded(recording, run_id)
+    assert [e.kind for e in rec.events("faults/sim")] == ["fault_kill", "fault_restart"]
+    second_life = [c for c in rec.commands("pusher_l") if c.header.seq == 0]
+    assert len(second_life) == 2 and second_life[1].header.tick >= 120  # started again
