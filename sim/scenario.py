@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 import tomllib
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, TypeVar
 
 import msgspec
 from msgspec import Meta
+
+from pushwatch.shipped import ShippedFiles
 
 _T = TypeVar("_T")
 
@@ -170,25 +171,19 @@ class ScenarioError(Exception):
     """A scenario that cannot be used; the message is one line meant for the user."""
 
 
+SHIPPED = ShippedFiles("sim", "scenarios", "scenario")
+
+
 def builtin_names() -> list[str]:
-    folder = resources.files("sim") / "scenarios"
-    return sorted(
-        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
-    )
+    return SHIPPED.names()
 
 
 def resolve(name_or_path: str) -> Path:
     """A shipped scenario by name, or a file by path."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {path} does not exist")
-        return path
-    shipped = resources.files("sim") / "scenarios" / f"{name_or_path}.toml"
-    if not shipped.is_file():
-        known = ", ".join(builtin_names())
-        raise ScenarioError(f"unknown scenario {name_or_path!r}; shipped scenarios: {known}")
-    return Path(str(shipped))
+    found = SHIPPED.resolve(name_or_path)
+    if isinstance(found, str):
+        raise ScenarioError(found)
+    return found
 
 
 def _decode(path: Path, kind: type[_T]) -> _T:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
@@ -23,6 +22,7 @@ import msgspec
 from msgspec import Meta
 
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, SIMULATOR, WATCHER
+from pushwatch.shipped import ShippedFiles
 
 RECORDER = "recorder"
 PROCESSES = (SIMULATOR, WATCHER, PUSHER_LEFT, PUSHER_RIGHT, RECORDER)
@@ -185,27 +185,20 @@ class FaultPlanError(Exception):
     """A fault plan that cannot be used; the message is one line meant for the user."""
 
 
-def _plans_folder() -> Path:
-    return Path(str(resources.files("pushwatch.faults") / "plans"))
+SHIPPED = ShippedFiles("pushwatch.faults", "plans", "fault plan")
 
 
 def builtin_names() -> list[str]:
     """The shipped plans, by name (``pushwatch run SCENARIO --faults NAME``)."""
-    return sorted(p.stem for p in _plans_folder().glob("*.toml"))
+    return SHIPPED.names()
 
 
 def resolve(name_or_path: str) -> Path:
     """A shipped plan by name, or a file by path."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise FaultPlanError(f"fault plan file {path} does not exist")
-        return path
-    shipped = _plans_folder() / f"{name_or_path}.toml"
-    if not shipped.is_file():
-        known = ", ".join(builtin_names())
-        raise FaultPlanError(f"unknown fault plan {name_or_path!r}; shipped plans: {known}")
-    return shipped
+    found = SHIPPED.resolve(name_or_path)
+    if isinstance(found, str):
+        raise FaultPlanError(found)
+    return found
 
 
 def load(name_or_path: str | Path) -> FaultPlan:

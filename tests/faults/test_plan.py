@@ -152,7 +152,7 @@ def test_dumps_round_trips(tmp_path: Path) -> None:
 
 def test_unknown_names_and_missing_files_are_one_line_errors(tmp_path: Path) -> None:
     with pytest.raises(
-        FaultPlanError, match="unknown fault plan 'nope'; shipped plans: burst_loss"
+        FaultPlanError, match="unknown fault plan 'nope'; shipped fault plans: burst_loss"
     ):
         load("nope")
     with pytest.raises(FaultPlanError, match="does not exist"):
