@@ -1,7 +1,7 @@
 """The simulator process: integrates the world and is the clock of the run.
 
-Per control tick k it publishes every robot's own pose and sensor readings, the ground truth and
-then the clock tick; it then waits for the wheel commands of tick k (lockstep) or for the wall
+Per control tick k it publishes every robot's own pose and sensor readings, the clock tick and
+then the ground truth; it then waits for the wheel commands of tick k (lockstep) or for the wall
 clock (realtime), applies them and advances the physics by one control period.
 
 In lockstep it waits for a command from every agent that is alive (liveliness). An agent that
@@ -100,8 +100,10 @@ class Simulator:
         self.keys = opts.keys
         self.world = World(opts.scenario, opts.seed)
         self.pub = Outbox(bus, SIMULATOR)
-        self.commands = Commands()
-        self.liveness = Liveness()
+        # A command arriving and a liveliness change wake the same waiter (wait_for_commands).
+        self.wake = asyncio.Event()
+        self.commands = Commands(arrived=self.wake)
+        self.liveness = Liveness(changed=self.wake)
         self.deviation = DeviationTracker()
         self.deterministic = opts.clock == "lockstep"
         self.collisions_reported = 0
@@ -206,7 +208,6 @@ class Simulator:
                     in_contact=b.in_contact,
                 ),
             )
-        self._publish_truth(tick, stamp)
         key = self.keys.clock
         self.pub.put(
             key,
@@ -217,6 +218,9 @@ class Simulator:
                 clock=self.opts.clock,
             ),
         )
+        # After the clock: only observers (recorder, progress) read it, the agents need not
+        # wait for its put.
+        self._publish_truth(tick, stamp)
 
     def _publish_watcher_sensors(self, tick: int, stamp: int) -> None:
         scan = self.world.lidar(WATCHER)
@@ -299,17 +303,12 @@ class Simulator:
                     "lockstep_deadline", f"tick {tick}: no command from {', '.join(pending)}"
                 )
                 return
-            self.commands.arrived.clear()
-            self.liveness.changed.clear()
-            waits = [
-                asyncio.ensure_future(self.commands.arrived.wait()),
-                asyncio.ensure_future(self.liveness.changed.wait()),
-            ]
-            _, not_done = await asyncio.wait(
-                waits, timeout=remaining, return_when=asyncio.FIRST_COMPLETED
-            )
-            for w in not_done:
-                w.cancel()
+            # One event for both (see __init__), awaited directly: no task per wake-up, which
+            # cost more than the check itself, three times a tick.
+            self.wake.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(remaining):
+                    await self.wake.wait()
 
     def _command_withheld(self, robot: str, tick: int) -> bool:
         """A fault dropped or held this command: settled, the robot stops for the tick."""
