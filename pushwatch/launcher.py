@@ -227,9 +227,9 @@ def recording_path(args: argparse.Namespace, run_id: str) -> Path | None:
 def child_commands(
     args: argparse.Namespace, run_id: str, endpoint: str, record: Path | None
 ) -> dict[str, list[str]]:
-    # Clients: every message goes through the embedded router. Peer mode (direct links) was
-    # ~10 % faster here but twice left a lockstep run waiting for ever on a loaded machine;
-    # it stays available to processes started by hand (`--mode peer`).
+    # Clients of routers: the embedded one (recorder, launcher) and the simulator's (agents).
+    # Peer mode (direct links) was ~10 % faster than one router but twice left a lockstep run
+    # waiting for ever on a loaded machine; it stays available by hand (`--mode peer`).
     common = ["--run-id", run_id, "--connect", endpoint]
     cmds: dict[str, list[str]] = {}
     if record is not None:
@@ -253,10 +253,18 @@ def child_commands(
     ]
     if record is not None:
         sim += ["--wait-for", "recorder"]  # nothing is published before the recorder listens
+    # The simulator is a router too and the agents are its clients: every tick's sensors and
+    # commands cross one link instead of two (sim -> router -> agent), and the launcher's
+    # router no longer wakes for them. The recorder and the launcher stay on the launcher's
+    # router, which the simulator's links to.
+    sim_endpoint = free_loopback_endpoint()
+    sim += ["--mode", "router", "--listen", sim_endpoint]
     cmds["sim"] = sim
-    cmds[WATCHER] = ["agent", WATCHER, args.scenario, *common]
+    agent_common = [a if a != endpoint else sim_endpoint for a in common]
+    agent_common += ["--connect-timeout-s", "60"]  # the simulator's router may not be up yet
+    cmds[WATCHER] = ["agent", WATCHER, args.scenario, *agent_common]
     for pusher in PUSHERS:
-        cmds[pusher] = ["agent", pusher, args.scenario, *common]
+        cmds[pusher] = ["agent", pusher, args.scenario, *agent_common]
     return cmds
 
 

@@ -45,16 +45,17 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--mode",
-        choices=("client", "peer"),
+        choices=("client", "peer", "router"),
         default="client",
         help="client: all traffic through the router (what an ACL needs); peer: direct links "
-        "to the other peers, learnt through the router (faster; what `pushwatch run` uses)",
+        "to the other peers, learnt through the router; router: this process is a router too, "
+        "its clients connect to its --listen (`pushwatch run` makes the simulator one)",
     )
     parser.add_argument(
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help="peer mode: where other peers reach this one (default tcp/127.0.0.1:0)",
+        help="peer or router mode: where others reach this one (peer default tcp/127.0.0.1:0)",
     )
     parser.add_argument(
         "--zenoh-config", metavar="FILE", help="Zenoh JSON5 config (overrides --connect)"
@@ -70,6 +71,7 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
         help=argparse.SUPPRESS,
     )
     parser.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--connect-timeout-s", type=float, help=argparse.SUPPRESS)
 
 
 def _run_id(text: str) -> str:
@@ -81,12 +83,17 @@ def _run_id(text: str) -> str:
 
 def bus_config(args: argparse.Namespace) -> BusConfig:
     listen = tuple(args.listen or (["tcp/127.0.0.1:0"] if args.mode == "peer" else []))
+    extra: dict[str, object] = {}
+    timeout_s = getattr(args, "connect_timeout_s", None)
+    if timeout_s is not None:  # keep trying a router that is not up yet, this long
+        extra["connect/timeout_ms"] = int(timeout_s * 1000)
     return BusConfig(
         mode=args.mode,
         # A --zenoh-config file names its own endpoints; the default only stands in without one.
         connect=tuple(args.connect or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])),
         listen=listen,
         config_file=args.zenoh_config,
+        extra=extra,
     )
 
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
+import time
 
 import pytest
 
-from pushwatch.bus.zenoh_bus import BusConfig, BusError, LoopInbox, open_bus
+from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, LoopInbox, open_bus
 
 
 async def _until(predicate: object, timeout_s: float = 5.0) -> None:
@@ -85,6 +87,39 @@ def test_loop_inbox_batches_items_from_other_threads_in_order() -> None:
     flat = [int(p) for batch in batches for _, p in batch]
     assert flat == list(range(5000))
     assert len(batches) < 5000  # handed over in bursts, not one wake-up per item
+
+
+def test_a_router_process_serves_clients_that_start_before_it(endpoint: str, run_id: str) -> None:
+    """What `pushwatch run` does with the simulator: a router that is also a participant,
+    its clients started first and told to keep trying."""
+    key = f"pushwatch/{run_id}/x"
+
+    async def body() -> tuple[list[bytes], list[bytes]]:
+        loop = asyncio.get_running_loop()
+        at_client: list[bytes] = []
+        at_router: list[bytes] = []
+        with contextlib.ExitStack() as stack:
+            routers: list[Bus] = []
+
+            def open_router_later() -> None:
+                time.sleep(0.5)  # the client is already trying to connect
+                cfg = BusConfig(mode="router", listen=(endpoint,))
+                routers.append(stack.enter_context(open_bus(cfg, loop)))
+
+            thread = threading.Thread(target=open_router_later)
+            thread.start()
+            client_cfg = BusConfig(connect=(endpoint,), extra={"connect/timeout_ms": 10_000})
+            client = stack.enter_context(open_bus(client_cfg, loop))  # waits for the router
+            thread.join()
+            client.subscribe(key + "/down", lambda _k, p: at_client.append(p))
+            routers[0].subscribe(key + "/up", lambda _k, p: at_router.append(p))
+            await asyncio.sleep(0.5)  # declarations propagate
+            client.put(key + "/up", b"cmd")
+            routers[0].put(key + "/down", b"tick")
+            await _until(lambda: bool(at_client and at_router))
+        return at_client, at_router
+
+    assert asyncio.run(body()) == ([b"tick"], [b"cmd"])
 
 
 def test_query_alive_lists_the_tokens_present_now(router: str, run_id: str) -> None:
