@@ -159,10 +159,14 @@ class Pusher:
                 publish_stop(self.out, self.command_key, self.name, tick, self.view.sim.control_hz)
                 self.next_tick += 1
                 continue
-            self.publish_state(tick)
             if not self._shared_ready(tick):
+                self.publish_state(tick)  # now: the partner may be waiting for it
                 return
-            self.step(tick)
+            # The state (encoded before the decision: the mode it is in) and the command leave
+            # back to back after it, one burst instead of a put before and one after.
+            with self.out.burst():
+                self.publish_state(tick)
+                self.step(tick)
             self.next_tick += 1
 
     def _own_state(self, tick: int) -> str:
