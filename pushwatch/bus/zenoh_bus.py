@@ -8,10 +8,10 @@ never block, never call back into Zenoh.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
@@ -71,6 +71,19 @@ def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
 
 
 Sink = Callable[[list[tuple[str, bytes]]], None]
+Batch = list[tuple[str, bytes]]
+
+# bulk=True subscriptions: Zenoh queues at most this many samples for the pump thread (its
+# receive thread blocks when the queue is full: back-pressure to the sender, never a drop), and
+# the pump hands them to the loop in batches of at most BULK_BATCH. While the loop has
+# BULK_PENDING_LIMIT items not yet delivered, the pump waits, so memory stays bounded and a slow
+# consumer slows the sender (congestion control BLOCK) instead of queueing without end.
+BULK_CAPACITY = 8192
+BULK_BATCH = 1024
+BULK_PENDING_LIMIT = 4096
+BULK_NAP_S = 0.001
+# A bulk subscription declares each new key it receives (up to this many): see _pump.
+BULK_DECLARED_KEYS = 4096
 
 
 class LoopInbox:
@@ -78,36 +91,63 @@ class LoopInbox:
 
     One ``call_soon_threadsafe`` per burst, not per message: a tick's messages arrive together
     (Zenoh batches them on the wire), and waking the loop once per message would cost more than
-    the work. Items keep their arrival order across all subscriptions that share the inbox.
+    the work. Items keep their arrival order across all subscriptions that share the inbox;
+    consecutive items for the same sink reach it as one batch.
     """
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
-        self._items: deque[tuple[Sink, str, bytes]] = deque()
+        self._items: deque[tuple[Sink, Batch]] = deque()
+        self._pending = 0  # items (messages) in _items
         self._lock = threading.Lock()
+        self._drained = threading.Condition(self._lock)
         self._scheduled = False
+        self._closed = False  # the loop is gone: nobody will drain
 
-    def put(self, sink: Sink, key: str, payload: bytes) -> None:  # any thread
+    def put(self, sink: Sink, key: str, payload: bytes) -> None:  # any thread; never blocks
         with self._lock:
-            self._items.append((sink, key, payload))
+            items = self._items
+            if items and items[-1][0] == sink:
+                items[-1][1].append((key, payload))
+            else:
+                items.append((sink, [(key, payload)]))
+            self._pending += 1
             if self._scheduled:
                 return
             self._scheduled = True
-        # RuntimeError: the loop is closed, the process is shutting down.
-        with contextlib.suppress(RuntimeError):
+        self._wake()
+
+    def put_batch(self, sink: Sink, batch: Batch, *, limit: int = BULK_PENDING_LIMIT) -> None:
+        """Queue a whole batch (a pump thread); waits while more than ``limit`` items are queued."""
+        with self._lock:
+            while self._pending > limit and self._scheduled and not self._closed:
+                self._drained.wait(0.1)  # the loop may be gone: look again now and then
+            items = self._items
+            if items and items[-1][0] == sink:
+                items[-1][1].extend(batch)
+            else:
+                items.append((sink, batch))
+            self._pending += len(batch)
+            if self._scheduled:
+                return
+            self._scheduled = True
+        self._wake()
+
+    def _wake(self) -> None:
+        try:
             self._loop.call_soon_threadsafe(self._drain)
+        except RuntimeError:  # the loop is closed, the process is shutting down
+            self._closed = True
 
     def _drain(self) -> None:  # loop thread
         with self._lock:
             items = list(self._items)
             self._items.clear()
+            self._pending = 0
             self._scheduled = False
-        # Consecutive items for the same sink go to it as one batch (the recorder's fast path).
-        start = 0
-        for i in range(1, len(items) + 1):
-            if i == len(items) or items[i][0] != items[start][0]:
-                _deliver(items[start][0], [(key, payload) for _, key, payload in items[start:i]])
-                start = i
+            self._drained.notify_all()
+        for sink, batch in items:
+            _deliver(sink, batch)
 
 
 def _deliver(sink: Sink, batch: list[tuple[str, bytes]]) -> None:
@@ -116,6 +156,54 @@ def _deliver(sink: Sink, batch: list[tuple[str, bytes]]) -> None:
         sink(batch)
     except Exception as err:  # a bug in a handler, or input it did not expect
         print(f"pushwatch: a message handler failed: {type(err).__name__}: {err}", file=sys.stderr)
+
+
+def _pump(
+    sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]],
+    sink: Sink,
+    inbox: LoopInbox,
+    declare: Callable[[str], None],
+) -> None:
+    """A bulk subscription's thread: wait for a sample, take all that are queued, hand them over.
+
+    When the queue runs empty it naps for ``BULK_NAP_S`` and looks once more before it blocks:
+    under load samples keep coming, and a pump that blocks on an empty queue costs Zenoh's
+    receive thread a wake-up (a futex call) for nearly every sample.
+
+    Each key seen for the first time is declared to the session (``declare_keyexpr``). The
+    router then sends that key as the numeric id this session gave it, which the session
+    resolves to its cached route at once; a key sent as a string is matched against every
+    subscription again for each sample, which on the receive thread cost more than all the
+    rest of receiving a sample (measured: ~3 µs of its ~4 µs at 200k messages/s).
+
+    Ends when the subscription or the session is closed (Zenoh then raises, after the last
+    queued sample).
+    """
+    recv, try_recv = sub.recv, sub.try_recv
+    sample: zenoh.Sample | None = None
+    batch: Batch = []
+    declared: set[str] = set()
+    try:
+        while True:
+            if sample is None:
+                sample = recv()  # waits without the GIL
+            append = batch.append
+            while sample is not None and len(batch) < BULK_BATCH:
+                append((str(sample.key_expr), sample.payload.to_bytes()))
+                sample = try_recv()
+            if len(declared) < BULK_DECLARED_KEYS:
+                for key, _ in batch:
+                    if key not in declared:
+                        declared.add(key)
+                        declare(key)
+            inbox.put_batch(sink, batch)
+            batch = []
+            if sample is None:
+                time.sleep(BULK_NAP_S)
+                sample = try_recv()
+    except zenoh.ZError:
+        if batch:
+            inbox.put_batch(sink, batch)
 
 
 class Bus:
@@ -160,17 +248,37 @@ class Bus:
 
         By default the callback runs on Zenoh's own receive thread (``indirect=False``): it only
         appends under a lock and never blocks, and it saves a thread hand-off per message —
-        what a control loop needs. ``bulk=True`` lets Zenoh queue the samples to a Python thread
-        of its own instead, which keeps the network thread free: what a recorder needs at
-        hundreds of thousands of messages per second.
+        what a control loop needs. ``bulk=True`` is for a recorder at hundreds of thousands of
+        messages per second: Zenoh queues the samples in a bounded FIFO (a full queue blocks
+        its receive thread, so the sender slows down and nothing is dropped), and one Python
+        thread of ours drains it in bursts, holding the GIL for a whole burst instead of taking
+        it once per sample as a Python callback does.
         """
         inbox = self._inbox
+        if bulk:
+            sub = self._session.declare_subscriber(
+                key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY)
+            )
+            self._keep.append(sub)
+            pump = threading.Thread(
+                target=_pump,
+                args=(sub, sink, inbox, self._declare_key),
+                name="pushwatch-bulk",
+                daemon=True,
+            )
+            pump.start()
+            return
 
         def on_sample(sample: zenoh.Sample) -> None:  # Zenoh thread: hand over, nothing else
             inbox.put(sink, str(sample.key_expr), sample.payload.to_bytes())
 
-        handler = zenoh.handlers.Callback(on_sample, indirect=bulk)
+        handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._keep.append(self._session.declare_subscriber(key_expr, handler))
+
+    def _declare_key(self, key: str) -> None:
+        """Declare ``key`` to Zenoh for the life of the bus (see :func:`_pump`); never fails."""
+        with suppress(zenoh.ZError):  # a closing session, or a key it will not declare: no matter
+            self._keep.append(self._session.declare_keyexpr(key))
 
     def declare_alive(self, key: str) -> None:
         """A liveliness token: it vanishes for everyone when this process dies, however it dies."""

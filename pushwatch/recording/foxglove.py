@@ -539,6 +539,8 @@ class SceneStream:
         self._truth_key = keys.truth
         self._perception_key = keys.perception
         self._summary_key = keys.summary
+        # The only keys feed() looks at: a caller may skip every other message.
+        self.keys = frozenset((keys.world, keys.truth, keys.perception, keys.summary))
         self._interval_ns = max(int(interval_ns), 0)
         self._world: m.WorldDescription | None = None
         self._perception_raw: bytes | None = None

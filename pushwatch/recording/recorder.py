@@ -24,7 +24,7 @@ from pathlib import Path
 import msgspec
 
 from bus_schemas.keys import RunKeys
-from bus_schemas.messages import Header
+from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import open_bus
 from pushwatch.recording.foxglove import (
@@ -41,20 +41,27 @@ LINGER_AFTER_SUMMARY_S = 0.5
 PACKAGES = ("pushwatch", "eclipse-zenoh", "pymunk", "msgspec", "mcap", "numpy")
 
 
+class _Stamp(msgspec.Struct):
+    stamp_ns: Count = 0
+
+
 class _Stamped(msgspec.Struct):
-    """Only the header of any message: enough for publish_time; other fields are skipped."""
+    """Only the header's stamp of any message: every other field is skipped, not decoded
+    (decoding the whole Header would build its strings and match the sender's pattern, which
+    costs more than the rest of recording a message)."""
 
-    header: Header
+    header: _Stamp
 
 
-_STAMP = msgspec.json.Decoder(_Stamped)
+_DECODE_STAMP = msgspec.json.Decoder(_Stamped).decode
+_DecodeError = msgspec.DecodeError
 
 
 def publish_time_ns(payload: bytes) -> int:
     """The sender's stamp, or 0 for a payload that is not one of ours (still recorded as is)."""
     try:
-        return _STAMP.decode(payload).header.stamp_ns
-    except msgspec.DecodeError:
+        return _DECODE_STAMP(payload).header.stamp_ns
+    except _DecodeError:
         return 0
 
 
@@ -91,18 +98,31 @@ class Recorder:
     closed: bool = False
 
     def on_batch(self, batch: list[tuple[str, bytes]]) -> None:
+        """Record a burst as received now. The hot path: the stamp is decoded inline and only
+        the few keys that the scene or the end of the run depend on get a second look."""
         if self.closed:
             return
         now = time.time_ns()
+        write = self.writer.write
+        decode, decode_error = _DECODE_STAMP, _DecodeError
+        special = self._special_keys()
         for key, payload in batch:
-            self.writer.write(
-                key, payload, log_time_ns=now, publish_time_ns=publish_time_ns(payload)
-            )
-            if self.scene is not None:
-                self.write_scene(key, payload, now)
-            if key == self.summary_key:
-                self.summary_seen.set()
+            try:
+                stamp = decode(payload).header.stamp_ns
+            except decode_error:
+                stamp = 0
+            write(key, payload, log_time_ns=now, publish_time_ns=stamp)
+            if key in special:
+                if self.scene is not None:
+                    self.write_scene(key, payload, now)
+                if key == self.summary_key:
+                    self.summary_seen.set()
         self.received += len(batch)
+
+    def _special_keys(self) -> frozenset[str]:
+        if self.scene is None:
+            return frozenset((self.summary_key,))
+        return self.scene.keys | {self.summary_key}
 
     # --- derived channel: /foxglove/scene (pushwatch/recording/foxglove.py), after GroundTruth
     def write_scene(self, key: str, payload: bytes, now_ns: int) -> None:

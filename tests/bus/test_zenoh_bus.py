@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
+import time
 
 import pytest
 
@@ -37,6 +38,45 @@ def test_pub_sub_through_the_router_keeps_order_and_bytes(router: str, run_id: s
     got = asyncio.run(body())
     assert [int.from_bytes(p, "big") for _, p in got] == list(range(2000))
     assert {k for k, _ in got} == {f"pushwatch/{run_id}/x"}
+
+
+def test_bulk_subscription_loses_nothing_when_its_consumer_is_slow(
+    router: str, run_id: str
+) -> None:
+    """The recorder's path: a slow sink back-pressures the sender; every sample arrives, in
+    order per key, with its exact bytes; the pump thread ends with the session."""
+    keys = [f"pushwatch/{run_id}/k{i}" for i in range(3)]
+    count = 30_000
+
+    async def body() -> list[tuple[str, bytes]]:
+        loop = asyncio.get_running_loop()
+        got: list[tuple[str, bytes]] = []
+
+        def slow_sink(batch: list[tuple[str, bytes]]) -> None:
+            got.extend(batch)
+            time.sleep(0.002)  # the loop falls behind: the inbox fills, the pump waits
+
+        cfg = BusConfig(connect=(router,))
+        with open_bus(cfg, loop) as a, open_bus(cfg, loop) as b:
+            b.subscribe_batches(f"pushwatch/{run_id}/**", slow_sink, bulk=True)
+            await asyncio.sleep(0.3)
+            for i in range(count):
+                a.put(keys[i % 3], i.to_bytes(4, "big") * 40)
+                if i % 2000 == 0:
+                    await asyncio.sleep(0)  # let the loop deliver while we send
+            await _until(lambda: len(got) == count, timeout_s=30)
+        return got
+
+    before = {t.ident for t in threading.enumerate()}
+    got = asyncio.run(body())
+    for key in keys:
+        seqs = [int.from_bytes(p[:4], "big") for k, p in got if k == key]
+        assert seqs == list(range(keys.index(key), count, 3))
+    assert all(p == p[:4] * 40 for _, p in got)
+    deadline = time.monotonic() + 5
+    while any(t.name == "pushwatch-bulk" and t.ident not in before for t in threading.enumerate()):
+        assert time.monotonic() < deadline, "the pump thread outlived its session"
+        time.sleep(0.01)
 
 
 def test_liveliness_reports_a_process_leaving(router: str, run_id: str) -> None:
