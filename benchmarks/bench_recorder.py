@@ -1,28 +1,36 @@
 """The recorder process over the bus: sustained throughput with nothing lost, against the raw
 MCAP writer on the same messages in the same run.
 
-A publisher process sends N real bus messages (poses, commands, states of a run, gap-free
-per-key sequence numbers) as fast as Zenoh lets it (congestion control BLOCK: nothing is
-dropped on the way) through an embedded router to a `pushwatch record` process. The figure is
-the number of messages in the finished file divided by the span of their receive times, and
-the loss is what the per-sender sequence numbers say is missing. The baseline is
-`mcap.writer.Writer` writing the same messages in this process.
+Publisher processes send N real bus messages (poses, commands, states of a run, gap-free
+per-key sequence numbers) as fast as Zenoh lets them (congestion control BLOCK: nothing is
+dropped on the way) through an embedded router to a `pushwatch record` process. The keys are
+shared out among the publishers (each key's messages come from one of them, in order), and
+they start together: one Python publisher offers less than the recorder takes, so with one
+the figure would be the publisher's. The figure is the number of messages in the finished
+file divided by the span of their receive times, and the loss is what the per-key sequence
+numbers say is missing. The baseline is `mcap.writer.Writer` writing the same messages in
+this process. Runs are repeated (recorder, then raw writer) and medians reported, since the
+machine is shared and every figure is noisy.
 
-    .venv/bin/python benchmarks/bench_recorder.py [--messages N]
+    .venv/bin/python benchmarks/bench_recorder.py [--messages N] [--publishers P] [--repeat R]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import os
 import secrets
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
@@ -39,6 +47,7 @@ from pushwatch.recording import channel_report  # noqa: E402
 
 RATE_TARGET = 200_000
 RATIO_TARGET = 0.65
+PUBLISHER = "benchpub"
 
 
 def messages_for(run_id: str, count: int) -> list[tuple[str, bytes]]:
@@ -48,25 +57,60 @@ def messages_for(run_id: str, count: int) -> list[tuple[str, bytes]]:
     ]
 
 
-async def publish(endpoint: str, run_id: str, count: int) -> None:
+def share(
+    messages: list[tuple[str, bytes]], index: int, publishers: int
+) -> list[tuple[str, bytes]]:
+    """Publisher ``index``'s part: all messages of every ``publishers``-th key, in order."""
+    keys = sorted({key for key, _ in messages})
+    mine = set(keys[index::publishers])
+    return [(key, payload) for key, payload in messages if key in mine]
+
+
+async def publish(endpoint: str, run_id: str, count: int, index: int, publishers: int) -> None:
+    """One publisher: wait for the recorder and the other publishers, send, report on stdout.
+
+    Publisher 0 also ends the run: once the others are gone, it sends the summary."""
     keys = RunKeys(run_id)
-    batch = messages_for(run_id, count)
+    batch = share(messages_for(run_id, count), index, publishers)
     loop = asyncio.get_running_loop()
     with open_bus(BusConfig(connect=(endpoint,)), loop) as bus:
-        ready = asyncio.Event()
-        bus.watch_alive(keys.alive("recorder"), lambda _k, up: ready.set() if up else None)
-        await asyncio.wait_for(ready.wait(), 30)
+        alive: set[str] = set()
+        changed = asyncio.Event()
+
+        def on_alive(key: str, up: bool) -> None:
+            (alive.add if up else alive.discard)(key.rsplit("/", 1)[-1])
+            changed.set()
+
+        bus.watch_alive(keys.all_alive, on_alive)
+        bus.declare_alive(keys.alive(f"{PUBLISHER}{index}"))
+        everyone = {"recorder"} | {f"{PUBLISHER}{i}" for i in range(publishers)}
+        await _until(changed, lambda: everyone <= alive, 30)
         await asyncio.sleep(0.3)
         put = bus.put
-        started = time.perf_counter()
+        started, cpu_started = time.time(), time.process_time()
         for key, payload in batch:
             put(key, payload)
-        spent = time.perf_counter() - started
-        print(f"publisher: {count / spent:,.0f} msgs/s offered", file=sys.stderr)
+        ended, cpu = time.time(), time.process_time() - cpu_started
+        print(json.dumps({"count": len(batch), "start": started, "end": ended, "cpu_s": cpu}))
+        sys.stdout.flush()
+        if index != 0:
+            await asyncio.sleep(0.5)
+            return
+        others = everyone - {"recorder", f"{PUBLISHER}0"}
+        await _until(changed, lambda: not (others & alive), 60)
         await asyncio.sleep(0.5)  # the last batches leave before the summary ends the recorder
         header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
         bus.put(keys.summary, codec.encode(_summary(header)))
         await asyncio.sleep(0.5)
+
+
+async def _until(changed: asyncio.Event, done: object, timeout_s: float) -> None:
+    async def wait() -> None:
+        while not done():  # type: ignore[operator]
+            changed.clear()
+            await changed.wait()
+
+    await asyncio.wait_for(wait(), timeout_s)
 
 
 def _summary(header: m.Header) -> m.RunSummary:
@@ -83,8 +127,18 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def recorder_run(count: int, folder: Path) -> tuple[int, int, float, float]:
-    """(recorded, missing, sustained msgs/s, recorder CPU seconds) for one run over the bus."""
+@dataclass(frozen=True)
+class RecorderRun:
+    recorded: int
+    missing: int
+    rate: float  # messages / span of their receive times
+    cpu_s: float  # the recorder process, all threads, start-up included
+    offered: float  # what the publishers sent: messages / (last end - first start)
+    publisher_busy: float  # their CPU time in the send loops / their wall time there
+
+
+def recorder_run(count: int, publishers: int, folder: Path) -> RecorderRun:
+    """One run over the bus: a router, a `pushwatch record` process and the publishers."""
     run_id = f"bench-{secrets.token_hex(3)}"
     endpoint = free_endpoint()
     path = folder / "bus.mcap"
@@ -94,14 +148,30 @@ def recorder_run(count: int, folder: Path) -> tuple[int, int, float, float]:
              "--run-id", run_id],
             cwd=ROOT,
         )  # fmt: skip
-        pub = subprocess.Popen(
-            [sys.executable, __file__, "--publisher", endpoint, run_id, str(count)], cwd=ROOT
-        )
+        pubs = [
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    __file__,
+                    "--publisher",
+                    endpoint,
+                    run_id,
+                    str(count),
+                    str(i),
+                    str(publishers),
+                ],
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for i in range(publishers)
+        ]
         try:
-            pub.wait(timeout=600)
+            reports = [json.loads(pub.communicate(timeout=600)[0]) for pub in pubs]
             rec_cpu_s = _cpu_of(rec, timeout_s=60)
         finally:
-            for proc in (pub, rec):
+            procs: list[subprocess.Popen[Any]] = [*pubs, rec]
+            for proc in procs:
                 if proc.poll() is None:
                     proc.kill()
     channels = [c for c in channel_report(path) if c.topic.startswith(f"pushwatch/{run_id}/")]
@@ -110,7 +180,12 @@ def recorder_run(count: int, folder: Path) -> tuple[int, int, float, float]:
     missing = sum(c.missing for c in data) + (count - recorded if recorded < count else 0)
     first = min(c.first_log_time_ns for c in data)
     last = max(c.last_log_time_ns for c in data)
-    return recorded, missing, recorded / ((last - first) / 1e9), rec_cpu_s
+    sent = sum(r["count"] for r in reports)
+    span = max(r["end"] for r in reports) - min(r["start"] for r in reports)
+    busy = sum(r["cpu_s"] for r in reports) / sum(r["end"] - r["start"] for r in reports)
+    return RecorderRun(
+        recorded, missing, recorded / ((last - first) / 1e9), rec_cpu_s, sent / span, busy
+    )
 
 
 def _cpu_of(proc: subprocess.Popen[bytes], timeout_s: float) -> float:
@@ -133,27 +208,50 @@ def raw_rate(count: int, folder: Path) -> float:
 
 
 def main() -> int:
-    if len(sys.argv) == 5 and sys.argv[1] == "--publisher":
-        asyncio.run(publish(sys.argv[2], sys.argv[3], int(sys.argv[4])))
+    if len(sys.argv) == 7 and sys.argv[1] == "--publisher":
+        endpoint, run_id, count, index, publishers = sys.argv[2:]
+        asyncio.run(publish(endpoint, run_id, int(count), int(index), int(publishers)))
         return 0
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--messages", type=int, default=500_000)
+    parser.add_argument("--publishers", type=int, default=2, help="publisher processes")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each, medians reported")
     args = parser.parse_args()
+    runs: list[RecorderRun] = []
+    raws: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
-        recorded, missing, rate, cpu_s = recorder_run(args.messages, Path(tmp))
-        raw = raw_rate(args.messages, Path(tmp))
-    table = Table(title=f"{args.messages:,} messages, ~200 B JSON each")
-    table.add_column("writer")
-    table.add_column("msgs/s", justify="right")
-    table.add_column("lost", justify="right")
-    table.add_row("pushwatch record (over Zenoh, separate process)", f"{rate:,.0f}", str(missing))
-    table.add_row("mcap.writer.Writer (in process, no bus)", f"{raw:,.0f}", "-")
-    Console().print(table)
-    per_msg_us = cpu_s / recorded * 1e6
-    print(f"recorder CPU (all its threads, start-up included): {cpu_s:.2f} s for "
-          f"{recorded:,} messages = {per_msg_us:.1f} µs per message")  # fmt: skip
+        for _ in range(args.repeat):
+            runs.append(recorder_run(args.messages, args.publishers, Path(tmp)))
+            raws.append(raw_rate(args.messages, Path(tmp)))
+    console = Console()
+    table = Table(title=f"{args.messages:,} messages, ~200 B JSON each, {args.publishers} "
+                        f"publisher(s), {os.cpu_count()} CPUs")  # fmt: skip
+    for name in ("run", "recorder msgs/s", "lost", "raw writer msgs/s", "ratio", "offered msgs/s",
+                 "publishers busy", "recorder CPU µs/msg"):  # fmt: skip
+        table.add_column(name, justify="right")
+    for i, (run, raw) in enumerate(zip(runs, raws, strict=True)):
+        table.add_row(
+            str(i + 1), f"{run.rate:,.0f}", str(run.missing), f"{raw:,.0f}",
+            f"{run.rate / raw:.2f}", f"{run.offered:,.0f}", f"{run.publisher_busy:.0%}",
+            f"{run.cpu_s / run.recorded * 1e6:.1f}",
+        )  # fmt: skip
+    rate = statistics.median(r.rate for r in runs)
+    raw = statistics.median(raws)
+    ratio = statistics.median(r.rate / w for r, w in zip(runs, raws, strict=True))
+    missing = sum(r.missing for r in runs)
+    per_msg_us = statistics.median(r.cpu_s / r.recorded * 1e6 for r in runs)
+    table.add_row(
+        "median", f"{rate:,.0f}", str(missing), f"{raw:,.0f}", f"{ratio:.2f}",
+        f"{statistics.median(r.offered for r in runs):,.0f}",
+        f"{statistics.median(r.publisher_busy for r in runs):.0%}", f"{per_msg_us:.1f}",
+    )  # fmt: skip
+    console.print(table)
+    print("recorder: `pushwatch record` over Zenoh, a separate process; raw writer: "
+          "mcap.writer.Writer in process, no bus; recorder CPU: all its threads, start-up "
+          "included; publishers busy: their CPU time while sending / wall time (well below "
+          "100 %: they were held back by back-pressure or by a busy machine)")  # fmt: skip
     ok_rate = rate >= RATE_TARGET and missing == 0
-    print(f"recorder / raw writer = {rate / raw:.2f} (target ≥ {RATIO_TARGET}); "
+    print(f"median recorder / raw writer = {ratio:.2f} (target ≥ {RATIO_TARGET}); "
           f"≥ {RATE_TARGET:,} msgs/s with zero loss: {'yes' if ok_rate else 'NO'}")  # fmt: skip
     return 0
 
