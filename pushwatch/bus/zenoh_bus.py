@@ -73,14 +73,11 @@ def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
 Sink = Callable[[list[tuple[str, bytes]]], None]
 Batch = list[tuple[str, bytes]]
 
-# bulk=True subscriptions: Zenoh queues at most this many samples for the pump thread (its
-# receive thread blocks when the queue is full: back-pressure to the sender, never a drop), and
-# the pump hands them to the loop in batches of at most BULK_BATCH. While the loop has
-# BULK_PENDING_LIMIT items not yet delivered, the pump waits, so memory stays bounded and a slow
-# consumer slows the sender (congestion control BLOCK) instead of queueing without end.
+# subscribe_bulk: Zenoh queues at most BULK_CAPACITY samples for the subscription's thread (its
+# receive thread blocks when the queue is full: back-pressure to the sender, never a drop); the
+# thread hands them to the sink in batches of at most BULK_BATCH (small enough to stay in cache).
 BULK_CAPACITY = 8192
-BULK_BATCH = 1024
-BULK_PENDING_LIMIT = 4096
+BULK_BATCH = 512
 BULK_NAP_S = 0.001
 # A bulk subscription declares each new key it receives (up to this many): see _pump.
 BULK_DECLARED_KEYS = 4096
@@ -91,63 +88,36 @@ class LoopInbox:
 
     One ``call_soon_threadsafe`` per burst, not per message: a tick's messages arrive together
     (Zenoh batches them on the wire), and waking the loop once per message would cost more than
-    the work. Items keep their arrival order across all subscriptions that share the inbox;
-    consecutive items for the same sink reach it as one batch.
+    the work. Items keep their arrival order across all subscriptions that share the inbox.
     """
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
-        self._items: deque[tuple[Sink, Batch]] = deque()
-        self._pending = 0  # items (messages) in _items
+        self._items: deque[tuple[Sink, str, bytes]] = deque()
         self._lock = threading.Lock()
-        self._drained = threading.Condition(self._lock)
         self._scheduled = False
-        self._closed = False  # the loop is gone: nobody will drain
 
-    def put(self, sink: Sink, key: str, payload: bytes) -> None:  # any thread; never blocks
+    def put(self, sink: Sink, key: str, payload: bytes) -> None:  # any thread
         with self._lock:
-            items = self._items
-            if items and items[-1][0] == sink:
-                items[-1][1].append((key, payload))
-            else:
-                items.append((sink, [(key, payload)]))
-            self._pending += 1
+            self._items.append((sink, key, payload))
             if self._scheduled:
                 return
             self._scheduled = True
-        self._wake()
-
-    def put_batch(self, sink: Sink, batch: Batch, *, limit: int = BULK_PENDING_LIMIT) -> None:
-        """Queue a whole batch (a pump thread); waits while more than ``limit`` items are queued."""
-        with self._lock:
-            while self._pending > limit and self._scheduled and not self._closed:
-                self._drained.wait(0.1)  # the loop may be gone: look again now and then
-            items = self._items
-            if items and items[-1][0] == sink:
-                items[-1][1].extend(batch)
-            else:
-                items.append((sink, batch))
-            self._pending += len(batch)
-            if self._scheduled:
-                return
-            self._scheduled = True
-        self._wake()
-
-    def _wake(self) -> None:
-        try:
+        # RuntimeError: the loop is closed, the process is shutting down.
+        with suppress(RuntimeError):
             self._loop.call_soon_threadsafe(self._drain)
-        except RuntimeError:  # the loop is closed, the process is shutting down
-            self._closed = True
 
     def _drain(self) -> None:  # loop thread
         with self._lock:
             items = list(self._items)
             self._items.clear()
-            self._pending = 0
             self._scheduled = False
-            self._drained.notify_all()
-        for sink, batch in items:
-            _deliver(sink, batch)
+        # Consecutive items for the same sink go to it as one batch.
+        start = 0
+        for i in range(1, len(items) + 1):
+            if i == len(items) or items[i][0] != items[start][0]:
+                _deliver(items[start][0], [(key, payload) for _, key, payload in items[start:i]])
+                start = i
 
 
 def _deliver(sink: Sink, batch: list[tuple[str, bytes]]) -> None:
@@ -161,10 +131,10 @@ def _deliver(sink: Sink, batch: list[tuple[str, bytes]]) -> None:
 def _pump(
     sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]],
     sink: Sink,
-    inbox: LoopInbox,
     declare: Callable[[str], None],
 ) -> None:
-    """A bulk subscription's thread: wait for a sample, take all that are queued, hand them over.
+    """A bulk subscription's thread: wait for a sample, take all that are queued, hand them to
+    ``sink`` (on this thread: the batch is written while its bytes are still in the cache).
 
     When the queue runs empty it naps for ``BULK_NAP_S`` and looks once more before it blocks:
     under load samples keep coming, and a pump that blocks on an empty queue costs Zenoh's
@@ -196,14 +166,14 @@ def _pump(
                     if key not in declared:
                         declared.add(key)
                         declare(key)
-            inbox.put_batch(sink, batch)
+            _deliver(sink, batch)
             batch = []
             if sample is None:
                 time.sleep(BULK_NAP_S)
                 sample = try_recv()
     except zenoh.ZError:
         if batch:
-            inbox.put_batch(sink, batch)
+            _deliver(sink, batch)
 
 
 class Bus:
@@ -243,37 +213,38 @@ class Bus:
 
         self.subscribe_batches(key_expr, deliver)
 
-    def subscribe_batches(self, key_expr: str, sink: Sink, *, bulk: bool = False) -> None:
+    def subscribe_batches(self, key_expr: str, sink: Sink) -> None:
         """``sink(batch)`` on the event loop with every burst of samples, in arrival order.
 
-        By default the callback runs on Zenoh's own receive thread (``indirect=False``): it only
-        appends under a lock and never blocks, and it saves a thread hand-off per message —
-        what a control loop needs. ``bulk=True`` is for a recorder at hundreds of thousands of
-        messages per second: Zenoh queues the samples in a bounded FIFO (a full queue blocks
-        its receive thread, so the sender slows down and nothing is dropped), and one Python
-        thread of ours drains it in bursts, holding the GIL for a whole burst instead of taking
-        it once per sample as a Python callback does.
+        The callback runs on Zenoh's own receive thread (``indirect=False``): it only appends
+        under a lock and never blocks, and it saves a thread hand-off per message — what a
+        control loop needs.
         """
         inbox = self._inbox
-        if bulk:
-            sub = self._session.declare_subscriber(
-                key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY)
-            )
-            self._keep.append(sub)
-            pump = threading.Thread(
-                target=_pump,
-                args=(sub, sink, inbox, self._declare_key),
-                name="pushwatch-bulk",
-                daemon=True,
-            )
-            pump.start()
-            return
 
         def on_sample(sample: zenoh.Sample) -> None:  # Zenoh thread: hand over, nothing else
             inbox.put(sink, str(sample.key_expr), sample.payload.to_bytes())
 
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._keep.append(self._session.declare_subscriber(key_expr, handler))
+
+    def subscribe_bulk(self, key_expr: str, sink: Sink) -> None:
+        """``sink(batch)`` with every burst of samples, in arrival order, on a thread of its own
+        (not the event loop: ``sink`` must do its own locking). For a recorder at hundreds of
+        thousands of messages per second.
+
+        Zenoh queues the samples in a bounded FIFO; a full queue blocks its receive thread, so
+        a slow sink slows the sender (congestion control BLOCK) and nothing is dropped. The
+        subscription's thread drains the queue in bursts, holding the GIL for a whole burst
+        instead of taking it once per sample as a Python callback does. It ends when the bus
+        is closed.
+        """
+        sub = self._session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY))
+        self._keep.append(sub)
+        pump = threading.Thread(
+            target=_pump, args=(sub, sink, self._declare_key), name="pushwatch-bulk", daemon=True
+        )
+        pump.start()
 
     def _declare_key(self, key: str) -> None:
         """Declare ``key`` to Zenoh for the life of the bus (see :func:`_pump`); never fails."""

@@ -1,8 +1,9 @@
 """The recorder process: every message under the run's prefix, as received, into one MCAP file.
 
 ``log_time`` is the receive time (wall clock, ns), ``publish_time`` the sender's header stamp
-(simulation time). Payloads are written byte for byte. The writer runs on the event loop
-thread only (it is not thread-safe); Zenoh threads just hand over batches.
+(simulation time). Payloads are written byte for byte. Bursts are written on the bulk
+subscription's own thread, as soon as they are taken from Zenoh (no hop to the event loop);
+the writer is not thread-safe, so every use of it holds :attr:`Recorder.lock`.
 
 On SIGINT/SIGTERM, or once the run's summary has arrived, the file is finished (summary and
 indexes). After a SIGKILL it is readable up to its last complete chunk (at most ~1 s is lost)
@@ -13,10 +14,12 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import importlib.metadata
 import platform
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,12 +99,19 @@ class Recorder:
     summary_seen: asyncio.Event = field(default_factory=asyncio.Event)
     scene: SceneStream | None = None  # the derived Foxglove 3D view; None: not written
     closed: bool = False
+    # on_batch may run on another thread than the loop: then summary_seen is set through it
+    loop: asyncio.AbstractEventLoop | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)  # held for every writer call
 
     def on_batch(self, batch: list[tuple[str, bytes]]) -> None:
-        """Record a burst as received now. The hot path: the stamp is decoded inline and only
-        the few keys that the scene or the end of the run depend on get a second look."""
-        if self.closed:
-            return
+        """Record a burst as received now (any thread). The hot path: the stamp is decoded
+        inline and only the few keys that the scene or the end of the run depend on get a
+        second look."""
+        with self.lock:
+            if not self.closed:
+                self._write_batch(batch)
+
+    def _write_batch(self, batch: list[tuple[str, bytes]]) -> None:
         now = time.time_ns()
         write = self.writer.write
         decode, decode_error = _DECODE_STAMP, _DecodeError
@@ -116,8 +126,15 @@ class Recorder:
                 if self.scene is not None:
                     self.write_scene(key, payload, now)
                 if key == self.summary_key:
-                    self.summary_seen.set()
+                    self._summary_arrived()
         self.received += len(batch)
+
+    def _summary_arrived(self) -> None:
+        if self.loop is None:
+            self.summary_seen.set()
+            return
+        with contextlib.suppress(RuntimeError):  # the loop is closed: nobody is waiting
+            self.loop.call_soon_threadsafe(self.summary_seen.set)
 
     def _special_keys(self) -> frozenset[str]:
         if self.scene is None:
@@ -151,7 +168,14 @@ class Recorder:
     async def close_idle_chunks(self) -> None:
         while True:
             await asyncio.sleep(CHUNK_TIMER_S)
-            self.writer.close_chunk_if_older(time.time_ns())
+            with self.lock:
+                if not self.closed:
+                    self.writer.close_chunk_if_older(time.time_ns())
+
+    def close(self) -> None:
+        """No more writes: whatever arrives from now on is dropped (the file is finished next)."""
+        with self.lock:
+            self.closed = True
 
 
 def run_metadata(args: argparse.Namespace) -> dict[str, dict[str, str]]:
@@ -189,9 +213,9 @@ async def serve(args: argparse.Namespace) -> None:
         path.open("wb") as stream,
         RecordingWriter(stream, metadata=run_metadata(args)) as writer,
     ):
-        recorder = Recorder(writer, keys.summary, scene=SceneStream(keys))
+        recorder = Recorder(writer, keys.summary, scene=SceneStream(keys), loop=loop)
         for expr in args.keys or ["**"]:
-            bus.subscribe_batches(f"{keys.prefix}/{expr}", recorder.on_batch, bulk=True)
+            bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch)
         bus.declare_alive(keys.alive(RECORDER))  # only now: the sim waits for this
         timer = asyncio.ensure_future(recorder.close_idle_chunks())
         try:
@@ -199,7 +223,7 @@ async def serve(args: argparse.Namespace) -> None:
             await asyncio.sleep(LINGER_AFTER_SUMMARY_S)
         finally:
             timer.cancel()
-            recorder.closed = True  # the file is finished next: later arrivals are not ours
+            recorder.close()  # the file is finished next: later arrivals are not ours
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -54,11 +54,11 @@ def test_bulk_subscription_loses_nothing_when_its_consumer_is_slow(
 
         def slow_sink(batch: list[tuple[str, bytes]]) -> None:
             got.extend(batch)
-            time.sleep(0.002)  # the loop falls behind: the inbox fills, the pump waits
+            time.sleep(0.002)  # Zenoh's queue fills and its receive thread waits
 
         cfg = BusConfig(connect=(router,))
         with open_bus(cfg, loop) as a, open_bus(cfg, loop) as b:
-            b.subscribe_batches(f"pushwatch/{run_id}/**", slow_sink, bulk=True)
+            b.subscribe_bulk(f"pushwatch/{run_id}/**", slow_sink)
             await asyncio.sleep(0.3)
             for i in range(count):
                 a.put(keys[i % 3], i.to_bytes(4, "big") * 40)
