@@ -98,6 +98,9 @@ _MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
 # opcode, record length, channel id, sequence, log time, publish time: one message record's head
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+# The opcode as a plain int: packing the IntEnum member costs ~0.3 µs a message (its lookup and
+# its conversion), more than the rest of the struct.pack.
+_MESSAGE_OPCODE = int(Opcode.MESSAGE)
 _MESSAGE_FIELDS = struct.Struct("<HIQQ")
 _MESSAGE_FIELDS_SIZE = _MESSAGE_FIELDS.size  # 22
 _MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, entries length
@@ -265,7 +268,7 @@ class _ChunkedWriter:
             self._roll(log_time_ns)
         # Packing first checks every number (uint64 times) before anything is changed.
         head = _MESSAGE_HEAD.pack(
-            Opcode.MESSAGE,
+            _MESSAGE_OPCODE,
             _MESSAGE_FIELDS_SIZE + len(payload),
             slot.channel_id,
             0,  # MCAP's publisher sequence: the bus header carries the real one
