@@ -81,6 +81,10 @@ BULK_BATCH = 512
 BULK_NAP_S = 0.001
 # A bulk subscription declares each new key it receives (up to this many): see _pump.
 BULK_DECLARED_KEYS = 4096
+# On close, bulk subscriptions end first and samples already on their way get this long to
+# arrive while the keys they name are still declared (else Zenoh logs an error for each).
+BULK_CLOSE_DRAIN_S = 0.1
+BULK_STOP_WAIT_S = 0.2
 
 
 class LoopInbox:
@@ -132,6 +136,7 @@ def _pump(
     sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]],
     sink: Sink,
     declare: Callable[[str], None],
+    stop: threading.Event,
 ) -> None:
     """A bulk subscription's thread: wait for a sample, take all that are queued, hand them to
     ``sink`` (on this thread: the batch is written while its bytes are still in the cache).
@@ -146,15 +151,16 @@ def _pump(
     subscription again for each sample, which on the receive thread cost more than all the
     rest of receiving a sample (measured: ~3 µs of its ~4 µs at 200k messages/s).
 
-    Ends when the subscription or the session is closed (Zenoh then raises, after the last
-    queued sample).
+    Ends when the session is closed (Zenoh then raises, after the last queued sample), or at
+    ``stop``: then it undeclares the subscription itself (Zenoh does not let another thread do
+    that while this one uses it).
     """
     recv, try_recv = sub.recv, sub.try_recv
     sample: zenoh.Sample | None = None
     batch: Batch = []
     declared: set[str] = set()
     try:
-        while True:
+        while not stop.is_set():
             if sample is None:
                 sample = recv()  # waits without the GIL
             append = batch.append
@@ -174,6 +180,9 @@ def _pump(
     except zenoh.ZError:
         if batch:
             _deliver(sink, batch)
+        return
+    with suppress(zenoh.ZError):
+        sub.undeclare()  # type: ignore[no-untyped-call]
 
 
 class Bus:
@@ -184,6 +193,8 @@ class Bus:
         self._loop = loop
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._keep: list[object] = []  # declared entities live as long as the bus
+        self._pumps: list[threading.Thread] = []
+        self._stop_pumps = threading.Event()
         self._inbox = LoopInbox(loop)  # one per session: a burst wakes the loop once
         self.faults: FaultFilter | None = None  # fault injection on receive (a fault plan)
 
@@ -242,9 +253,29 @@ class Bus:
         sub = self._session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY))
         self._keep.append(sub)
         pump = threading.Thread(
-            target=_pump, args=(sub, sink, self._declare_key), name="pushwatch-bulk", daemon=True
+            target=_pump,
+            args=(sub, sink, self._declare_key, self._stop_pumps),
+            name="pushwatch-bulk",
+            daemon=True,
         )
+        self._pumps.append(pump)
         pump.start()
+
+    def _end_bulk(self) -> None:
+        """Before the session closes: bulk subscriptions end and what is in flight lands.
+
+        Closing the session undeclares the keys the pumps declared; samples still on their way
+        would then name unknown keys (Zenoh logs an error for each). A pump that is busy sees
+        ``stop`` within a burst and undeclares its subscription; one waiting on a quiet bus
+        stays put, and with no traffic there is nothing in flight.
+        """
+        if not self._pumps:
+            return
+        self._stop_pumps.set()
+        for pump in self._pumps:
+            pump.join(BULK_STOP_WAIT_S)
+        if any(not pump.is_alive() for pump in self._pumps):
+            time.sleep(BULK_CLOSE_DRAIN_S)
 
     def _declare_key(self, key: str) -> None:
         """Declare ``key`` to Zenoh for the life of the bus (see :func:`_pump`); never fails."""
@@ -287,9 +318,11 @@ def open_bus(cfg: BusConfig, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
     except Exception as err:
         where = ", ".join(cfg.connect) or ", ".join(cfg.listen) or cfg.config_file or "the bus"
         raise BusError(f"cannot open Zenoh session ({cfg.mode}) on {where}: {err}") from None
+    bus = Bus(session, loop)
     try:
-        yield Bus(session, loop)
+        yield bus
     finally:
+        bus._end_bulk()
         session.close()  # type: ignore[no-untyped-call]
 
 
