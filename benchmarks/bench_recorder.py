@@ -223,7 +223,7 @@ def main() -> int:
         for _ in range(args.repeat):
             runs.append(recorder_run(args.messages, args.publishers, Path(tmp)))
             raws.append(raw_rate(args.messages, Path(tmp)))
-    console = Console()
+    console = Console(width=max(Console().width, 110))
     table = Table(title=f"{args.messages:,} messages, ~200 B JSON each, {args.publishers} "
                         f"publisher(s), {os.cpu_count()} CPUs")  # fmt: skip
     for name in ("run", "recorder msgs/s", "lost", "raw writer msgs/s", "ratio", "offered msgs/s",
