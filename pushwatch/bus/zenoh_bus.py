@@ -12,6 +12,7 @@ import contextlib
 import json
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -71,6 +72,20 @@ def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
 
 
 Sink = Callable[[list[tuple[str, bytes]]], None]
+Batch = list[tuple[str, bytes]]
+
+# subscribe_bulk: Zenoh queues at most BULK_CAPACITY samples for the subscription's thread (its
+# receive thread blocks when the queue is full: back-pressure to the sender, never a drop); the
+# thread hands them to the sink in batches of at most BULK_BATCH (small enough to stay in cache).
+BULK_CAPACITY = 8192
+BULK_BATCH = 512
+BULK_NAP_S = 0.001
+# A bulk subscription declares each new key it receives (up to this many): see _pump.
+BULK_DECLARED_KEYS = 4096
+# On close, bulk subscriptions end first and samples already on their way get this long to
+# arrive while the keys they name are still declared (else Zenoh logs an error for each).
+BULK_CLOSE_DRAIN_S = 0.1
+BULK_STOP_WAIT_S = 0.2
 
 
 class LoopInbox:
@@ -102,7 +117,7 @@ class LoopInbox:
             items = list(self._items)
             self._items.clear()
             self._scheduled = False
-        # Consecutive items for the same sink go to it as one batch (the recorder's fast path).
+        # Consecutive items for the same sink go to it as one batch.
         start = 0
         for i in range(1, len(items) + 1):
             if i == len(items) or items[i][0] != items[start][0]:
@@ -118,6 +133,59 @@ def _deliver(sink: Sink, batch: list[tuple[str, bytes]]) -> None:
         print(f"pushwatch: a message handler failed: {type(err).__name__}: {err}", file=sys.stderr)
 
 
+def _pump(
+    sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]],
+    sink: Sink,
+    declare: Callable[[str], None],
+    stop: threading.Event,
+) -> None:
+    """A bulk subscription's thread: wait for a sample, take all that are queued, hand them to
+    ``sink`` (on this thread: the batch is written while its bytes are still in the cache).
+
+    When the queue runs empty it naps for ``BULK_NAP_S`` and looks once more before it blocks:
+    under load samples keep coming, and a pump that blocks on an empty queue costs Zenoh's
+    receive thread a wake-up (a futex call) for nearly every sample.
+
+    Each key seen for the first time is declared to the session (``declare_keyexpr``). The
+    router then sends that key as the numeric id this session gave it, which the session
+    resolves to its cached route at once; a key sent as a string is matched against every
+    subscription again for each sample, which on the receive thread cost more than all the
+    rest of receiving a sample (measured: ~3 µs of its ~4 µs at 200k messages/s).
+
+    Ends when the session is closed (Zenoh then raises, after the last queued sample), or at
+    ``stop``: then it undeclares the subscription itself (Zenoh does not let another thread do
+    that while this one uses it).
+    """
+    recv, try_recv = sub.recv, sub.try_recv
+    sample: zenoh.Sample | None = None
+    batch: Batch = []
+    declared: set[str] = set()
+    try:
+        while not stop.is_set():
+            if sample is None:
+                sample = recv()  # waits without the GIL
+            append = batch.append
+            while sample is not None and len(batch) < BULK_BATCH:
+                append((str(sample.key_expr), sample.payload.to_bytes()))
+                sample = try_recv()
+            if len(declared) < BULK_DECLARED_KEYS:
+                for key, _ in batch:
+                    if key not in declared:
+                        declared.add(key)
+                        declare(key)
+            _deliver(sink, batch)
+            batch = []
+            if sample is None:
+                time.sleep(BULK_NAP_S)
+                sample = try_recv()
+    except zenoh.ZError:
+        if batch:
+            _deliver(sink, batch)
+        return
+    with contextlib.suppress(zenoh.ZError):
+        sub.undeclare()  # type: ignore[no-untyped-call]
+
+
 class Bus:
     """A Zenoh session seen from asyncio. Create with :func:`open_bus`."""
 
@@ -126,6 +194,8 @@ class Bus:
         self._loop = loop
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._keep: list[object] = []  # declared entities live as long as the bus
+        self._pumps: list[threading.Thread] = []
+        self._stop_pumps = threading.Event()
         self._inbox = LoopInbox(loop)  # one per session: a burst wakes the loop once
         self.faults: FaultFilter | None = None  # fault injection on receive (a fault plan)
 
@@ -155,22 +225,65 @@ class Bus:
 
         self.subscribe_batches(key_expr, deliver)
 
-    def subscribe_batches(self, key_expr: str, sink: Sink, *, bulk: bool = False) -> None:
+    def subscribe_batches(self, key_expr: str, sink: Sink) -> None:
         """``sink(batch)`` on the event loop with every burst of samples, in arrival order.
 
-        By default the callback runs on Zenoh's own receive thread (``indirect=False``): it only
-        appends under a lock and never blocks, and it saves a thread hand-off per message —
-        what a control loop needs. ``bulk=True`` lets Zenoh queue the samples to a Python thread
-        of its own instead, which keeps the network thread free: what a recorder needs at
-        hundreds of thousands of messages per second.
+        The callback runs on Zenoh's own receive thread (``indirect=False``): it only appends
+        under a lock and never blocks, and it saves a thread hand-off per message — what a
+        control loop needs.
         """
         inbox = self._inbox
 
         def on_sample(sample: zenoh.Sample) -> None:  # Zenoh thread: hand over, nothing else
             inbox.put(sink, str(sample.key_expr), sample.payload.to_bytes())
 
-        handler = zenoh.handlers.Callback(on_sample, indirect=bulk)
+        handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._keep.append(self._session.declare_subscriber(key_expr, handler))
+
+    def subscribe_bulk(self, key_expr: str, sink: Sink) -> None:
+        """``sink(batch)`` with every burst of samples, in arrival order, on a thread of its own
+        (not the event loop: ``sink`` must do its own locking). For a recorder at hundreds of
+        thousands of messages per second.
+
+        Zenoh queues the samples in a bounded FIFO; a full queue blocks its receive thread, so
+        a slow sink slows the sender (congestion control BLOCK) and nothing is dropped. The
+        subscription's thread drains the queue in bursts, holding the GIL for a whole burst
+        instead of taking it once per sample as a Python callback does. It ends when the bus
+        is closed.
+        """
+        sub = self._session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY))
+        self._keep.append(sub)
+        pump = threading.Thread(
+            target=_pump,
+            args=(sub, sink, self._declare_key, self._stop_pumps),
+            name="pushwatch-bulk",
+            daemon=True,
+        )
+        self._pumps.append(pump)
+        pump.start()
+
+    def _end_bulk(self) -> None:
+        """Before the session closes: bulk subscriptions end and what is in flight lands.
+
+        Closing the session undeclares the keys the pumps declared; samples still on their way
+        would then name unknown keys (Zenoh logs an error for each). A pump that is busy sees
+        ``stop`` within a burst and undeclares its subscription; one waiting on a quiet bus
+        stays put, and with no traffic there is nothing in flight.
+        """
+        if not self._pumps:
+            return
+        self._stop_pumps.set()
+        for pump in self._pumps:
+            pump.join(BULK_STOP_WAIT_S)
+        if any(not pump.is_alive() for pump in self._pumps):
+            time.sleep(BULK_CLOSE_DRAIN_S)
+
+    def _declare_key(self, key: str) -> None:
+        """Declare ``key`` to Zenoh for the life of the bus (see :func:`_pump`); never fails."""
+        with contextlib.suppress(
+            zenoh.ZError
+        ):  # a closing session, or a key it will not declare: no matter
+            self._keep.append(self._session.declare_keyexpr(key))
 
     def declare_alive(self, key: str) -> None:
         """A liveliness token: it vanishes for everyone when this process dies, however it dies."""
@@ -219,9 +332,11 @@ def open_bus(cfg: BusConfig, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
     except Exception as err:
         where = ", ".join(cfg.connect) or ", ".join(cfg.listen) or cfg.config_file or "the bus"
         raise BusError(f"cannot open Zenoh session ({cfg.mode}) on {where}: {err}") from None
+    bus = Bus(session, loop)
     try:
-        yield Bus(session, loop)
+        yield bus
     finally:
+        bus._end_bulk()
         session.close()  # type: ignore[no-untyped-call]
 
 
