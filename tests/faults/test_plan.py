@@ -31,6 +31,7 @@ SHIPPED = [
     "pusher_restart",
     "watcher_killed",
     "watcher_partition_3s",
+    "watcher_restart",
 ]
 
 COMPLETE = """

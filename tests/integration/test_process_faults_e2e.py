@@ -187,3 +187,24 @@ def test_in_realtime_a_killed_pusher_is_restarted_and_the_box_still_arrives(
     assert [e.kind for e in rec.events("faults/sim")] == ["fault_kill", "fault_restart"]
     second_life = [c for c in rec.commands("pusher_l") if c.header.seq == 0]
     assert len(second_life) == 2 and second_life[1].header.tick >= 120  # started again
+
+
+def test_a_restarted_watcher_maps_again_and_the_pushers_never_wait_for_its_lost_ticks(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    recording = tmp_path / "run.mcap"
+    result = faulted_run("watcher_restart", run_id, endpoint, recording)  # kill 10 s, back 12 s
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary["success"] is True, summary
+    rec = Recorded(recording, run_id)
+    perceptions = rec.decoded(m.Perception, "agent/watcher/perception")
+    ticks = [p.header.tick for p in perceptions]
+    assert not any(100 <= t < 120 for t in ticks)
+    restarted = [p for p in perceptions if p.header.seq == 0]
+    assert [p.header.tick for p in restarted] == [0, 120]  # two lives
+    # The pushers went on with the last perception (2 s is within perception_stale_ticks):
+    # every tick of the outage has its command, so nobody waited for what was never sent.
+    for robot in ("pusher_l", "pusher_r"):
+        outage = [c for c in rec.commands(robot) if 100 <= c.header.tick <= 121]
+        assert [c.header.tick for c in outage] == list(range(100, 122)), robot
+        assert any(moving(c) for c in outage), robot
