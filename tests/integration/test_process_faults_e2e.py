@@ -65,6 +65,15 @@ def assert_safe(result: RunResult) -> dict[str, object]:
     return summary
 
 
+def delivered(plan: str, run_id: str, endpoint: str, tmp_path: Path) -> Recorded:
+    """A faulted run that must deliver the box safely; its recording."""
+    recording = tmp_path / "run.mcap"
+    result = faulted_run(plan, run_id, endpoint, recording)
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary["success"] is True, summary
+    return Recorded(recording, run_id)
+
+
 def moving(cmd: m.WheelCommand) -> bool:
     return cmd.phi_l_radps != 0.0 or cmd.phi_r_radps != 0.0
 
@@ -72,11 +81,7 @@ def moving(cmd: m.WheelCommand) -> bool:
 def test_a_pusher_killed_and_restarted_rejoins_and_the_box_is_delivered(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
-    recording = tmp_path / "run.mcap"
-    result = faulted_run("pusher_restart", run_id, endpoint, recording)  # kill 10 s, back 12 s
-    summary = assert_safe(result)
-    assert result.returncode == 0 and summary["success"] is True, summary
-    rec = Recorded(recording, run_id)
+    rec = delivered("pusher_restart", run_id, endpoint, tmp_path)  # kill 10 s, back 12 s
     steps = [(e.kind, e.header.tick) for e in rec.events("faults/sim")]
     assert steps == [("fault_kill", 100), ("fault_restart", 120)]
     acks = rec.events("events/launcher")
@@ -130,11 +135,7 @@ def test_the_watcher_killed_for_good_leaves_the_pushers_stopped_safely(
 def test_a_frozen_pusher_misses_its_ticks_and_the_team_resumes(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
-    recording = tmp_path / "run.mcap"
-    result = faulted_run("pusher_freeze", run_id, endpoint, recording)  # 12 s, for 1.5 s
-    summary = assert_safe(result)
-    assert result.returncode == 0 and summary["success"] is True, summary
-    rec = Recorded(recording, run_id)
+    rec = delivered("pusher_freeze", run_id, endpoint, tmp_path)  # 12 s, for 1.5 s
     events = rec.events("faults/sim")
     steps = [(e.kind, e.header.tick) for e in events if e.kind != "fault_frozen"]
     assert steps == [("fault_freeze", 120), ("fault_resume", 135)]
@@ -192,11 +193,7 @@ def test_in_realtime_a_killed_pusher_is_restarted_and_the_box_still_arrives(
 def test_a_restarted_watcher_maps_again_and_the_pushers_never_wait_for_its_lost_ticks(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
-    recording = tmp_path / "run.mcap"
-    result = faulted_run("watcher_restart", run_id, endpoint, recording)  # kill 10 s, back 12 s
-    summary = assert_safe(result)
-    assert result.returncode == 0 and summary["success"] is True, summary
-    rec = Recorded(recording, run_id)
+    rec = delivered("watcher_restart", run_id, endpoint, tmp_path)  # kill 10 s, back 12 s
     perceptions = rec.decoded(m.Perception, "agent/watcher/perception")
     ticks = [p.header.tick for p in perceptions]
     assert not any(100 <= t < 120 for t in ticks)
