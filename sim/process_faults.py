@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, RunKeys
+from bus_schemas.keys import LAUNCHER, ROBOTS, RunKeys
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.faults.schedule import ProcessStep, ProcessTimeline
 
@@ -35,7 +35,14 @@ class ProcessFaultError(Exception):
 
 @dataclass
 class Acknowledgements:
+    """The launcher's "done" per step, and each agent's word that it saw a peer go or come.
+
+    ``noticed`` holds (agent, kind, peer, tick): an agent reports ``peer_lost`` /
+    ``peer_back`` stamped with the tick it waits for, the very tick the simulator holds back.
+    """
+
     done: set[str] = field(default_factory=set)
+    noticed: set[tuple[str, str, str, int]] = field(default_factory=set)
 
     def on_event(self, _key: str, payload: bytes) -> None:
         try:
@@ -44,6 +51,9 @@ class Acknowledgements:
             return
         if event.source == LAUNCHER and event.kind == DONE_KIND:
             self.done.add(event.detail)
+        elif event.kind in ("peer_lost", "peer_back") and event.source in ROBOTS:
+            peer = event.detail.split(" ", 1)[0]
+            self.noticed.add((event.source, event.kind, peer, event.header.tick))
 
 
 class ProcessFaults:
@@ -73,16 +83,43 @@ class ProcessFaults:
         self.emit = emit
         self.acks = Acknowledgements()
         self.fired: list[ProcessStep] = []
+        self.frozen: set[str] = set()
 
     def wire(self) -> None:
-        self.bus.subscribe(self.keys.events(LAUNCHER), self.acks.on_event)
+        self.bus.subscribe(self.keys.all_events, self.acks.on_event)
 
-    async def at(self, sim_time_s: float) -> None:
+    async def at(self, sim_time_s: float, tick: int) -> None:
         for step in self.timeline.due(sim_time_s):
             self.emit(step.event_kind, step.detail)
             self.fired.append(step)
+            if step.op == "freeze":
+                self.frozen.add(step.process)
+            elif step.op == "resume":
+                self.frozen.discard(step.process)
             if self.lockstep:
                 await self._carried_out(step)
+                await self._noticed(step, tick)
+
+    async def _noticed(self, step: ProcessStep, tick: int) -> None:
+        """Until every other agent that can hear has seen the token go (kill) or come back
+        (restart). The simulator's own view is not enough: as the agents' router it can learn
+        of a token before it has passed the news on, and an agent that saw tick ``tick`` first
+        would act on a partner it still believes gone (or alive)."""
+        kind = {"kill": "peer_lost", "restart": "peer_back"}.get(step.op)
+        if kind is None:
+            return
+
+        def everyone_knows() -> bool:
+            listeners = [
+                r for r in ROBOTS if r != step.process and r in self.alive and r not in self.frozen
+            ]
+            return all((r, kind, step.process, tick) in self.acks.noticed for r in listeners)
+
+        await _until(
+            everyone_knows,
+            ACK_TIMEOUT_S,
+            f"the team did not notice `{step.detail}` within {ACK_TIMEOUT_S:g} s",
+        )
 
     async def _carried_out(self, step: ProcessStep) -> None:
         await _until(

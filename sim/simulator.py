@@ -364,7 +364,7 @@ class Simulator:
             tick = self.world.tick
             self.commands.current_tick = tick
             if self.nemesis is not None:  # before the tick: who is there to see it is settled
-                await self.nemesis.at(self.stamp_ns / 1e9)
+                await self.nemesis.at(self.stamp_ns / 1e9, tick)
                 self.report_losses()
             self.publish_sensors()
             if self.world.goal_reached():
