@@ -22,18 +22,19 @@ from agents import strategy as core
 from agents.shell import (
     Inbound,
     Membership,
+    OneAtATime,
     RunControl,
     advance_faults,
     inputs_state,
     pose2,
     pose_of,
     publish_stop,
-    report_membership,
     report_rejections,
+    track_peer,
     withheld,
 )
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, ROBOTS, WATCHER, RunKeys, partner_of
+from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickBuffer
@@ -64,7 +65,7 @@ class Pusher:
         self.partner_states: TickBuffer[m.AgentState] = TickBuffer()
         self.perceptions: TickBuffer[m.Perception] = TickBuffer()
         self.members = Membership()
-        self._stepping = False
+        self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
         self.synced_returns = 0  # the partner's restarts this pusher has re-formed with
         self.box_seen_tick: int | None = None  # the last tick its fan saw the box
@@ -106,18 +107,13 @@ class Pusher:
     def gone(self) -> set[str]:
         return self.members.gone
 
-    def _reportable(self, key: str) -> bool:
-        """A robot lost or back while the run goes on (at its end everyone leaves: not news)."""
-        return key.rsplit("/", 1)[-1] in ROBOTS and not self.control.finished.is_set()
-
     def _on_alive(self, key: str, alive: bool) -> None:
         returns = self.members.returns.get(self.partner, 0)
-        change = self.members.on_alive(key, alive)
-        if change is not None and self._reportable(key):
-            report_membership(
-                self.out, self.keys, self.name, change, key.rsplit("/", 1)[-1], self.next_tick,
-                self.view.sim.control_hz,
-            )  # fmt: skip
+        track_peer(
+            self.members, key, alive, out=self.out, keys=self.keys, sender=self.name,
+            tick=self.next_tick, control_hz=self.view.sim.control_hz,
+            run_over=self.control.finished.is_set(),
+        )  # fmt: skip
         if self.members.returns.get(self.partner, 0) != returns:
             self.partner_states.clear()  # the poses of its previous life are nobody's now
         self.step_ready()
@@ -152,15 +148,6 @@ class Pusher:
             or withheld(self.bus, k.perception, tick - 1)
         )
         return partner_ok and watcher_ok
-
-    def step_ready(self) -> None:
-        if self._stepping:  # a held message released below re-enters here: the loop goes on
-            return
-        self._stepping = True
-        try:
-            self._step_ready()
-        finally:
-            self._stepping = False
 
     def _step_ready(self) -> None:
         if not self._lockstep():

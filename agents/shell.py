@@ -11,7 +11,7 @@ from typing import TypeVar
 from agents import strategy as core
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import SIMULATOR, RunKeys
+from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus
@@ -155,6 +155,45 @@ def publish_stop(out: Outbox, key: str, robot: str, tick: int, control_hz: int) 
             header=out.header(key, tick, stamp), robot=robot, phi_l_radps=0.0, phi_r_radps=0.0
         ),
     )
+
+
+class OneAtATime:
+    """Calls ``body`` unless a call is already under way: a message released while it runs (a
+    held one handed on, a withheld notice) re-enters here, and the running loop goes on with it.
+    """
+
+    def __init__(self, body: Callable[[], None]) -> None:
+        self._body = body
+        self._running = False
+
+    def __call__(self) -> None:
+        if self._running:
+            return
+        self._running = True
+        try:
+            self._body()
+        finally:
+            self._running = False
+
+
+def track_peer(
+    members: Membership,
+    key: str,
+    alive: bool,
+    *,
+    out: Outbox,
+    keys: RunKeys,
+    sender: str,
+    tick: int,
+    control_hz: int,
+    run_over: bool,
+) -> None:
+    """A token change: into ``members``, and an event when a robot went or came back while the
+    run goes on (at its end everyone leaves: not news)."""
+    change = members.on_alive(key, alive)
+    peer = key.rsplit("/", 1)[-1]
+    if change is not None and peer in ROBOTS and not run_over:
+        report_membership(out, keys, sender, change, peer, tick, control_hz)
 
 
 def report_membership(

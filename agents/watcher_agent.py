@@ -16,6 +16,7 @@ from agents import strategy as core
 from agents.shell import (
     Inbound,
     Membership,
+    OneAtATime,
     RunControl,
     add_arguments,
     advance_faults,
@@ -23,11 +24,11 @@ from agents.shell import (
     pose2,
     pose_of,
     publish_stop,
-    report_membership,
     report_rejections,
+    track_peer,
 )
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickBuffer
@@ -57,7 +58,7 @@ class Watcher:
         self.memory = core.initial_watcher_memory(self.view.strategy)
         self.next_tick = self.first_tick or 0
         self.members = Membership()
-        self._stepping = False
+        self.step_ready = OneAtATime(self._step_ready)
         self.mode_name = "start"
         # Per-tick constants, made once: the keys, and the shared map points as message
         # structs for the map value they were made from (the map changes on few ticks).
@@ -78,17 +79,12 @@ class Watcher:
         self.control.wire(self.bus, k, i)
         self.bus.declare_alive(k.alive(WATCHER))  # last: everything above is ready to receive
 
-    def _reportable(self, key: str) -> bool:
-        """A robot lost or back while the run goes on (at its end everyone leaves: not news)."""
-        return key.rsplit("/", 1)[-1] in ROBOTS and not self.control.finished.is_set()
-
     def _on_alive(self, key: str, alive: bool) -> None:
-        change = self.members.on_alive(key, alive)
-        if change is not None and self._reportable(key):
-            report_membership(
-                self.out, self.keys, WATCHER, change, key.rsplit("/", 1)[-1], self.next_tick,
-                self.view.sim.control_hz,
-            )  # fmt: skip
+        track_peer(
+            self.members, key, alive, out=self.out, keys=self.keys, sender=WATCHER,
+            tick=self.next_tick, control_hz=self.view.sim.control_hz,
+            run_over=self.control.finished.is_set(),
+        )  # fmt: skip
         self.step_ready()
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
@@ -97,15 +93,6 @@ class Watcher:
             self.step_ready()
 
         return put
-
-    def step_ready(self) -> None:
-        if self._stepping:  # a held message released below re-enters here: the loop goes on
-            return
-        self._stepping = True
-        try:
-            self._step_ready()
-        finally:
-            self._stepping = False
 
     def _step_ready(self) -> None:
         # Realtime: if we fell behind, act on the newest complete tick and skip the rest.
