@@ -74,5 +74,8 @@ class FaultFilter:
         sender (or this receiver) is frozen then, so that it is never even sent or heard."""
         if (key, tick) in self._withheld:
             return True
+        engine = self._inbox.engine
+        if not engine.can_silence:  # agents ask this several times a tick: no key parsing then
+            return False
         sender = sender_of(relative_key(key, self._prefix))
-        return sender is not None and self._inbox.engine.silent(sender, tick)
+        return sender is not None and engine.silent(sender, tick)

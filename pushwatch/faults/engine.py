@@ -380,6 +380,11 @@ class FaultEngine:
         """False when no rule can ever touch this receiver: the caller may skip the engine."""
         return bool(self._rules)
 
+    @property
+    def can_silence(self) -> bool:
+        """Whether any freeze can make a sender silent for this receiver (else silent is False)."""
+        return bool(self._freezes)
+
     def silent(self, sender: str, tick: int) -> bool:
         """True when nothing ``sender`` sends stamped at ``tick`` can reach this receiver.
 
