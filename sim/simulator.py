@@ -293,32 +293,39 @@ class Simulator:
         for robot in [r for r in self.unresponsive if self.commands.answered(r, tick)]:
             self.unresponsive.discard(robot)
             self.event("agent_responsive", f"{robot} answers again at tick {tick}")
-        deadline = time.monotonic() + self.opts.lockstep_deadline_s
-        while True:
-            pending = [
-                r
-                for r in ROBOTS
-                if r in self.liveness.alive
-                and r not in self.unresponsive
-                and not self.commands.answered(r, tick)
-                and not self._command_withheld(r, tick)
-            ]
-            if not pending:
-                return
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                self.deterministic = False
-                self.unresponsive.update(pending)
-                self.event(
-                    "lockstep_deadline", f"tick {tick}: no command from {', '.join(pending)}"
-                )
-                return
-            # One event for both (see __init__), awaited directly: no task per wake-up, which
-            # cost more than the check itself, three times a tick.
-            self.wake.clear()
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(remaining):
-                    await self.wake.wait()
+        pending = self._pending(tick)
+        if not pending:
+            return
+        # One timer for the tick, not one per wake-up: the deadline only sets the same event
+        # (see __init__) that a command or a token change sets, and is checked on each wake.
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self.opts.lockstep_deadline_s
+        timer = loop.call_at(deadline, self.wake.set)
+        try:
+            while pending:
+                if loop.time() >= deadline:
+                    self.deterministic = False
+                    self.unresponsive.update(pending)
+                    self.event(
+                        "lockstep_deadline", f"tick {tick}: no command from {', '.join(pending)}"
+                    )
+                    return
+                self.wake.clear()
+                await self.wake.wait()
+                pending = self._pending(tick)
+        finally:
+            timer.cancel()
+
+    def _pending(self, tick: int) -> list[str]:
+        """The live, responsive agents that still owe a command for ``tick``."""
+        return [
+            r
+            for r in ROBOTS
+            if r in self.liveness.alive
+            and r not in self.unresponsive
+            and not self.commands.answered(r, tick)
+            and not self._command_withheld(r, tick)
+        ]
 
     def _command_withheld(self, robot: str, tick: int) -> bool:
         """A fault dropped or held this command: settled, the robot stops for the tick."""
