@@ -158,6 +158,8 @@ class Pusher:
             told = self.first_tick is not None
             self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
+            if self.bus.faults is None and not self.clocks.has(tick):
+                return  # without a fault plan nothing settles a tick before its clock arrives
             advance_faults(self.bus, tick)
             own = self._own_state(tick)
             if own == "wait":

@@ -103,6 +103,8 @@ class Watcher:
             told = self.first_tick is not None
             self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
+            if self.bus.faults is None and not self.clocks.has(tick):
+                return  # without a fault plan nothing settles a tick before its clock arrives
             advance_faults(self.bus, tick)
             k = self.keys
             own = inputs_state(
