@@ -9,8 +9,12 @@ sensors and the clock of the tick; a pusher also the partner's state and the per
 the tick before), decodes each, and puts what the real agent put that tick, in one burst. No
 physics, no sensors, no strategy: what is left is the price of the lockstep exchange itself.
 
-A second floor is the least any lockstep run of four processes can exchange: one message
-from the simulator to each agent (the clock) and one back (the command).
+A second floor puts the same bytes bundled: one message per robot and tick from the
+simulator (its sensors with the clock inside) and one per agent and tick (its state and
+command; the watcher's perception apart), as a protocol built for fewer messages would;
+each part is still decoded with its own validating decoder. A third is the least any
+lockstep run of four processes can exchange: one message from the simulator to each agent
+(the clock) and one back (the command).
 
 Beside them, in the same run and alternating with them: the real distributed run and the
 same world and strategy in one process with no bus. The real run cannot be faster than its
@@ -37,6 +41,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -47,7 +53,8 @@ from pushwatch.bus.zenoh_bus import Bus, BusConfig, open_bus  # noqa: E402
 from pushwatch.recording.mcap_io import iter_messages  # noqa: E402
 
 CONTROL_PERIOD_S = 0.1  # paper_static's 10 Hz: the real-time factor of a tick time
-PATTERNS = ("pushwatch", "minimal")
+PATTERNS = ("pushwatch", "bundled", "minimal")
+BUNDLE_SUFFIXES = ("/frame", "/tick")  # keys of the bundled floor: one message per sender
 AGENT_START_TIMEOUT_S = 60.0
 
 
@@ -78,7 +85,44 @@ def load_script(path: str, sender: str, pattern: str) -> Script:
             continue
         tick = codec.decode(_Headed, rec.payload).header.tick
         script[tick].append((key, rec.payload))
+    if pattern == "bundled":
+        return {tick: bundle(sender, items) for tick, items in script.items()}
     return dict(script)
+
+
+def bundle(sender: str, items: list[tuple[str, bytes]]) -> list[tuple[str, bytes]]:
+    """A tick's messages in fewer messages: what a protocol with a sensor frame per robot (the
+    clock inside) and one message per agent and tick (state and command; the perception, which
+    only the pushers read, apart) would put."""
+    groups: dict[str, dict[str, msgspec.Raw]] = defaultdict(dict)
+    loose: list[tuple[str, bytes]] = []
+    for key, payload in items:
+        if sender != "sim" and key != "agent/watcher/perception":
+            groups[f"agent/{sender}/tick"][key] = msgspec.Raw(payload)
+        elif key == "sim/clock":
+            for robot in ROBOTS:
+                groups[f"sim/{robot}/frame"][key] = msgspec.Raw(payload)
+        elif key.startswith("sim/"):
+            groups[f"sim/{key.split('/')[1]}/frame"][key] = msgspec.Raw(payload)
+        else:
+            loose.append((key, payload))  # ground truth and perception: on their own keys
+    bundles = [(key, msgspec.json.encode(parts)) for key, parts in groups.items()]
+    # The order of the real senders: the simulator's truth after the sensors, the watcher's
+    # perception before its command.
+    return bundles + loose if sender == "sim" else loose + bundles
+
+
+_PARTS = msgspec.json.Decoder(dict[str, msgspec.Raw])
+
+
+def unbundle(payload: bytes, prefix: str) -> list[m.Message]:
+    """Every message of a bundle, decoded with its own validating decoder."""
+    out = []
+    for key, raw in _PARTS.decode(payload).items():
+        kind = codec.type_for_key(prefix + key)
+        assert kind is not None, key
+        out.append(codec.decode(kind, raw))
+    return out
 
 
 def wanted(key: str, sender: str, pattern: str) -> bool:
@@ -89,7 +133,7 @@ def wanted(key: str, sender: str, pattern: str) -> bool:
         return parts[0] == "sim" or key == "truth/state"
     if parts[:2] != ["agent", sender]:
         return False
-    return pattern == "pushwatch" or parts[2] == "cmd"
+    return pattern != "minimal" or parts[2] == "cmd"
 
 
 # ---- the processes
@@ -106,17 +150,17 @@ class Inputs:
         self, key: str, prefix: str, on_any: Callable[[], None]
     ) -> Callable[[str, bytes], None]:
         """For one key (a decoder of its type, as each real subscription has)."""
-        kind = codec.type_for_key(key)
-        assert kind is not None, key
         rel = key[len(prefix) :]
+        kind = codec.type_for_key(key)
+        assert kind is not None or rel.endswith(BUNDLE_SUFFIXES), key
 
         def on_message(_key: str, payload: bytes) -> None:
             try:
-                msg = codec.decode(kind, payload)
+                msgs = [codec.decode(kind, payload)] if kind else unbundle(payload, prefix)
             except codec.DecodeError:
                 self.rejected += 1
                 return
-            self.arrived[msg.header.tick].add(rel)
+            self.arrived[msgs[-1].header.tick].add(rel)
             on_any()
 
         return on_message
@@ -126,6 +170,10 @@ def needs(agent: str, pattern: str, tick: int) -> list[tuple[int, str]]:
     """(tick, key) pairs the real agent waits for before it answers ``tick``."""
     if pattern == "minimal":
         return [(tick, "sim/clock")]
+    if pattern == "bundled":
+        shared = [f"agent/{partner_of(agent)}/tick", "agent/watcher/perception"]
+        before = [(tick - 1, key) for key in shared] if agent in PUSHERS and tick > 0 else []
+        return [(tick, f"sim/{agent}/frame"), *before]
     own = ["pose", "lidar", "target"] if agent == WATCHER else ["pose", "box"]
     wait = [(tick, f"sim/{agent}/{kind}") for kind in own] + [(tick, "sim/clock")]
     if agent in PUSHERS and tick > 0:
@@ -197,7 +245,11 @@ async def sim_main(args: argparse.Namespace) -> None:
         alive: set[str] = set()
 
         def on_command(key: str, payload: bytes) -> None:
-            cmd = codec.decode(m.WheelCommand, payload)
+            if args.pattern == "bundled":  # the agent's whole tick: the command is in it
+                msgs = unbundle(payload, prefix)
+                cmd = next(c for c in msgs if isinstance(c, m.WheelCommand))
+            else:
+                cmd = codec.decode(m.WheelCommand, payload)
             answered[cmd.header.tick].add(cmd.robot)
             wake.set()
 
@@ -205,7 +257,8 @@ async def sim_main(args: argparse.Namespace) -> None:
             (alive.add if is_alive else alive.discard)(key.rsplit("/", 1)[-1])
             wake.set()
 
-        bus.subscribe(f"{prefix}agent/*/cmd", on_command)
+        answers = "tick" if args.pattern == "bundled" else "cmd"
+        bus.subscribe(f"{prefix}agent/*/{answers}", on_command)
         bus.watch_alive(f"{prefix}alive/*", on_alive)
         deadline = time.monotonic() + AGENT_START_TIMEOUT_S
         while not set(ROBOTS) <= alive:
@@ -350,6 +403,7 @@ def main() -> int:
     columns: dict[str, list[dict[str, Any]]] = {
         "real run (4 processes)": [],
         "floor: same bytes, no work": [],
+        "floor: same bytes, bundled": [],
         "floor: 1 message each way": [],
         "1 process, no bus": [],
     }
@@ -360,8 +414,9 @@ def main() -> int:
         for _ in range(args.repeat):
             runs[0].append(real_run(args.scenario))
             runs[1].append(floor(mcap, "pushwatch"))
-            runs[2].append(floor(mcap, "minimal"))
-            runs[3].append(baseline(args.scenario))
+            runs[2].append(floor(mcap, "bundled"))
+            runs[3].append(floor(mcap, "minimal"))
+            runs[4].append(baseline(args.scenario))
     report(columns, args.repeat)
     return 0
 
