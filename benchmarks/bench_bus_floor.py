@@ -16,6 +16,10 @@ each part is still decoded with its own validating decoder. A third is the least
 lockstep run of four processes can exchange: one message from the simulator to each agent
 (the clock) and one back (the command).
 
+Two half floors split the real run's time between its sides: the real simulator with the
+agents replayed, and the simulator replayed with the real agents (the replayed bytes are the
+run's own, so the real side sees and decides exactly what it did in the run).
+
 Beside them, in the same run and alternating with them: the real distributed run and the
 same world and strategy in one process with no bus. The real run cannot be faster than its
 floor plus the work on its critical path; the table says how far a target such as a real-time
@@ -202,6 +206,7 @@ class FloorAgent:
     done: asyncio.Event = field(default_factory=asyncio.Event)
     next_tick: int = 0
     cpu_at_tick0_s: float = 0.0
+    wall_at_tick0_s: float = 0.0
 
     def step(self) -> None:
         last = max(self.script)
@@ -212,6 +217,7 @@ class FloorAgent:
                 return
             if tick == 0:
                 self.cpu_at_tick0_s = time.process_time()
+                self.wall_at_tick0_s = time.perf_counter()
             self.inputs.arrived.pop(tick - 2, None)
             for key, payload in self.script.get(tick, []):  # one burst, as the real agent's
                 self.bus.put(self.prefix + key, payload)
@@ -229,8 +235,14 @@ async def agent_main(args: argparse.Namespace) -> None:
             bus.subscribe(prefix + key, agent.inputs.handler(prefix + key, prefix, agent.step))
         bus.declare_alive(f"{prefix}alive/{args.role}")
         await agent.done.wait()
-        cpu = time.process_time() - agent.cpu_at_tick0_s
-        print(json.dumps({"role": args.role, "cpu_s": cpu, "rejected": agent.inputs.rejected}))
+        row = {
+            "role": args.role,
+            "cpu_s": time.process_time() - agent.cpu_at_tick0_s,
+            "wall_s": time.perf_counter() - agent.wall_at_tick0_s,
+            "ticks": max(script),  # from its tick 0 to its last: the sim's last tick is unanswered
+            "rejected": agent.inputs.rejected,
+        }
+        print(json.dumps(row))
         await asyncio.sleep(0.2)  # let the last command leave
 
 
@@ -297,17 +309,48 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def floor(mcap: str, pattern: str) -> dict[str, Any]:
+def floor(mcap: str, pattern: str, real: str | None = None, scenario: str = "") -> dict[str, Any]:
+    """One floor run. ``real``: "sim" or "agents" runs that side as the real processes (the
+    other side replays its bytes), which splits the real run's time between the two."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_id = f"floor-{pattern}-{time.monotonic_ns()}"
     common = ["--mcap", mcap, "--pattern", pattern, "--endpoint", endpoint, "--run-id", run_id]
     me = [sys.executable, str(Path(__file__).resolve()), "--process"]
+    pushwatch = [sys.executable, "-m", "pushwatch"]
+    bus = ["--run-id", run_id]
+    sim_cmd = (
+        [*pushwatch, "sim", scenario, *bus, "--mode", "router", "--listen", endpoint]
+        if real == "sim"
+        else [*me, "sim", *common]
+    )
+    agent_cmds = [
+        [
+            *pushwatch,
+            "agent",
+            role,
+            scenario,
+            *bus,
+            "--connect",
+            endpoint,
+            "--connect-timeout-s",
+            "60",
+        ]
+        if real == "agents"
+        else [*me, role, *common]
+        for role in ROBOTS
+    ]
     procs = [
-        subprocess.Popen([*me, role, *common], stdout=subprocess.PIPE, text=True, cwd=ROOT)
-        for role in ("sim", *ROBOTS)
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=ROOT)
+        for cmd in (sim_cmd, *agent_cmds)
     ]
     try:
-        outs = [p.communicate(timeout=120)[0] for p in procs]
+        if real == "agents":  # real agents run until a summary comes: the floor sends none
+            outs = [procs[0].communicate(timeout=120)[0]]
+            for p in procs[1:]:
+                p.terminate()
+                p.communicate(timeout=30)
+        else:
+            outs = [p.communicate(timeout=120)[0] for p in procs]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -315,23 +358,22 @@ def floor(mcap: str, pattern: str) -> dict[str, Any]:
                 p.wait()
     if any(p.returncode != 0 for p in procs):
         raise SystemExit(f"floor ({pattern}) failed: exit codes {[p.returncode for p in procs]}")
-    rows = {row["role"]: row for row in map(_result_line, outs)}
-    sim = rows["sim"]
-    per_tick = sim["wall_s"] / sim["ticks"]
-    result = {
-        "ms_per_tick": per_tick * 1e3,
-        "real_time_factor": CONTROL_PERIOD_S / per_tick,
-        "cpu_ms_per_tick": sum(r["cpu_s"] for r in rows.values()) / sim["ticks"] * 1e3,
-    }
-    for role, row in rows.items():
-        result[f"{role}_cpu_ms_per_tick"] = row["cpu_s"] / sim["ticks"] * 1e3
+    rows = {row["role"]: row for row in map(_result_line, outs) if row}
+    timer = rows["sim"] if "sim" in rows else max(rows.values(), key=lambda r: r["wall_s"])
+    ticks = timer["ticks"]
+    per_tick = timer["wall_s"] / ticks
+    result = {"ms_per_tick": per_tick * 1e3, "real_time_factor": CONTROL_PERIOD_S / per_tick}
+    if real is None:
+        result["cpu_ms_per_tick"] = sum(r["cpu_s"] for r in rows.values()) / ticks * 1e3
+        for role, row in rows.items():
+            result[f"{role}_cpu_ms_per_tick"] = row["cpu_s"] / ticks * 1e3
     return result
 
 
 def _result_line(output: str) -> dict[str, Any]:
     """A floor process's figures: its one JSON line (Zenoh may log around it)."""
     lines = [line for line in output.splitlines() if line.startswith('{"role"')]
-    row: dict[str, Any] = json.loads(lines[-1])
+    row: dict[str, Any] = json.loads(lines[-1]) if lines else {}  # {}: a real process
     return row
 
 
@@ -369,23 +411,23 @@ def report(columns: dict[str, list[dict[str, Any]]], repeat: int) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"per control tick, median of {repeat}")
-    table.add_column("")
-    for name in columns:
-        table.add_column(name, justify="right")
     figures = [
-        ("ms_per_tick", "wall ms / tick", "{:.2f}"),
-        ("real_time_factor", "real-time factor", "{:.1f}"),
-        ("cpu_ms_per_tick", "CPU ms / tick, all processes", "{:.2f}"),
-        ("sim_cpu_ms_per_tick", "  simulator", "{:.2f}"),
-        *[(f"{r}_cpu_ms_per_tick", f"  {r}", "{:.2f}") for r in ROBOTS],
+        ("ms_per_tick", "wall ms/tick", "{:.2f}"),
+        ("real_time_factor", "RTF", "{:.1f}"),
+        ("cpu_ms_per_tick", "CPU ms/tick", "{:.2f}"),
+        ("sim_cpu_ms_per_tick", "sim", "{:.2f}"),
+        *[(f"{r}_cpu_ms_per_tick", r, "{:.2f}") for r in ROBOTS],
     ]
-    for key, label, fmt in figures:
+    table = Table(title=f"per control tick, median of {repeat} (CPU: all threads, ticks only)")
+    table.add_column("setup")
+    for _, label, _ in figures:
+        table.add_column(label, justify="right")
+    for name, rows in columns.items():
         cells = [
-            fmt.format(median(rows, key)) if key in rows[0] else "-" for rows in columns.values()
+            fmt.format(median(rows, key)) if key in rows[0] else "-" for key, _, fmt in figures
         ]
-        table.add_row(label, *cells)
-    Console().print(table)
+        table.add_row(name, *cells)
+    Console(width=120).print(table)
 
 
 def main() -> int:
@@ -405,6 +447,8 @@ def main() -> int:
         "floor: same bytes, no work": [],
         "floor: same bytes, bundled": [],
         "floor: 1 message each way": [],
+        "real simulator, replayed agents": [],
+        "replayed simulator, real agents": [],
         "1 process, no bus": [],
     }
     runs = list(columns.values())
@@ -416,7 +460,9 @@ def main() -> int:
             runs[1].append(floor(mcap, "pushwatch"))
             runs[2].append(floor(mcap, "bundled"))
             runs[3].append(floor(mcap, "minimal"))
-            runs[4].append(baseline(args.scenario))
+            runs[4].append(floor(mcap, "pushwatch", real="sim", scenario=args.scenario))
+            runs[5].append(floor(mcap, "pushwatch", real="agents", scenario=args.scenario))
+            runs[6].append(baseline(args.scenario))
     report(columns, args.repeat)
     return 0
 
