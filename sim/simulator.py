@@ -190,11 +190,18 @@ class Simulator:
         self.pub.event(self.keys.faults(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
 
     def publish_sensors(self) -> None:
-        with self.pub.burst():
-            self._publish_sensors()
+        """The tick's sensors and clock in one burst, then the ground truth.
 
-    def _publish_sensors(self) -> None:
+        The truth is built after the burst has left: only observers (recorder, progress) read
+        it, and inside the burst its building (poses, deviation, the message) held back every
+        sensor put, which the agents wait for.
+        """
         tick, stamp = self.world.tick, self.stamp_ns
+        with self.pub.burst():
+            self._publish_sensors(tick, stamp)
+        self._publish_truth(tick, stamp)
+
+    def _publish_sensors(self, tick: int, stamp: int) -> None:
         for robot in ROBOTS:
             p = self.world.pose(robot)
             key = self.keys.pose(robot)
@@ -228,9 +235,6 @@ class Simulator:
                 clock=self.opts.clock,
             ),
         )
-        # After the clock: only observers (recorder, progress) read it, the agents need not
-        # wait for its put.
-        self._publish_truth(tick, stamp)
 
     def _publish_watcher_sensors(self, tick: int, stamp: int) -> None:
         scan = self.world.lidar(WATCHER)
