@@ -34,7 +34,6 @@ import argparse
 import asyncio
 import json
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -50,6 +49,7 @@ import msgspec
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.bench_run import baseline, median, pushwatch_run  # noqa: E402
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, partner_of  # noqa: E402
@@ -378,14 +378,7 @@ def _result_line(output: str) -> dict[str, Any]:
 
 
 def real_run(scenario: str, record: str | None = None) -> dict[str, Any]:
-    rec = ["--record", record] if record else ["--no-record"]
-    out = subprocess.run(
-        [sys.executable, "-m", "pushwatch", "run", scenario, "--json", "--no-progress", *rec],
-        capture_output=True, text=True, cwd=ROOT, check=False,
-    )  # fmt: skip
-    if out.returncode != 0:
-        raise SystemExit(f"run failed ({out.returncode}): {out.stderr[-2000:]}")
-    summary: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    summary = pushwatch_run(scenario, record)
     # The run's CPU figures cover each process's whole life (imports, session, start-up): not
     # comparable per tick, so only the time of the ticks themselves is taken.
     return {
@@ -394,17 +387,12 @@ def real_run(scenario: str, record: str | None = None) -> dict[str, Any]:
     }
 
 
-def baseline(scenario: str) -> dict[str, Any]:
-    from tests.harness.closed_loop import run
-
-    started = time.perf_counter()
-    result = run(scenario, 0)
-    per_tick = (time.perf_counter() - started) / result.ticks
-    return {"ms_per_tick": per_tick * 1e3, "real_time_factor": CONTROL_PERIOD_S / per_tick}
-
-
-def median(rows: list[dict[str, Any]], key: str) -> float:
-    return statistics.median(float(r[key]) for r in rows)
+def one_process(scenario: str) -> dict[str, Any]:
+    result = baseline(scenario)
+    return {
+        "ms_per_tick": 1e3 / result["ticks_per_s"],
+        "real_time_factor": result["real_time_factor"],
+    }
 
 
 def report(columns: dict[str, list[dict[str, Any]]], repeat: int) -> None:
@@ -462,7 +450,7 @@ def main() -> int:
             runs[3].append(floor(mcap, "minimal"))
             runs[4].append(floor(mcap, "pushwatch", real="sim", scenario=args.scenario))
             runs[5].append(floor(mcap, "pushwatch", real="agents", scenario=args.scenario))
-            runs[6].append(baseline(args.scenario))
+            runs[6].append(one_process(args.scenario))
     report(columns, args.repeat)
     return 0
 

@@ -30,11 +30,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def distributed(scenario: str, record: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
-        rec = ["--record", str(Path(tmp) / "bench.mcap")] if record else ["--no-record"]
-        out = subprocess.run(
-            [sys.executable, "-m", "pushwatch", "run", scenario, "--json", "--no-progress", *rec],
-            capture_output=True, text=True, cwd=ROOT, check=False,
-        )  # fmt: skip
+        return pushwatch_run(scenario, str(Path(tmp) / "bench.mcap") if record else None)
+
+
+def pushwatch_run(scenario: str, record_to: str | None) -> dict[str, Any]:
+    """`pushwatch run SCENARIO --json` (recording to ``record_to``, if given): its summary."""
+    rec = ["--record", record_to] if record_to else ["--no-record"]
+    out = subprocess.run(
+        [sys.executable, "-m", "pushwatch", "run", scenario, "--json", "--no-progress", *rec],
+        capture_output=True, text=True, cwd=ROOT, check=False,
+    )  # fmt: skip
     if out.returncode != 0:
         raise SystemExit(f"run failed ({out.returncode}): {out.stderr[-2000:]}")
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])

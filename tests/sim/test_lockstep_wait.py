@@ -31,9 +31,12 @@ def _simulator(bus: object, run_id: str) -> Simulator:
     return sim
 
 
-def _command(robot: str, tick: int) -> bytes:
-    header = Sequencer(robot).header(tick, 0)
-    return codec.encode(m.WheelCommand(header=header, robot=robot, phi_l_radps=1, phi_r_radps=1))
+def _answer(sim: Simulator, tick: int, robots: list[str]) -> None:
+    """The commands of ``robots`` for ``tick`` arrive, as from the bus."""
+    for robot in robots:
+        header = Sequencer(robot).header(tick, 0)
+        cmd = m.WheelCommand(header=header, robot=robot, phi_l_radps=1, phi_r_radps=1)
+        sim.commands.on_message(sim.keys.command(robot), codec.encode(cmd))
 
 
 def test_the_wait_ends_when_every_live_agent_has_answered_the_tick(
@@ -46,7 +49,7 @@ def test_the_wait_ends_when_every_live_agent_has_answered_the_tick(
             for robot in ROBOTS:
                 await asyncio.sleep(0.01)
                 assert not waiting.done()  # still owed by the robots not yet heard
-                sim.commands.on_message(sim.keys.command(robot), _command(robot, 0))
+                _answer(sim, 0, [robot])
             await asyncio.wait_for(waiting, DEADLINE_S / 2)  # well before the deadline
             return sim
 
@@ -60,8 +63,7 @@ def test_an_agent_gone_is_not_waited_for(router: str, run_id: str) -> None:
         with open_bus(BusConfig(connect=(router,)), asyncio.get_running_loop()) as bus:
             sim = _simulator(bus, run_id)
             waiting = asyncio.create_task(sim.wait_for_commands(0))
-            for robot in ROBOTS[:2]:
-                sim.commands.on_message(sim.keys.command(robot), _command(robot, 0))
+            _answer(sim, 0, list(ROBOTS[:2]))
             await asyncio.sleep(0.01)
             assert not waiting.done()
             sim.liveness.on_change(sim.keys.alive(ROBOTS[2]), False)
@@ -77,6 +79,7 @@ def test_a_hung_agent_trips_the_deadline_once_and_the_run_is_no_longer_determini
     router: str, run_id: str
 ) -> None:
     hung = ROBOTS[1]
+    others = [robot for robot in ROBOTS if robot != hung]
 
     async def body() -> tuple[Simulator, list[m.Event], float, float]:
         loop = asyncio.get_running_loop()
@@ -86,17 +89,13 @@ def test_a_hung_agent_trips_the_deadline_once_and_the_run_is_no_longer_determini
                 RunKeys(run_id).all_events, lambda _k, p: events.append(codec.decode(m.Event, p))
             )
             sim = _simulator(bus, run_id)
-            for robot in ROBOTS:
-                if robot != hung:
-                    sim.commands.on_message(sim.keys.command(robot), _command(robot, 0))
+            _answer(sim, 0, others)
             started = loop.time()
             await asyncio.wait_for(sim.wait_for_commands(0), 10 * DEADLINE_S)
             first_wait = loop.time() - started
             # The next tick: the hung agent is not waited for again (its robot stands still).
             sim.commands.current_tick = 1
-            for robot in ROBOTS:
-                if robot != hung:
-                    sim.commands.on_message(sim.keys.command(robot), _command(robot, 1))
+            _answer(sim, 1, others)
             started = loop.time()
             await asyncio.wait_for(sim.wait_for_commands(1), 10 * DEADLINE_S)
             second_wait = loop.time() - started
