@@ -13,23 +13,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushwatch", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from pushwatch import launcher
+    from pushwatch.launch import launcher
 
     launcher.add_arguments(sub.add_parser("run", help="run a scenario as separate processes"))
 
-    from sim import simulator
+    from pushwatch.nodes import simulator
 
     simulator.add_arguments(sub.add_parser("sim", help="the simulator process alone"))
 
-    from agents import shell
+    from pushwatch.nodes import agent_shell
 
     agent = sub.add_parser("agent", help="one robot's agent process alone")
     agent.add_argument("robot", choices=(WATCHER, *PUSHERS))
-    shell.add_arguments(agent)
+    agent_shell.add_arguments(agent)
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
 
-    from pushwatch.recording import recorder
+    from pushwatch.nodes import recorder
 
     recorder.add_arguments(sub.add_parser("record", help="record a run's messages to MCAP"))
     info = sub.add_parser("info", help="per-channel counts, rates and gaps of a recording")
@@ -44,13 +44,13 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--json", action="store_true", help="one JSON object as the last line")
     analyze.add_argument("--no-animation", action="store_true", help="skip the GIF")
 
-    from pushwatch import sweep
+    from pushwatch.launch import sweep
 
     sweep.add_arguments(
         sub.add_parser("sweep", help="robustness sweep over fault levels and seeds")
     )
 
-    from pushwatch import resim
+    from pushwatch.analysis import resim
 
     resim.add_arguments(sub.add_parser("resim", help="re-run a recording's world and compare"))
     recover = sub.add_parser("recover", help="rebuild a recording whose writer was killed")
@@ -66,28 +66,28 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "run":
-        from pushwatch import launcher
+        from pushwatch.launch import launcher
 
         return launcher.main(args)
     if args.command == "sim":
-        from sim import simulator
+        from pushwatch.nodes import simulator
 
         return simulator.main(args)
     if args.command == "agent":
         if args.robot == WATCHER:
-            from agents import watcher_agent
+            from pushwatch.nodes import watcher
 
-            return watcher_agent.main(args)
-        from agents import pusher_agent
+            return watcher.main(args)
+        from pushwatch.nodes import pusher
 
-        return pusher_agent.main(args, args.robot)
+        return pusher.main(args, args.robot)
     if args.command == "scenarios":
-        from sim.scenario import builtin_names
+        from bus_schemas.scenario import builtin_names
 
         print("\n".join(builtin_names()))
         return 0
     if args.command == "record":
-        from pushwatch.recording import recorder
+        from pushwatch.nodes import recorder
 
         return recorder.main(args)
     if args.command == "info":
@@ -109,15 +109,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.file, out_dir=args.out, as_json=args.json, animate=not args.no_animation
         )
     if args.command == "sweep":
-        from pushwatch import sweep
+        from pushwatch.launch import sweep
 
         return sweep.main(args)
     if args.command == "resim":
-        from pushwatch import resim
+        from pushwatch.analysis import resim
 
         return resim.main(args)
     if args.command == "router":
-        from pushwatch.router import main as router_main
+        from pushwatch.nodes.router import main as router_main
 
         return router_main(args)
     return 2

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 
+from bus_schemas.geometry import box_corners
+
 Point = tuple[float, float]
 Polygon = Sequence[Point]
 
@@ -66,16 +68,6 @@ class DeviationTracker:
 
 
 # ---------------------------------------------------------------------- planar geometry
-
-
-def box_corners(
-    x_m: float, y_m: float, theta_rad: float, width_m: float, depth_m: float
-) -> list[Point]:
-    """Corners (counter-clockwise) of a box whose depth lies along its heading θ."""
-    c, s = math.cos(theta_rad), math.sin(theta_rad)
-    hd, hw = depth_m / 2.0, width_m / 2.0
-    local = ((-hd, -hw), (hd, -hw), (hd, hw), (-hd, hw))
-    return [(x_m + c * u - s * v, y_m + s * u + c * v) for u, v in local]
 
 
 def point_segment_distance(p: Point, a: Point, b: Point) -> float:

@@ -12,18 +12,11 @@ zero sigma a reading is exact and its stream is never drawn from.
 
 from __future__ import annotations
 
-import math
 import random
 from typing import NamedTuple
 
-from sim.scenario import NoiseSpec
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """The same direction, in [-π, π)."""
-    return (angle_rad + math.pi) % TWO_PI - math.pi
+from bus_schemas.geometry import wrap_angle
+from bus_schemas.scenario import NoiseSpec
 
 
 class PoseReading(NamedTuple):

@@ -28,8 +28,9 @@ import pymunk
 from pymunk._chipmunk_cffi import ffi as _ffi
 from pymunk._chipmunk_cffi import lib as _chipmunk
 
+from bus_schemas.geometry import wrap_angle
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
-from sim.scenario import InitialPose, ObstacleSpec, RobotParams, Scenario
+from bus_schemas.scenario import InitialPose, ObstacleSpec, RobotParams, Scenario
 from sim.sensors import (
     BoxReading,
     LidarReading,
@@ -38,7 +39,6 @@ from sim.sensors import (
     SensorNoise,
     TargetReading,
     Truth,
-    wrap_angle,
 )
 
 __all__ = [

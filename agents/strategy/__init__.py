@@ -22,7 +22,7 @@ from agents.strategy.formation import (
     formation_step,
     initial_formation_state,
 )
-from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot, wrap_angle
+from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
 from agents.strategy.mapping import (
     DestinationEstimate,
     ObstacleMap,
@@ -48,6 +48,7 @@ from agents.strategy.watcher import (
     watcher_step,
 )
 from agents.strategy.wheels import PusherSide, Turn, WheelSpeeds, satisfies_eq5
+from bus_schemas.geometry import wrap_angle
 
 __all__ = [
     "Avoidance",

@@ -68,13 +68,13 @@ from agents.strategy.geometry import (
     to_local,
     to_world,
     virtual_robot,
-    wrap_angle,
 )
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Event, Mode, next_mode
 from agents.strategy.point_index import PointIndex, index_points, near
 from agents.strategy.wheels import Turn, turn_radius_about_virtual_m
-from sim.scenario import BoxSpec, RobotParams, StrategyParams
+from bus_schemas.geometry import wrap_angle
+from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
 # Defaults for parameters StrategyParams does not (yet) carry.
 DONE_DISTANCE_M = 0.5  # box estimate this close to the destination: stop pushing (sim ends at 1 m)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-TWO_PI = 2.0 * math.pi
+from bus_schemas.geometry import wrap_angle
 
 
 class Point(NamedTuple):
@@ -25,11 +25,6 @@ class Pose(NamedTuple):
     x_m: float
     y_m: float
     theta_rad: float
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """The same direction in [-π, π)."""
-    return (angle_rad + math.pi) % TWO_PI - math.pi
 
 
 def distance(a: Point | Pose, b: Point | Pose) -> float:

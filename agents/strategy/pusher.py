@@ -33,7 +33,7 @@ from agents.strategy.wheels import (
     side_sign,
     turn_wheels,
 )
-from sim.scenario import BoxSpec, RobotParams, StrategyParams
+from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
 CONTACT_SLACK = 0.04  # fraction a pusher in contact runs slower than the law
 ALONG_GAIN_PER_M = 3.0  # fraction slower per metre ahead of the partner

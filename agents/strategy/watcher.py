@@ -49,7 +49,7 @@ from agents.strategy.mapping import (
 from agents.strategy.modes import WATCHER_TRANSITIONS, WatcherEvent, WatcherMode
 from agents.strategy.point_index import near
 from agents.strategy.wheels import STOPPED, Turn, WheelSpeeds
-from sim.scenario import RobotParams, SensorSpec, StrategyParams
+from bus_schemas.scenario import RobotParams, SensorSpec, StrategyParams
 
 WATCHER_CLEARANCE_M = 0.2  # beyond its radius, to any mapped point in its path
 WATCHER_LOOKAHEAD_M = 1.0  # Eq. (12) looks this far ahead

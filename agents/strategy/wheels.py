@@ -26,7 +26,7 @@ import math
 from enum import IntEnum
 from typing import Literal, NamedTuple
 
-from sim.scenario import RobotParams, StrategyParams
+from bus_schemas.scenario import RobotParams, StrategyParams
 
 PusherSide = Literal["left", "right"]
 TurnModel = Literal["common_centre", "paper_eq13", "rigid_pivot"]

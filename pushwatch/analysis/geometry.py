@@ -9,8 +9,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from bus_schemas.geometry import box_offsets
+
 __all__ = [
-    "box_corners",
+    "box_outlines",
     "box_polygon_clearance",
     "circle_polygon_clearance",
     "points_in_polygon",
@@ -23,11 +25,10 @@ BoolArray = npt.NDArray[np.bool_]
 _BATCH = 4096  # ticks per batch: bounds memory for long runs and big polygons
 
 
-def box_corners(pose: FloatArray, width_m: float, depth_m: float) -> FloatArray:
+def box_outlines(pose: FloatArray, width_m: float, depth_m: float) -> FloatArray:
     """(n, 4, 2) corners, counter-clockwise, of boxes at poses (n, 3): depth along θ."""
     pose = np.asarray(pose, dtype=np.float64).reshape(-1, 3)
-    hd, hw = depth_m / 2.0, width_m / 2.0
-    local = np.array([(-hd, -hw), (hd, -hw), (hd, hw), (-hd, hw)])
+    local = np.array(box_offsets(width_m, depth_m))
     c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
     x = pose[:, 0][:, None] + c * local[None, :, 0] - s * local[None, :, 1]
     y = pose[:, 1][:, None] + s * local[None, :, 0] + c * local[None, :, 1]
@@ -93,7 +94,7 @@ def box_polygon_clearance(
     hd, hw = depth_m / 2.0, width_m / 2.0
     for start in range(0, pose.shape[0], _BATCH):
         chunk = pose[start : start + _BATCH]
-        corners = box_corners(chunk, width_m, depth_m)  # (n, 4, 2)
+        corners = box_outlines(chunk, width_m, depth_m)  # (n, 4, 2)
         c1, c2 = corners, np.roll(corners, -1, axis=1)
         # box corners against polygon edges, polygon vertices against box edges
         gap_a = points_segments_distance(corners, pa, pb).min(axis=(1, 2))

@@ -12,7 +12,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.patches import Circle, Polygon
 
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
-from pushwatch.analysis.geometry import box_corners
+from pushwatch.analysis.geometry import box_outlines
 from pushwatch.analysis.timeline import FloatArray, TimedEvent, Timeline
 
 ROBOT_COLOURS = {WATCHER: "#1f77b4", PUSHER_LEFT: "#2ca02c", PUSHER_RIGHT: "#ff7f0e"}
@@ -80,7 +80,7 @@ def draw_obstacles(ax: Axes, timeline: Timeline, *, label: bool = True) -> None:
 
 
 def box_outline(pose: Sequence[float] | FloatArray, width_m: float, depth_m: float) -> FloatArray:
-    corners: FloatArray = box_corners(np.asarray(pose, dtype=np.float64), width_m, depth_m)[0]
+    corners: FloatArray = box_outlines(np.asarray(pose, dtype=np.float64), width_m, depth_m)[0]
     return corners
 
 

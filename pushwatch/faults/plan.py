@@ -2,7 +2,7 @@
 
 A plan is addressed by name (a file shipped in ``pushwatch/faults/plans/``) or by path. A bad
 file raises :class:`FaultPlanError` whose one-line message names the file, the field path and
-what was expected, in the style of :mod:`sim.scenario`.
+what was expected, in the style of :mod:`bus_schemas.scenario`.
 
 Every ``[[rule]]`` has exactly one action. Message actions (drop, delay, duplicate, reorder,
 partition) are decided on the receiving side by :class:`pushwatch.faults.engine.FaultEngine`;
@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Literal, get_args
 
 import msgspec
 from msgspec import Meta
 
+from bus_schemas.files import ConfigError, ShippedFiles
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, SIMULATOR, WATCHER
-from pushwatch.shipped import ShippedFiles
 
 RECORDER = "recorder"
 PROCESSES = (SIMULATOR, WATCHER, PUSHER_LEFT, PUSHER_RIGHT, RECORDER)
@@ -181,11 +180,11 @@ class FaultPlan(Spec, frozen=True, kw_only=True):
         return tuple(r for r in self.rules if r.is_process_fault)
 
 
-class FaultPlanError(Exception):
+class FaultPlanError(ConfigError):
     """A fault plan that cannot be used; the message is one line meant for the user."""
 
 
-SHIPPED = ShippedFiles("pushwatch.faults", "plans", "fault plan")
+SHIPPED = ShippedFiles("pushwatch.faults", "plans", "fault plan", FaultPlanError)
 
 
 def builtin_names() -> list[str]:
@@ -195,19 +194,11 @@ def builtin_names() -> list[str]:
 
 def resolve(name_or_path: str) -> Path:
     """A shipped plan by name, or a file by path."""
-    found = SHIPPED.resolve(name_or_path)
-    if isinstance(found, str):
-        raise FaultPlanError(found)
-    return found
+    return SHIPPED.resolve(name_or_path)
 
 
 def load(name_or_path: str | Path) -> FaultPlan:
-    path = resolve(str(name_or_path))
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise FaultPlanError(f"{path}: cannot read: {err.strerror}") from None
-    return _decode(raw, str(path))
+    return _decode(*SHIPPED.read(str(name_or_path)))
 
 
 def loads(text: str, source: str = "<fault plan>") -> FaultPlan:
@@ -228,14 +219,7 @@ def _with_choices(message: str) -> str:
 
 
 def _decode(raw: bytes, source: str) -> FaultPlan:
-    try:
-        tables: dict[str, Any] = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise FaultPlanError(f"{source}: not valid TOML: {err}") from None
-    try:
-        plan = msgspec.convert(tables, FaultPlan)
-    except msgspec.ValidationError as err:
-        raise FaultPlanError(f"{source}: {_with_choices(str(err))}") from None
+    plan = SHIPPED.decode(raw, source, FaultPlan, _with_choices)
     problem = _first_problem(plan)
     if problem is not None:
         field, what = problem

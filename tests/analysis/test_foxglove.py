@@ -12,7 +12,8 @@ import pytest
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from pushwatch.recording.foxglove import (
+from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
+from pushwatch.viz.foxglove import (
     SCENE_SCHEMA_NAME,
     SceneStream,
     foxglove_layout,
@@ -22,7 +23,6 @@ from pushwatch.recording.foxglove import (
     scene_topic,
     scene_update,
 )
-from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
 from tests.analysis import synthetic as syn
 
 REPO = Path(__file__).resolve().parents[2]
@@ -162,7 +162,7 @@ def test_writer_registers_an_explicit_schema_once(tmp_path: Path) -> None:
 
 
 def test_the_recorder_writes_the_scene_after_ground_truth(tmp_path: Path) -> None:
-    from pushwatch.recording.recorder import Recorder
+    from pushwatch.nodes.recorder import Recorder
 
     source = syn.write_synthetic(tmp_path / "src.mcap")
     keys = RunKeys(syn.RUN_ID)
@@ -183,7 +183,7 @@ def test_the_recorder_writes_the_scene_after_ground_truth(tmp_path: Path) -> Non
 def test_recorder_survives_a_broken_view(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from pushwatch.recording.recorder import Recorder
+    from pushwatch.nodes.recorder import Recorder
 
     class Broken(SceneStream):
         def feed(self, key: str, payload: bytes) -> bytes | None:

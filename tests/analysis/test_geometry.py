@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pushwatch.analysis.geometry import (
-    box_corners,
+    box_outlines,
     box_polygon_clearance,
     circle_polygon_clearance,
     points_in_polygon,
@@ -23,9 +23,9 @@ def clearance(x: float, y: float, theta: float, polygon: np.ndarray = SQUARE) ->
 
 
 def test_corners_put_the_depth_along_the_heading() -> None:
-    corners = box_corners(np.array([[0.0, 0.0, 0.0]]), WIDTH, DEPTH)[0]
+    corners = box_outlines(np.array([[0.0, 0.0, 0.0]]), WIDTH, DEPTH)[0]
     assert corners[:, 0].max() == 0.4 and corners[:, 1].max() == 0.8
-    turned = box_corners(np.array([[0.0, 0.0, math.pi / 2]]), WIDTH, DEPTH)[0]
+    turned = box_outlines(np.array([[0.0, 0.0, math.pi / 2]]), WIDTH, DEPTH)[0]
     assert turned[:, 0].max() == pytest.approx(0.8) and turned[:, 1].max() == pytest.approx(0.4)
 
 

@@ -8,11 +8,11 @@ from typing import Any
 import msgspec
 
 from agents import strategy as core
-from agents.pusher_agent import SharedPoints
-from agents.watcher_agent import Watcher
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from sim.scenario import load_agent_view
+from bus_schemas.scenario import load_agent_view
+from pushwatch.nodes.pusher import SharedPoints
+from pushwatch.nodes.watcher import Watcher
 
 
 def decoded(points: list[tuple[float, float]]) -> list[m.Point]:

@@ -234,7 +234,9 @@ def test_ground_truth_never_reaches_an_agent(
             bus = stack.enter_context(open_bus(secured_router.config(agent), loop))
             bus.subscribe(keys.pose(agent), own_input)
             bus.subscribe(f"{keys.prefix}/truth/**", asks_truth)
-            bus.subscribe(keys.summary, asks_truth)  # what agents.shell.RunControl asks for
+            bus.subscribe(
+                keys.summary, asks_truth
+            )  # what pushwatch.nodes.agent_shell.RunControl asks for
             # Pitfall: ** covers the agent's inputs too, but is included in no rule of its own, so
             # it is refused whole. (Its own session: the router filters what it sends to each
             # session, and a session hands what it receives to all its matching subscribers.)

@@ -6,15 +6,15 @@ import sys
 import time
 from pathlib import Path
 
-from agents.shell import Membership
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys, sender_of
 from pushwatch.bus.ticks import TickBuffer
 from pushwatch.faults.schedule import process_faults, process_steps
-from pushwatch.launcher import Team
-from pushwatch.launcher_faults import ProcessFaultExecutor
-from sim.process_faults import DONE_KIND
+from pushwatch.launch.launcher import Team
+from pushwatch.launch.process_faults import ProcessFaultExecutor
+from pushwatch.nodes.agent_shell import Membership
+from pushwatch.nodes.process_faults import DONE_KIND
 from tests.faults.helpers import plan
 
 KEYS = RunKeys("r1")

@@ -13,9 +13,9 @@ from typing import Any
 import pytest
 from rich.console import Console
 
-from pushwatch import sweep
 from pushwatch.faults import Action, FaultEngine, load
-from pushwatch.sweep import Cell, RunRecord
+from pushwatch.launch import sweep
+from pushwatch.launch.sweep import Cell, RunRecord
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -37,8 +37,8 @@ from agents.strategy import (
 )
 from agents.strategy.wheels import satisfies_eq5
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
+from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
 from sim.metrics import ClearanceTracker, DeviationTracker
-from sim.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
 from sim.world import World
 
 MODERATE_NOISE = NoiseSpec(

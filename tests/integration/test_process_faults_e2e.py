@@ -12,8 +12,8 @@ from typing import TypeVar
 
 from bus_schemas import codec
 from bus_schemas import messages as m
+from bus_schemas.scenario import load_agent_view
 from pushwatch.recording import iter_messages
-from sim.scenario import load_agent_view
 from tests.integration.runs import RunResult, pushwatch, wait_until_gone
 
 M = TypeVar("M", bound=m.Message)

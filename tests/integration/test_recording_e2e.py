@@ -206,7 +206,7 @@ def test_resim_reproduces_the_recorded_trajectory_exactly(
 def test_resim_reports_where_a_changed_world_diverges(
     recorded_run: tuple[Path, dict[str, object]], tmp_path: Path
 ) -> None:
-    from sim.scenario import resolve
+    from bus_schemas.scenario import resolve
 
     path, _ = recorded_run
     heavier = tmp_path / "heavier_box.toml"

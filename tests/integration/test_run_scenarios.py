@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.scenario import resolve
+from bus_schemas.scenario import resolve
 from tests.integration.runs import pushwatch, wait_until_gone
 
 OWN = ["obstacle_left", "obstacle_right", "obstacles_row", "wall", "target_behind"]

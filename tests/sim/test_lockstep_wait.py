@@ -9,9 +9,9 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import ROBOTS, RunKeys
+from bus_schemas.scenario import load
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
-from sim.scenario import load
-from sim.simulator import Options, Simulator
+from pushwatch.nodes.simulator import Options, Simulator
 
 DEADLINE_S = 0.3
 

@@ -6,10 +6,10 @@ import math
 
 import pytest
 
+from bus_schemas.geometry import box_corners
 from sim.metrics import (
     ClearanceTracker,
     DeviationTracker,
-    box_corners,
     convex_polygons_overlap,
     point_polygon_distance,
     polygon_distance,

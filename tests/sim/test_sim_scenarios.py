@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from sim.metrics import box_corners, point_polygon_distance, polygon_distance
-from sim.scenario import Scenario, ScenarioError, builtin_names, load
+from bus_schemas.geometry import box_corners
+from bus_schemas.scenario import Scenario, ScenarioError, builtin_names, load
+from sim.metrics import point_polygon_distance, polygon_distance
 from sim.world import World, obstacle_vertices
 
 SHIPPED = builtin_names()
@@ -30,7 +31,7 @@ WATCHER_MARGIN_M = 0.25
 
 
 def scenario_file(name: str) -> Path:
-    return Path(str(resources.files("sim") / "scenarios" / f"{name}.toml"))
+    return Path(str(resources.files("bus_schemas") / "scenarios" / f"{name}.toml"))
 
 
 def polygons(scenario: Scenario) -> list[list[tuple[float, float]]]:

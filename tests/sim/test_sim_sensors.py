@@ -7,8 +7,9 @@ import random
 
 import pytest
 
-from sim.scenario import NoiseSpec
-from sim.sensors import PoseReading, SensorNoise, wrap_angle
+from bus_schemas.geometry import wrap_angle
+from bus_schemas.scenario import NoiseSpec
+from sim.sensors import PoseReading, SensorNoise
 
 
 class NoDrawsAllowed(SensorNoise):

@@ -16,7 +16,7 @@ import msgspec
 import pytest
 
 import sim.world as world_module
-from sim.scenario import Scenario, load
+from bus_schemas.scenario import Scenario, load
 from sim.sensors import PoseReading
 from sim.world import World
 
@@ -470,7 +470,7 @@ def test_runs_are_identical_across_processes() -> None:
         import sys
         sys.path.insert(0, sys.argv[1])
         from test_sim_world import drive_script
-        from sim.scenario import load
+        from bus_schemas.scenario import load
         from sim.world import World
         print(drive_script(World(load("noisy_static"), seed=7), 60))
         """

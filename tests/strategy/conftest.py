@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from agents.strategy import PerceptionView, Point, Pose
-from sim.scenario import BoxSpec, RobotParams, SensorSpec, StrategyParams
+from bus_schemas.scenario import BoxSpec, RobotParams, SensorSpec, StrategyParams
 
 PARAMS = StrategyParams()
 ROBOT = RobotParams()

@@ -9,7 +9,7 @@ import dataclasses
 import msgspec
 import pytest
 
-from sim.scenario import load
+from bus_schemas.scenario import load
 from tests.harness.closed_loop import MODERATE_NOISE, RunResult, run
 
 

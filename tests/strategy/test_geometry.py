@@ -14,8 +14,8 @@ from agents.strategy.geometry import (
     to_local,
     to_world,
     virtual_robot,
-    wrap_angle,
 )
+from bus_schemas.geometry import wrap_angle
 
 coords = st.floats(-1e3, 1e3, allow_nan=False)
 angles = st.floats(-20.0, 20.0, allow_nan=False)

@@ -30,13 +30,13 @@ from bus_schemas.keys import RunKeys
 from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import open_bus
-from pushwatch.recording.foxglove import (
+from pushwatch.recording.mcap_io import RecordingWriter
+from pushwatch.viz.foxglove import (
     SCENE_SCHEMA_NAME,
     SceneStream,
     scene_schema_bytes,
     scene_topic,
 )
-from pushwatch.recording.mcap_io import RecordingWriter
 
 RECORDER = "recorder"
 CHUNK_TIMER_S = 0.5
@@ -195,7 +195,7 @@ def run_metadata(args: argparse.Namespace) -> dict[str, dict[str, str]]:
 
 
 def _read_scenario(name_or_path: str) -> str:
-    from sim.scenario import ScenarioError, resolve
+    from bus_schemas.scenario import ScenarioError, resolve
 
     try:
         return resolve(name_or_path).read_text()

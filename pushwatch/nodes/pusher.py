@@ -19,7 +19,14 @@ from dataclasses import dataclass
 from typing import Literal, TypeVar
 
 from agents import strategy as core
-from agents.shell import (
+from bus_schemas import messages as m
+from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
+from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
+from pushwatch.bus import process
+from pushwatch.bus.outbox import Outbox
+from pushwatch.bus.ticks import TickBuffer
+from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.nodes.agent_shell import (
     Inbound,
     Membership,
     OneAtATime,
@@ -33,13 +40,6 @@ from agents.shell import (
     track_peer,
     withheld,
 )
-from bus_schemas import messages as m
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
-from pushwatch.bus import process
-from pushwatch.bus.outbox import Outbox
-from pushwatch.bus.ticks import TickBuffer
-from pushwatch.bus.zenoh_bus import Bus, open_bus
-from sim.scenario import AgentView, ScenarioError, load_agent_view
 
 M = TypeVar("M", bound=m.Message)
 Side = Literal["left", "right"]

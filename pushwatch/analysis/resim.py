@@ -21,8 +21,8 @@ import msgspec
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS
+from bus_schemas.scenario import Scenario, ScenarioError, load, loads
 from pushwatch.recording.mcap_io import RecordingError, iter_messages, read_metadata
-from sim.scenario import Scenario, ScenarioError, load, loads
 from sim.world import World
 
 

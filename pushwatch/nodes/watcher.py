@@ -13,7 +13,14 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
-from agents.shell import (
+from bus_schemas import messages as m
+from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
+from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
+from pushwatch.bus import process
+from pushwatch.bus.outbox import Outbox
+from pushwatch.bus.ticks import TickBuffer
+from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.nodes.agent_shell import (
     Inbound,
     Membership,
     OneAtATime,
@@ -27,13 +34,6 @@ from agents.shell import (
     report_rejections,
     track_peer,
 )
-from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
-from pushwatch.bus import process
-from pushwatch.bus.outbox import Outbox
-from pushwatch.bus.ticks import TickBuffer
-from pushwatch.bus.zenoh_bus import Bus, open_bus
-from sim.scenario import AgentView, ScenarioError, load_agent_view
 
 __all__ = ["add_arguments", "main"]
 

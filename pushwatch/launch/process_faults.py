@@ -17,7 +17,7 @@ from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.faults.plan import FaultPlan
 from pushwatch.faults.schedule import ProcessStep, process_faults, process_steps
-from sim.process_faults import DONE_KIND
+from pushwatch.nodes.process_faults import DONE_KIND
 
 
 class Processes(Protocol):

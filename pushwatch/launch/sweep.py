@@ -396,8 +396,8 @@ def out_dir(args: argparse.Namespace) -> Path:
 
 def _check_inputs(args: argparse.Namespace, keys: list[str]) -> str | None:
     """The scenario and the key expressions, checked before starting dozens of runs."""
+    from bus_schemas.scenario import ScenarioError, load
     from pushwatch.faults.plan import FaultPlanError, loads
-    from sim.scenario import ScenarioError, load
 
     try:
         load(args.scenario)

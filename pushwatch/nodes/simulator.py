@@ -22,13 +22,13 @@ from typing import Literal
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, SIMULATOR, WATCHER, RunKeys
+from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.faults.schedule import ProcessTimeline
+from pushwatch.nodes.process_faults import ProcessFaultError, ProcessFaults
 from sim.metrics import DeviationTracker
-from sim.process_faults import ProcessFaultError, ProcessFaults
-from sim.scenario import Scenario, ScenarioError, load
 from sim.world import World
 
 Clock = Literal["lockstep", "realtime"]

@@ -1,6 +1,6 @@
 """Scenario files: TOML decoded into frozen Structs, unknown fields forbidden.
 
-A scenario is addressed by name (a file shipped in ``sim/scenarios/``) or by path. A bad file
+A scenario is addressed by name (a file shipped in ``bus_schemas/scenarios/``) or by path. A bad file
 raises :class:`ScenarioError` whose message names the file, the field path and what was expected.
 
 Agents must not learn the obstacles or the truck from here (the paper's constraints 1 and 4):
@@ -10,16 +10,13 @@ they decode the same file through :class:`AgentView`, which has no such fields a
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
-from typing import Annotated, Literal, TypeVar
+from typing import Annotated, Literal
 
 import msgspec
 from msgspec import Meta
 
-from pushwatch.shipped import ShippedFiles
-
-_T = TypeVar("_T")
+from bus_schemas.files import ConfigError, ShippedFiles
 
 Positive = Annotated[float, Meta(gt=0.0, le=1.0e6)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1.0e6)]
@@ -167,11 +164,11 @@ class AgentView(msgspec.Struct, frozen=True, kw_only=True):
     sim: SimSpec = SimSpec()
 
 
-class ScenarioError(Exception):
+class ScenarioError(ConfigError):
     """A scenario that cannot be used; the message is one line meant for the user."""
 
 
-SHIPPED = ShippedFiles("sim", "scenarios", "scenario")
+SHIPPED = ShippedFiles("bus_schemas", "scenarios", "scenario", ScenarioError)
 
 
 def builtin_names() -> list[str]:
@@ -180,51 +177,30 @@ def builtin_names() -> list[str]:
 
 def resolve(name_or_path: str) -> Path:
     """A shipped scenario by name, or a file by path."""
-    found = SHIPPED.resolve(name_or_path)
-    if isinstance(found, str):
-        raise ScenarioError(found)
-    return found
-
-
-def _decode(path: Path, kind: type[_T]) -> _T:
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
-    return _decode_bytes(raw, str(path), kind)
-
-
-def _decode_bytes(raw: bytes, source: str, kind: type[_T]) -> _T:
-    try:
-        tables = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
-    try:
-        return msgspec.convert(tables, kind)
-    except msgspec.ValidationError as err:
-        raise ScenarioError(f"{source}: {err}") from None
+    return SHIPPED.resolve(name_or_path)
 
 
 def load(name_or_path: str) -> Scenario:
-    path = resolve(name_or_path)
-    scenario = _decode(path, Scenario)
-    _check_consistency(path, scenario)
-    return scenario
+    raw, source = SHIPPED.read(name_or_path)
+    return _checked(SHIPPED.decode(raw, source, Scenario), source)
 
 
 def loads(text: str, source: str) -> Scenario:
     """A scenario from TOML text (e.g. the copy a recording carries); ``source`` names it."""
-    scenario = _decode_bytes(text.encode(), source, Scenario)
-    _check_consistency(Path(source), scenario)
-    return scenario
+    return _checked(SHIPPED.decode(text.encode(), source, Scenario), source)
 
 
 def load_agent_view(name_or_path: str) -> AgentView:
-    return _decode(resolve(name_or_path), AgentView)
+    return SHIPPED.decode(*SHIPPED.read(name_or_path), AgentView)
 
 
 def loads_agent_view(text: str, source: str) -> AgentView:
-    return _decode_bytes(text.encode(), source, AgentView)
+    return SHIPPED.decode(text.encode(), source, AgentView)
+
+
+def _checked(scenario: Scenario, source: str) -> Scenario:
+    _check_consistency(Path(source), scenario)
+    return scenario
 
 
 def _check_consistency(path: Path, scenario: Scenario) -> None:

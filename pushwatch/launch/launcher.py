@@ -26,10 +26,10 @@ from typing import TypeVar
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router
-from pushwatch.launcher_faults import ProcessFaultExecutor
-from pushwatch.progress import ProgressView
-from sim.scenario import Scenario, ScenarioError, load
+from pushwatch.launch.process_faults import ProcessFaultExecutor
+from pushwatch.launch.progress import ProgressView
 
 M = TypeVar("M", bound=m.Message)
 
