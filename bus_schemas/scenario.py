@@ -1,7 +1,8 @@
 """Scenario files: TOML decoded into frozen Structs, unknown fields forbidden.
 
-A scenario is addressed by name (a file shipped in ``bus_schemas/scenarios/``) or by path. A bad file
-raises :class:`ScenarioError` whose message names the file, the field path and what was expected.
+A scenario is addressed by name (a file shipped in ``bus_schemas/scenarios/``) or by path. A bad
+file raises :class:`ScenarioError` whose message names the file, the field path and what was
+expected.
 
 Agents must not learn the obstacles or the truck from here (the paper's constraints 1 and 4):
 they decode the same file through :class:`AgentView`, which has no such fields at all.

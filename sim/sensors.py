@@ -1,8 +1,9 @@
-"""What the simulated sensors return, and their noise. Pure Python: no pymunk here.
+"""The simulated sensors' noise, and the ground truth's shape. Pure Python: no pymunk here.
 
-The readings are NamedTuples (cheap to build at every control tick, hashable, immutable) with the
-unit in every field name. Angles are wrapped to [-π, π) so that they stay bounded however many
-turns a robot makes.
+The readings themselves are the contract's messages (bus_schemas.messages: RobotPose, LidarScan,
+TargetSighting, BoxSensing): the world returns them as the simulator publishes them and the
+strategy reads them, one type from sensor to decision. Angles are wrapped to [-π, π) so that
+they stay bounded however many turns a robot makes.
 
 Noise is Gaussian, with the scenario's standard deviations, drawn from random streams that the
 World owns. Each (robot, sensor) pair has its own stream, seeded from the run's seed and the
@@ -16,51 +17,8 @@ import random
 from typing import NamedTuple
 
 from bus_schemas.geometry import wrap_angle
+from bus_schemas.messages import Pose2, RobotTruth
 from bus_schemas.scenario import NoiseSpec
-
-
-class PoseReading(NamedTuple):
-    """A planar pose in the world frame; theta is the heading, counter-clockwise from +x."""
-
-    x_m: float
-    y_m: float
-    theta_rad: float
-
-
-class LidarReading(NamedTuple):
-    """Ranges counter-clockwise from ``angle_min_rad`` (robot frame); no return = range_max_m."""
-
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_max_m: float
-    ranges_m: tuple[float, ...]
-
-
-class TargetReading(NamedTuple):
-    """The truck centre in the watcher frame. Range and bearing are 0.0 when not visible."""
-
-    visible: bool
-    range_m: float
-    bearing_rad: float
-
-
-class BoxReading(NamedTuple):
-    """A pusher's front fan: distance from the robot's surface to the box along each ray.
-
-    A ray that sees no box (nothing there, or an obstacle in front of it) reads ``range_max_m``.
-    """
-
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_max_m: float
-    ranges_m: tuple[float, ...]
-    in_contact: bool
-
-
-class RobotTruth(NamedTuple):
-    name: str
-    pose: PoseReading
-    box_contact: bool
 
 
 class Truth(NamedTuple):
@@ -68,9 +26,9 @@ class Truth(NamedTuple):
 
     tick: int
     sim_time_ns: int
-    box: PoseReading
-    truck: PoseReading
-    robots: tuple[RobotTruth, ...]
+    box: Pose2
+    truck: Pose2
+    robots: list[RobotTruth]
 
 
 class SensorNoise:
@@ -91,7 +49,7 @@ class SensorNoise:
             self._streams[key] = rng
         return rng
 
-    def pose(self, robot: str, x_m: float, y_m: float, theta_rad: float) -> PoseReading:
+    def pose(self, robot: str, x_m: float, y_m: float, theta_rad: float) -> Pose2:
         sigma_m, sigma_rad = self.spec.pose_sigma_m, self.spec.pose_sigma_rad
         if sigma_m > 0.0:
             rng = self.stream(robot, "pose")
@@ -99,7 +57,7 @@ class SensorNoise:
             y_m += rng.gauss(0.0, sigma_m)
         if sigma_rad > 0.0:
             theta_rad += self.stream(robot, "pose_heading").gauss(0.0, sigma_rad)
-        return PoseReading(x_m, y_m, wrap_angle(theta_rad))
+        return Pose2(x_m=x_m, y_m=y_m, theta_rad=wrap_angle(theta_rad))
 
     def ranges(self, robot: str, sensor: str, ranges_m: list[float], range_max_m: float) -> None:
         """Perturbs, in place, every ray that returned something (< range_max_m).

@@ -30,27 +30,19 @@ from pymunk._chipmunk_cffi import lib as _chipmunk
 
 from bus_schemas.geometry import wrap_angle
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
-from bus_schemas.scenario import InitialPose, ObstacleSpec, RobotParams, Scenario
-from sim.sensors import (
-    BoxReading,
-    LidarReading,
-    PoseReading,
+from bus_schemas.messages import (
+    BoxSensing,
+    Header,
+    LidarScan,
+    Pose2,
+    RobotPose,
     RobotTruth,
-    SensorNoise,
-    TargetReading,
-    Truth,
+    TargetSighting,
 )
+from bus_schemas.scenario import InitialPose, ObstacleSpec, RobotParams, Scenario
+from sim.sensors import SensorNoise, Truth
 
-__all__ = [
-    "BoxReading",
-    "LidarReading",
-    "ObstacleContact",
-    "PoseReading",
-    "RobotTruth",
-    "TargetReading",
-    "Truth",
-    "World",
-]
+__all__ = ["ObstacleContact", "Truth", "World"]
 
 GRAVITY_MPS2 = 9.81
 WHEEL_LIMIT_TOLERANCE_RADPS = 1e-9  # rounding in an agent's arithmetic is not a violation
@@ -207,9 +199,9 @@ class _DiffDrive:
                 self._ctrl_cp, (speed * math.cos(angle), speed * math.sin(angle))
             )
 
-    def pose(self) -> PoseReading:
+    def pose(self) -> Pose2:
         x, y = self.body.position
-        return PoseReading(x, y, wrap_angle(self.body.angle))
+        return Pose2(x_m=x, y_m=y, theta_rad=wrap_angle(self.body.angle))
 
 
 class _RayCaster:
@@ -477,13 +469,21 @@ class World:
 
     # ------------------------------------------------------------------ sensors
 
-    def pose(self, robot: str) -> PoseReading:
+    # Each reading is the contract's message, stamped with the ``header`` the caller made (the
+    # simulator's Outbox numbers each key's messages): what the world measures is what goes on
+    # the bus and what the strategy reads, with no copy in between.
+
+    def pose(self, robot: str) -> Pose2:
         """The robot's own pose (localisation), with the scenario's pose noise."""
         body = self._drive(robot).body
         x, y = body.position
         return self._noise.pose(robot, x, y, body.angle)
 
-    def lidar(self, robot: str) -> LidarReading:
+    def robot_pose(self, robot: str, header: Header) -> RobotPose:
+        """:meth:`pose` as the robot's RobotPose message."""
+        return RobotPose(header=header, robot=robot, pose=self.pose(robot))
+
+    def lidar(self, robot: str, header: Header) -> LidarScan:
         """A 360° scan, rays counter-clockwise from -π (behind), that sees obstacles only."""
         fan = self._lidar_fan
         range_max = self.scenario.sensors.lidar_range_m
@@ -502,7 +502,14 @@ class World:
                 if hit is not None:
                     ranges[k] = hit[1] * range_max
             self._noise.ranges(robot, "lidar", ranges, range_max)
-        return LidarReading(fan.angle_min_rad, fan.angle_increment_rad, range_max, tuple(ranges))
+        return LidarScan(
+            header=header,
+            robot=robot,
+            angle_min_rad=fan.angle_min_rad,
+            angle_increment_rad=fan.angle_increment_rad,
+            range_max_m=range_max,
+            ranges_m=ranges,
+        )
 
     def _lidar_candidates(
         self, px: float, py: float, heading_rad: float, range_max: float
@@ -529,21 +536,26 @@ class World:
             rays.update(k % n for k in range(first, last + 1))
         return rays
 
-    def target(self, robot: str) -> TargetReading:
+    def target(self, robot: str, header: Header) -> TargetSighting:
         """Range and bearing (robot frame) of the truck centre, if in range and not occluded."""
         body = self._drive(robot).body
         px, py = body.position
         tx, ty = self._truck.position
         distance = math.hypot(tx - px, ty - py)
-        if distance > self.scenario.sensors.target_range_m:
-            return TargetReading(False, 0.0, 0.0)
-        if self._rays.first((px, py), (tx, ty), _SEES_OBSTACLES) is not None:
-            return TargetReading(False, 0.0, 0.0)
+        visible = distance <= self.scenario.sensors.target_range_m and (
+            self._rays.first((px, py), (tx, ty), _SEES_OBSTACLES) is None
+        )
+        if not visible:
+            return TargetSighting(
+                header=header, robot=robot, visible=False, range_m=0.0, bearing_rad=0.0
+            )
         bearing = math.atan2(ty - py, tx - px) - body.angle
         range_m, bearing_rad = self._noise.target(robot, distance, bearing)
-        return TargetReading(True, range_m, bearing_rad)
+        return TargetSighting(
+            header=header, robot=robot, visible=True, range_m=range_m, bearing_rad=bearing_rad
+        )
 
-    def box_sensing(self, robot: str) -> BoxReading:
+    def box_sensing(self, robot: str, header: Header) -> BoxSensing:
         """The front fan: distance from the robot's surface to the box; obstacles occlude."""
         fan = self._box_fan
         sensors = self.scenario.sensors
@@ -566,12 +578,14 @@ class World:
                 if hit is not None and hit[0] == box_shape:
                     ranges[k] = min(max(hit[1] * ray_length - drive.radius_m, 0.0), range_max)
             self._noise.ranges(robot, "box", ranges, range_max)
-        return BoxReading(
-            fan.angle_min_rad,
-            fan.angle_increment_rad,
-            range_max,
-            tuple(ranges),
-            robot in self._box_contacts,
+        return BoxSensing(
+            header=header,
+            robot=robot,
+            angle_min_rad=fan.angle_min_rad,
+            angle_increment_rad=fan.angle_increment_rad,
+            range_max_m=range_max,
+            ranges_m=ranges,
+            in_contact=robot in self._box_contacts,
         )
 
     # ------------------------------------------------------------------ ground truth
@@ -580,15 +594,17 @@ class World:
         """Exact poses and box contacts: for the recorder and analysis, never for agents."""
         bx, by = self._box_body.position
         tx, ty = self._truck.position
-        robots = tuple(
-            RobotTruth(drive.name, drive.pose(), drive.name in self._box_contacts)
+        robots = [
+            RobotTruth(
+                name=drive.name, pose=drive.pose(), box_contact=drive.name in self._box_contacts
+            )
             for drive in self._drives
-        )
+        ]
         return Truth(
             self._tick,
             self.sim_time_ns,
-            PoseReading(bx, by, wrap_angle(self._box_body.angle)),
-            PoseReading(tx, ty, wrap_angle(self._truck.angle)),
+            Pose2(x_m=bx, y_m=by, theta_rad=wrap_angle(self._box_body.angle)),
+            Pose2(x_m=tx, y_m=ty, theta_rad=wrap_angle(self._truck.angle)),
             robots,
         )
 

@@ -1,10 +1,12 @@
 """The pusher-watcher strategy of the paper as pure functions: no I/O, no clock, no randomness.
 
-Inputs in (poses, sensor readings, the shared perception, parameters), wheel speeds and the next
-immutable state out. The process shells (agents/watcher_agent.py, agents/pusher_agent.py) own
-everything else. Modules:
+Inputs in (the contract's readings — poses, scans, sightings, box sensing — the shared
+perception, parameters), wheel speeds and the next immutable memory out. Each agent's whole
+decision for one tick is one function, ``watcher_tick`` and ``pusher_tick``, fail-safes
+included: the process shells (pushwatch/nodes) only gather inputs and publish outputs, and the
+one-process harness calls the same two functions. Modules:
 
-* ``geometry``  — Pose/Point, frame transforms, the virtual robot;
+* ``geometry``  — Point, Pose (the contract's Pose2), frame transforms, the virtual robot;
 * ``wheels``    — Eq. (5), the turning laws (Eq. (13) as printed, rigid pivot, common centre),
   Eq. (16);
 * ``mapping``   — the watcher's obstacle map and destination estimate; the shared PerceptionView;
@@ -12,7 +14,8 @@ everything else. Modules:
 * ``modes``     — the mode enums and the transition tables;
 * ``formation`` — the pushers' shared decision, Eqs. (10), (11), (14), (15);
 * ``pusher``    — one pusher's wheels with formation feedback; staleness;
-* ``watcher``   — Eqs. (6)–(9) and (12).
+* ``watcher``   — Eqs. (6)–(9) and (12);
+* ``pusher_tick``, ``watcher_tick`` — one agent's whole tick.
 """
 
 from agents.strategy.clusters import cluster_points
@@ -23,22 +26,25 @@ from agents.strategy.formation import (
     initial_formation_state,
 )
 from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
-from agents.strategy.mapping import (
-    DestinationEstimate,
-    ObstacleMap,
-    PerceptionView,
-    Scan,
-    Sighting,
-)
+from agents.strategy.mapping import DestinationEstimate, ObstacleMap, PerceptionView
 from agents.strategy.modes import Event, Mode, WatcherMode
 from agents.strategy.pusher import (
-    BoxView,
     box_lost,
     box_seen,
     is_stale,
     partner_stale,
     perception_stale,
     pusher_wheels,
+)
+from agents.strategy.pusher_tick import (
+    PusherConfig,
+    PusherEvent,
+    PusherInputs,
+    PusherMemory,
+    PusherOutput,
+    TimedPose,
+    initial_pusher_memory,
+    pusher_tick,
 )
 from agents.strategy.watcher import (
     WatcherMemory,
@@ -47,12 +53,17 @@ from agents.strategy.watcher import (
     watcher_perception,
     watcher_step,
 )
+from agents.strategy.watcher_tick import (
+    WatcherConfig,
+    WatcherOutput,
+    WatcherReadings,
+    watcher_tick,
+)
 from agents.strategy.wheels import PusherSide, Turn, WheelSpeeds, satisfies_eq5
 from bus_schemas.geometry import wrap_angle
 
 __all__ = [
     "Avoidance",
-    "BoxView",
     "DestinationEstimate",
     "Event",
     "FormationState",
@@ -61,22 +72,31 @@ __all__ = [
     "PerceptionView",
     "Point",
     "Pose",
+    "PusherConfig",
+    "PusherEvent",
+    "PusherInputs",
+    "PusherMemory",
+    "PusherOutput",
     "PusherSide",
-    "Scan",
-    "Sighting",
+    "TimedPose",
     "Turn",
+    "WatcherConfig",
     "WatcherMemory",
     "WatcherMode",
+    "WatcherOutput",
+    "WatcherReadings",
     "WheelSpeeds",
     "box_lost",
     "box_seen",
     "cluster_points",
     "formation_step",
     "initial_formation_state",
+    "initial_pusher_memory",
     "initial_watcher_memory",
     "is_stale",
     "partner_stale",
     "perception_stale",
+    "pusher_tick",
     "pusher_wheels",
     "satisfies_eq5",
     "to_local",
@@ -85,5 +105,6 @@ __all__ = [
     "watcher_perceive",
     "watcher_perception",
     "watcher_step",
+    "watcher_tick",
     "wrap_angle",
 ]

@@ -10,6 +10,11 @@ import math
 from typing import NamedTuple
 
 from bus_schemas.geometry import wrap_angle
+from bus_schemas.messages import Pose2
+
+# A planar pose in the world frame, theta the heading: the contract's own type, so the poses the
+# simulator measures reach the strategy as they arrive, with no copy in between.
+Pose = Pose2
 
 
 class Point(NamedTuple):
@@ -19,16 +24,8 @@ class Point(NamedTuple):
     y_m: float
 
 
-class Pose(NamedTuple):
-    """A planar pose in the world frame; theta is the heading."""
-
-    x_m: float
-    y_m: float
-    theta_rad: float
-
-
 def distance(a: Point | Pose, b: Point | Pose) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])
+    return math.hypot(a.x_m - b.x_m, a.y_m - b.y_m)
 
 
 def to_local(frame: Pose, p: Point) -> Point:
@@ -82,9 +79,9 @@ def virtual_robot(left: Pose, right: Pose) -> Pose:
     same pose as long as they pass (left, right) in the same order, which formation_step does.
     """
     return Pose(
-        (left.x_m + right.x_m) / 2.0,
-        (left.y_m + right.y_m) / 2.0,
-        circular_mean(left.theta_rad, right.theta_rad),
+        x_m=(left.x_m + right.x_m) / 2.0,
+        y_m=(left.y_m + right.y_m) / 2.0,
+        theta_rad=circular_mean(left.theta_rad, right.theta_rad),
     )
 
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from dataclasses import InitVar, dataclass, field
-from typing import NamedTuple
 
 from agents.strategy.geometry import Point, Pose
+from bus_schemas.messages import LidarScan, TargetSighting
 
 # Alpha-beta tracker gains for the destination (position α, velocity β). With α = 0.25 a white
 # position noise is reduced to √(α/(2−α)) ≈ 0.38 of its σ. β sets how quiet the velocity is: a
@@ -24,28 +24,6 @@ from agents.strategy.geometry import Point, Pose
 # steady-state error for a constant velocity, which is the paper's moving truck.
 DEST_ALPHA = 0.25
 DEST_BETA = 0.002
-
-
-class Scan(NamedTuple):
-    """A lidar scan in the robot frame: rays counter-clockwise from angle_min_rad.
-
-    A ray whose range is ≥ range_max_m hit nothing (the simulator reports range_max_m; its noise
-    model never perturbs a ray without a return, see sim/sensors.py).
-    """
-
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_max_m: float
-    ranges_m: tuple[float, ...]
-
-
-class Sighting(NamedTuple):
-    """The destination (truck centre) in the watcher frame; range/bearing meaningless if not
-    visible (out of range or occluded by an obstacle)."""
-
-    visible: bool
-    range_m: float
-    bearing_rad: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,7 +83,7 @@ def cell_centre(cell: tuple[int, int], resolution_m: float) -> Point:
     return Point((cell[0] + 0.5) * resolution_m, (cell[1] + 0.5) * resolution_m)
 
 
-def scan_hits(pose: Pose, scan: Scan) -> tuple[Point, ...]:
+def scan_hits(pose: Pose, scan: LidarScan) -> tuple[Point, ...]:
     """World-frame points where the rays that hit something ended."""
     hits: list[Point] = []
     for k, range_m in enumerate(scan.ranges_m):
@@ -118,7 +96,7 @@ def scan_hits(pose: Pose, scan: Scan) -> tuple[Point, ...]:
     return tuple(hits)
 
 
-def update_map(obstacle_map: ObstacleMap, pose: Pose, scan: Scan) -> ObstacleMap:
+def update_map(obstacle_map: ObstacleMap, pose: Pose, scan: LidarScan) -> ObstacleMap:
     """The map with this scan's hits added. Cells are never removed: obstacles are static
     (the paper's constraint 4 has a static environment apart from the truck, which the lidar
     does not see), and a cell seen once stays an obstacle."""
@@ -138,7 +116,7 @@ def map_points(obstacle_map: ObstacleMap) -> tuple[Point, ...]:
 # ---------------------------------------------------------------------- destination
 
 
-def sighting_to_world(pose: Pose, sighting: Sighting) -> Point:
+def sighting_to_world(pose: Pose, sighting: TargetSighting) -> Point:
     """Where a (visible) sighting puts the destination in the world frame."""
     angle = pose.theta_rad + sighting.bearing_rad
     return Point(

@@ -34,7 +34,7 @@ def near(
     nearer than ``inner_m``, in order: a superset of those truly in that annulus."""
     bound = radius_m * (1.0 + BOUND_MARGIN) + BOUND_MARGIN
     inner = inner_m * (1.0 - BOUND_MARGIN) - BOUND_MARGIN
-    cx, cy = centre[0], centre[1]
+    cx, cy = centre.x_m, centre.y_m
     first = bisect_left(points_by_x, cx - bound, key=_x_of)
     end = bisect_right(points_by_x, cx + bound, key=_x_of)
     bound_sq = bound * bound

@@ -18,7 +18,6 @@ so Eq. (5) holds by construction), each term scaled by ``formation_gain`` (0 = t
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 from agents.strategy.formation import FormationState, measure_shape
 from agents.strategy.geometry import Pose
@@ -33,6 +32,7 @@ from agents.strategy.wheels import (
     side_sign,
     turn_wheels,
 )
+from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
 CONTACT_SLACK = 0.04  # fraction a pusher in contact runs slower than the law
@@ -41,17 +41,6 @@ HEADING_GAIN_PER_RAD = 4.0  # fraction one wheel slows per radian of heading err
 SPACING_GAIN_RAD_PER_M = 0.5  # heading bias per metre of spacing error
 MAX_HEADING_BIAS_RAD = 0.05
 MAX_SLOW = 0.5  # feedback never takes more than half of a wheel's speed
-
-
-class BoxView(NamedTuple):
-    """A pusher's local box sensing: a front fan in the robot frame, rays counter-clockwise from
-    angle_min_rad; each range from the robot's *surface* to the box, range_max_m = no box."""
-
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_max_m: float
-    ranges_m: tuple[float, ...]
-    in_contact: bool
 
 
 # ---------------------------------------------------------------------- staleness
@@ -71,7 +60,7 @@ def partner_stale(tick: int, last_tick: int | None, params: StrategyParams) -> b
     return is_stale(tick, last_tick, params.partner_stale_ticks)
 
 
-def box_seen(view: BoxView) -> bool:
+def box_seen(view: BoxSensing) -> bool:
     """Some ray of the fan hits the box."""
     return any(0.0 <= rng < view.range_max_m for rng in view.ranges_m)
 
@@ -98,7 +87,7 @@ def mode_wheels(
     return STOPPED
 
 
-def box_gap_m(view: BoxView, robot_radius_m: float) -> float | None:
+def box_gap_m(view: BoxSensing, robot_radius_m: float) -> float | None:
     """Mean distance from the robot's front to the box face, assuming the face square to the
     heading (each ray at angle a with surface range ρ meets it at x = (ρ + r)·cos a); None if
     no ray sees the box."""
@@ -116,7 +105,7 @@ def pusher_wheels(
     side: PusherSide,
     own: Pose,
     partner: Pose,
-    box_view: BoxView | None,
+    box_view: BoxSensing | None,
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,

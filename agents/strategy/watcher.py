@@ -37,8 +37,6 @@ from agents.strategy.mapping import (
     DestinationEstimate,
     ObstacleMap,
     PerceptionView,
-    Scan,
-    Sighting,
     empty_map,
     map_points,
     predict_destination,
@@ -49,6 +47,7 @@ from agents.strategy.mapping import (
 from agents.strategy.modes import WATCHER_TRANSITIONS, WatcherEvent, WatcherMode
 from agents.strategy.point_index import near
 from agents.strategy.wheels import STOPPED, Turn, WheelSpeeds
+from bus_schemas.messages import LidarScan, TargetSighting
 from bus_schemas.scenario import RobotParams, SensorSpec, StrategyParams
 
 WATCHER_CLEARANCE_M = 0.2  # beyond its radius, to any mapped point in its path
@@ -77,8 +76,8 @@ def initial_watcher_memory(params: StrategyParams) -> WatcherMemory:
 def watcher_perceive(
     memory: WatcherMemory,
     pose: Pose,
-    scan: Scan,
-    sighting: Sighting,
+    scan: LidarScan,
+    sighting: TargetSighting,
     tick: int,
     dt_s: float,
     params: StrategyParams,

@@ -163,8 +163,16 @@ def _profiled(call: Callable[[], None]) -> None:
         profile.dump_stats(os.path.join(folder, f"{name or 'process'}-{os.getpid()}.prof"))
 
 
-def install_faults(bus: Bus, args: argparse.Namespace, receiver: str, keys: RunKeys) -> None:
-    """With --faults, every message this process receives passes the plan's decisions first."""
+def install_faults(
+    bus: Bus,
+    args: argparse.Namespace,
+    receiver: str,
+    keys: RunKeys,
+    on_withheld: Callable[[], None] | None = None,
+) -> None:
+    """With --faults, every message this process receives passes the plan's decisions first.
+
+    ``on_withheld()`` runs after a message is withheld: a receiver waiting on it can go on."""
     if not getattr(args, "faults", None):
         return
     from pushwatch.bus.faulting import FaultFilter
@@ -187,6 +195,8 @@ def install_faults(bus: Bus, args: argparse.Namespace, receiver: str, keys: RunK
         out.event(key, tick, stamp_ns, kind, detail)
 
     bus.faults = FaultFilter(inbox, emit, bus.loop, keys.prefix + "/")
+    if on_withheld is not None:
+        bus.faults.on_withheld(on_withheld)
 
 
 def _print_all(group: BaseExceptionGroup[BaseException]) -> None:

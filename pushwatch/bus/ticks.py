@@ -1,10 +1,26 @@
-"""Small bookkeeping for tick-indexed inputs: what arrived for which control tick."""
+"""Tick-indexed inputs as the bus runtime delivers them: what arrived for which control tick,
+and what a fault *withheld* (dropped or held: settled, it will not come for that tick).
+
+The fault layer lives in the runtime (pushwatch.bus.faulting); a node's tick loop never asks
+it. It asks its buffers: ``has(tick)`` (arrived), ``withheld(tick)`` (settled without arriving)
+and :func:`readiness` of a tick's inputs, and it tells :class:`TickInputs` when it starts a tick
+(``begin``), so that messages held until then are handed on.
+"""
 
 from __future__ import annotations
 
-from typing import Generic, TypeVar
+from collections.abc import Callable, Sequence
+from enum import Enum
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
+
+if TYPE_CHECKING:
+    from pushwatch.bus.zenoh_bus import Bus
 
 T = TypeVar("T")
+
+
+def _never(_tick: int) -> bool:
+    return False
 
 
 class TickBuffer(Generic[T]):
@@ -15,8 +31,9 @@ class TickBuffer(Generic[T]):
     the search for an earlier tick walk down tick numbers instead of scanning the whole dict.
     """
 
-    def __init__(self, keep: int = 64) -> None:
+    def __init__(self, keep: int = 64, withheld: Callable[[int], bool] = _never) -> None:
         self._by_tick: dict[int, T] = {}
+        self.withheld = withheld  # tick -> True if a fault settled it: it will not arrive
         self._keep = keep
         self._low: int | None = None  # every tick held is >= this (None: nothing put yet)
         self.latest_tick = -1
@@ -71,3 +88,47 @@ class TickBuffer(Generic[T]):
         else:
             best = max((t for t in by_tick if t <= tick), default=None)
         return None if best is None else (best, by_tick[best])
+
+
+class Readiness(Enum):
+    READY = "ready"  # every input of the tick arrived
+    BLIND = "blind"  # every input is settled, but a fault withheld one: act blind (stop)
+    WAIT = "wait"  # some input may still come
+
+
+def readiness(tick: int, buffers: Sequence[TickBuffer[Any]]) -> Readiness:
+    """Whether a tick's inputs are all in, settled by faults, or still to come."""
+    withheld = [buffer.withheld(tick) for buffer in buffers]
+    if not all(b.has(tick) or held for b, held in zip(buffers, withheld, strict=True)):
+        return Readiness.WAIT
+    return Readiness.BLIND if any(withheld) else Readiness.READY
+
+
+class TickInputs:
+    """A receiver's view of the runtime's fault layer, by key and tick.
+
+    The fault layer may be installed after the node is built (``--faults``), so every question
+    looks it up when asked. Without one nothing is ever withheld.
+    """
+
+    def __init__(self, bus: Bus) -> None:
+        self._bus = bus
+
+    def buffer(self, key: str, keep: int = 64) -> TickBuffer[T]:
+        """An empty buffer for the messages of ``key``, which knows what faults withheld."""
+        return TickBuffer(keep, lambda tick: self.withheld(key, tick))
+
+    def withheld(self, key: str, tick: int) -> bool:
+        faults = self._bus.faults
+        return faults is not None and faults.withheld(key, tick)
+
+    @property
+    def settles_unarrived(self) -> bool:
+        """Whether an input may be settled without arriving (a fault plan is in force)."""
+        return self._bus.faults is not None
+
+    def begin(self, tick: int) -> None:
+        """The receiver starts ``tick``: what faults held until now is handed on."""
+        faults = self._bus.faults
+        if faults is not None:
+            faults.advance(tick)

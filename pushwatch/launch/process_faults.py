@@ -1,9 +1,9 @@
 """The launcher's side of process faults: it owns the child processes, so it carries them out.
 
 The simulator announces each step of the plan on ``faults/sim`` at the tick it is due (see
-``sim/process_faults.py``); the launcher checks it against its own copy of the plan (a step it
-does not know is ignored: the bus is not a remote control), sends the signal or starts the
-process again, and acknowledges on ``events/launcher``.
+``pushwatch/nodes/process_faults.py``); the launcher checks it against its own copy of the plan
+(a step it does not know is ignored: the bus is not a remote control), sends the signal or
+starts the process again, and acknowledges on ``events/launcher``.
 """
 
 from __future__ import annotations

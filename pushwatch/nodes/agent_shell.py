@@ -8,7 +8,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TypeVar
 
-from agents import strategy as core
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
@@ -124,28 +123,6 @@ class RunControl:
         bus.watch_alive(keys.alive(SIMULATOR), on_alive)
 
 
-def inputs_state(bus: Bus, tick: int, inputs: list[tuple[str, bool]]) -> str:
-    """'ready', 'blind' (some input of ``tick`` was withheld by a fault) or 'wait'.
-
-    ``inputs`` are (key, arrived) pairs. With a fault plan a dropped or held input is settled:
-    the agent acts blind for that tick (it stops) instead of waiting for ever.
-    """
-    faults = bus.faults
-    withheld = [faults is not None and faults.withheld(key, tick) for key, _ in inputs]
-    if not all(arrived or held for (_, arrived), held in zip(inputs, withheld, strict=True)):
-        return "wait"
-    return "blind" if any(withheld) else "ready"
-
-
-def withheld(bus: Bus, key: str, tick: int) -> bool:
-    return bus.faults is not None and bus.faults.withheld(key, tick)
-
-
-def advance_faults(bus: Bus, tick: int) -> None:
-    if bus.faults is not None:
-        bus.faults.advance(tick)
-
-
 def publish_stop(out: Outbox, key: str, robot: str, tick: int, control_hz: int) -> None:
     """Wheels 0 for a tick the agent cannot see (fail safe, inside the paper's constraint)."""
     stamp = tick * (1_000_000_000 // control_hz)
@@ -209,11 +186,3 @@ def report_membership(
 def report_rejections(out: Outbox, keys: RunKeys, sender: str, inbound: Inbound) -> None:
     """A last event with how many inbound messages failed validation (for the run summary)."""
     out.event(keys.events(sender), 0, 0, "rejected_messages", str(inbound.rejected))
-
-
-def pose_of(msg: m.Pose2) -> core.Pose:
-    return core.Pose(x_m=msg.x_m, y_m=msg.y_m, theta_rad=msg.theta_rad)
-
-
-def pose2(p: core.Pose) -> m.Pose2:
-    return m.Pose2(x_m=p.x_m, y_m=p.y_m, theta_rad=p.theta_rad)

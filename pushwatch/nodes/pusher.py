@@ -16,7 +16,7 @@ import argparse
 import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, TypeVar
+from typing import TypeVar
 
 from agents import strategy as core
 from bus_schemas import messages as m
@@ -24,25 +24,19 @@ from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partne
 from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
-from pushwatch.bus.ticks import TickBuffer
+from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.nodes.agent_shell import (
     Inbound,
     Membership,
     OneAtATime,
     RunControl,
-    advance_faults,
-    inputs_state,
-    pose2,
-    pose_of,
     publish_stop,
     report_rejections,
     track_peer,
-    withheld,
 )
 
 M = TypeVar("M", bound=m.Message)
-Side = Literal["left", "right"]
 
 
 @dataclass
@@ -55,25 +49,29 @@ class Pusher:
 
     def __post_init__(self) -> None:
         self.partner = partner_of(self.name)
-        self.side: Side = "left" if self.name == PUSHER_LEFT else "right"
         self.out = Outbox(self.bus, self.name)
         self.inbound = Inbound()
         self.control = RunControl()
-        self.poses: TickBuffer[m.RobotPose] = TickBuffer()
-        self.boxes: TickBuffer[m.BoxSensing] = TickBuffer()
-        self.clocks: TickBuffer[m.ClockTick] = TickBuffer()
-        self.partner_states: TickBuffer[m.AgentState] = TickBuffer()
-        self.perceptions: TickBuffer[m.Perception] = TickBuffer()
+        k, inputs = self.keys, TickInputs(self.bus)
+        self.inputs = inputs
+        self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(self.name))
+        self.boxes: TickBuffer[m.BoxSensing] = inputs.buffer(k.box_sensing(self.name))
+        self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
+        self.partner_states: TickBuffer[m.AgentState] = inputs.buffer(k.state(self.partner))
+        self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
         self.members = Membership()
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
-        self.synced_returns = 0  # the partner's restarts this pusher has re-formed with
-        self.box_seen_tick: int | None = None  # the last tick its fan saw the box
-        self.box_lost = False
-        self.starts = {robot: self._start_pose(robot) for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
-        self.state = core.initial_formation_state(
-            self.starts[PUSHER_LEFT], self.starts[PUSHER_RIGHT]
+        v = self.view
+        self.config = core.PusherConfig(
+            side="left" if self.name == PUSHER_LEFT else "right",
+            start_left=_start_pose(v, PUSHER_LEFT),
+            start_right=_start_pose(v, PUSHER_RIGHT),
+            params=v.strategy,
+            robot=v.robot,
+            box=v.box,
         )
+        self.memory = core.initial_pusher_memory(self.config)
         self.next_tick = self.first_tick or 0
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
@@ -134,18 +132,17 @@ class Pusher:
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
-        k = self.keys
         partner_ok = (
             self.partner_states.has(tick - 1)
             or self.partner_states.latest_tick >= tick
             or self.partner in self.gone
-            or withheld(self.bus, k.state(self.partner), tick - 1)
+            or self.partner_states.withheld(tick - 1)
         )
         watcher_ok = (
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
             or WATCHER in self.gone
-            or withheld(self.bus, k.perception, tick - 1)
+            or self.perceptions.withheld(tick - 1)
         )
         return partner_ok and watcher_ok
 
@@ -158,15 +155,16 @@ class Pusher:
             told = self.first_tick is not None
             self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
-            if self.bus.faults is None and not self.clocks.has(tick):
-                return  # without a fault plan nothing settles a tick before its clock arrives
-            advance_faults(self.bus, tick)
-            own = self._own_state(tick)
-            if own == "wait":
+            if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
+                return  # nothing settles a tick before its clock arrives
+            self.inputs.begin(tick)
+            own = readiness(tick, (self.poses, self.boxes, self.clocks))
+            if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
-            # Blind, or the first tick of a restarted pusher: it knows nothing of tick-1.
-            if own == "blind" or self.members.rejoining(tick):
+            # Blind, or the first tick of a restarted pusher: the tick function stops; the
+            # partner may be waiting for this state, so it leaves now.
+            if own is Readiness.BLIND or self.members.rejoining(tick):
                 self.publish_state(tick)
                 publish_stop(self.out, self.command_key, self.name, tick, self.view.sim.control_hz)
                 self.next_tick += 1
@@ -180,18 +178,6 @@ class Pusher:
                 self.publish_state(tick)
                 self.step(tick)
             self.next_tick += 1
-
-    def _own_state(self, tick: int) -> str:
-        k = self.keys
-        return inputs_state(
-            self.bus,
-            tick,
-            [
-                (k.pose(self.name), self.poses.has(tick)),
-                (k.box_sensing(self.name), self.boxes.has(tick)),
-                (k.clock, self.clocks.has(tick)),
-            ],
-        )
 
     # ---- acting
     def publish_state(self, tick: int) -> None:
@@ -213,121 +199,69 @@ class Pusher:
                 robot=self.name,
                 pose=pose_msg.pose,
                 pose_tick=pose_tick,
-                mode=str(self.state.mode),
+                mode=str(self.memory.formation.mode),
                 # The perception its last decision used, not the newest that has arrived: that
                 # one depends on timing, and recorded payloads must not.
                 perception_tick=self.used_perception_tick,
             ),
         )
 
-    def snapshot(self, tick: int) -> tuple[core.Pose, core.Pose, bool]:
-        """Both pushers' poses of tick-1 (left, right) and whether the partner's is fresh.
+    def inputs_of(self, tick: int) -> core.PusherInputs:
+        """What this pusher knows at ``tick``, as the tick function takes it."""
+        pose_msg, box_msg = self.poses.get(tick), self.boxes.get(tick)
+        own_previous = self.poses.get(tick - 1)
+        partner = self.partner_states.latest_at_or_before(tick - 1)
+        perception = self.perceptions.latest_at_or_before(tick - 1)
+        joined = self.members.joined_tick
+        assert joined is not None  # handled() came first
+        return core.PusherInputs(
+            tick=tick,
+            own=None if pose_msg is None else pose_msg.pose,
+            box=box_msg,
+            own_previous=None if own_previous is None else own_previous.pose,
+            partner=None if partner is None else core.TimedPose(partner[0], partner[1].pose),
+            partner_gone=self.partner in self.gone,
+            perception=None if perception is None else self._view(perception[1]),
+            perception_tick=None if perception is None else perception[0],
+            joined_tick=joined,
+            partner_returns=self.members.returns.get(self.partner, 0),
+            partner_new_life=self.partner_states.has(tick - 1),
+        )
 
-        At tick 0 the start postures stand in (the paper's constraint 3: they are known).
-        """
-        own = self.starts[self.name]
-        partner = self.starts[self.partner]
-        fresh = tick == 0
-        if tick > 0:
-            own_msg = self.poses.get(tick - 1)
-            if own_msg is not None:
-                own = pose_of(own_msg.pose)
-            found = self.partner_states.latest_at_or_before(tick - 1)
-            if found is not None:
-                partner = pose_of(found[1].pose)
-                limit = self.view.strategy.partner_stale_ticks
-                fresh = self.partner not in self.gone and not core.is_stale(
-                    tick - 1, found[0], limit
-                )
-        pair = (own, partner) if self.side == "left" else (partner, own)
-        return pair[0], pair[1], fresh
-
-    def perception_view(self, tick: int) -> core.PerceptionView | None:
-        found = self.perceptions.latest_at_or_before(tick - 1)
-        self.used_perception_tick = -1 if found is None else found[0]
-        if found is None or core.is_stale(
-            tick - 1, found[0], self.view.strategy.perception_stale_ticks
-        ):
-            return None
-        p = found[1]
-        if not p.destination_valid:
-            return None
+    def _view(self, p: m.Perception) -> core.PerceptionView:
+        destination = core.Point(p.destination.x_m, p.destination.y_m)
         return core.PerceptionView(
-            destination=core.Point(x_m=p.destination.x_m, y_m=p.destination.y_m),
+            destination=destination if p.destination_valid else None,
             destination_vx_mps=p.destination_vx_mps,
             destination_vy_mps=p.destination_vy_mps,
             obstacle_points=self.shared_points.of(p.obstacle_points),
         )
 
-    def _box_lost(self, tick: int, view: core.BoxView) -> bool:
-        """The box-lost fail safe, with an event each time it starts or ends."""
-        if core.box_seen(view):
-            self.box_seen_tick = tick
-        # Never seen yet: counted from the tick this pusher joined (it may start off the box).
-        since = self.box_seen_tick if self.box_seen_tick is not None else self.members.joined_tick
-        lost = core.box_lost(tick, since, self.view.strategy)
-        if lost != self.box_lost:
-            self.box_lost = lost
-            key = self.keys.events(self.name)
-            stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
-            kind, detail = (
-                ("box_lost", f"not seen since tick {since}")
-                if lost
-                else ("box_found", "box seen again")
-            )
-            self.out.event(key, tick, stamp, kind, detail)
-        return lost
-
-    def _reform_after_partner_restart(self, tick: int) -> None:
-        """A restarted partner starts from the initial formation state: so does this pusher,
-        at the first decision that sees the partner's new life (its state of tick-1). Both then
-        run the same function on the same inputs again and agree without negotiating."""
-        returns = self.members.returns.get(self.partner, 0)
-        if returns == self.synced_returns or not self.partner_states.has(tick - 1):
-            return
-        self.synced_returns = returns
-        self.state = core.initial_formation_state(
-            self.starts[PUSHER_LEFT], self.starts[PUSHER_RIGHT]
-        )
-
-    def _start_pose(self, robot: str) -> core.Pose:
-        start = getattr(self.view.robots, robot)
-        return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
-
     def step(self, tick: int) -> None:
-        pose_msg, box_msg, clock = self.poses.get(tick), self.boxes.get(tick), self.clocks.get(tick)
-        assert pose_msg and box_msg and clock
-        v = self.view
-        self._reform_after_partner_restart(tick)
-        left, right, partner_ok = self.snapshot(tick)
-        perception = self.perception_view(tick)
-        self.state = core.formation_step(
-            self.state, left, right, perception, v.strategy, v.robot, v.box, partner_ok=partner_ok
-        )
-        partner = right if self.side == "left" else left
-        box_view = core.BoxView(
-            angle_min_rad=box_msg.angle_min_rad,
-            angle_increment_rad=box_msg.angle_increment_rad,
-            range_max_m=box_msg.range_max_m,
-            ranges_m=tuple(box_msg.ranges_m),
-            in_contact=box_msg.in_contact,
-        )
-        own = pose_of(pose_msg.pose)
-        wheels = core.pusher_wheels(
-            self.state, self.side, own, partner, box_view, v.strategy, v.robot, v.box
-        )
-        if self._box_lost(tick, box_view):
-            wheels = core.WheelSpeeds(0.0, 0.0)
+        clock = self.clocks.get(tick)
+        assert clock is not None
+        inputs = self.inputs_of(tick)
+        self.used_perception_tick = -1 if inputs.perception_tick is None else inputs.perception_tick
+        result = core.pusher_tick(self.config, inputs, self.memory)
+        self.memory = result.memory
+        stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
+        for event in result.events:
+            self.out.event(self.keys.events(self.name), tick, stamp, event.kind, event.detail)
         key = self.command_key
         self.out.put(
             key,
             m.WheelCommand(
                 header=self.out.header(key, tick, clock.sim_time_ns),
                 robot=self.name,
-                phi_l_radps=wheels.phi_l_radps,
-                phi_r_radps=wheels.phi_r_radps,
+                phi_l_radps=result.wheels.phi_l_radps,
+                phi_r_radps=result.wheels.phi_r_radps,
             ),
         )
+
+
+def _start_pose(view: AgentView, robot: str) -> core.Pose:
+    start = getattr(view.robots, robot)
+    return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
 
 
 class SharedPoints:
@@ -358,9 +292,7 @@ async def serve(args: argparse.Namespace, view: AgentView, name: str) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
         pusher = Pusher(bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick)
-        process.install_faults(bus, args, name, pusher.keys)
-        if bus.faults is not None:
-            bus.faults.on_withheld(pusher.step_ready)
+        process.install_faults(bus, args, name, pusher.keys, on_withheld=pusher.step_ready)
         pusher.wire()
         await pusher.control.finished.wait()
         report_rejections(pusher.out, pusher.keys, name, pusher.inbound)
@@ -376,4 +308,4 @@ def main(args: argparse.Namespace, name: str) -> int:
     return process.run(lambda: serve(args, view, name), args.parent_pid)
 
 
-__all__ = ["main", "pose2"]
+__all__ = ["main"]

@@ -18,7 +18,7 @@ from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
 from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
-from pushwatch.bus.ticks import TickBuffer
+from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.nodes.agent_shell import (
     Inbound,
@@ -26,10 +26,6 @@ from pushwatch.nodes.agent_shell import (
     OneAtATime,
     RunControl,
     add_arguments,
-    advance_faults,
-    inputs_state,
-    pose2,
-    pose_of,
     publish_stop,
     report_rejections,
     track_peer,
@@ -51,15 +47,18 @@ class Watcher:
         self.out = Outbox(self.bus, WATCHER)
         self.inbound = Inbound()
         self.control = RunControl()
-        self.poses: TickBuffer[m.RobotPose] = TickBuffer()
-        self.scans: TickBuffer[m.LidarScan] = TickBuffer()
-        self.sightings: TickBuffer[m.TargetSighting] = TickBuffer()
-        self.clocks: TickBuffer[m.ClockTick] = TickBuffer()
-        self.memory = core.initial_watcher_memory(self.view.strategy)
+        k, inputs = self.keys, TickInputs(self.bus)
+        self.inputs = inputs
+        self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(WATCHER))
+        self.scans: TickBuffer[m.LidarScan] = inputs.buffer(k.lidar(WATCHER))
+        self.sightings: TickBuffer[m.TargetSighting] = inputs.buffer(k.target(WATCHER))
+        self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
+        v = self.view
+        self.config = core.WatcherConfig(params=v.strategy, robot=v.robot, sensors=v.sensors)
+        self.memory = core.initial_watcher_memory(v.strategy)
         self.next_tick = self.first_tick or 0
         self.members = Membership()
         self.step_ready = OneAtATime(self._step_ready)
-        self.mode_name = "start"
         # Per-tick constants, made once: the keys, and the shared map points as message
         # structs for the map value they were made from (the map changes on few ticks).
         self.command_key = self.keys.command(WATCHER)
@@ -103,73 +102,51 @@ class Watcher:
             told = self.first_tick is not None
             self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
             tick = self.next_tick
-            if self.bus.faults is None and not self.clocks.has(tick):
-                return  # without a fault plan nothing settles a tick before its clock arrives
-            advance_faults(self.bus, tick)
-            k = self.keys
-            own = inputs_state(
-                self.bus,
-                tick,
-                [
-                    (k.pose(WATCHER), self.poses.has(tick)),
-                    (k.lidar(WATCHER), self.scans.has(tick)),
-                    (k.target(WATCHER), self.sightings.has(tick)),
-                    (k.clock, self.clocks.has(tick)),
-                ],
-            )
-            if own == "wait":
+            if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
+                return  # nothing settles a tick before its clock arrives
+            self.inputs.begin(tick)
+            own = readiness(tick, (self.poses, self.scans, self.sightings, self.clocks))
+            if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
-            if own == "blind":  # stop, and still share what it knows: pushers wait for it
-                hz = self.view.sim.control_hz
-                self.publish_perception(tick, tick * (1_000_000_000 // hz))
-                publish_stop(self.out, self.command_key, WATCHER, tick, hz)  # last, as in step
-            else:
-                self.step(tick)
+            self.step(tick, blind=own is Readiness.BLIND)
             self.next_tick += 1
 
-    def step(self, tick: int) -> None:
-        pose_msg = self.poses.get(tick)
-        scan_msg = self.scans.get(tick)
-        seen_msg = self.sightings.get(tick)
+    def readings_of(self, tick: int) -> core.WatcherReadings:
+        pose, scan, seen, clock = (
+            self.poses.get(tick), self.scans.get(tick), self.sightings.get(tick),
+            self.clocks.get(tick),
+        )  # fmt: skip
+        assert pose and scan and seen and clock
+        return core.WatcherReadings(pose.pose, scan, seen, clock.control_period_ns / 1e9)
+
+    def step(self, tick: int, *, blind: bool) -> None:
+        hz = self.view.sim.control_hz
+        readings = None if blind else self.readings_of(tick)
+        gone = tuple(sorted(self.members.gone & set(PUSHERS)))
+        result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
+        self.memory = result.memory
+        if readings is None:  # stop, and still share what it knows: pushers wait for it
+            self.publish_perception(tick, tick * (1_000_000_000 // hz), result.perception)
+            publish_stop(self.out, self.command_key, WATCHER, tick, hz)  # last, as below
+            return
         clock = self.clocks.get(tick)
-        assert pose_msg and scan_msg and seen_msg and clock
+        assert clock is not None
         stamp = clock.sim_time_ns
-        pose = pose_of(pose_msg.pose)
-        scan = core.Scan(
-            angle_min_rad=scan_msg.angle_min_rad,
-            angle_increment_rad=scan_msg.angle_increment_rad,
-            range_max_m=scan_msg.range_max_m,
-            ranges_m=tuple(scan_msg.ranges_m),
-        )
-        sighting = core.Sighting(
-            visible=seen_msg.visible, range_m=seen_msg.range_m, bearing_rad=seen_msg.bearing_rad
-        )
-        dt_s = clock.control_period_ns / 1e9
-        params = self.view.strategy
-        self.memory = core.watcher_perceive(self.memory, pose, scan, sighting, tick, dt_s, params)
-        lost = sorted(self.members.gone & set(PUSHERS))
-        if lost:  # fail safe: leading the formation on alone would only lose it
-            wheels = core.WheelSpeeds(phi_l_radps=0.0, phi_r_radps=0.0)
-        else:
-            wheels, self.memory = core.watcher_step(
-                self.memory, pose, params, self.view.robot, self.view.sensors
-            )
         # One burst, the command last: when the simulator has the command, everything else of
         # the tick has left this process too, so a fault that kills or freezes it between two
         # ticks never loses half a tick (and the encoding is done before the first put).
         with self.out.burst():
-            self.publish_perception(tick, stamp)
+            self.publish_perception(tick, stamp, result.perception)
             key = self.state_key
-            mode = f"hold ({', '.join(lost)} gone)" if lost else str(self.memory.mode)
             self.out.put(
                 key,
                 m.AgentState(
                     header=self.out.header(key, tick, stamp),
                     robot=WATCHER,
-                    pose=pose2(pose),
+                    pose=readings.pose,
                     pose_tick=tick,
-                    mode=mode,
+                    mode=result.mode,
                     perception_tick=tick,
                 ),
             )
@@ -179,13 +156,12 @@ class Watcher:
                 m.WheelCommand(
                     header=self.out.header(key, tick, stamp),
                     robot=WATCHER,
-                    phi_l_radps=wheels.phi_l_radps,
-                    phi_r_radps=wheels.phi_r_radps,
+                    phi_l_radps=result.wheels.phi_l_radps,
+                    phi_r_radps=result.wheels.phi_r_radps,
                 ),
             )
 
-    def publish_perception(self, tick: int, stamp: int) -> None:
-        view = core.watcher_perception(self.memory)
+    def publish_perception(self, tick: int, stamp: int, view: core.PerceptionView) -> None:
         dest = view.destination
         key = self.perception_key
         self.out.put(
@@ -218,9 +194,7 @@ async def serve(args: argparse.Namespace, view: AgentView) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
         watcher = Watcher(bus, RunKeys(args.run_id), view, first_tick=args.first_tick)
-        process.install_faults(bus, args, WATCHER, watcher.keys)
-        if bus.faults is not None:
-            bus.faults.on_withheld(watcher.step_ready)
+        process.install_faults(bus, args, WATCHER, watcher.keys, on_withheld=watcher.step_ready)
         watcher.wire()
         await watcher.control.finished.wait()
         report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)

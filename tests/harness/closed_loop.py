@@ -1,10 +1,13 @@
 """A single-process closed loop: the pymunk world and the pure strategy, no bus.
 
-It keeps the information discipline of the distributed run (DESIGN.md): the watcher acts on its
-own pose and sensors of tick k; the pushers decide at tick k from *both* pushers' poses of tick
-k−1 and the watcher's perception of tick k−1 (that is what lockstep over the bus delivers: the
-partner's state and the perception are published one tick before they are used), plus their own
-box sensing of tick k. Nobody reads ground truth except the metrics.
+It calls the same tick functions as the process shells (``watcher_tick``, ``pusher_tick``) with
+the inputs a lockstep run over the bus delivers, so the baseline every speed figure is compared
+with is the product's strategy (tests/integration/test_harness_equals_bus.py checks that the
+trajectories are identical): the watcher acts on its own pose and sensors of tick k; each pusher
+on its own pose and box sensing of tick k, both pushers' poses of tick k−1 (the partner's comes
+in its state message of k−1) and the watcher's perception of tick k−1. The world's readings are
+the contract's messages, stamped here as the simulator's Outbox would. Nobody reads ground
+truth except the metrics.
 
 Run it as a script to print a table: ``.venv/bin/python -m tests.harness.closed_loop [names]``.
 """
@@ -21,25 +24,28 @@ from dataclasses import dataclass, field
 import msgspec
 
 from agents.strategy import (
-    BoxView,
-    FormationState,
     PerceptionView,
-    Pose,
-    Scan,
-    Sighting,
-    formation_step,
-    initial_formation_state,
+    PusherConfig,
+    PusherInputs,
+    PusherMemory,
+    PusherSide,
+    TimedPose,
+    WatcherConfig,
+    WatcherReadings,
+    initial_pusher_memory,
     initial_watcher_memory,
-    pusher_wheels,
-    watcher_perceive,
-    watcher_perception,
-    watcher_step,
+    pusher_tick,
+    watcher_tick,
 )
 from agents.strategy.wheels import satisfies_eq5
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
+from bus_schemas import messages as m
+from bus_schemas.header import Sequencer
+from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, ROBOTS, SIMULATOR, WATCHER
 from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
 from sim.metrics import ClearanceTracker, DeviationTracker
 from sim.world import World
+
+SIDES: tuple[tuple[str, PusherSide], ...] = ((PUSHER_LEFT, "left"), (PUSHER_RIGHT, "right"))
 
 MODERATE_NOISE = NoiseSpec(
     range_sigma_m=0.02, bearing_sigma_rad=0.008727, pose_sigma_m=0.01, pose_sigma_rad=0.005236
@@ -84,8 +90,28 @@ HEADER = (
 )
 
 
-def _pose(reading: tuple[float, float, float]) -> Pose:
-    return Pose(reading[0], reading[1], reading[2])
+class Readings:
+    """One tick's readings, in the order the simulator reads them (the noise streams then draw
+    the same numbers), each stamped as the simulator's Outbox would stamp it."""
+
+    def __init__(self) -> None:
+        self._seq: dict[str, Sequencer] = {}
+
+    def _header(self, key: str, tick: int, stamp_ns: int) -> m.Header:
+        seq = self._seq.get(key)
+        if seq is None:
+            seq = self._seq[key] = Sequencer(SIMULATOR)
+        return seq.header(tick, stamp_ns)
+
+    def read(
+        self, world: World
+    ) -> tuple[dict[str, m.RobotPose], m.LidarScan, m.TargetSighting, dict[str, m.BoxSensing]]:
+        tick, stamp = world.tick, world.sim_time_ns
+        poses = {r: world.robot_pose(r, self._header(f"{r}/pose", tick, stamp)) for r in ROBOTS}
+        scan = world.lidar(WATCHER, self._header("lidar", tick, stamp))
+        seen = world.target(WATCHER, self._header("target", tick, stamp))
+        boxes = {p: world.box_sensing(p, self._header(f"{p}/box", tick, stamp)) for p in PUSHERS}
+        return poses, scan, seen, boxes
 
 
 def run(
@@ -97,9 +123,11 @@ def run(
     max_time_s: float | None = None,
     keep_trace: bool = False,
     perception_lost: Callable[[int], bool] | None = None,
+    on_tick: Callable[[World], None] | None = None,
 ) -> RunResult:
     """One run. ``perception_lost(tick)`` True withholds the perception from the pushers at that
-    tick, as a dropped or late message would (they must stop, then resume)."""
+    tick, as a dropped or late message would (they must stop, then resume). ``on_tick(world)``
+    sees the world once per tick, before its readings (e.g. to record the trajectory)."""
     sc = load(scenario) if isinstance(scenario, str) else scenario
     if strategy is not None:
         sc = msgspec.structs.replace(sc, strategy=strategy)
@@ -107,7 +135,7 @@ def run(
         sc = msgspec.structs.replace(sc, noise=noise)
     if max_time_s is not None:
         sc = msgspec.structs.replace(sc, sim=msgspec.structs.replace(sc.sim, max_time_s=max_time_s))
-    params, robot, box, sensors = sc.strategy, sc.robot, sc.box, sc.sensors
+    params, robot, box = sc.strategy, sc.robot, sc.box
     world = World(sc, seed)
     dt_s = 1.0 / sc.sim.control_hz
     max_ticks = int(sc.sim.max_time_s * sc.sim.control_hz)
@@ -116,16 +144,27 @@ def run(
     clearance = ClearanceTracker(
         world.obstacle_polygons(), box.width_m, box.depth_m, robot.radius_m
     )
+    watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors)
     memory = initial_watcher_memory(params)
     start = sc.robots
-    formation: dict[str, FormationState] = {
-        name: initial_formation_state(
-            Pose(start.pusher_l.x_m, start.pusher_l.y_m, start.pusher_l.theta_rad),
-            Pose(start.pusher_r.x_m, start.pusher_r.y_m, start.pusher_r.theta_rad),
+    configs = {
+        name: PusherConfig(
+            side=side,
+            start_left=m.Pose2(
+                x_m=start.pusher_l.x_m, y_m=start.pusher_l.y_m, theta_rad=start.pusher_l.theta_rad
+            ),
+            start_right=m.Pose2(
+                x_m=start.pusher_r.x_m, y_m=start.pusher_r.y_m, theta_rad=start.pusher_r.theta_rad
+            ),
+            params=params,
+            robot=robot,
+            box=box,
         )
-        for name in (PUSHER_LEFT, PUSHER_RIGHT)
+        for name, side in SIDES
     }
-    prev_poses: dict[str, Pose] | None = None
+    pushers: dict[str, PusherMemory] = {n: initial_pusher_memory(c) for n, c in configs.items()}
+    readings = Readings()
+    prev_poses: dict[str, m.Pose2] | None = None
     prev_perception: PerceptionView | None = None
     modes: Counter[str] = Counter()
     trace: list[tuple[int, str, str]] = []
@@ -136,6 +175,9 @@ def run(
     wall0 = time.perf_counter()
     while True:
         tick = world.tick
+        if on_tick is not None:
+            on_tick(world)
+        poses, scan, seen, boxes = readings.read(world)
         truth = world.truth()
         robots = {r.name: r.pose for r in truth.robots}
         deviation.update(
@@ -155,65 +197,44 @@ def run(
         if tick >= max_ticks:
             break
 
-        poses = {name: _pose(world.pose(name)) for name in (WATCHER, PUSHER_LEFT, PUSHER_RIGHT)}
         # --- watcher: own pose and sensors of this tick
-        lidar = world.lidar(WATCHER)
-        seen = world.target(WATCHER)
-        memory = watcher_perceive(
-            memory,
-            poses[WATCHER],
-            Scan(*lidar),
-            Sighting(*seen),
-            tick,
-            dt_s,
-            params,
-        )
-        w_wheels, memory = watcher_step(memory, poses[WATCHER], params, robot, sensors)
-        world.set_wheels(WATCHER, *w_wheels)
-        eq5_bad += not satisfies_eq5(w_wheels, robot.phi_max_radps)
+        seen_now = WatcherReadings(poses[WATCHER].pose, scan, seen, dt_s)
+        watched = watcher_tick(watcher_config, tick, seen_now, (), memory)
+        memory = watched.memory
+        world.set_wheels(WATCHER, *watched.wheels)
+        eq5_bad += not satisfies_eq5(watched.wheels, robot.phi_max_radps)
 
-        # --- pushers: poses and perception of the previous tick, own box sensing of this one
-        for name, side in ((PUSHER_LEFT, "left"), (PUSHER_RIGHT, "right")):
-            partner_name = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
-            if prev_poses is None:
-                state = formation_step(
-                    formation[name],
-                    poses[PUSHER_LEFT],
-                    poses[PUSHER_RIGHT],
-                    None,
-                    params,
-                    robot,
-                    box,
-                )
-                own, partner = poses[name], poses[partner_name]
-            else:
-                lost = perception_lost is not None and perception_lost(tick)
-                state = formation_step(
-                    formation[name],
-                    prev_poses[PUSHER_LEFT],
-                    prev_poses[PUSHER_RIGHT],
-                    None if lost else prev_perception,
-                    params,
-                    robot,
-                    box,
-                )
-                own, partner = prev_poses[name], prev_poses[partner_name]
-            formation[name] = state
-            view = BoxView(*world.box_sensing(name))
-            wheels = pusher_wheels(state, side, own, partner, view, params, robot, box)  # type: ignore[arg-type]
-            eq5_bad += not satisfies_eq5(wheels, robot.phi_max_radps)
-            world.set_wheels(name, *wheels)
-        if formation[PUSHER_LEFT] != formation[PUSHER_RIGHT]:
+        # --- pushers: own readings of this tick, both poses and the perception of the last one
+        lost = perception_lost is not None and perception_lost(tick)
+        for name, config in configs.items():
+            partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
+            inputs = PusherInputs(
+                tick=tick,
+                own=poses[name].pose,
+                box=boxes[name],
+                own_previous=None if prev_poses is None else prev_poses[name],
+                partner=None if prev_poses is None else TimedPose(tick - 1, prev_poses[partner]),
+                partner_gone=False,
+                perception=None if lost else prev_perception,
+                perception_tick=None if prev_perception is None or lost else tick - 1,
+                joined_tick=0,
+            )
+            out = pusher_tick(config, inputs, pushers[name])
+            pushers[name] = out.memory
+            eq5_bad += not satisfies_eq5(out.wheels, robot.phi_max_radps)
+            world.set_wheels(name, *out.wheels)
+        formation = pushers[PUSHER_LEFT].formation
+        if formation != pushers[PUSHER_RIGHT].formation:
             raise AssertionError(f"tick {tick}: the pushers disagree on the formation state")
-        mode = str(formation[PUSHER_LEFT].mode)
+        mode = str(formation.mode)
         modes[mode] += 1
         if mode != last_mode:
             switches += 1
             last_mode = mode
         if keep_trace:
             trace.append((tick, mode, str(memory.mode)))
-        prev_poses = poses
-        prev_perception = watcher_perception(memory)
+        prev_poses = {name: poses[name].pose for name in PUSHERS}
+        prev_perception = watched.perception
         world.advance()
 
     return RunResult(

@@ -8,8 +8,9 @@ import random
 import pytest
 
 from bus_schemas.geometry import wrap_angle
+from bus_schemas.messages import Pose2
 from bus_schemas.scenario import NoiseSpec
-from sim.sensors import PoseReading, SensorNoise
+from sim.sensors import SensorNoise
 
 
 class NoDrawsAllowed(SensorNoise):
@@ -19,7 +20,7 @@ class NoDrawsAllowed(SensorNoise):
 
 def test_zero_sigmas_give_exact_readings_and_never_touch_a_stream() -> None:
     noise = NoDrawsAllowed(NoiseSpec(), seed=1)
-    assert noise.pose("watcher", 1.0, 2.0, 0.5) == PoseReading(1.0, 2.0, 0.5)
+    assert noise.pose("watcher", 1.0, 2.0, 0.5) == Pose2(x_m=1.0, y_m=2.0, theta_rad=0.5)
     ranges = [1.0, 5.0, 2.5]
     noise.ranges("watcher", "lidar", ranges, 5.0)
     assert ranges == [1.0, 5.0, 2.5]

@@ -16,9 +16,12 @@ import msgspec
 import pytest
 
 import sim.world as world_module
+from bus_schemas import messages as m
 from bus_schemas.scenario import Scenario, load
-from sim.sensors import PoseReading
 from sim.world import World
+
+# The readings are the contract's messages; what the simulator stamps on them means nothing here.
+H = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
 
 PHI_MAX = 8.0
 SPEED_MPS = 0.4  # r·φ̇_MAX with the default 0.05 m wheels
@@ -154,7 +157,7 @@ def test_watcher_passes_through_the_box_but_not_an_obstacle() -> None:
     watcher = truth.robots[0].pose
     assert watcher.x_m > 0.4  # crossed the box (which spans x ∈ [-0.4, 0.4])
     assert watcher.x_m < 2.0 - 0.15 + 0.005  # stopped at the obstacle's face
-    assert truth.box == PoseReading(0.0, 0.0, 0.0)  # the box never felt it
+    assert truth.box == m.Pose2(x_m=0.0, y_m=0.0, theta_rad=0.0)  # the box never felt it
     assert world.obstacle_collisions == 1
     assert [(e.body, e.obstacle_index) for e in world.take_collision_events()] == [("watcher", 0)]
     assert world.take_collision_events() == []
@@ -202,14 +205,14 @@ def test_no_collision_is_counted_on_a_free_route() -> None:
 def test_box_contact_begins_and_ends() -> None:
     world = World(make_scenario(), seed=0)
     world.advance()
-    assert not world.box_sensing("pusher_l").in_contact
+    assert not world.box_sensing("pusher_l", H).in_contact
     push(world)
     run(world, 0.5)
-    assert world.box_sensing("pusher_l").in_contact
+    assert world.box_sensing("pusher_l", H).in_contact
     for pusher in PUSHERS:  # the box coasts ~5 cm on, the pushers ~1 cm: contact ends
         world.stop(pusher)
     run(world, 1.0)
-    assert not world.box_sensing("pusher_l").in_contact
+    assert not world.box_sensing("pusher_l", H).in_contact
     assert not world.truth().robots[1].box_contact
 
 
@@ -331,7 +334,7 @@ def lidar_world(theta_rad: float = 0.0, **tables: Any) -> World:
 @pytest.mark.parametrize("theta_rad", [0.0, math.pi / 2])
 def test_lidar_ranges_match_the_distance_to_the_obstacle_face(theta_rad: float) -> None:
     world = lidar_world(theta_rad)
-    scan = world.lidar("watcher")
+    scan = world.lidar("watcher", H)
     n = len(scan.ranges_m)
     assert n == 72
     assert scan.angle_min_rad == pytest.approx(-math.pi)
@@ -347,8 +350,8 @@ def test_lidar_ranges_match_the_distance_to_the_obstacle_face(theta_rad: float) 
 def test_lidar_sees_obstacles_only() -> None:
     # The box and both pushers within range of the watcher, no obstacles: a blank scan.
     world = World(make_scenario(), seed=0)
-    scan = world.lidar("watcher")
-    assert scan.ranges_m == (world.scenario.sensors.lidar_range_m,) * 72
+    scan = world.lidar("watcher", H)
+    assert scan.ranges_m == [world.scenario.sensors.lidar_range_m] * 72
 
 
 def test_lidar_culling_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -358,12 +361,12 @@ def test_lidar_culling_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
         (x * 0.7, y * 0.9, t * 0.8) for x in range(-3, 6) for y in range(-3, 4) for t in (0, 3)
     ]
 
-    def scans() -> list[tuple[float, ...]]:
+    def scans() -> list[list[float]]:
         out = []
         for x, y, theta in poses:
             robots = {"watcher": {"x_m": x, "y_m": y, "theta_rad": theta}}
             world = World(make_scenario(robots=robots, obstacles=obstacles), seed=0)
-            out.append(world.lidar("watcher").ranges_m)
+            out.append(world.lidar("watcher", H).ranges_m)
         return out
 
     culled = scans()
@@ -382,7 +385,7 @@ def pusher_behind_box(gap_m: float, theta_rad: float = 0.0, **tables: Any) -> Wo
 
 
 def test_box_sensing_sees_the_box_ahead_at_its_surface_distance() -> None:
-    reading = pusher_behind_box(0.5).box_sensing("pusher_l")
+    reading = pusher_behind_box(0.5).box_sensing("pusher_l", H)
     assert len(reading.ranges_m) == 5
     assert reading.angle_min_rad == pytest.approx(-math.pi / 6 + math.pi / 30)
     for k, r in enumerate(reading.ranges_m):
@@ -392,23 +395,23 @@ def test_box_sensing_sees_the_box_ahead_at_its_surface_distance() -> None:
 
 
 def test_box_sensing_sees_nothing_when_turned_away_or_too_far() -> None:
-    turned = pusher_behind_box(0.5, theta_rad=math.pi).box_sensing("pusher_l")
-    assert turned.ranges_m == (1.0,) * 5
-    too_far = pusher_behind_box(1.2).box_sensing("pusher_l")
-    assert too_far.ranges_m == (1.0,) * 5
+    turned = pusher_behind_box(0.5, theta_rad=math.pi).box_sensing("pusher_l", H)
+    assert turned.ranges_m == [1.0] * 5
+    too_far = pusher_behind_box(1.2).box_sensing("pusher_l", H)
+    assert too_far.ranges_m == [1.0] * 5
 
 
 def test_an_obstacle_occludes_the_box() -> None:
     blocking = {"x_m": -0.7, "y_m": 0.0, "width_m": 0.1, "height_m": 2.0}
-    reading = pusher_behind_box(0.5, obstacles=[blocking]).box_sensing("pusher_l")
-    assert reading.ranges_m == (1.0,) * 5
+    reading = pusher_behind_box(0.5, obstacles=[blocking]).box_sensing("pusher_l", H)
+    assert reading.ranges_m == [1.0] * 5
 
 
 def test_box_sensing_reports_contact_when_pushing() -> None:
     world = World(make_scenario(), seed=0)
     push(world)
     run(world, 1.0)
-    reading = world.box_sensing("pusher_r")
+    reading = world.box_sensing("pusher_r", H)
     assert reading.in_contact
     assert reading.ranges_m[2] == pytest.approx(0.0, abs=0.003)
 
@@ -419,7 +422,7 @@ def test_box_sensing_reports_contact_when_pushing() -> None:
 @pytest.mark.parametrize("theta_rad", [0.0, math.pi / 2, -2.5])
 def test_target_range_and_bearing_in_the_watcher_frame(theta_rad: float) -> None:
     world = World(make_scenario(robots={"watcher": {"x_m": 1.5, "theta_rad": theta_rad}}), seed=0)
-    reading = world.target("watcher")
+    reading = world.target("watcher", H)
     assert reading.visible
     assert reading.range_m == pytest.approx(math.hypot(3.5, 15.0))
     expected = math.atan2(15.0, 3.5) - theta_rad
@@ -429,11 +432,13 @@ def test_target_range_and_bearing_in_the_watcher_frame(theta_rad: float) -> None
 
 def test_target_out_of_range_or_occluded_is_not_visible() -> None:
     assert (
-        not World(make_scenario(sensors={"target_range_m": 10.0}), seed=0).target("watcher").visible
+        not World(make_scenario(sensors={"target_range_m": 10.0}), seed=0)
+        .target("watcher", H)
+        .visible
     )
     on_the_line = square(1.5 + 3.5 / 3, 5.0, 0.5)
-    occluded = World(make_scenario(obstacles=[on_the_line]), seed=0).target("watcher")
-    assert occluded == (False, 0.0, 0.0)
+    occluded = World(make_scenario(obstacles=[on_the_line]), seed=0).target("watcher", H)
+    assert (occluded.visible, occluded.range_m, occluded.bearing_rad) == (False, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------------- determinism
@@ -449,9 +454,9 @@ def drive_script(world: World, ticks: int) -> str:
             right = PHI_MAX if phase != 2 else 0.5 * PHI_MAX
             world.set_wheels(robot, left, right)
         world.advance()
-        readings = [world.truth(), world.lidar("watcher"), world.target("watcher")]
+        readings = [world.truth(), world.lidar("watcher", H), world.target("watcher", H)]
         readings += [world.pose(r) for r in world.robot_names]
-        readings += [world.box_sensing(p) for p in PUSHERS]
+        readings += [world.box_sensing(p, H) for p in PUSHERS]
         digest.update(repr(readings).encode())
     return digest.hexdigest()
 
@@ -545,7 +550,7 @@ def test_noise_is_seeded() -> None:
 
     def readings(seed: int) -> list[object]:
         world = World(lidar_world(noise=sigmas).scenario, seed=seed)
-        return [world.pose("watcher"), world.lidar("watcher"), world.target("watcher")]
+        return [world.pose("watcher"), world.lidar("watcher", H), world.target("watcher", H)]
 
     assert readings(3) == readings(3)
     first, other = readings(3), readings(4)
@@ -561,7 +566,7 @@ def test_noise_has_the_configured_spread() -> None:
     heading_errors = [p.theta_rad - true_pose.theta_rad for p in poses]
     assert _std(x_errors) == pytest.approx(0.01, rel=0.1)
     assert _std(heading_errors) == pytest.approx(0.005, rel=0.1)
-    forward = [world.lidar("watcher").ranges_m[36] - 2.5 for _ in range(2000)]
+    forward = [world.lidar("watcher", H).ranges_m[36] - 2.5 for _ in range(2000)]
     assert _std(forward) == pytest.approx(0.02, rel=0.1)
     assert abs(sum(forward) / len(forward)) < 0.002
 
@@ -570,8 +575,8 @@ def test_one_sensor_read_more_often_does_not_shift_another_sensors_noise() -> No
     scenario = load("noisy_static")
     plain, busy = World(scenario, seed=5), World(scenario, seed=5)
     for _ in range(10):
-        busy.lidar("watcher")
-        busy.target("watcher")
+        busy.lidar("watcher", H)
+        busy.target("watcher", H)
     assert [plain.pose("watcher") for _ in range(5)] == [busy.pose("watcher") for _ in range(5)]
 
 

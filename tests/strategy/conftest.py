@@ -6,6 +6,7 @@ import math
 
 from agents.strategy import PerceptionView, Point, Pose
 from bus_schemas.scenario import BoxSpec, RobotParams, SensorSpec, StrategyParams
+from tests.strategy.readings import mk_pose
 
 PARAMS = StrategyParams()
 ROBOT = RobotParams()
@@ -22,8 +23,8 @@ def pushers_at(x_m: float, y_m: float, theta_rad: float = 0.0) -> tuple[Pose, Po
     nx, ny = -math.sin(theta_rad), math.cos(theta_rad)
     h = SPACING / 2.0
     return (
-        Pose(x_m + h * nx, y_m + h * ny, theta_rad),
-        Pose(x_m - h * nx, y_m - h * ny, theta_rad),
+        mk_pose(x_m + h * nx, y_m + h * ny, theta_rad),
+        mk_pose(x_m - h * nx, y_m - h * ny, theta_rad),
     )
 
 

@@ -30,7 +30,6 @@ from agents.strategy.formation import (
 from agents.strategy.geometry import Frame, Point, Pose, distance, to_local
 from agents.strategy.mapping import (
     ObstacleMap,
-    Scan,
     cell_centre,
     empty_map,
     map_points,
@@ -40,6 +39,7 @@ from agents.strategy.point_index import PointIndex, index_points, near
 from agents.strategy.watcher import _near_points
 from agents.strategy.wheels import Turn
 from tests.strategy.conftest import BOX, PARAMS, ROBOT, SPACING, pushers_at, view
+from tests.strategy.readings import mk_pose, mk_scan
 
 RES = 0.05
 coord = st.floats(min_value=-60.0, max_value=60.0, allow_nan=False)
@@ -60,7 +60,7 @@ def same_bits(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
 def test_frame_local_is_to_local_bit_for_bit(
     x: float, y: float, theta: float, px: float, py: float
 ) -> None:
-    pose, p = Pose(x, y, theta), Point(px, py)
+    pose, p = mk_pose(x, y, theta), Point(px, py)
     assert same_bits(Frame.of(pose).local(p), to_local(pose, p))
 
 
@@ -104,9 +104,9 @@ def test_update_map_keeps_the_points_of_a_fresh_map() -> None:
     rng = random.Random(5)
     m = empty_map(RES)
     for _ in range(60):
-        pose = Pose(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3, 3))
+        pose = mk_pose(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3, 3))
         ranges = tuple(rng.choice([9.0, rng.uniform(0.1, 8.0)]) for _ in range(36))
-        m = update_map(m, pose, Scan(-math.pi, 2 * math.pi / 36, 8.0, ranges))
+        m = update_map(m, pose, mk_scan(-math.pi, 2 * math.pi / 36, 8.0, ranges))
         assert m.points == recomputed_points(ObstacleMap(RES, m.cells))
 
 
@@ -121,7 +121,7 @@ def test_watcher_near_points_are_those_of_transforming_every_point(
     c: frozenset[tuple[int, int]], x: float, y: float, theta: float, reach: float
 ) -> None:
     m = ObstacleMap(RES, frozenset((i + round(x / RES), j + round(y / RES)) for i, j in c))
-    pose = Pose(x, y, theta)
+    pose = mk_pose(x, y, theta)
     everything = tuple(
         q
         for q in (to_local(pose, p) for p in map_points(m))

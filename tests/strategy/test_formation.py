@@ -33,11 +33,12 @@ from agents.strategy.formation import (
     turn_clear_angle,
     turn_due,
 )
-from agents.strategy.geometry import Point, Pose, to_local
+from agents.strategy.geometry import Point, to_local
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.wheels import Turn
 from tests.strategy.conftest import BOX, PARAMS, ROBOT, SPACING, pushers_at, view
+from tests.strategy.readings import mk_pose
 
 RHO_MAX = math.hypot(0.95, 3.8)
 DUE = RHO_MAX + 0.25
@@ -106,7 +107,7 @@ def test_eq11_slopes_in_the_virtual_frame_not_the_world_frame() -> None:
     world = Turn.RIGHT if abs(k2) <= k3 else Turn.LEFT
     assert (k2, k3) == pytest.approx((30.0, -3.0 / 1.1))
     assert world is Turn.LEFT
-    vir = Pose(0.0, 0.0, math.pi / 2)
+    vir = mk_pose(0.0, 0.0, math.pi / 2)
     local = eq11_turn(
         to_local(vir, obstacle),
         to_local(vir, Point(left.x_m, left.y_m)),
@@ -150,9 +151,9 @@ def test_turn_starts_when_a_point_comes_within_rho_max_plus_margin_of_the_centre
     s = state(Mode.AVOID_APPROACH, avoidance=av)
     assert step(s, (x_due - 0.01, 0, 0), view(FAR, p)).mode is Mode.AVOID_APPROACH
     assert step(s, (x_due + 0.01, 0, 0), view(FAR, p)).mode is Mode.AVOID_TURN_R
-    vir = Pose(x_due + 0.01, 0.0, 0.0)
+    vir = mk_pose(x_due + 0.01, 0.0, 0.0)
     assert turn_due((p,), vir, Turn.RIGHT, 3.0, FP, 0.25)
-    assert not turn_due((p,), Pose(x_due - 0.01, 0.0, 0.0), Turn.RIGHT, 3.0, FP, 0.25)
+    assert not turn_due((p,), mk_pose(x_due - 0.01, 0.0, 0.0), Turn.RIGHT, 3.0, FP, 0.25)
 
 
 def test_turn_start_left_for_a_point_right_of_centre() -> None:

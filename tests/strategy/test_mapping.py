@@ -10,10 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents.strategy.clusters import cluster_points
-from agents.strategy.geometry import Point, Pose
+from agents.strategy.geometry import Point
 from agents.strategy.mapping import (
-    Scan,
-    Sighting,
     empty_map,
     map_points,
     predict_destination,
@@ -22,14 +20,15 @@ from agents.strategy.mapping import (
     update_destination,
     update_map,
 )
+from tests.strategy.readings import mk_pose, mk_scan, mk_sighting
 
 RES = 0.05
 
 
 def test_scan_hits_in_world_frame() -> None:
     # Robot at (1, 2) heading +y; 4 rays from -π (behind) CCW by π/2: behind, right, ahead, left.
-    pose = Pose(1.0, 2.0, math.pi / 2)
-    scan = Scan(-math.pi, math.pi / 2, 5.0, (1.0, 5.0, 2.0, 7.0))
+    pose = mk_pose(1.0, 2.0, math.pi / 2)
+    scan = mk_scan(-math.pi, math.pi / 2, 5.0, (1.0, 5.0, 2.0, 7.0))
     hits = scan_hits(pose, scan)
     assert len(hits) == 2  # 5.0 = range_max and 7.0 > range_max: no return
     assert hits[0] == pytest.approx(Point(1.0, 1.0))  # 1 m behind
@@ -37,8 +36,8 @@ def test_scan_hits_in_world_frame() -> None:
 
 
 def test_map_snaps_to_cell_centres_and_is_immutable() -> None:
-    pose = Pose(0.0, 0.0, 0.0)
-    scan = Scan(0.0, math.pi / 2, 5.0, (1.01, 5.0, 5.0, 5.0))  # one hit at (1.01, 0)
+    pose = mk_pose(0.0, 0.0, 0.0)
+    scan = mk_scan(0.0, math.pi / 2, 5.0, (1.01, 5.0, 5.0, 5.0))  # one hit at (1.01, 0)
     before = empty_map(RES)
     after = update_map(before, pose, scan)
     assert before.cells == frozenset()  # the old value is untouched
@@ -50,9 +49,9 @@ def test_map_snaps_to_cell_centres_and_is_immutable() -> None:
 
 def test_map_points_sorted_and_independent_of_scan_order() -> None:
     scans = [
-        (Pose(0.0, 0.0, 0.0), Scan(0.0, 0.5, 5.0, (1.0, 2.0, 3.0))),
-        (Pose(2.0, 1.0, 1.0), Scan(-1.0, 0.3, 5.0, (0.5, 4.9, 1.7, 2.2))),
-        (Pose(-1.0, 3.0, 2.5), Scan(0.2, 0.7, 5.0, (3.3, 0.2))),
+        (mk_pose(0.0, 0.0, 0.0), mk_scan(0.0, 0.5, 5.0, (1.0, 2.0, 3.0))),
+        (mk_pose(2.0, 1.0, 1.0), mk_scan(-1.0, 0.3, 5.0, (0.5, 4.9, 1.7, 2.2))),
+        (mk_pose(-1.0, 3.0, 2.5), mk_scan(0.2, 0.7, 5.0, (3.3, 0.2))),
     ]
     m1 = empty_map(RES)
     for pose, scan in scans:
@@ -67,7 +66,7 @@ def test_map_points_sorted_and_independent_of_scan_order() -> None:
 
 def test_sighting_to_world() -> None:
     # Watcher at (0, 0) heading +y sees the truck 10 m away, 90° to its right: at (10, 0).
-    p = sighting_to_world(Pose(0.0, 0.0, math.pi / 2), Sighting(True, 10.0, -math.pi / 2))
+    p = sighting_to_world(mk_pose(0.0, 0.0, math.pi / 2), mk_sighting(True, 10.0, -math.pi / 2))
     assert p == pytest.approx(Point(10.0, 0.0))
 
 

@@ -13,7 +13,6 @@ from agents.strategy.formation import FormationState, ShapeEstimate
 from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
-    BoxView,
     box_gap_m,
     box_lost,
     box_seen,
@@ -24,18 +23,20 @@ from agents.strategy.pusher import (
     pusher_wheels,
 )
 from agents.strategy.wheels import Turn, WheelSpeeds, common_centre_turn_wheels, satisfies_eq5
+from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import AXLE, BOX, PARAMS, PHI_MAX, ROBOT, SPACING, pushers_at
+from tests.strategy.readings import mk_box, mk_pose
 
 OPEN_LOOP = msgspec.structs.replace(PARAMS, formation_gain=0.0)
 FAN = (-math.radians(24.0), math.radians(12.0), 1.0)
 
 
-def fan(gap_m: float, in_contact: bool) -> BoxView:
+def fan(gap_m: float, in_contact: bool) -> BoxSensing:
     """A box face square to the robot, gap_m ahead of its surface."""
     ranges = tuple(
         (ROBOT.radius_m + gap_m) / math.cos(FAN[0] + k * FAN[1]) - ROBOT.radius_m for k in range(5)
     )
-    return BoxView(FAN[0], FAN[1], FAN[2], ranges, in_contact)
+    return mk_box(FAN[0], FAN[1], FAN[2], ranges, in_contact)
 
 
 def wheels(
@@ -43,7 +44,7 @@ def wheels(
     side: str,
     own: Pose,
     partner: Pose,
-    view: BoxView | None = None,
+    view: BoxSensing | None = None,
     params: msgspec.Struct = PARAMS,
 ) -> WheelSpeeds:
     s = FormationState(mode, mode, SPACING)  # no shape estimate yet: measured from the poses
@@ -63,7 +64,7 @@ def test_mode_laws() -> None:
 
 def test_open_loop_gain_zero_is_the_paper_law() -> None:
     left, right = pushers_at(0.0, 0.0)
-    ahead = Pose(left.x_m + 0.05, left.y_m, 0.02)  # ahead and turned: the paper does not care
+    ahead = mk_pose(left.x_m + 0.05, left.y_m, 0.02)  # ahead and turned: the paper does not care
     assert wheels(Mode.TRACK_FORWARD, "left", ahead, right, fan(0.0, True), OPEN_LOOP) == (
         WheelSpeeds(8.0, 8.0)
     )
@@ -71,13 +72,13 @@ def test_open_loop_gain_zero_is_the_paper_law() -> None:
 
 def test_stop_is_zero_whatever_the_feedback() -> None:
     _left, right = pushers_at(0.0, 0.0)
-    assert wheels(Mode.STOP, "left", Pose(1, 1, 1), right, fan(0.0, True)) == (0.0, 0.0)
+    assert wheels(Mode.STOP, "left", mk_pose(1, 1, 1), right, fan(0.0, True)) == (0.0, 0.0)
 
 
 def test_the_pusher_ahead_slows_both_wheels() -> None:
     """Left pusher 2 cm ahead: it slows by 3/m · 0.02 m = 6 %, the right one not at all."""
     left, right = pushers_at(0.0, 0.0)
-    ahead = Pose(left.x_m + 0.02, left.y_m, 0.0)
+    ahead = mk_pose(left.x_m + 0.02, left.y_m, 0.0)
     lw = wheels(Mode.TRACK_FORWARD, "left", ahead, right)
     rw = wheels(Mode.TRACK_FORWARD, "right", right, ahead)
     # (The spacing grows by 0.2 mm, a 0.01 % heading term: hence abs=2e-3.)
@@ -91,7 +92,7 @@ def test_heading_error_slows_the_wheel_on_the_side_to_turn_to() -> None:
     (The bisector turned by 0.01 also puts the left pusher 2·0.6·sin 0.01 = 1.2 cm 'ahead':
     3/m · 0.012 = 3.6 % off both its wheels.)"""
     left, right = pushers_at(0.0, 0.0)
-    turned = Pose(left.x_m, left.y_m, 0.02)
+    turned = mk_pose(left.x_m, left.y_m, 0.02)
     lw = wheels(Mode.TRACK_FORWARD, "left", turned, right)
     rw = wheels(Mode.TRACK_FORWARD, "right", right, turned)
     along = 1 - 3.0 * 1.2 * math.sin(0.01)
@@ -103,7 +104,7 @@ def test_spacing_error_biases_the_heading_inwards() -> None:
     """Pushers 4 cm too far apart: each is 2 cm out, biased 0.5 rad/m · 0.02 = 0.01 rad inwards,
     so each slows its inner wheel by 4 %."""
     left, right = pushers_at(0.0, 0.0)
-    wide_l, wide_r = Pose(0.0, 0.62, 0.0), Pose(0.0, -0.62, 0.0)
+    wide_l, wide_r = mk_pose(0.0, 0.62, 0.0), mk_pose(0.0, -0.62, 0.0)
     lw = wheels(Mode.TRACK_FORWARD, "left", wide_l, wide_r)
     rw = wheels(Mode.TRACK_FORWARD, "right", wide_r, wide_l)
     assert tuple(lw) == pytest.approx((8.0, 8.0 * 0.96))
@@ -129,7 +130,7 @@ def test_filtered_shape_is_used_when_present() -> None:
 
 def test_box_gap_from_the_fan() -> None:
     assert box_gap_m(fan(0.03, False), ROBOT.radius_m) == pytest.approx(0.03)
-    none = BoxView(FAN[0], FAN[1], 1.0, (1.0,) * 5, False)
+    none = mk_box(FAN[0], FAN[1], 1.0, (1.0,) * 5, False)
     assert box_gap_m(none, ROBOT.radius_m) is None
 
 
@@ -153,7 +154,7 @@ def test_eq05_pusher_wheels_always_within_bounds(
     model: str,
 ) -> None:
     params = msgspec.structs.replace(PARAMS, formation_gain=gain, turn_model=model)
-    w = wheels(mode, side, Pose(*own), Pose(*partner), fan(0.0, contact), params)
+    w = wheels(mode, side, mk_pose(*own), mk_pose(*partner), fan(0.0, contact), params)
     assert satisfies_eq5(w, PHI_MAX)
 
 
@@ -170,7 +171,7 @@ def test_staleness_is_a_function_of_ticks() -> None:
 
 def test_a_pusher_that_has_not_seen_the_box_for_too_long_has_lost_it() -> None:
     assert box_seen(fan(0.3, False)) and box_seen(fan(0.0, True))
-    assert not box_seen(BoxView(FAN[0], FAN[1], 1.0, (1.0,) * 5, False))  # all at range_max
+    assert not box_seen(mk_box(FAN[0], FAN[1], 1.0, (1.0,) * 5, False))  # all at range_max
     limit = PARAMS.box_lost_ticks
     assert not box_lost(100, 100 - limit, PARAMS)  # exactly the limit: not yet
     assert box_lost(100, 99 - limit, PARAMS)
@@ -183,7 +184,7 @@ def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
     from agents.strategy.formation import filter_shape, measure_shape
 
     left, right = pushers_at(0.0, 0.0)
-    first = measure_shape(Pose(left.x_m + 0.02, left.y_m, 0.0), right)
+    first = measure_shape(mk_pose(left.x_m + 0.02, left.y_m, 0.0), right)
     assert filter_shape(None, first) == first  # the first measurement as is
     assert first.ahead_m == pytest.approx(0.02) and first.spacing_m == pytest.approx(
         math.hypot(1.2, 0.02)
@@ -192,8 +193,8 @@ def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
     est = None
     raw, smooth = [], []
     for _ in range(400):
-        noisy_l = Pose(left.x_m + rng.gauss(0, 0.01), left.y_m, rng.gauss(0, 0.005))
-        noisy_r = Pose(right.x_m + rng.gauss(0, 0.01), right.y_m, rng.gauss(0, 0.005))
+        noisy_l = mk_pose(left.x_m + rng.gauss(0, 0.01), left.y_m, rng.gauss(0, 0.005))
+        noisy_r = mk_pose(right.x_m + rng.gauss(0, 0.01), right.y_m, rng.gauss(0, 0.005))
         m = measure_shape(noisy_l, noisy_r)
         est = filter_shape(est, m)
         raw.append(m.ahead_m)
@@ -204,5 +205,5 @@ def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
 
     assert spread(smooth) < 0.4 * spread(raw)  # √(α/(2−α)) = 0.28 for white noise
     for _ in range(60):  # a real 3 cm lead is followed within 3 s
-        est = filter_shape(est, measure_shape(Pose(left.x_m + 0.03, left.y_m, 0.0), right))
+        est = filter_shape(est, measure_shape(mk_pose(left.x_m + 0.03, left.y_m, 0.0), right))
     assert est is not None and est.ahead_m == pytest.approx(0.03, abs=1e-3)

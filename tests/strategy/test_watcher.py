@@ -17,8 +17,6 @@ from agents.strategy.geometry import Point, Pose
 from agents.strategy.mapping import (
     DestinationEstimate,
     ObstacleMap,
-    Scan,
-    Sighting,
     cell_of,
     empty_map,
 )
@@ -36,8 +34,9 @@ from agents.strategy.watcher import (
 )
 from agents.strategy.wheels import Turn, WheelSpeeds, satisfies_eq5
 from tests.strategy.conftest import AXLE, PARAMS, PHI_MAX, ROBOT, SENSORS
+from tests.strategy.readings import mk_pose, mk_scan, mk_sighting
 
-ORIGIN = Pose(0.0, 0.0, 0.0)
+ORIGIN = mk_pose(0.0, 0.0, 0.0)
 
 
 def memory(
@@ -68,7 +67,7 @@ def test_eq07_heading_adjustment_converges_then_eq09_arrives() -> None:
     x = y = th = 0.0
     modes = []
     for _ in range(1200):
-        w, m = watcher_step(m, Pose(x, y, th), PARAMS, ROBOT, SENSORS)
+        w, m = watcher_step(m, mk_pose(x, y, th), PARAMS, ROBOT, SENSORS)
         modes.append(m.mode)
         v = ROBOT.wheel_radius_m * (w.phi_l_radps + w.phi_r_radps) / 2
         om = ROBOT.wheel_radius_m * (w.phi_r_radps - w.phi_l_radps) / AXLE
@@ -166,14 +165,14 @@ def test_watcher_does_not_pivot_into_a_point_beside_it() -> None:
 def test_perceive_maps_and_tracks_the_destination() -> None:
     m0 = initial_watcher_memory(PARAMS)
     assert watcher_perception(m0).destination is None
-    scan = Scan(-math.pi, math.pi / 2, 5.0, (5.0, 5.0, 2.0, 5.0))  # one hit 2 m ahead
-    m1 = watcher_perceive(m0, ORIGIN, scan, Sighting(True, 10.0, 0.0), 0, 0.05, PARAMS)
+    scan = mk_scan(-math.pi, math.pi / 2, 5.0, (5.0, 5.0, 2.0, 5.0))  # one hit 2 m ahead
+    m1 = watcher_perceive(m0, ORIGIN, scan, mk_sighting(True, 10.0, 0.0), 0, 0.05, PARAMS)
     view1 = watcher_perception(m1)
     assert view1.destination == Point(10.0, 0.0)
     (hit,) = view1.obstacle_points
     assert hit == pytest.approx(Point(2.025, 0.025))
     # Not visible: the estimate is kept (carried forward at its velocity, here 0).
-    m2 = watcher_perceive(m1, ORIGIN, scan, Sighting(False, 0.0, 0.0), 1, 0.05, PARAMS)
+    m2 = watcher_perceive(m1, ORIGIN, scan, mk_sighting(False, 0.0, 0.0), 1, 0.05, PARAMS)
     assert watcher_perception(m2).destination == Point(10.0, 0.0)
     assert m0.obstacle_map == empty_map(PARAMS.map_resolution_m)  # values are never mutated
 
@@ -190,7 +189,7 @@ def test_eq05_watcher_wheels_in_bounds_and_deterministic(
     dx: float, dy: float, th: float, pts: list[tuple[float, float]], mode: WatcherMode
 ) -> None:
     m = memory(Point(dx, dy), *(Point(x, y) for x, y in pts), mode=mode)
-    pose = Pose(0.0, 0.0, th)
+    pose = mk_pose(0.0, 0.0, th)
     a, b = (
         watcher_step(m, pose, PARAMS, ROBOT, SENSORS),
         watcher_step(m, pose, PARAMS, ROBOT, SENSORS),

@@ -11,6 +11,7 @@ from bus_schemas.header import Sequencer
 from bus_schemas.keys import ROBOTS, RunKeys
 from bus_schemas.scenario import load
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
+from pushwatch.nodes.sim_clock import LockstepClock
 from pushwatch.nodes.simulator import Options, Simulator
 
 DEADLINE_S = 0.3
@@ -31,6 +32,11 @@ def _simulator(bus: object, run_id: str) -> Simulator:
     return sim
 
 
+def clock(sim: Simulator) -> LockstepClock:
+    assert isinstance(sim.clock, LockstepClock)
+    return sim.clock
+
+
 def _answer(sim: Simulator, tick: int, robots: list[str]) -> None:
     """The commands of ``robots`` for ``tick`` arrive, as from the bus."""
     for robot in robots:
@@ -45,7 +51,7 @@ def test_the_wait_ends_when_every_live_agent_has_answered_the_tick(
     async def body() -> Simulator:
         with open_bus(BusConfig(connect=(router,)), asyncio.get_running_loop()) as bus:
             sim = _simulator(bus, run_id)
-            waiting = asyncio.create_task(sim.wait_for_commands(0))
+            waiting = asyncio.create_task(clock(sim).wait(0))
             for robot in ROBOTS:
                 await asyncio.sleep(0.01)
                 assert not waiting.done()  # still owed by the robots not yet heard
@@ -55,14 +61,14 @@ def test_the_wait_ends_when_every_live_agent_has_answered_the_tick(
 
     sim = asyncio.run(body())
     assert sim.deterministic
-    assert not sim.unresponsive
+    assert not clock(sim).unresponsive
 
 
 def test_an_agent_gone_is_not_waited_for(router: str, run_id: str) -> None:
     async def body() -> Simulator:
         with open_bus(BusConfig(connect=(router,)), asyncio.get_running_loop()) as bus:
             sim = _simulator(bus, run_id)
-            waiting = asyncio.create_task(sim.wait_for_commands(0))
+            waiting = asyncio.create_task(clock(sim).wait(0))
             _answer(sim, 0, list(ROBOTS[:2]))
             await asyncio.sleep(0.01)
             assert not waiting.done()
@@ -91,13 +97,13 @@ def test_a_hung_agent_trips_the_deadline_once_and_the_run_is_no_longer_determini
             sim = _simulator(bus, run_id)
             _answer(sim, 0, others)
             started = loop.time()
-            await asyncio.wait_for(sim.wait_for_commands(0), 10 * DEADLINE_S)
+            await asyncio.wait_for(clock(sim).wait(0), 10 * DEADLINE_S)
             first_wait = loop.time() - started
             # The next tick: the hung agent is not waited for again (its robot stands still).
             sim.commands.current_tick = 1
             _answer(sim, 1, others)
             started = loop.time()
-            await asyncio.wait_for(sim.wait_for_commands(1), 10 * DEADLINE_S)
+            await asyncio.wait_for(clock(sim).wait(1), 10 * DEADLINE_S)
             second_wait = loop.time() - started
             for _ in range(100):
                 if events:
@@ -109,7 +115,7 @@ def test_a_hung_agent_trips_the_deadline_once_and_the_run_is_no_longer_determini
     assert first_wait >= DEADLINE_S
     assert second_wait < DEADLINE_S
     assert not sim.deterministic
-    assert sim.unresponsive == {hung}
+    assert clock(sim).unresponsive == {hung}
     assert [(e.kind, e.detail) for e in events] == [
         ("lockstep_deadline", f"tick 0: no command from {hung}")
     ]

@@ -1,0 +1,106 @@
+"""The simulator's readings-to-messages step: what the world measures goes on the bus.
+
+The world's sensors return the contract's messages already (stamped with the header made here),
+so this module only orders them: per tick one burst of every robot's pose and sensors and the
+clock tick, then the ground truth for the observers; once at the start, the static world.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from bus_schemas import messages as m
+from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.scenario import Scenario
+from pushwatch.bus.outbox import Outbox
+from sim.metrics import DeviationTracker
+from sim.world import World
+
+
+class SimPublisher:
+    def __init__(self, out: Outbox, keys: RunKeys, world: World, scenario: Scenario) -> None:
+        self.out = out
+        self.keys = keys
+        self.world = world
+        self.scenario = scenario
+        self.deviation = DeviationTracker()
+
+    def world_description(self) -> None:
+        """The static world, for recorders and viewers (agents never read it)."""
+        sc, key = self.scenario, self.keys.world
+        polygons = [
+            m.Polygon(vertices=[m.Point(x_m=x, y_m=y) for x, y in poly])
+            for poly in self.world.obstacle_polygons()
+        ]
+        self.out.put(
+            key,
+            m.WorldDescription(
+                header=self.out.header(key, 0, 0),
+                scenario=sc.name,
+                obstacles=polygons,
+                box_width_m=sc.box.width_m,
+                box_depth_m=sc.box.depth_m,
+                truck_width_m=sc.truck.width_m,
+                truck_depth_m=sc.truck.depth_m,
+                robot_radius_m=sc.robot.radius_m,
+                goal_distance_m=sc.sim.goal_distance_m,
+                phi_max_radps=sc.robot.phi_max_radps,
+                control_period_ns=self.world.control_period_ns,
+            ),
+        )
+
+    def tick(self, clock: Literal["lockstep", "realtime"]) -> None:
+        """The tick's sensors and clock in one burst, then the ground truth.
+
+        The truth is built after the burst has left: only observers (recorder, progress) read
+        it, and inside the burst its building (poses, deviation, the message) held back every
+        sensor put, which the agents wait for.
+        """
+        tick, stamp = self.world.tick, self.world.sim_time_ns
+        with self.out.burst():
+            self._sensors(tick, stamp, clock)
+        self._truth(tick, stamp)
+
+    def _sensors(self, tick: int, stamp: int, clock: Literal["lockstep", "realtime"]) -> None:
+        world, keys, out = self.world, self.keys, self.out
+        for robot in ROBOTS:
+            key = keys.pose(robot)
+            out.put(key, world.robot_pose(robot, out.header(key, tick, stamp)))
+        key = keys.lidar(WATCHER)
+        out.put(key, world.lidar(WATCHER, out.header(key, tick, stamp)))
+        key = keys.target(WATCHER)
+        out.put(key, world.target(WATCHER, out.header(key, tick, stamp)))
+        for robot in PUSHERS:
+            key = keys.box_sensing(robot)
+            out.put(key, world.box_sensing(robot, out.header(key, tick, stamp)))
+        key = keys.clock
+        out.put(
+            key,
+            m.ClockTick(
+                header=out.header(key, tick, stamp),
+                sim_time_ns=stamp,
+                control_period_ns=world.control_period_ns,
+                clock=clock,
+            ),
+        )
+
+    def _truth(self, tick: int, stamp: int) -> None:
+        truth = self.world.truth()
+        robots = {r.name: r for r in truth.robots}
+        left, right = robots[PUSHERS[0]].pose, robots[PUSHERS[1]].pose
+        self.deviation.update(
+            (truth.box.x_m, truth.box.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m)
+        )
+        key = self.keys.truth
+        self.out.put(
+            key,
+            m.GroundTruth(
+                header=self.out.header(key, tick, stamp),
+                sim_time_ns=stamp,
+                box=truth.box,
+                truck=truth.truck,
+                robots=truth.robots,
+                deviation_m=self.deviation.current_m,
+                distance_to_goal_m=self.world.distance_to_goal_m(),
+            ),
+        )

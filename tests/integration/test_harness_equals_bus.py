@@ -1,0 +1,62 @@
+"""The one-process harness and the product run the same strategy: the same trajectory, tick by
+tick, bit for bit.
+
+Both call the same tick functions (agents.strategy.pusher_tick / watcher_tick) on the same
+inputs — the harness hands them over in memory, the product over Zenoh as JSON, which carries
+every float exactly — so the world they drive must move identically. This is what makes the
+harness a fair baseline for every speed figure (benchmarks/bench_run.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bus_schemas import codec
+from bus_schemas import messages as m
+from pushwatch.recording.mcap_io import iter_messages
+from sim.world import World
+from tests.harness.closed_loop import run as harness_run
+from tests.integration.runs import pushwatch, wait_until_gone
+
+
+def truth_states(path: Path, run_id: str) -> list[m.GroundTruth]:
+    topic = f"pushwatch/{run_id}/truth/state"
+    found = [
+        codec.decode(m.GroundTruth, msg.payload)
+        for msg in iter_messages(path)
+        if msg.topic == topic
+    ]
+    return sorted(found, key=lambda t: t.header.tick)
+
+
+@pytest.mark.parametrize(("scenario", "seed"), [("paper_static", 0), ("noisy_static", 1)])
+def test_harness_and_bus_run_give_the_same_trajectory(
+    scenario: str, seed: int, run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    recording = tmp_path / "run.mcap"
+    result = pushwatch(
+        "run", scenario, "--seed", str(seed), "--json", "--no-progress", "--run-id", run_id,
+        "--listen", endpoint, "--record", str(recording),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert wait_until_gone(run_id) == []
+    on_bus = truth_states(recording, run_id)
+
+    in_memory: list[tuple[int, list[m.Pose2], m.Pose2]] = []
+
+    def record(world: World) -> None:
+        truth = world.truth()
+        in_memory.append((truth.tick, [r.pose for r in truth.robots], truth.box))
+
+    harness = harness_run(scenario, seed, on_tick=record)
+
+    assert [t.header.tick for t in on_bus] == [tick for tick, _, _ in in_memory]
+    for truth, (tick, robots, box) in zip(on_bus, in_memory, strict=True):
+        assert truth.box == box, f"tick {tick}: the box moved differently"
+        assert [r.pose for r in truth.robots] == robots, f"tick {tick}: a robot moved differently"
+    summary = result.summary
+    assert summary["ticks"] == harness.ticks
+    assert summary["mean_deviation_m"] == harness.mean_deviation_m
+    assert summary["success"] is harness.success is True
