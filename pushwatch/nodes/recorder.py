@@ -31,12 +31,8 @@ from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import open_bus
 from pushwatch.recording.mcap_io import RecordingWriter
-from pushwatch.viz.foxglove import (
-    SCENE_SCHEMA_NAME,
-    SceneStream,
-    scene_schema_bytes,
-    scene_topic,
-)
+from pushwatch.viz.foxglove import SceneStream, scene_topic
+from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 RECORDER = "recorder"
 CHUNK_TIMER_S = 0.5

@@ -2,10 +2,10 @@
 
 The recorder calls :meth:`SceneStream.feed` with every message it writes; after a GroundTruth
 (about every ``interval_ns`` of simulation time, 100 ms by default) it gets back one SceneUpdate
-payload, which it writes on :data:`scene_topic` with the schema :func:`scene_schema_bytes`
-(JSON Schema named ``foxglove.SceneUpdate``, the name Foxglove's 3D panel recognises). Every
-update carries the whole scene, so that after a seek (when Foxglove shows only the latest
-message of a topic) nothing is missing:
+payload, which it writes on :data:`scene_topic` with the schema of
+:mod:`pushwatch.viz.scene_schema` (``foxglove.SceneUpdate``). Every update carries the whole
+scene, so that after a seek (when Foxglove shows only the latest message of a topic) nothing is
+missing:
 
 - ``obstacles``: each obstacle polygon as a 0.5 m tall prism (triangles) with its outline;
 - ``truck`` (a translucent cube: the truck is a marker the box must reach) and ``goal`` (the
@@ -17,7 +17,6 @@ message of a topic) nothing is missing:
 - ``mapped_obstacles``: the watcher's shared obstacle cells (latest Perception), as flat cubes.
 
 Frame ``world`` (the simulator's plane, z up); timestamps are simulation time ``{sec, nsec}``.
-The schema is written here from Foxglove's documented field lists for SceneUpdate and its parts.
 
 Also :func:`foxglove_layout`: a Foxglove layout for one run (3D panel, deviation and wheel
 speed plots, mode state transitions, the event stream).
@@ -26,11 +25,9 @@ speed plots, mode state transitions, the event stream).
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import re
 from collections.abc import Sequence
-from functools import cache
 from typing import Any
 
 import msgspec
@@ -42,20 +39,16 @@ from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys
 __all__ = [
     "FRAME_ID",
     "SCENE_INTERVAL_NS",
-    "SCENE_SCHEMA_NAME",
     "SCENE_TOPIC",
     "SceneStream",
     "foxglove_layout",
     "message_path",
-    "scene_schema",
-    "scene_schema_bytes",
     "scene_topic",
     "scene_update",
 ]
 
 scene_topic = "/foxglove/scene"
 SCENE_TOPIC = scene_topic
-SCENE_SCHEMA_NAME = "foxglove.SceneUpdate"
 FRAME_ID = "world"
 SCENE_INTERVAL_NS = 100_000_000  # ~10 Hz of simulation time
 MAX_MAPPED_CELLS = 4000  # bounds the size of one update whatever the watcher maps
@@ -66,250 +59,6 @@ ROBOT_HEIGHT_M = 0.2
 _DECIMALS = 6  # µm: plenty for a view, and half the bytes of full doubles
 
 Json = dict[str, Any]
-
-# ------------------------------------------------------------------------------ the schema
-
-
-def _obj(properties: Json, description: str, *, required: Sequence[str] | None = None) -> Json:
-    schema: Json = {"type": "object", "description": description, "properties": properties}
-    schema["required"] = list(properties) if required is None else list(required)
-    return schema
-
-
-def _ref(name: str, description: str) -> Json:
-    return {"$ref": f"#/$defs/{name}", "description": description}
-
-
-def _array(items: Json, description: str) -> Json:
-    return {"type": "array", "items": items, "description": description}
-
-
-def _num(description: str) -> Json:
-    return {"type": "number", "description": description}
-
-
-def _enum(title: str, values: Sequence[tuple[str, int, str]], description: str) -> Json:
-    return {
-        "title": title,
-        "description": description,
-        "oneOf": [{"title": name, "const": value, "description": d} for name, value, d in values],
-    }
-
-
-@cache
-def scene_schema() -> Json:
-    """JSON Schema (draft 2020-12) of ``foxglove.SceneUpdate``, with internal ``$ref`` only."""
-    pose = _ref("Pose", "Pose of the primitive relative to the entity's frame")
-    colour = _ref("Color", "Colour")
-    defs: Json = {
-        "Time": _obj(
-            {
-                "sec": {"type": "integer", "minimum": 0, "maximum": 4294967295},
-                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-            },
-            "A point in time: seconds and nanoseconds",
-        ),
-        "Duration": _obj(
-            {
-                "sec": {"type": "integer", "minimum": -2147483648, "maximum": 2147483647},
-                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-            },
-            "A signed span of time: seconds and nanoseconds",
-        ),
-        "Vector3": _obj(
-            {"x": _num("x component"), "y": _num("y component"), "z": _num("z component")},
-            "A vector in 3D space",
-        ),
-        "Point3": _obj(
-            {"x": _num("x coordinate"), "y": _num("y coordinate"), "z": _num("z coordinate")},
-            "A point in 3D space",
-        ),
-        "Quaternion": _obj(
-            {"x": _num("x value"), "y": _num("y value"), "z": _num("z value"), "w": _num("w")},
-            "An orientation in 3D space",
-        ),
-        "Pose": _obj(
-            {
-                "position": _ref("Vector3", "Position"),
-                "orientation": _ref("Quaternion", "Orientation"),
-            },
-            "A position and orientation in 3D space",
-        ),
-        "Color": _obj(
-            {
-                "r": {"type": "number", "minimum": 0, "maximum": 1, "description": "red"},
-                "g": {"type": "number", "minimum": 0, "maximum": 1, "description": "green"},
-                "b": {"type": "number", "minimum": 0, "maximum": 1, "description": "blue"},
-                "a": {"type": "number", "minimum": 0, "maximum": 1, "description": "alpha"},
-            },
-            "A colour in RGBA, each channel 0–1",
-        ),
-        "KeyValuePair": _obj(
-            {"key": {"type": "string"}, "value": {"type": "string"}}, "A key with its value"
-        ),
-        "ArrowPrimitive": _obj(
-            {
-                "pose": _ref("Pose", "Position of the tail and orientation (arrow along +x)"),
-                "shaft_length": _num("Length of the shaft"),
-                "shaft_diameter": _num("Diameter of the shaft"),
-                "head_length": _num("Length of the head"),
-                "head_diameter": _num("Diameter of the head"),
-                "color": colour,
-            },
-            "An arrow",
-        ),
-        "CubePrimitive": _obj(
-            {"pose": pose, "size": _ref("Vector3", "Size along each axis"), "color": colour},
-            "A cube or rectangular prism, centred on its pose",
-        ),
-        "SpherePrimitive": _obj(
-            {
-                "pose": pose,
-                "size": _ref("Vector3", "Size (diameters) along each axis"),
-                "color": colour,
-            },
-            "A sphere or ellipsoid",
-        ),
-        "CylinderPrimitive": _obj(
-            {
-                "pose": pose,
-                "size": _ref("Vector3", "Size of the bounding box (flat faces ⟂ z)"),
-                "bottom_scale": _num("0–1: bottom face diameter relative to the bounding box"),
-                "top_scale": _num("0–1: top face diameter relative to the bounding box"),
-                "color": colour,
-            },
-            "A cylinder, elliptic cylinder or truncated cone",
-        ),
-        "LinePrimitive": _obj(
-            {
-                "type": _enum(
-                    "foxglove.LineType",
-                    [
-                        ("LINE_STRIP", 0, "0-1, 1-2, …, (n-1)-n"),
-                        ("LINE_LOOP", 1, "0-1, 1-2, …, (n-1)-n, n-0"),
-                        ("LINE_LIST", 2, "0-1, 2-3, 4-5, …"),
-                    ],
-                    "How the points are connected",
-                ),
-                "pose": _ref("Pose", "Origin of the points"),
-                "thickness": _num("Line thickness"),
-                "scale_invariant": {
-                    "type": "boolean",
-                    "description": "thickness in screen pixels (true) or world units (false)",
-                },
-                "points": _array(_ref("Point3", "A point"), "Points along the line"),
-                "color": _ref("Color", "One colour for the whole line"),
-                "colors": _array(_ref("Color", "A colour"), "Per-point colours"),
-                "indices": _array(
-                    {"type": "integer", "minimum": 0}, "Indices into points (and colors)"
-                ),
-            },
-            "Points connected by lines",
-            required=["type", "pose", "thickness", "scale_invariant", "points", "color"],
-        ),
-        "TriangleListPrimitive": _obj(
-            {
-                "pose": _ref("Pose", "Origin of the triangles"),
-                "points": _array(_ref("Point3", "A vertex"), "Vertices, three per triangle"),
-                "color": _ref("Color", "One colour for every triangle"),
-                "colors": _array(_ref("Color", "A colour"), "Per-vertex colours"),
-                "indices": _array({"type": "integer", "minimum": 0}, "Indices into points"),
-            },
-            "A set of triangles",
-            required=["pose", "points", "color"],
-        ),
-        "TextPrimitive": _obj(
-            {
-                "pose": _ref("Pose", "Position of the text's centre"),
-                "billboard": {"type": "boolean", "description": "always faces the camera"},
-                "font_size": _num("Font size"),
-                "scale_invariant": {
-                    "type": "boolean",
-                    "description": "font size in screen pixels (true) or world units (false)",
-                },
-                "color": colour,
-                "text": {"type": "string", "description": "The text"},
-            },
-            "A text label",
-        ),
-        "ModelPrimitive": _obj(
-            {
-                "pose": pose,
-                "scale": _ref("Vector3", "Scale along each axis"),
-                "color": colour,
-                "override_color": {"type": "boolean", "description": "use color, not the model's"},
-                "url": {"type": "string", "description": "URL of the model file"},
-                "media_type": {"type": "string", "description": "Media type of embedded data"},
-                "data": {
-                    "type": "string",
-                    "contentEncoding": "base64",
-                    "description": "Embedded model",
-                },
-            },
-            "A 3D model from a URL or embedded data",
-            required=["pose", "scale", "color", "override_color", "url", "media_type"],
-        ),
-        "SceneEntity": _obj(
-            {
-                "timestamp": _ref("Time", "Timestamp of the entity"),
-                "frame_id": {"type": "string", "description": "Frame of reference"},
-                "id": {
-                    "type": "string",
-                    "description": "Replaces any earlier entity of the same id on the topic",
-                },
-                "lifetime": _ref("Duration", "Time after which it is removed; 0 = until replaced"),
-                "frame_locked": {
-                    "type": "boolean",
-                    "description": "Follows its frame as that moves (true) or stays put (false)",
-                },
-                "metadata": _array(_ref("KeyValuePair", "An item"), "User metadata"),
-                "arrows": _array(_ref("ArrowPrimitive", "An arrow"), "Arrow primitives"),
-                "cubes": _array(_ref("CubePrimitive", "A cube"), "Cube primitives"),
-                "spheres": _array(_ref("SpherePrimitive", "A sphere"), "Sphere primitives"),
-                "cylinders": _array(_ref("CylinderPrimitive", "A cylinder"), "Cylinders"),
-                "lines": _array(_ref("LinePrimitive", "A line"), "Line primitives"),
-                "triangles": _array(_ref("TriangleListPrimitive", "Triangles"), "Triangles"),
-                "texts": _array(_ref("TextPrimitive", "A text"), "Text primitives"),
-                "models": _array(_ref("ModelPrimitive", "A model"), "Model primitives"),
-            },
-            "A visual element in a 3D scene: primitives sharing one frame of reference",
-            required=["timestamp", "frame_id", "id", "lifetime", "frame_locked"],
-        ),
-        "SceneEntityDeletion": _obj(
-            {
-                "timestamp": _ref("Time", "Only matching entities older than this are deleted"),
-                "type": _enum(
-                    "foxglove.SceneEntityDeletionType",
-                    [
-                        ("MATCHING_ID", 0, "Delete the entity of this id on the topic"),
-                        ("ALL", 1, "Delete every entity on the topic"),
-                    ],
-                    "What to delete",
-                ),
-                "id": {"type": "string", "description": "The id, for MATCHING_ID"},
-            },
-            "Removes previously published entities",
-        ),
-    }
-    return {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "$id": SCENE_SCHEMA_NAME,
-        "title": SCENE_SCHEMA_NAME,
-        "description": "An update to the entities displayed in a 3D scene",
-        "type": "object",
-        "properties": {
-            "deletions": _array(_ref("SceneEntityDeletion", "A deletion"), "Entities to delete"),
-            "entities": _array(_ref("SceneEntity", "An entity"), "Entities to add or replace"),
-        },
-        "required": ["deletions", "entities"],
-        "$defs": defs,
-    }
-
-
-@cache
-def scene_schema_bytes() -> bytes:
-    return json.dumps(scene_schema(), sort_keys=True, ensure_ascii=False).encode()
-
 
 # ------------------------------------------------------------------------------ the scene
 

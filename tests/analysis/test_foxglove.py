@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import time
+import tomllib
+from fnmatch import fnmatch
+from importlib import resources
 from pathlib import Path
 
 import jsonschema
@@ -14,14 +17,17 @@ from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
 from pushwatch.viz.foxglove import (
-    SCENE_SCHEMA_NAME,
     SceneStream,
     foxglove_layout,
     message_path,
-    scene_schema,
-    scene_schema_bytes,
     scene_topic,
     scene_update,
+)
+from pushwatch.viz.scene_schema import (
+    SCENE_SCHEMA_FILE,
+    SCENE_SCHEMA_NAME,
+    scene_schema,
+    scene_schema_bytes,
 )
 from tests.analysis import synthetic as syn
 
@@ -238,3 +244,21 @@ def test_the_shipped_layout_is_the_template() -> None:
 def test_schema_bytes_are_stable() -> None:
     assert scene_schema_bytes() == scene_schema_bytes()
     assert json.loads(scene_schema_bytes())["title"] == "foxglove.SceneUpdate"
+
+
+def test_the_schema_is_package_data_read_once() -> None:
+    shipped = resources.files("pushwatch.viz") / "data" / SCENE_SCHEMA_FILE
+    assert json.loads(shipped.read_text(encoding="utf-8")) == scene_schema()
+    assert scene_schema() is scene_schema()  # parsed once, then cached
+    jsonschema.Draft202012Validator.check_schema(scene_schema())
+    assert scene_schema()["$id"] == scene_schema()["title"] == SCENE_SCHEMA_NAME
+
+
+def test_a_wheel_would_carry_every_data_file() -> None:
+    globs = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"
+    ]["pushwatch"]
+    shipped = sorted(p.name for p in (REPO / "pushwatch/viz/data").iterdir())
+    assert SCENE_SCHEMA_FILE in shipped
+    for name in shipped:
+        assert any(fnmatch(f"viz/data/{name}", g) for g in globs), name
