@@ -63,7 +63,7 @@ def _write_outputs(
 ) -> dict[str, Any]:
     from pushwatch.analysis.animation import write_animation
     from pushwatch.analysis.figures import write_figures
-    from pushwatch.viz.foxglove import foxglove_layout
+    from pushwatch.viz.layout import foxglove_layout
 
     started = time.perf_counter()
     figures = write_figures(timeline, metrics, directory)

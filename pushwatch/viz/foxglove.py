@@ -18,15 +18,13 @@ missing:
 
 Frame ``world`` (the simulator's plane, z up); timestamps are simulation time ``{sec, nsec}``.
 
-Also :func:`foxglove_layout`: a Foxglove layout for one run (3D panel, deviation and wheel
-speed plots, mode state transitions, the event stream).
+The layout that shows it with the run's plots is :mod:`pushwatch.viz.layout`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -34,15 +32,13 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys
+from bus_schemas.keys import PUSHERS, RunKeys
 
 __all__ = [
     "FRAME_ID",
     "SCENE_INTERVAL_NS",
     "SCENE_TOPIC",
     "SceneStream",
-    "foxglove_layout",
-    "message_path",
     "scene_topic",
     "scene_update",
 ]
@@ -339,148 +335,3 @@ class SceneStream:
         self.last_stamp_ns = truth.sim_time_ns
         scene = scene_update(self._world, truth, self._latest_perception())
         return _ENCODER.encode(scene)
-
-
-# ------------------------------------------------------------------------------ a layout
-
-_PLAIN_TOPIC = re.compile(r"^[a-zA-Z0-9_/-]+$")
-
-
-def message_path(topic: str, field: str = "") -> str:
-    """A Foxglove message path: the topic quoted when it holds other characters, then fields."""
-    if _PLAIN_TOPIC.match(topic):
-        quoted = topic
-    else:
-        quoted = '"' + topic.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    return quoted + (f".{field}" if field else "")
-
-
-def foxglove_layout(run_id: str, *, robots: Sequence[str] = ROBOTS) -> Json:
-    """A Foxglove layout for one run: 3D scene, deviation and wheel plots, modes, events.
-
-    Bus topics carry the run id (``pushwatch/<run-id>/…``), so the layout is made per run;
-    ``/foxglove/scene`` is the same in every recording.
-    """
-    keys = RunKeys(run_id)
-
-    def series(topic: str, field: str, label: str) -> Json:
-        return {
-            "value": message_path(topic, field),
-            "enabled": True,
-            "timestampMethod": "receiveTime",
-            "label": label,
-        }
-
-    def plot(title: str, paths: list[Json]) -> Json:
-        return {
-            "foxglovePanelTitle": title,
-            "paths": paths,
-            "showXAxisLabels": True,
-            "showYAxisLabels": True,
-            "showLegend": True,
-            "legendDisplay": "floating",
-            "showPlotValuesInLegend": True,
-            "isSynced": True,
-            "xAxisVal": "timestamp",
-            "sidebarDimension": 240,
-        }
-
-    wheels = [
-        series(keys.command(robot), field, f"{robot} {side}")
-        for robot in robots
-        for field, side in (("phi_l_radps", "φ̇_l [rad/s]"), ("phi_r_radps", "φ̇_r [rad/s]"))
-    ]
-    return {
-        "configById": {
-            "3D!pushwatch": {
-                "cameraState": {
-                    "perspective": True,
-                    "distance": 28.0,
-                    "phi": 35.0,
-                    "thetaOffset": 0.0,
-                    "targetOffset": [2.5, 7.5, 0.0],
-                    "target": [0.0, 0.0, 0.0],
-                    "targetOrientation": [0.0, 0.0, 0.0, 1.0],
-                    "fovy": 45.0,
-                    "near": 0.5,
-                    "far": 5000.0,
-                },
-                "followMode": "follow-none",
-                "followTf": FRAME_ID,
-                "scene": {"enableStats": False},
-                "transforms": {},
-                "topics": {scene_topic: {"visible": True}},
-                "layers": {
-                    "grid": {
-                        "visible": True,
-                        "frameLocked": True,
-                        "label": "Grid (1 m)",
-                        "instanceId": "grid",
-                        "layerId": "foxglove.Grid",
-                        "frameId": FRAME_ID,
-                        "size": 40,
-                        "divisions": 40,
-                        "lineWidth": 1,
-                        "color": "#248eff40",
-                        "position": [2.5, 7.5, 0.0],
-                        "rotation": [0.0, 0.0, 0.0],
-                    }
-                },
-                "publish": {"type": "point"},
-                "imageMode": {},
-            },
-            "Plot!deviation": plot(
-                "Deviation |d(t) − d(0)| [m] and distance to goal [m]",
-                [
-                    series(keys.truth, "deviation_m", "deviation [m]"),
-                    series(keys.truth, "distance_to_goal_m", "box–truck distance [m]"),
-                ],
-            ),
-            "Plot!wheels": plot("Wheel speed commands [rad/s] (limits 0 and φ̇_MAX)", wheels),
-            "StateTransitions!modes": {
-                "foxglovePanelTitle": "Modes",
-                "paths": [
-                    {
-                        "value": message_path(keys.state(robot), "mode"),
-                        "timestampMethod": "receiveTime",
-                        "label": robot,
-                    }
-                    for robot in robots
-                ],
-                "isSynced": True,
-            },
-            "RawMessages!events": {
-                "foxglovePanelTitle": "Events",
-                "topicPath": message_path(keys.events("sim")),
-                "diffEnabled": False,
-                "diffMethod": "custom",
-                "diffTopicPath": "",
-                "showFullMessageForDiff": False,
-                "expansion": "all",
-            },
-        },
-        "globalVariables": {},
-        "userNodes": {},
-        "playbackConfig": {"speed": 1.0},
-        "layout": {
-            "direction": "row",
-            "first": "3D!pushwatch",
-            "second": {
-                "direction": "column",
-                "first": {
-                    "direction": "column",
-                    "first": "Plot!deviation",
-                    "second": "Plot!wheels",
-                    "splitPercentage": 45,
-                },
-                "second": {
-                    "direction": "row",
-                    "first": "StateTransitions!modes",
-                    "second": "RawMessages!events",
-                    "splitPercentage": 60,
-                },
-                "splitPercentage": 65,
-            },
-            "splitPercentage": 55,
-        },
-    }

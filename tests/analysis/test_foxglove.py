@@ -16,12 +16,12 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
-from pushwatch.viz.foxglove import (
-    SceneStream,
+from pushwatch.viz.foxglove import FRAME_ID, SceneStream, scene_topic, scene_update
+from pushwatch.viz.layout import (
+    LAYOUT_TEMPLATE_FILE,
     foxglove_layout,
+    layout_template,
     message_path,
-    scene_topic,
-    scene_update,
 )
 from pushwatch.viz.scene_schema import (
     SCENE_SCHEMA_FILE,
@@ -262,3 +262,37 @@ def test_a_wheel_would_carry_every_data_file() -> None:
     assert SCENE_SCHEMA_FILE in shipped
     for name in shipped:
         assert any(fnmatch(f"viz/data/{name}", g) for g in globs), name
+
+
+def test_the_layout_template_is_package_data_with_the_panels_the_code_fills() -> None:
+    shipped = resources.files("pushwatch.viz") / "data" / LAYOUT_TEMPLATE_FILE
+    template = layout_template()
+    assert json.loads(shipped.read_text(encoding="utf-8")) == template
+    assert layout_template() is template  # parsed once, then cached
+    panels = template["configById"]
+    assert set(panels) == {
+        "3D!pushwatch",
+        "Plot!deviation",
+        "Plot!wheels",
+        "StateTransitions!modes",
+        "RawMessages!events",
+    }
+    assert set(_leaves(template["layout"])) == set(panels)
+    for slot in ("Plot!deviation", "Plot!wheels", "StateTransitions!modes"):
+        assert panels[slot]["paths"] == []  # the run's topics go here
+    assert panels["RawMessages!events"]["topicPath"] == ""
+    view = panels["3D!pushwatch"]
+    assert set(view["topics"]) == {scene_topic}
+    assert view["followTf"] == view["layers"]["grid"]["frameId"] == FRAME_ID
+
+
+def test_each_layout_is_a_new_object() -> None:
+    first = foxglove_layout("run-1")
+    first["configById"]["3D!pushwatch"]["topics"].clear()
+    first["configById"]["Plot!wheels"]["paths"].append({"value": "x"})
+    assert foxglove_layout("run-1") == json.loads(json.dumps(foxglove_layout("run-1")))
+    assert foxglove_layout("run-1")["configById"]["3D!pushwatch"]["topics"] == {
+        scene_topic: {"visible": True}
+    }
+    assert len(foxglove_layout("run-1")["configById"]["Plot!wheels"]["paths"]) == 6
+    assert layout_template()["configById"]["Plot!wheels"]["paths"] == []
