@@ -31,7 +31,7 @@ from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import open_bus
 from pushwatch.recording.mcap_io import RecordingWriter
-from pushwatch.viz.foxglove import SceneStream, scene_topic
+from pushwatch.viz.scene import SceneStream, scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 RECORDER = "recorder"

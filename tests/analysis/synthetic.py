@@ -135,7 +135,7 @@ class _Recording:
         self.count = 0
         self.scene = None
         if scene:
-            from pushwatch.viz.foxglove import SceneStream
+            from pushwatch.viz.scene import SceneStream
 
             self.scene = SceneStream(keys)
 
@@ -148,7 +148,7 @@ class _Recording:
         log_time = T0_NS + tick * 5_000_000 + self.count * 1000  # a lockstep run: 10× real time
         self.writer.write(key, payload, log_time_ns=log_time, publish_time_ns=tick * PERIOD_NS)
         if self.scene is not None:
-            from pushwatch.viz.foxglove import scene_topic
+            from pushwatch.viz.scene import scene_topic
             from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
             derived = self.scene.feed(key, payload)

@@ -16,13 +16,13 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
-from pushwatch.viz.foxglove import FRAME_ID, SceneStream, scene_topic, scene_update
 from pushwatch.viz.layout import (
     LAYOUT_TEMPLATE_FILE,
     foxglove_layout,
     layout_template,
     message_path,
 )
+from pushwatch.viz.scene import FRAME_ID, SceneStream, scene_topic, scene_update
 from pushwatch.viz.scene_schema import (
     SCENE_SCHEMA_FILE,
     SCENE_SCHEMA_NAME,

@@ -1,4 +1,4 @@
-"""A Foxglove 3D view of a run: ground truth as ``foxglove.SceneUpdate`` JSON messages. Pure.
+"""The ``/foxglove/scene`` channel: a run's ground truth as ``foxglove.SceneUpdate`` JSON. Pure.
 
 The recorder calls :meth:`SceneStream.feed` with every message it writes; after a GroundTruth
 (about every ``interval_ns`` of simulation time, 100 ms by default) it gets back one SceneUpdate
