@@ -1,0 +1,337 @@
+"""The ``/foxglove/scene`` channel: a run's ground truth as ``foxglove.SceneUpdate`` JSON. Pure.
+
+The recorder calls :meth:`SceneStream.feed` with every message it writes; after a GroundTruth
+(about every ``interval_ns`` of simulation time, 100 ms by default) it gets back one SceneUpdate
+payload, which it writes on :data:`scene_topic` with the schema of
+:mod:`pushwatch.viz.scene_schema` (``foxglove.SceneUpdate``). Every update carries the whole
+scene, so that after a seek (when Foxglove shows only the latest message of a topic) nothing is
+missing:
+
+- ``obstacles``: each obstacle polygon as a 0.5 m tall prism (triangles) with its outline;
+- ``truck`` (a translucent cube: the truck is a marker the box must reach) and ``goal`` (the
+  circle of ``goal_distance_m`` around it);
+- ``box``: a cube of box depth × width × 1 m (the paper's box is 1.6 m × 0.8 m × 1 m);
+- ``robot/<name>``: a cylinder of the robot's radius with an arrow along its heading and a label;
+- ``virtual_robot``: the pushers' midpoint and its line to the box centre (the distance d whose
+  deviation the paper reports);
+- ``mapped_obstacles``: the watcher's shared obstacle cells (latest Perception), as flat cubes.
+
+Frame ``world`` (the simulator's plane, z up); timestamps are simulation time ``{sec, nsec}``.
+
+The layout that shows it with the run's plots is :mod:`pushwatch.viz.layout`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import msgspec
+
+from bus_schemas import codec
+from bus_schemas import messages as m
+from bus_schemas.keys import PUSHERS, RunKeys
+
+__all__ = [
+    "FRAME_ID",
+    "SCENE_INTERVAL_NS",
+    "SCENE_TOPIC",
+    "SceneStream",
+    "scene_topic",
+    "scene_update",
+]
+
+scene_topic = "/foxglove/scene"
+SCENE_TOPIC = scene_topic
+FRAME_ID = "world"
+SCENE_INTERVAL_NS = 100_000_000  # ~10 Hz of simulation time
+MAX_MAPPED_CELLS = 4000  # bounds the size of one update whatever the watcher maps
+OBSTACLE_HEIGHT_M = 0.5
+BOX_HEIGHT_M = 1.0
+TRUCK_HEIGHT_M = 0.4
+ROBOT_HEIGHT_M = 0.2
+_DECIMALS = 6  # µm: plenty for a view, and half the bytes of full doubles
+
+Json = dict[str, Any]
+
+# ------------------------------------------------------------------------------ the scene
+
+
+def _r(value: float) -> float:
+    return round(value, _DECIMALS)
+
+
+def _time(stamp_ns: int) -> Json:
+    return {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
+
+
+def _pose(x: float, y: float, z: float = 0.0, yaw: float = 0.0) -> Json:
+    return {
+        "position": {"x": _r(x), "y": _r(y), "z": _r(z)},
+        "orientation": {"x": 0.0, "y": 0.0, "z": _r(math.sin(yaw / 2)), "w": _r(math.cos(yaw / 2))},
+    }
+
+
+_IDENTITY = _pose(0.0, 0.0)
+
+
+def _colour(hex_rgb: str, alpha: float = 1.0) -> Json:
+    value = int(hex_rgb.lstrip("#"), 16)
+    return {
+        "r": round(((value >> 16) & 255) / 255, 4),
+        "g": round(((value >> 8) & 255) / 255, 4),
+        "b": round((value & 255) / 255, 4),
+        "a": alpha,
+    }
+
+
+def _vec(x: float, y: float, z: float) -> Json:
+    return {"x": _r(x), "y": _r(y), "z": _r(z)}
+
+
+_ROBOT_COLOURS = {"watcher": "#1f77b4", "pusher_l": "#2ca02c", "pusher_r": "#ff7f0e"}
+_BOX = _colour("#8c510a", 0.85)
+_TRUCK = _colour("#4d4d4d", 0.35)
+_OBSTACLE = _colour("#9e9e9e", 0.9)
+_OUTLINE = _colour("#252525")
+_MAPPED = _colour("#e6550d", 0.9)
+_VIRTUAL = _colour("#7b3294")
+_WHITE = _colour("#ffffff")
+
+
+def _entity(entity_id: str, stamp_ns: int, **primitives: list[Json]) -> Json:
+    entity: Json = {
+        "timestamp": _time(stamp_ns),
+        "frame_id": FRAME_ID,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [],
+    }
+    for kind in (
+        "arrows",
+        "cubes",
+        "spheres",
+        "cylinders",
+        "lines",
+        "triangles",
+        "texts",
+        "models",
+    ):
+        entity[kind] = primitives.get(kind, [])
+    return entity
+
+
+def _line(
+    points: Sequence[tuple[float, float, float]], colour: Json, loop: bool, width: float
+) -> Json:
+    return {
+        "type": 1 if loop else 0,
+        "pose": _IDENTITY,
+        "thickness": width,
+        "scale_invariant": False,
+        "points": [_vec(*p) for p in points],
+        "color": colour,
+        "colors": [],
+        "indices": [],
+    }
+
+
+def _prism(vertices: Sequence[tuple[float, float]], height: float) -> Json:
+    """Top face (a fan: obstacles are convex, as the simulator keeps them) and the side walls."""
+    tri: list[Json] = []
+    top = [(x, y, height) for x, y in vertices]
+    for i in range(1, len(top) - 1):
+        tri += [_vec(*top[0]), _vec(*top[i]), _vec(*top[i + 1])]
+    for i, (x0, y0) in enumerate(vertices):
+        x1, y1 = vertices[(i + 1) % len(vertices)]
+        a, b, c, d = (x0, y0, 0.0), (x1, y1, 0.0), (x1, y1, height), (x0, y0, height)
+        tri += [_vec(*a), _vec(*b), _vec(*c), _vec(*a), _vec(*c), _vec(*d)]
+    return {"pose": _IDENTITY, "points": tri, "color": _OBSTACLE, "colors": [], "indices": []}
+
+
+def _circle(
+    cx: float, cy: float, radius: float, z: float, segments: int = 48
+) -> list[tuple[float, float, float]]:
+    return [
+        (
+            cx + radius * math.cos(2 * math.pi * k / segments),
+            cy + radius * math.sin(2 * math.pi * k / segments),
+            z,
+        )
+        for k in range(segments)
+    ]
+
+
+def scene_update(
+    world: m.WorldDescription, truth: m.GroundTruth, perception: m.Perception | None = None
+) -> Json:
+    """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object."""
+    stamp = truth.sim_time_ns
+    entities: list[Json] = []
+    prisms, outlines = [], []
+    for polygon in world.obstacles:
+        vertices = [(v.x_m, v.y_m) for v in polygon.vertices]
+        if len(vertices) < 3:
+            continue
+        prisms.append(_prism(vertices, OBSTACLE_HEIGHT_M))
+        outlines.append(
+            _line([(x, y, OBSTACLE_HEIGHT_M) for x, y in vertices], _OUTLINE, True, 0.02)
+        )
+    entities.append(_entity("obstacles", stamp, triangles=prisms, lines=outlines))
+
+    t = truth.truck
+    truck_cube = {
+        "pose": _pose(t.x_m, t.y_m, TRUCK_HEIGHT_M / 2, t.theta_rad),
+        "size": _vec(world.truck_depth_m, world.truck_width_m, TRUCK_HEIGHT_M),
+        "color": _TRUCK,
+    }
+    entities.append(_entity("truck", stamp, cubes=[truck_cube]))
+    goal = _line(_circle(t.x_m, t.y_m, world.goal_distance_m, 0.02), _OUTLINE, True, 0.03)
+    entities.append(_entity("goal", stamp, lines=[goal]))
+
+    b = truth.box
+    box_cube = {
+        "pose": _pose(b.x_m, b.y_m, BOX_HEIGHT_M / 2, b.theta_rad),
+        "size": _vec(world.box_depth_m, world.box_width_m, BOX_HEIGHT_M),
+        "color": _BOX,
+    }
+    entities.append(_entity("box", stamp, cubes=[box_cube]))
+
+    radius = world.robot_radius_m
+    poses = {r.name: r.pose for r in truth.robots}
+    for robot in truth.robots:
+        p = robot.pose
+        colour = _colour(_ROBOT_COLOURS.get(robot.name, "#9467bd"))
+        cylinder = {
+            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M / 2, p.theta_rad),
+            "size": _vec(2 * radius, 2 * radius, ROBOT_HEIGHT_M),
+            "bottom_scale": 1.0,
+            "top_scale": 1.0,
+            "color": colour,
+        }
+        arrow = {
+            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.02, p.theta_rad),
+            "shaft_length": 1.2 * radius,
+            "shaft_diameter": 0.3 * radius,
+            "head_length": 0.6 * radius,
+            "head_diameter": 0.7 * radius,
+            "color": _WHITE,
+        }
+        label = {
+            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.35),
+            "billboard": True,
+            "font_size": 14.0,
+            "scale_invariant": True,
+            "color": colour,
+            "text": robot.name + (" · box contact" if robot.box_contact else ""),
+        }
+        entities.append(
+            _entity(
+                f"robot/{robot.name}", stamp, cylinders=[cylinder], arrows=[arrow], texts=[label]
+            )
+        )
+
+    if all(p in poses for p in PUSHERS):
+        left, right = (poses[p] for p in PUSHERS)
+        vx, vy = (left.x_m + right.x_m) / 2, (left.y_m + right.y_m) / 2
+        sphere = {"pose": _pose(vx, vy, 0.1), "size": _vec(0.12, 0.12, 0.12), "color": _VIRTUAL}
+        link = _line([(vx, vy, 0.1), (b.x_m, b.y_m, 0.1)], _VIRTUAL, False, 0.02)
+        text = {
+            "pose": _pose(vx, vy, 0.4),
+            "billboard": True,
+            "font_size": 12.0,
+            "scale_invariant": True,
+            "color": _VIRTUAL,
+            "text": f"|d−d0| {truth.deviation_m * 1000:.2f} mm",
+        }
+        entities.append(
+            _entity("virtual_robot", stamp, spheres=[sphere], lines=[link], texts=[text])
+        )
+
+    cells: list[Json] = []
+    if perception is not None:
+        size = max(perception.map_resolution_m, 0.02)
+        for point in perception.obstacle_points[:MAX_MAPPED_CELLS]:
+            cells.append(
+                {
+                    "pose": _pose(point.x_m, point.y_m, 0.03),
+                    "size": _vec(size, size, 0.06),
+                    "color": _MAPPED,
+                }
+            )
+    entities.append(_entity("mapped_obstacles", stamp, cubes=cells))
+    return {"deletions": [], "entities": entities}
+
+
+_ENCODER = msgspec.json.Encoder()
+
+
+class SceneStream:
+    """Turns the recorded bus into SceneUpdates: feed it every message, it answers with bytes.
+
+    It keeps the run's WorldDescription and the latest Perception (decoded only when a scene is
+    built), and answers a GroundTruth with a SceneUpdate payload when ``interval_ns`` of
+    simulation time has passed since the last one (the first one always), otherwise None. The
+    run's summary flushes the last ground truth if it was skipped, so the final state is shown.
+    Input it cannot decode is ignored: the recorder must never fail because of the view.
+    """
+
+    def __init__(self, keys: RunKeys, *, interval_ns: int = SCENE_INTERVAL_NS) -> None:
+        self._world_key = keys.world
+        self._truth_key = keys.truth
+        self._perception_key = keys.perception
+        self._summary_key = keys.summary
+        # The only keys feed() looks at: a caller may skip every other message.
+        self.keys = frozenset((keys.world, keys.truth, keys.perception, keys.summary))
+        self._interval_ns = max(int(interval_ns), 0)
+        self._world: m.WorldDescription | None = None
+        self._perception_raw: bytes | None = None
+        self._perception: m.Perception | None = None
+        self._next_ns: int | None = None
+        self._pending: m.GroundTruth | None = None  # the last truth not yet shown
+        self.emitted = 0
+        self.last_stamp_ns = 0  # simulation time of the last scene built
+
+    def feed(self, key: str, payload: bytes) -> bytes | None:
+        if key == self._truth_key:
+            return self._on_truth(payload)
+        if key == self._perception_key:
+            self._perception_raw, self._perception = payload, None
+        elif key == self._world_key and self._world is None:
+            with contextlib.suppress(codec.DecodeError):
+                self._world = codec.decode(m.WorldDescription, payload)
+        elif key == self._summary_key and self._pending is not None:
+            return self._build(self._pending)
+        return None
+
+    def _on_truth(self, payload: bytes) -> bytes | None:
+        if self._world is None:
+            return None
+        try:
+            truth = codec.decode(m.GroundTruth, payload)
+        except codec.DecodeError:
+            return None
+        if self._next_ns is not None and truth.sim_time_ns < self._next_ns:
+            self._pending = truth
+            return None
+        return self._build(truth)
+
+    def _latest_perception(self) -> m.Perception | None:
+        if self._perception is None and self._perception_raw is not None:
+            try:
+                self._perception = codec.decode(m.Perception, self._perception_raw)
+            except codec.DecodeError:
+                self._perception_raw = None
+        return self._perception
+
+    def _build(self, truth: m.GroundTruth) -> bytes:
+        assert self._world is not None
+        self._pending = None
+        self._next_ns = truth.sim_time_ns + self._interval_ns
+        self.emitted += 1
+        self.last_stamp_ns = truth.sim_time_ns
+        scene = scene_update(self._world, truth, self._latest_perception())
+        return _ENCODER.encode(scene)
