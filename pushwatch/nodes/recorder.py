@@ -137,7 +137,7 @@ class Recorder:
             return frozenset((self.summary_key,))
         return self.scene.keys | {self.summary_key}
 
-    # --- derived channel: /foxglove/scene (pushwatch/recording/foxglove.py), after GroundTruth
+    # --- derived channel: /foxglove/scene (pushwatch/viz/scene.py), after GroundTruth
     def write_scene(self, key: str, payload: bytes, now_ns: int) -> None:
         """Write the SceneUpdate that ``key``/``payload`` completes, if any (same log time).
 
