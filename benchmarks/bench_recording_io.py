@@ -28,7 +28,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys
-from pushwatch.recording.mcap_io import (
+from pushwatch.recording.mcap_writer import (
     DEFAULT_CHUNK_SIZE,
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,

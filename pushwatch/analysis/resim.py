@@ -22,7 +22,8 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS
 from bus_schemas.scenario import Scenario, ScenarioError, load, loads
-from pushwatch.recording.mcap_io import RecordingError, iter_messages, read_metadata
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_io import iter_messages, read_metadata
 from sim.world import World
 
 

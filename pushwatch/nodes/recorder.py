@@ -30,7 +30,7 @@ from bus_schemas.keys import RunKeys
 from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import open_bus
-from pushwatch.recording.mcap_io import RecordingWriter
+from pushwatch.recording.mcap_writer import RecordingWriter
 from pushwatch.viz.foxglove import (
     SCENE_SCHEMA_NAME,
     SceneStream,

@@ -9,16 +9,16 @@
 
 from pushwatch.recording.commands import info_command, recover_command
 from pushwatch.recording.inspect import ChannelInfo, RecordingReport, channel_report
+from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_io import (
     RecordedMessage,
-    RecordingError,
-    RecordingWriter,
     RecoverReport,
     is_indexed,
     iter_messages,
     read_metadata,
     recover,
 )
+from pushwatch.recording.mcap_writer import RecordingWriter
 
 __all__ = [
     "ChannelInfo",

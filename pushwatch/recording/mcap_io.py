@@ -1,77 +1,53 @@
-"""MCAP files of the bus: the one module of pushwatch that imports ``mcap``.
+"""MCAP files of the bus, read and recovered (the writer is in its own modules).
 
-Writing (:class:`RecordingWriter`) produces chunked, zstd-compressed MCAP with message indexes,
-chunk indexes, statistics and a summary, so Foxglove and the ``mcap`` CLI open it directly.
-
-Why the message path does not go through ``mcap.writer.Writer``: the library builds a dataclass
-and a dozen ``struct.pack`` calls per message and writes every message-index entry in Python.
-That caps it below what a recorder of the whole bus needs. Here a message is one ``struct.pack``
-plus two buffer appends, and message indexes are written straight from ``array('Q')`` memory.
-Every other record (header, schemas, channels, chunks, metadata, indexes, statistics, footer) is
-serialised by the library's own record classes, and all parsing uses them too.
-
-Crash safety: schema, channel and metadata records are written outside chunks and flushed as
-soon as they are known; each chunk is flushed to the OS the moment it is complete. A chunk closes
-when it reaches ``chunk_size`` bytes or when it holds ``max_chunk_duration_ns`` of log time,
-whichever comes first, so after SIGKILL of the writer at most about one second of messages (the
-open chunk, still in memory) is missing. :func:`recover` rebuilds a fully indexed file from what
-is on disk. Neither SIGKILL nor a crash of Python loses data that the OS already has; surviving a
-power cut as well would need an fsync per chunk, which this module does not do.
+Writing is :mod:`~pushwatch.recording.mcap_writer` (bytes laid out by
+:mod:`~pushwatch.recording.mcap_chunked`, which says what SIGKILL of the writer costs).
+:func:`recover` rebuilds a fully indexed file from what is on disk.
 """
 
 from __future__ import annotations
 
-import contextlib
 import heapq
 import io
 import os
 import struct
-import sys
 import zlib
-from array import array
 from collections.abc import Iterator, Sequence
-from importlib.metadata import PackageNotFoundError, version
 from operator import itemgetter
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any, Literal, NamedTuple
 
 import msgspec
 import zstandard
-from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import (
     Attachment,
-    AttachmentIndex,
     Channel,
     Chunk,
     ChunkIndex,
-    DataEnd,
-    Footer,
-    Header,
     Metadata,
-    MetadataIndex,
     Schema,
-    Statistics,
-    SummaryOffset,
 )
 from mcap.stream_reader import get_chunk_data_stream
 from mcap.summary import Summary
-from mcap.writer import LIBRARY_IDENTIFIER
 
-from bus_schemas import codec
+from pushwatch.recording.mcap_chunked import _ChunkedWriter, _Slot
+from pushwatch.recording.mcap_format import (
+    _MAGIC,
+    _MAX_RECORD_BYTES,
+    _MESSAGE_FIELDS,
+    _MESSAGE_FIELDS_SIZE,
+    _RECORD_HEAD,
+    RecordingError,
+)
+from pushwatch.recording.mcap_writer import DEFAULT_CHUNK_SIZE, DEFAULT_MAX_CHUNK_DURATION_NS
 
 __all__ = [
-    "DEFAULT_CHUNK_SIZE",
-    "DEFAULT_MAX_CHUNK_DURATION_NS",
-    "MESSAGE_ENCODING",
-    "SCHEMA_ENCODING",
     "ChannelSpec",
     "RecordedMessage",
-    "RecordingError",
-    "RecordingWriter",
     "RecoverReport",
     "is_indexed",
     "iter_messages",
@@ -80,48 +56,7 @@ __all__ = [
     "recover",
 ]
 
-MESSAGE_ENCODING = "json"
-SCHEMA_ENCODING = "jsonschema"
-
-# What a SIGKILL can cost is the open chunk, so chunks close at whichever limit comes first:
-# 128 KiB, or 1 s of log time. A realtime run (20 Hz control, 72 lidar rays, ~16 messages a
-# tick) produces ~110 kB/s of records, so there the time limit decides: at most ~1 s is at risk.
-# A lockstep run goes many times faster than real time and fills 128 KiB in well under a
-# second. Chunks of this size still compress ~5:1 and cost nothing measurable per message
-# (benchmarks/bench_recording_io.py prints the figures).
-DEFAULT_CHUNK_SIZE = 128 * 1024
-DEFAULT_MAX_CHUNK_DURATION_NS = 1_000_000_000
-# zstd level 1: on our JSON it compresses as well as level 3 at twice the speed.
-_ZSTD_LEVEL = 1
-
-_MAGIC = b"\x89MCAP0\r\n"
-_RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
-# opcode, record length, channel id, sequence, log time, publish time: one message record's head
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
-# The opcode as a plain int: packing the IntEnum member costs ~0.3 µs a message (its lookup and
-# its conversion), more than the rest of the struct.pack.
-_MESSAGE_OPCODE = int(Opcode.MESSAGE)
-_MESSAGE_FIELDS = struct.Struct("<HIQQ")
-_MESSAGE_FIELDS_SIZE = _MESSAGE_FIELDS.size  # 22
-_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, entries length
 _FOOTER_SIZE = _RECORD_HEAD.size + 8 + 8 + 4
-_UNARMED = -1  # chunk deadline before the chunk's first message has set it
-_MAX_ID = 0xFFFF  # schema and channel ids are uint16 in MCAP
-# Record bodies longer than this are not believed (garbage lengths must not allocate gigabytes).
-_MAX_RECORD_BYTES = 1 << 31
-_BIG_ENDIAN = sys.byteorder == "big"
-
-
-def _library_name() -> str:
-    try:
-        ours = version("pushwatch")
-    except PackageNotFoundError:
-        ours = "0.0.0"
-    return f"pushwatch/{ours}; {LIBRARY_IDENTIFIER}"
-
-
-class RecordingError(Exception):
-    """A recording that cannot be read: missing, not MCAP, or corrupt. The message is one line."""
 
 
 class RecordedMessage(msgspec.Struct, frozen=True, gc=False):
@@ -156,438 +91,6 @@ class RecoverReport(msgspec.Struct, frozen=True):
     @property
     def data_lost(self) -> bool:
         return self.chunks_dropped > 0 or self.messages_dropped > 0 or self.bytes_dropped > 0
-
-
-# --------------------------------------------------------------------------------------------
-# writing
-
-
-class _Slot:
-    """Per-channel state of the writer: its id and the open chunk's index (time, offset, ...)."""
-
-    __slots__ = ("channel_id", "index")
-
-    def __init__(self, channel_id: int) -> None:
-        self.channel_id = channel_id
-        self.index = array("Q")
-
-
-def _record_bytes(record: Any) -> bytes:
-    builder = RecordBuilder()
-    record.write(builder)
-    data: bytes = builder.end()  # type: ignore[no-untyped-call]
-    return data
-
-
-class _ChunkedWriter:
-    """Low-level MCAP writer: ids in, bytes out. Not thread-safe (one writer, one thread)."""
-
-    def __init__(self, stream: IO[bytes], *, chunk_size: int, max_chunk_duration_ns: int) -> None:
-        if chunk_size <= 0 or max_chunk_duration_ns <= 0:
-            raise ValueError("chunk_size and max_chunk_duration_ns must be positive")
-        self._out = stream
-        self._pos = _initial_position(stream)
-        self._chunk_size = chunk_size
-        self._max_age_ns = max_chunk_duration_ns
-        self._deadline_ns = _UNARMED
-        self._buf = bytearray()
-        self._compressor = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
-        self._slots: list[_Slot] = []
-        self._schemas: list[Schema] = []
-        self._channels: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
-        self._metadata_indexes: list[MetadataIndex] = []
-        self._attachment_indexes: list[AttachmentIndex] = []
-        self._channel_counts: dict[int, int] = {}
-        self._message_count = 0
-        self._start_ns = 0
-        self._end_ns = 0
-        self._finished = False
-        self._write(_MAGIC + _record_bytes(Header(profile="", library=_library_name())))
-        self._out.flush()
-
-    # --- registration and metadata: written outside chunks, flushed at once (crash safety)
-    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        self._check_open()
-        schema_id = len(self._schemas) + 1
-        if schema_id > _MAX_ID:
-            raise ValueError("too many schemas for one MCAP file")
-        schema = Schema(id=schema_id, data=data, encoding=encoding, name=name)
-        self._schemas.append(schema)
-        self._write_now(_record_bytes(schema))
-        return schema_id
-
-    def add_channel(
-        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
-    ) -> _Slot:
-        self._check_open()
-        channel_id = len(self._channels) + 1
-        if channel_id > _MAX_ID:
-            raise ValueError("too many channels for one MCAP file")
-        if schema_id > len(self._schemas):
-            raise ValueError(f"unknown schema id {schema_id}")
-        channel = Channel(
-            id=channel_id,
-            topic=topic,
-            message_encoding=message_encoding,
-            metadata=_str_dict(metadata),
-            schema_id=schema_id,
-        )
-        self._channels.append(channel)
-        slot = _Slot(channel_id)
-        self._slots.append(slot)
-        self._write_now(_record_bytes(channel))
-        return slot
-
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._check_open()
-        record = _record_bytes(Metadata(name=name, metadata=_str_dict(data)))
-        self._metadata_indexes.append(
-            MetadataIndex(offset=self._pos, length=len(record), name=name)
-        )
-        self._write_now(record)
-
-    def add_attachment(self, attachment: Attachment) -> None:
-        self._check_open()
-        record = _record_bytes(attachment)
-        index = AttachmentIndex(
-            offset=self._pos,
-            length=len(record),
-            log_time=attachment.log_time,
-            create_time=attachment.create_time,
-            data_size=len(attachment.data),
-            name=attachment.name,
-            media_type=attachment.media_type,
-        )
-        self._attachment_indexes.append(index)
-        self._write_now(record)
-
-    # --- the hot path
-    def append(self, slot: _Slot, payload: bytes, log_time_ns: int, publish_time_ns: int) -> None:
-        if log_time_ns >= self._deadline_ns:
-            self._roll(log_time_ns)
-        # Packing first checks every number (uint64 times) before anything is changed.
-        head = _MESSAGE_HEAD.pack(
-            _MESSAGE_OPCODE,
-            _MESSAGE_FIELDS_SIZE + len(payload),
-            slot.channel_id,
-            0,  # MCAP's publisher sequence: the bus header carries the real one
-            log_time_ns,
-            publish_time_ns,
-        )
-        buf = self._buf
-        offset = len(buf)
-        buf += head
-        try:
-            buf += payload
-        except TypeError:  # not bytes-like: leave the chunk as it was
-            del buf[offset:]
-            raise
-        index = slot.index
-        index.append(log_time_ns)
-        index.append(offset)
-        if len(buf) >= self._chunk_size:
-            self.close_chunk()
-
-    def _roll(self, log_time_ns: int) -> None:
-        """The first message of a chunk arms its deadline; a message past it closes the chunk."""
-        self._check_open()
-        if self._buf:
-            self.close_chunk()
-        self._deadline_ns = log_time_ns + self._max_age_ns
-
-    def close_chunk(self) -> None:
-        """Compress and write the open chunk with its message indexes, then flush to the OS."""
-        self._deadline_ns = _UNARMED
-        if not self._buf:
-            return
-        used = [slot for slot in self._slots if slot.index]
-        start_ns = min(min(slot.index[0::2]) for slot in used)
-        end_ns = max(max(slot.index[0::2]) for slot in used)
-        records = self._buf
-        chunk = Chunk(
-            compression="zstd",
-            data=self._compressor.compress(records),
-            message_start_time=start_ns,
-            message_end_time=end_ns,
-            uncompressed_crc=zlib.crc32(records),
-            uncompressed_size=len(records),
-        )
-        chunk_bytes = _record_bytes(chunk)
-        chunk_offset = self._pos
-        index_offsets: dict[int, int] = {}
-        index_parts: list[bytes] = []
-        index_pos = chunk_offset + len(chunk_bytes)
-        for slot in used:
-            part = _message_index_bytes(slot)
-            index_offsets[slot.channel_id] = index_pos
-            index_pos += len(part)
-            index_parts.append(part)
-            count = len(slot.index) // 2
-            self._channel_counts[slot.channel_id] = (
-                self._channel_counts.get(slot.channel_id, 0) + count
-            )
-            self._message_count += count
-            slot.index = array("Q")
-        index_bytes = b"".join(index_parts)
-        self._chunk_indexes.append(
-            ChunkIndex(
-                message_start_time=start_ns,
-                message_end_time=end_ns,
-                chunk_start_offset=chunk_offset,
-                chunk_length=len(chunk_bytes),
-                message_index_offsets=index_offsets,
-                message_index_length=len(index_bytes),
-                compression=chunk.compression,
-                compressed_size=len(chunk.data),
-                uncompressed_size=chunk.uncompressed_size,
-            )
-        )
-        first_chunk = len(self._chunk_indexes) == 1
-        self._start_ns = start_ns if first_chunk else min(self._start_ns, start_ns)
-        self._end_ns = max(self._end_ns, end_ns)
-        self._buf = bytearray()
-        self._write(chunk_bytes)
-        self._write_now(index_bytes)
-
-    def flush(self) -> None:
-        """Close the open chunk (if any) and flush: everything so far survives a crash."""
-        self._check_open()
-        self.close_chunk()
-        self._out.flush()
-
-    def close_chunk_if_older(self, now_ns: int) -> bool:
-        """Close the open chunk if it has been open past its deadline (for an idle timer)."""
-        if self._buf and self._deadline_ns != _UNARMED and now_ns >= self._deadline_ns:
-            self.flush()
-            return True
-        return False
-
-    def finish(self) -> None:
-        """Close the open chunk and write the data end, the summary and the footer."""
-        if self._finished:
-            return
-        self.close_chunk()
-        self._write(_record_bytes(DataEnd(data_section_crc=0)))
-        summary_start = self._pos
-        summary, summary_offset_start = self._summary(summary_start)
-        footer_prefix = _RECORD_HEAD.pack(Opcode.FOOTER, 8 + 8 + 4) + struct.pack(
-            "<QQ", summary_start, summary_offset_start
-        )
-        crc = zlib.crc32(footer_prefix, zlib.crc32(summary))
-        footer = Footer(
-            summary_start=summary_start,
-            summary_offset_start=summary_offset_start,
-            summary_crc=crc,
-        )
-        self._write(summary + _record_bytes(footer) + _MAGIC)
-        self._out.flush()
-        self._finished = True
-
-    def _summary(self, summary_start: int) -> tuple[bytes, int]:
-        statistics = Statistics(
-            attachment_count=len(self._attachment_indexes),
-            channel_count=len(self._channels),
-            channel_message_counts=dict(self._channel_counts),
-            chunk_count=len(self._chunk_indexes),
-            message_count=self._message_count,
-            metadata_count=len(self._metadata_indexes),
-            message_start_time=self._start_ns,
-            message_end_time=self._end_ns,
-            schema_count=len(self._schemas),
-        )
-        groups: list[tuple[Opcode, Sequence[Any]]] = [
-            (Opcode.SCHEMA, self._schemas),
-            (Opcode.CHANNEL, self._channels),
-            (Opcode.STATISTICS, [statistics]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-            (Opcode.METADATA_INDEX, self._metadata_indexes),
-        ]
-        builder = RecordBuilder()
-        offsets: list[SummaryOffset] = []
-        for opcode, records in groups:
-            group_start = builder.count
-            for record in records:
-                record.write(builder)
-            offsets.append(
-                SummaryOffset(
-                    group_opcode=opcode,
-                    group_start=summary_start + group_start,
-                    group_length=builder.count - group_start,
-                )
-            )
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            offset.write(builder)
-        data: bytes = builder.end()  # type: ignore[no-untyped-call]
-        return data, summary_offset_start
-
-    @property
-    def message_count(self) -> int:
-        return self._message_count + sum(len(slot.index) // 2 for slot in self._slots)
-
-    @property
-    def bytes_written(self) -> int:
-        return self._pos
-
-    def _check_open(self) -> None:
-        if self._finished:
-            raise RuntimeError("the recording is finished")
-
-    def _write_now(self, data: bytes) -> None:
-        self._write(data)
-        self._out.flush()
-
-    def _write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            # A raw (unbuffered) stream may take only part of it (None: nothing, try again).
-            written = self._out.write(view)
-            view = view[written or 0 :]
-        self._pos += len(data)
-
-
-def _initial_position(stream: IO[bytes]) -> int:
-    """Offsets in MCAP count from the file's start; a pipe has no position and starts at 0."""
-    try:
-        return stream.tell()
-    except (OSError, ValueError, io.UnsupportedOperation):
-        return 0
-
-
-def _message_index_bytes(slot: _Slot) -> bytes:
-    entries = slot.index
-    if _BIG_ENDIAN:
-        entries = array("Q", entries)
-        entries.byteswap()
-    body = entries.tobytes()
-    return (
-        _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + len(body), slot.channel_id, len(body))
-        + body
-    )
-
-
-def _str_dict(data: dict[str, str]) -> dict[str, str]:
-    for key, value in data.items():
-        if not isinstance(key, str) or not isinstance(value, str):
-            raise TypeError(f"MCAP metadata must map str to str, got {key!r}: {value!r}")
-    return dict(data)
-
-
-class RecordingWriter:
-    """Writes bus messages to MCAP: one channel per key, one JSON Schema per message type.
-
-    Not thread-safe: the recorder must call it from one thread (or under one lock). The stream
-    is not closed by :meth:`finish`. Call :meth:`close_chunk_if_older` from an idle timer if the
-    bus can go quiet, so an open chunk does not wait for the next message to be written.
-    """
-
-    def __init__(
-        self,
-        stream: IO[bytes],
-        *,
-        metadata: dict[str, dict[str, str]],
-        chunk_size: int = DEFAULT_CHUNK_SIZE,
-        max_chunk_duration_ns: int = DEFAULT_MAX_CHUNK_DURATION_NS,
-    ) -> None:
-        self._writer = _ChunkedWriter(
-            stream, chunk_size=chunk_size, max_chunk_duration_ns=max_chunk_duration_ns
-        )
-        self._slots: dict[str, _Slot] = {}
-        self._schema_ids: dict[type[Any], int] = {}
-        self._explicit_schema_ids: dict[tuple[str, str, bytes], int] = {}  # see add_channel
-        for name, data in metadata.items():
-            self._writer.add_metadata(name, data)
-
-    def write(self, key: str, payload: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
-        """Record one message with its exact bytes; the first message of a key opens a channel."""
-        slot = self._slots.get(key)
-        if slot is None:
-            slot = self._open_channel(key)
-        self._writer.append(slot, payload, log_time_ns, publish_time_ns)
-
-    def _open_channel(self, key: str) -> _Slot:
-        kind = codec.type_for_key(key)
-        schema_id = 0
-        if kind is not None:
-            schema_id = self._schema_ids.get(kind, 0)
-            if schema_id == 0:
-                schema_id = self._writer.add_schema(
-                    codec.schema_name(kind), SCHEMA_ENCODING, codec.json_schema_bytes(kind)
-                )
-                self._schema_ids[kind] = schema_id
-        slot = self._writer.add_channel(key, MESSAGE_ENCODING, schema_id, {})
-        self._slots[key] = slot
-        return slot
-
-    # --- derived channels (analysis, pushwatch/recording/foxglove.py): a schema of their own
-    def add_channel(
-        self,
-        topic: str,
-        *,
-        schema_name: str,
-        schema_data: bytes,
-        schema_encoding: str = SCHEMA_ENCODING,
-        message_encoding: str = MESSAGE_ENCODING,
-    ) -> None:
-        """Open a channel with an explicit schema (not one of the bus contract's types).
-
-        Then :meth:`write` to ``topic`` as to any key. A schema of the same name, encoding and
-        bytes is registered once. Raises ValueError if ``topic`` already has a channel.
-        """
-        if topic in self._slots:
-            raise ValueError(f"channel {topic!r} is already open")
-        if not schema_name:
-            raise ValueError("a derived channel needs a schema name")
-        key = (schema_name, schema_encoding, bytes(schema_data))
-        schema_id = self._explicit_schema_ids.get(key)
-        if schema_id is None:
-            schema_id = self._explicit_schema_ids[key] = self._writer.add_schema(*key)
-        self._slots[topic] = self._writer.add_channel(topic, message_encoding, schema_id, {})
-
-    def has_channel(self, topic: str) -> bool:
-        return topic in self._slots
-
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._writer.add_metadata(name, data)
-
-    def flush(self) -> None:
-        """Write out the open chunk now (e.g. before a planned risky step)."""
-        self._writer.flush()
-
-    def close_chunk_if_older(self, now_ns: int) -> bool:
-        """Write out the open chunk if it is older than ``max_chunk_duration_ns`` at ``now_ns``."""
-        return self._writer.close_chunk_if_older(now_ns)
-
-    def finish(self) -> None:
-        """Write the summary and indexes. Idempotent; the stream stays open."""
-        self._writer.finish()
-
-    @property
-    def message_count(self) -> int:
-        return self._writer.message_count
-
-    @property
-    def bytes_written(self) -> int:
-        """Bytes handed to the stream so far (the open chunk is not counted)."""
-        return self._writer.bytes_written
-
-    def __enter__(self) -> RecordingWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.finish()
-            return
-        # Still try to leave an indexed file behind; the original error is what matters.
-        with contextlib.suppress(Exception):
-            self.finish()
 
 
 # --------------------------------------------------------------------------------------------

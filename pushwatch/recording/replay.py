@@ -19,7 +19,8 @@ from pathlib import Path
 from bus_schemas.keys import ROOT, check_chunk, matches
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, open_bus
-from pushwatch.recording.mcap_io import RecordedMessage, RecordingError, iter_messages
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_io import RecordedMessage, iter_messages
 
 SLEEP_THRESHOLD_S = 0.001  # shorter waits are not worth a loop turn: publish right away
 

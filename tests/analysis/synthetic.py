@@ -28,7 +28,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, ROBOTS, WATCHER, RunKeys
-from pushwatch.recording.mcap_io import RecordingWriter
+from pushwatch.recording.mcap_writer import RecordingWriter
 
 RUN_ID = "synthetic-run"
 TICKS = 40  # the last tick; 41 ground-truth messages

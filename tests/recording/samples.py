@@ -11,7 +11,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import ROBOTS, RunKeys
-from pushwatch.recording.mcap_io import RecordingWriter
+from pushwatch.recording.mcap_writer import RecordingWriter
 
 T0_NS = 1_765_500_000_000_000_000  # a wall-clock log time, as the recorder stamps it
 TICK_NS = 50_000_000  # 20 Hz control

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from pushwatch.recording.commands import info_command, recover_command
-from pushwatch.recording.mcap_io import RecordingError, is_indexed, iter_messages, recover
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_io import is_indexed, iter_messages, recover
 from tests.recording.samples import record, run_messages
 
 

@@ -14,10 +14,10 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
-import pushwatch.recording.mcap_io as mcap_io
+import pushwatch.recording.mcap_chunked as mcap_chunked
+from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_io import (
     RECOVERY_METADATA,
-    RecordingError,
     is_indexed,
     iter_messages,
     read_metadata,
@@ -152,7 +152,7 @@ KILLED_WRITER = textwrap.dedent(
     """
     import os, signal, sys
     sys.path.insert(0, sys.argv[2])
-    from pushwatch.recording.mcap_io import RecordingWriter
+    from pushwatch.recording.mcap_writer import RecordingWriter
     from tests.recording.samples import run_messages, write_messages
 
     stream = open(sys.argv[1], "wb")
@@ -206,7 +206,7 @@ def test_failure_midway_leaves_no_partial_destination_and_keeps_an_old_one(
     def fail(*args: object) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(mcap_io._ChunkedWriter, "append", fail)
+    monkeypatch.setattr(mcap_chunked._ChunkedWriter, "append", fail)
     with pytest.raises(RecordingError, match="No space left"):
         recover(path, out)
 
