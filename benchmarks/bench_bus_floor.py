@@ -54,7 +54,7 @@ from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, partner_of  # noqa: E402
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, open_bus  # noqa: E402
-from pushwatch.recording.mcap_io import iter_messages  # noqa: E402
+from pushwatch.recording.mcap_reader import iter_messages  # noqa: E402
 
 CONTROL_PERIOD_S = 0.1  # paper_static's 10 Hz: the real-time factor of a tick time
 PATTERNS = ("pushwatch", "bundled", "minimal")

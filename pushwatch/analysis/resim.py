@@ -23,7 +23,7 @@ from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS
 from bus_schemas.scenario import Scenario, ScenarioError, load, loads
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import iter_messages, read_metadata
+from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from sim.world import World
 
 

@@ -24,7 +24,12 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import RecordedMessage, iter_messages, read_channels, read_metadata
+from pushwatch.recording.mcap_reader import (
+    RecordedMessage,
+    iter_messages,
+    read_channels,
+    read_metadata,
+)
 
 __all__ = [
     "AnalysisError",

@@ -10,13 +10,12 @@
 from pushwatch.recording.commands import info_command, recover_command
 from pushwatch.recording.inspect import ChannelInfo, RecordingReport, channel_report
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import (
+from pushwatch.recording.mcap_io import RecoverReport, recover
+from pushwatch.recording.mcap_reader import (
     RecordedMessage,
-    RecoverReport,
     is_indexed,
     iter_messages,
     read_metadata,
-    recover,
 )
 from pushwatch.recording.mcap_writer import RecordingWriter
 

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pushwatch.recording.mcap_io import is_indexed, iter_messages
+from pushwatch.recording.mcap_reader import is_indexed, iter_messages
 from pushwatch.recording.seqcheck import Gap, SeqTracker
 
 __all__ = [

@@ -20,7 +20,7 @@ from bus_schemas.keys import ROOT, check_chunk, matches
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import RecordedMessage, iter_messages
+from pushwatch.recording.mcap_reader import RecordedMessage, iter_messages
 
 SLEEP_THRESHOLD_S = 0.001  # shorter waits are not worth a loop turn: publish right away
 

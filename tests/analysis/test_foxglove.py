@@ -12,7 +12,7 @@ import pytest
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from pushwatch.recording.mcap_io import iter_messages, read_channels
+from pushwatch.recording.mcap_reader import iter_messages, read_channels
 from pushwatch.recording.mcap_writer import RecordingWriter
 from pushwatch.viz.foxglove import (
     SCENE_SCHEMA_NAME,

@@ -20,7 +20,7 @@ from bus_schemas.header import Sequencer
 from bus_schemas.keys import RunKeys
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 from pushwatch.recording import is_indexed, iter_messages, read_metadata, recover
-from pushwatch.recording.mcap_io import read_channels
+from pushwatch.recording.mcap_reader import read_channels
 from tests.integration.runs import pushwatch, wait_until_gone
 
 

@@ -11,7 +11,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import is_indexed, iter_messages
+from pushwatch.recording.mcap_reader import is_indexed, iter_messages
 from tests.recording.samples import T0_NS, Sent, record, run_messages
 
 

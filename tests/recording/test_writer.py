@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from bus_schemas import codec
 from bus_schemas.header import Sequencer
-from pushwatch.recording.mcap_io import is_indexed, iter_messages, read_channels, read_metadata
+from pushwatch.recording.mcap_reader import is_indexed, iter_messages, read_channels, read_metadata
 from pushwatch.recording.mcap_writer import RecordingWriter
 from tests.recording.samples import (
     T0_NS,
