@@ -6,7 +6,7 @@ The raw writer is given its channels and schemas up front, so it measures the li
 per-message cost; ours also resolves key -> channel per message, as the recorder does.
 
 This script imports ``mcap`` directly: the baseline *is* the library (pushwatch code goes through
-pushwatch.recording.mcap_io only).
+pushwatch.recording's mcap_* modules only).
 
     .venv/bin/python benchmarks/bench_recording_io.py [--messages N] [--repeat R]
 """

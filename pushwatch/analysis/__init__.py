@@ -1,8 +1,9 @@
 """Offline analysis of a recorded run: figures of merit, plots, an animation.
 
-It reads only the recording (through :mod:`pushwatch.recording.mcap_io`) and the bus contract's
-types (:mod:`bus_schemas`); it never imports the simulator or the agents, so what it reports is
-an independent check of what they claim.
+It reads only the recording (through :mod:`pushwatch.recording.mcap_reader`, whose errors are
+:class:`pushwatch.recording.mcap_format.RecordingError`) and the bus contract's types
+(:mod:`bus_schemas`); it never imports the simulator or the agents, so what it reports is an
+independent check of what they claim.
 
 - :mod:`~pushwatch.analysis.timeline`: the recording as typed per-tick numpy arrays.
 - :mod:`~pushwatch.analysis.metrics`: the keys of ``pushwatch run --json`` recomputed, more

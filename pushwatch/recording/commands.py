@@ -11,7 +11,7 @@ from pathlib import Path
 
 from pushwatch.recording.inspect import recording_report, render_table, report_json
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import RecoverReport, recover
+from pushwatch.recording.mcap_recover import RecoverReport, recover
 
 EXIT_OK = 0
 EXIT_UNREADABLE = 2

@@ -10,8 +10,8 @@ import pytest
 
 from pushwatch.recording.commands import info_command, recover_command
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import recover
 from pushwatch.recording.mcap_reader import is_indexed, iter_messages
+from pushwatch.recording.mcap_recover import recover
 from tests.recording.samples import record, run_messages
 
 

@@ -16,8 +16,8 @@ from mcap.stream_reader import breakup_chunk
 
 import pushwatch.recording.mcap_chunked as mcap_chunked
 from pushwatch.recording.mcap_format import RecordingError
-from pushwatch.recording.mcap_io import RECOVERY_METADATA, recover
 from pushwatch.recording.mcap_reader import is_indexed, iter_messages, read_metadata
+from pushwatch.recording.mcap_recover import RECOVERY_METADATA, recover
 from tests.recording.samples import Sent, record, run_messages
 
 CHUNK = 2048
