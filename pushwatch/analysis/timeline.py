@@ -23,9 +23,9 @@ import numpy.typing as npt
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS
-from pushwatch.recording.mcap_io import (
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_reader import (
     RecordedMessage,
-    RecordingError,
     iter_messages,
     read_channels,
     read_metadata,

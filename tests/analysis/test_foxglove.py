@@ -15,7 +15,8 @@ import pytest
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from pushwatch.recording.mcap_io import RecordingWriter, iter_messages, read_channels
+from pushwatch.recording.mcap_reader import iter_messages, read_channels
+from pushwatch.recording.mcap_writer import RecordingWriter
 from pushwatch.viz.layout import (
     LAYOUT_TEMPLATE_FILE,
     foxglove_layout,

@@ -15,7 +15,7 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from pushwatch.recording.mcap_io import iter_messages
+from pushwatch.recording.mcap_reader import iter_messages
 from sim.world import World
 from tests.harness.closed_loop import run as harness_run
 from tests.integration.runs import pushwatch, wait_until_gone

@@ -9,7 +9,9 @@ from pathlib import Path
 import pytest
 
 from pushwatch.recording.commands import info_command, recover_command
-from pushwatch.recording.mcap_io import RecordingError, is_indexed, iter_messages, recover
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_reader import is_indexed, iter_messages
+from pushwatch.recording.mcap_recover import recover
 from tests.recording.samples import record, run_messages
 
 
