@@ -1,18 +1,18 @@
 """`pushwatch run`: one run of a scenario as separate OS processes over an embedded Zenoh router.
 
-The launcher hosts the router, starts the simulator and the three agents as fresh interpreters
-(never forked after a Zenoh session exists), shows progress, and stops everything at the end or
-on Ctrl-C. Children run in their own sessions so the terminal's Ctrl-C reaches only the
-launcher, which then stops them in order; each child also exits by itself if the launcher dies.
+The launcher works from a :class:`~pushwatch.launch.spec.RunSpec` (the command line's arguments
+made one value) and ends with a :class:`~pushwatch.launch.report.RunReport`. It hosts the router,
+starts the simulator and the three agents as fresh interpreters (never forked after a Zenoh
+session exists), shows progress, and stops everything at the end or on Ctrl-C. Children run in
+their own sessions so the terminal's Ctrl-C reaches only the launcher, which then stops them in
+order; each child also exits by itself if the launcher dies.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import os
-import secrets
 import signal
 import socket
 import subprocess
@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
 
+import msgspec
+
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
@@ -30,6 +32,8 @@ from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
+from pushwatch.launch.report import RunReport, encode_report
+from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
 
 M = TypeVar("M", bound=m.Message)
 
@@ -37,49 +41,11 @@ CHILD_EXIT_GRACE_S = 5.0
 KILL_GRACE_S = 2.0
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario name (see `pushwatch scenarios`) or TOML file")
-    parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument(
-        "--rate", type=_positive, default=1.0, help="realtime: sim seconds per wall second"
-    )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--json", action="store_true", help="print the summary as one JSON line last"
-    )
-    parser.add_argument("--run-id", help="key prefix pushwatch/<run-id>/ (default: generated)")
-    parser.add_argument(
-        "--listen", metavar="ENDPOINT", help="router endpoint (default: a free loopback port)"
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no live progress display")
-    parser.add_argument(
-        "--faults", metavar="PLAN", help="fault plan (name or TOML file) injected into the run"
-    )
-    rec = parser.add_mutually_exclusive_group()
-    rec.add_argument(
-        "--record",
-        metavar="FILE.mcap",
-        help="record every message of the run here (default: runs/<scenario>-<run-id>.mcap)",
-    )
-    rec.add_argument("--no-record", action="store_true", help="do not start the recorder")
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be > 0")
-    return value
-
-
 def free_loopback_endpoint() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     return f"tcp/127.0.0.1:{port}"
-
-
-def new_run_id() -> str:
-    return f"run-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(3)}"
 
 
 @dataclass
@@ -280,80 +246,111 @@ def _decoded(kind: type[M], payload: bytes) -> M | None:
         return None
 
 
-def check_fault_plan(args: argparse.Namespace) -> str | None:
-    """None if the plan can be run; resolves ``args.faults`` to a path the children can read."""
-    from pushwatch.faults.plan import FaultPlanError, load, resolve
+@dataclass(frozen=True)
+class Launch:
+    """A spec with nothing left open: the run this launcher starts.
 
-    try:
-        load(args.faults)
-        args.faults = str(resolve(args.faults).resolve())
-    except FaultPlanError as err:
-        return str(err)
-    return None
+    ``spec`` is what was asked for, its fault plan as a path the children can read; the run
+    id, the router's endpoint and the recording are the spec's where it names them, else the
+    launcher's choice.
+    """
+
+    spec: RunSpec
+    run_id: str
+    endpoint: str
+    recording: Path | None
 
 
-def process_fault_executor(
-    args: argparse.Namespace, team: Team, keys: RunKeys
-) -> ProcessFaultExecutor | None:
+def prepare(spec: RunSpec) -> Launch:
+    run_id = spec.run_id or new_run_id()
+    endpoint = spec.listen or free_loopback_endpoint()
+    return Launch(spec, run_id, endpoint, recording_path(spec, run_id))
+
+
+def with_fault_plan_checked(spec: RunSpec) -> RunSpec:
+    """The spec with its plan as an absolute path; FaultPlanError if the plan cannot be run."""
+    if spec.faults is None:
+        return spec
+    from pushwatch.faults.plan import load, resolve
+
+    load(spec.faults)
+    return msgspec.structs.replace(spec, faults=str(resolve(spec.faults).resolve()))
+
+
+def process_fault_executor(spec: RunSpec, team: Team, keys: RunKeys) -> ProcessFaultExecutor | None:
     """The plan's kill/freeze steps, carried out on the team when the simulator says so."""
-    if not args.faults:
+    if spec.faults is None:
         return None
     from pushwatch.faults.plan import load
 
-    plan = load(args.faults)
+    plan = load(spec.faults)
     return ProcessFaultExecutor(plan, team, keys) if plan.process_rules else None
 
 
-def recording_path(args: argparse.Namespace, run_id: str) -> Path | None:
-    if args.no_record:
+def recording_path(spec: RunSpec, run_id: str) -> Path | None:
+    if not spec.record:
         return None
-    if args.record:
-        return Path(args.record)
-    return Path("runs") / f"{Path(args.scenario).stem}-{run_id}.mcap"
+    if spec.recording_path is not None:
+        return Path(spec.recording_path)
+    return Path("runs") / f"{Path(spec.scenario).stem}-{run_id}.mcap"
 
 
-def child_commands(
-    args: argparse.Namespace, run_id: str, endpoint: str, record: Path | None
-) -> dict[str, list[str]]:
+def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
+    """The argv of every child (after ``pushwatch``), in the order they start.
+
+    The one place they are written: a child is a fresh interpreter and learns the run from its
+    command line. ``sim_endpoint`` is where the simulator's own router listens.
+    """
+    spec = launch.spec
     # Clients of routers: the embedded one (recorder, launcher) and the simulator's (agents).
     # Peer mode (direct links) was ~10 % faster than one router but twice left a lockstep run
     # waiting for ever on a loaded machine; it stays available by hand (`--mode peer`).
-    common = ["--run-id", run_id, "--connect", endpoint]
+    faults: list[str] = []
+    if spec.faults is not None:  # every process but the recorder: it records what was really sent
+        faults = ["--faults", spec.faults, "--fault-seed", str(spec.seed)]
+        faults += ["--fault-clock", spec.clock]
     cmds: dict[str, list[str]] = {}
-    if record is not None:
-        meta = ["--meta", f"seed={args.seed}", "--meta", f"clock={args.clock}"]
-        if args.faults:
-            meta += ["--faults", args.faults]
-        cmds["recorder"] = ["record", str(record), *common, "--scenario", args.scenario, *meta]
-    if args.faults:  # every process but the recorder: it records what was really sent
-        common += ["--faults", args.faults, "--fault-seed", str(args.seed)]
-        common += ["--fault-clock", args.clock]
+    if launch.recording is not None:
+        meta = ["--meta", f"seed={spec.seed}", "--meta", f"clock={spec.clock}"]
+        if spec.faults is not None:
+            meta += ["--faults", spec.faults]
+        cmds["recorder"] = [
+            "record",
+            str(launch.recording),
+            *_bus(launch.run_id, launch.endpoint),
+            "--scenario",
+            spec.scenario,
+            *meta,
+        ]
     sim = [
         "sim",
-        args.scenario,
-        *common,
+        spec.scenario,
+        *_bus(launch.run_id, launch.endpoint),
+        *faults,
         "--seed",
-        str(args.seed),
+        str(spec.seed),
         "--clock",
-        args.clock,
+        spec.clock,
         "--rate",
-        str(args.rate),
+        str(float(spec.rate)),
     ]
-    if record is not None:
+    if launch.recording is not None:
         sim += ["--wait-for", "recorder"]  # nothing is published before the recorder listens
     # The simulator is a router too and the agents are its clients: every tick's sensors and
     # commands cross one link instead of two (sim -> router -> agent), and the launcher's
     # router no longer wakes for them. The recorder and the launcher stay on the launcher's
     # router, which the simulator's links to.
-    sim_endpoint = free_loopback_endpoint()
     sim += ["--mode", "router", "--listen", sim_endpoint]
     cmds["sim"] = sim
-    agent_common = [a if a != endpoint else sim_endpoint for a in common]
-    agent_common += ["--connect-timeout-s", "60"]  # the simulator's router may not be up yet
-    cmds[WATCHER] = ["agent", WATCHER, args.scenario, *agent_common]
-    for pusher in PUSHERS:
-        cmds[pusher] = ["agent", pusher, args.scenario, *agent_common]
+    agent = [*_bus(launch.run_id, sim_endpoint), *faults]
+    agent += ["--connect-timeout-s", "60"]  # the simulator's router may not be up yet
+    for robot in (WATCHER, *PUSHERS):
+        cmds[robot] = ["agent", robot, spec.scenario, *agent]
     return cmds
+
+
+def _bus(run_id: str, connect: str) -> list[str]:
+    return ["--run-id", run_id, "--connect", connect]
 
 
 @dataclass
@@ -368,25 +365,23 @@ class Outcome:
     rejected: dict[str, int]
 
 
-async def supervise(
-    args: argparse.Namespace, scenario: Scenario, run_id: str, endpoint: str, record: Path | None
-) -> Outcome:
-    keys = RunKeys(run_id)
+async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
+    keys = RunKeys(launch.run_id)
     loop = asyncio.get_running_loop()
-    view = ProgressView(scenario.name, enabled=not args.no_progress and sys.stderr.isatty())
+    view = ProgressView(scenario.name, enabled=launch.spec.progress and sys.stderr.isatty())
     team = Team()
     stop_requested = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop_requested.set)
     started = time.monotonic()
-    with open_bus(BusConfig(connect=(endpoint,)), loop) as bus:
+    with open_bus(BusConfig(connect=(launch.endpoint,)), loop) as bus:
         monitor = Monitor(keys, view)
         monitor.wire(bus)
-        executor = process_fault_executor(args, team, keys)
+        executor = process_fault_executor(launch.spec, team, keys)
         if executor is not None:
             executor.wire(bus)
         try:
-            for name, argv in child_commands(args, run_id, endpoint, record).items():
+            for name, argv in child_commands(launch, free_loopback_endpoint()).items():
                 team.start(name, argv)
             with view:
                 reason = await _wait_for_end(monitor, team, stop_requested)
@@ -431,89 +426,91 @@ async def _wait_for_end(monitor: Monitor, team: Team, stop_requested: asyncio.Ev
         await asyncio.sleep(0.05)
 
 
-def summary_dict(outcome: Outcome, args: argparse.Namespace, run_id: str) -> dict[str, object]:
-    """The run's figures; the keys promised to `--json` users come first and never change."""
-    result = _verdict(outcome.summary, outcome.reason, outcome.wall_s, args, run_id)
-    sim_s = outcome.summary.sim_time_s if outcome.summary else 0.0
-    stepping = outcome.stepping_s
+def report_of(outcome: Outcome, launch: Launch) -> RunReport:
+    """The run's figures: the simulator's verdict, if it gave one, and the launcher's own."""
+    spec = launch.spec
     # Start-up (interpreters, imports, Zenoh sessions) is reported on its own; the real-time
     # factor is that of the simulation itself, sim seconds per wall second of stepping.
-    result["real_time_factor"] = sim_s / stepping if stepping else None
-    result["ticks_per_s"] = (
-        outcome.summary.ticks / stepping if stepping and outcome.summary else None
+    no_verdict = RunReport(
+        success=False,
+        reason=outcome.reason,
+        sim_time_s=0.0,
+        wall_time_s=outcome.wall_s,
+        final_distance_m=None,
+        mean_deviation_m=None,
+        max_deviation_m=None,
+        obstacle_collisions=0,
+        wheel_limit_violations=0,
+        seed=spec.seed,
+        clock=spec.clock,
+        scenario=spec.scenario,
+        ticks=None,
+        deterministic=None,
+        run_id=launch.run_id,
+        real_time_factor=None,
+        ticks_per_s=None,
+        stepping_s=outcome.stepping_s,
+        startup_s=outcome.startup_s,
+        peak_rss_mb=outcome.peak_rss_mb,
+        cpu_s=outcome.cpu_s,
+        rejected_messages=outcome.rejected,
+        recording=None if launch.recording is None else str(launch.recording),
     )
-    result["stepping_s"] = stepping
-    result["startup_s"] = outcome.startup_s
-    result["peak_rss_mb"] = outcome.peak_rss_mb
-    result["cpu_s"] = outcome.cpu_s
-    result["rejected_messages"] = outcome.rejected
-    return result
-
-
-def _verdict(
-    summary: m.RunSummary | None, reason: str, wall_s: float, args: argparse.Namespace, run_id: str
-) -> dict[str, object]:
+    summary = outcome.summary
     if summary is None:
-        return {
-            "success": False,
-            "reason": reason,
-            "sim_time_s": 0.0,
-            "wall_time_s": wall_s,
-            "final_distance_m": None,
-            "mean_deviation_m": None,
-            "max_deviation_m": None,
-            "obstacle_collisions": 0,
-            "wheel_limit_violations": 0,
-            "seed": args.seed,
-            "clock": args.clock,
-            "scenario": args.scenario,
-            "run_id": run_id,
-        }
-    return {
-        "success": summary.success,
-        "reason": summary.reason,
-        "sim_time_s": summary.sim_time_s,
-        "wall_time_s": wall_s,
-        "final_distance_m": summary.final_distance_m,
-        "mean_deviation_m": summary.mean_deviation_m,
-        "max_deviation_m": summary.max_deviation_m,
-        "obstacle_collisions": summary.obstacle_collisions,
-        "wheel_limit_violations": summary.wheel_limit_violations,
-        "seed": summary.seed,
-        "clock": summary.clock,
-        "scenario": summary.scenario,
-        "ticks": summary.ticks,
-        "deterministic": summary.deterministic,
-        "run_id": run_id,
-    }
+        return no_verdict
+    stepping = outcome.stepping_s
+    return msgspec.structs.replace(
+        no_verdict,
+        success=summary.success,
+        reason=summary.reason,
+        sim_time_s=summary.sim_time_s,
+        final_distance_m=summary.final_distance_m,
+        mean_deviation_m=summary.mean_deviation_m,
+        max_deviation_m=summary.max_deviation_m,
+        obstacle_collisions=summary.obstacle_collisions,
+        wheel_limit_violations=summary.wheel_limit_violations,
+        seed=summary.seed,
+        clock=summary.clock,
+        scenario=summary.scenario,
+        ticks=summary.ticks,
+        deterministic=summary.deterministic,
+        real_time_factor=summary.sim_time_s / stepping if stepping else None,
+        ticks_per_s=summary.ticks / stepping if stepping else None,
+    )
 
 
 def main(args: argparse.Namespace) -> int:
     try:
-        scenario = load(args.scenario)
-    except ScenarioError as err:
+        spec = from_args(args)
+    except RunSpecError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return 2
-    if args.faults:
-        error = check_fault_plan(args)
-        if error:
-            print(f"pushwatch run: {error}", file=sys.stderr)
-            return 2
-    run_id = args.run_id or new_run_id()
-    record = recording_path(args, run_id)
-    endpoint = args.listen or free_loopback_endpoint()
+    return run(spec)
+
+
+def run(spec: RunSpec) -> int:
+    """One run, in this process as the launcher: 0 delivered, 1 failed, 2 bad input."""
+    from pushwatch.faults.plan import FaultPlanError
+
     try:
-        with open_router([endpoint]):
-            outcome = asyncio.run(supervise(args, scenario, run_id, endpoint, record))
+        scenario = load(spec.scenario)
+        spec = with_fault_plan_checked(spec)
+    except (ScenarioError, FaultPlanError) as err:
+        print(f"pushwatch run: {err}", file=sys.stderr)
+        return 2
+    launch = prepare(spec)
+    try:
+        with open_router([launch.endpoint]):
+            outcome = asyncio.run(supervise(launch, scenario))
     except BusError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return 2
-    result = summary_dict(outcome, args, run_id)
-    result["recording"] = str(record) if record else None
-    ProgressView.print_summary(result)
-    if args.json:
-        print(json.dumps(result), flush=True)
-    return 0 if result["success"] else 1
+    report = report_of(outcome, launch)
+    ProgressView.print_summary(msgspec.structs.asdict(report))
+    if spec.json_report:
+        print(encode_report(report), flush=True)
+    return 0 if report.success else 1
 
 
-__all__ = ["add_arguments", "main"]
+__all__ = ["Launch", "add_arguments", "child_commands", "main", "report_of", "run"]

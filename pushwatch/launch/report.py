@@ -1,0 +1,78 @@
+"""What one `pushwatch run` reports: the :class:`RunReport`, and its one JSON line.
+
+`pushwatch run --json` prints the report as the last line of stdout (:func:`encode_report`);
+the sweep, the tests and the benchmarks read it back with one decoder (:func:`decode_report`,
+:func:`last_report`). The line stays backward compatible: keys are only ever added, and a
+reader ignores keys it does not know, so older and newer lines both decode. The keys promised
+to `--json` users (README) are required; the others have defaults, for lines that lack them.
+Standard library and msgspec only.
+"""
+
+from __future__ import annotations
+
+import msgspec
+
+from pushwatch.launch.spec import Clock
+
+
+class ReportError(ValueError):
+    """Output that holds no run report; the message says why."""
+
+
+class RunReport(msgspec.Struct, frozen=True, kw_only=True):
+    """The figures of one run, in the order `--json` prints them."""
+
+    # The simulator's verdict. Without one (a process died, Ctrl-C) the run failed: ``reason``
+    # says why, the figures are zero or None, and seed, clock and scenario are as asked.
+    success: bool
+    reason: str
+    sim_time_s: float
+    wall_time_s: float  # launcher start to end, start-up included
+    final_distance_m: float | None
+    mean_deviation_m: float | None
+    max_deviation_m: float | None
+    obstacle_collisions: int
+    wheel_limit_violations: int
+    seed: int
+    clock: Clock
+    scenario: str  # the scenario's name (with a verdict), else as asked (a name or a file)
+    ticks: int | None = None  # None: no verdict
+    deterministic: bool | None = None  # lockstep without a tripped deadline; None: no verdict
+    run_id: str
+    # The launcher's own measurements.
+    real_time_factor: float | None = None  # sim seconds per wall second of stepping
+    ticks_per_s: float | None = None
+    stepping_s: float | None = None  # tick 0 to the verdict
+    startup_s: float | None = None  # launcher start to tick 0: interpreters, imports, sessions
+    peak_rss_mb: dict[str, float | None] = msgspec.field(default_factory=dict)  # per process
+    cpu_s: dict[str, float | None] = msgspec.field(default_factory=dict)  # per process, all lives
+    rejected_messages: dict[str, int] = msgspec.field(default_factory=dict)  # per process
+    recording: str | None = None  # the MCAP file written, None without the recorder
+
+
+_encoder = msgspec.json.Encoder()
+_decoder = msgspec.json.Decoder(RunReport)
+
+
+def encode_report(report: RunReport) -> str:
+    """One line, spaced as ``json.dumps`` spaces it (``{"success": true, ...}``)."""
+    return msgspec.json.format(_encoder.encode(report), indent=0).decode()
+
+
+def decode_report(line: str | bytes) -> RunReport:
+    try:
+        return _decoder.decode(line)
+    except msgspec.DecodeError as err:  # ValidationError included
+        raise ReportError(f"not a run report: {err}") from None
+
+
+def last_report(stdout: str | bytes) -> RunReport:
+    """The report `pushwatch run --json` printed as the last non-blank line of its stdout."""
+    text = stdout.decode(errors="replace") if isinstance(stdout, bytes) else stdout
+    lines = [line for line in text.splitlines() if line.strip()]
+    if not lines:
+        raise ReportError("no output, so no run report")
+    return decode_report(lines[-1])
+
+
+__all__ = ["ReportError", "RunReport", "decode_report", "encode_report", "last_report"]

@@ -1,0 +1,195 @@
+"""What one `pushwatch run` is, as a value: the :class:`RunSpec`, from the command line and back.
+
+The launcher works from a RunSpec. The sweep, the tests and the benchmarks build one and turn it
+into the argv of a `pushwatch run` child with :func:`command`, instead of writing argv strings.
+:func:`from_args` is the one way from the `run` sub-command's arguments to a spec, :func:`to_argv`
+the one way back: parsing ``to_argv(spec)`` with the real command line gives ``spec`` again.
+
+A spec says what was asked for; what it leaves open (``run_id``, ``listen``, the recording's
+path) the launcher chooses when the run starts. Standard library and msgspec only: importing it
+starts no bus.
+"""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import sys
+import time
+from typing import Literal, get_args
+
+import msgspec
+
+from bus_schemas.keys import check_chunk
+
+Clock = Literal["lockstep", "realtime"]
+CLOCKS: tuple[Clock, ...] = get_args(Clock)
+
+
+class RunSpecError(ValueError):
+    """A value no run can have; the message names the field and says what is expected."""
+
+
+class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Everything one run of `pushwatch run` is. Values are checked when the spec is made."""
+
+    scenario: str  # a shipped scenario's name (`pushwatch scenarios`) or a TOML file
+    seed: int = 0  # the simulator's noise and the fault plan's draws
+    clock: Clock = "lockstep"
+    rate: float = 1.0  # realtime pace: sim seconds per wall second (a ratio, no unit)
+    faults: str | None = None  # fault plan injected into the run: a shipped plan's name or TOML
+    record: bool = True  # start the recorder
+    recording_path: str | None = None  # with ``record``; None: runs/<scenario stem>-<run id>.mcap
+    run_id: str | None = None  # key prefix pushwatch/<run-id>/; None: the launcher makes one
+    listen: str | None = None  # the launcher's router endpoint; None: a free loopback port
+    progress: bool = True  # the live display (on stderr, when it is a terminal)
+    json_report: bool = False  # the RunReport as one JSON line, the last of stdout
+
+    def __post_init__(self) -> None:
+        problem = _problem(self)
+        if problem is not None:
+            raise RunSpecError(f"run spec: {problem}")
+
+
+def _problem(spec: RunSpec) -> str | None:
+    for name in ("scenario", "faults", "recording_path", "run_id", "listen"):
+        value = getattr(spec, name)
+        if value is None and name != "scenario":
+            continue
+        if not isinstance(value, str) or not value or "\0" in value:
+            return f"{name} must be a non-empty string without NUL, got {value!r}"
+    if spec.scenario.startswith("-"):  # argv would read it as an option
+        return (
+            f"scenario {spec.scenario!r} starts with '-' (for such a file write ./{spec.scenario})"
+        )
+    if not isinstance(spec.seed, int) or isinstance(spec.seed, bool):
+        return f"seed must be a whole number, got {spec.seed!r}"
+    if spec.clock not in CLOCKS:
+        return f"clock must be one of {', '.join(CLOCKS)}, got {spec.clock!r}"
+    rate = spec.rate
+    if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
+        return f"rate must be a number > 0 (sim seconds per wall second), got {rate!r}"
+    for name in ("record", "progress", "json_report"):
+        if not isinstance(getattr(spec, name), bool):
+            return f"{name} must be true or false, got {getattr(spec, name)!r}"
+    if not spec.record and spec.recording_path is not None:
+        return f"recording_path {spec.recording_path!r} given, but record is off"
+    if spec.run_id is not None:
+        try:
+            check_chunk(spec.run_id)
+        except ValueError as err:
+            return f"run_id: {err}"
+    return None
+
+
+def new_run_id() -> str:
+    return f"run-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(3)}"
+
+
+# ---- the command line
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The `run` sub-command's arguments; :func:`from_args` makes them a RunSpec."""
+    parser.add_argument("scenario", help="scenario name (see `pushwatch scenarios`) or TOML file")
+    parser.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    parser.add_argument(
+        "--rate", type=_positive, default=1.0, help="realtime: sim seconds per wall second"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--json", action="store_true", help="print the summary as one JSON line last"
+    )
+    parser.add_argument(
+        "--run-id", type=_run_id, help="key prefix pushwatch/<run-id>/ (default: generated)"
+    )
+    parser.add_argument(
+        "--listen", metavar="ENDPOINT", help="router endpoint (default: a free loopback port)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no live progress display")
+    parser.add_argument(
+        "--faults", metavar="PLAN", help="fault plan (name or TOML file) injected into the run"
+    )
+    rec = parser.add_mutually_exclusive_group()
+    rec.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help="record every message of the run here (default: runs/<scenario>-<run-id>.mcap)",
+    )
+    rec.add_argument("--no-record", action="store_true", help="do not start the recorder")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError("must be > 0")
+    return value
+
+
+def _run_id(text: str) -> str:
+    try:
+        return check_chunk(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def from_args(args: argparse.Namespace) -> RunSpec:
+    """The `run` sub-command's parsed arguments as a spec; an empty value counts as not given."""
+    return RunSpec(
+        scenario=args.scenario,
+        seed=args.seed,
+        clock=args.clock,
+        rate=args.rate,
+        faults=args.faults or None,
+        record=not args.no_record,
+        recording_path=args.record or None,
+        run_id=args.run_id or None,
+        listen=args.listen or None,
+        progress=not args.no_progress,
+        json_report=args.json,
+    )
+
+
+def to_argv(spec: RunSpec) -> list[str]:
+    """The argv of `pushwatch run` for this spec, from ``run`` on.
+
+    Options take their value after ``=``, so that a value starting with '-' stays a value.
+    """
+    argv = ["run", spec.scenario, f"--seed={spec.seed}", f"--clock={spec.clock}"]
+    argv.append(f"--rate={float(spec.rate)!r}")
+    if spec.faults is not None:
+        argv.append(f"--faults={spec.faults}")
+    if spec.run_id is not None:
+        argv.append(f"--run-id={spec.run_id}")
+    if spec.listen is not None:
+        argv.append(f"--listen={spec.listen}")
+    if not spec.record:
+        argv.append("--no-record")
+    elif spec.recording_path is not None:
+        argv.append(f"--record={spec.recording_path}")
+    if not spec.progress:
+        argv.append("--no-progress")
+    if spec.json_report:
+        argv.append("--json")
+    return argv
+
+
+def command(spec: RunSpec, *, python: str = sys.executable) -> list[str]:
+    """The whole command of a `pushwatch run` child in a fresh interpreter."""
+    return [python, "-m", "pushwatch", *to_argv(spec)]
+
+
+__all__ = [
+    "CLOCKS",
+    "Clock",
+    "RunSpec",
+    "RunSpecError",
+    "add_arguments",
+    "command",
+    "from_args",
+    "new_run_id",
+    "to_argv",
+]
