@@ -2,8 +2,9 @@
 
 Each cell (drop probability p, delay d ticks on the given keys) becomes a fault plan file; each
 (cell, seed) is one ``pushwatch run SCENARIO --json --faults PLAN`` in a fresh interpreter, J at
-a time. The summaries are gathered into a table per cell, a PNG (success rate and mean deviation
-against p, one line per d) and a JSON file with every raw result.
+a time, its command made from a RunSpec and its result read back as a RunReport. The reports
+are gathered into a table per cell, a PNG (success rate and mean deviation against p, one line
+per d) and a JSON file with every raw result.
 
 The drop rule has the same name in every cell, so with one seed the messages lost at p are a
 subset of those lost at any larger p (common random numbers): the curves compare like with like.
@@ -26,12 +27,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from pushwatch.faults.plan import Delay, Drop, FaultPlan, Rule
 from pushwatch.faults.writer import dumps
+from pushwatch.launch.report import ReportError, RunReport, last_report
+from pushwatch.launch.spec import Clock, RunSpec, command
 
 DEFAULT_KEYS = ("agent/watcher/perception",)
 RUN_TIMEOUT_S = 600.0
@@ -77,25 +81,23 @@ def write_plans(cells: Iterable[Cell], keys: Sequence[str], folder: Path) -> dic
     return paths
 
 
+def run_spec(scenario: str, seed: int, plan: Path, *, clock: Clock = "lockstep") -> RunSpec:
+    """One run of the sweep: the cell's plan, no recorder, no display, the report as JSON."""
+    return RunSpec(
+        scenario=scenario,
+        seed=seed,
+        clock=clock,
+        faults=str(plan),
+        record=False,
+        progress=False,
+        json_report=True,
+    )
+
+
 def run_command(
-    scenario: str, seed: int, plan: Path, *, clock: str = "lockstep", python: str = sys.executable
+    scenario: str, seed: int, plan: Path, *, clock: Clock = "lockstep", python: str = sys.executable
 ) -> list[str]:
-    return [
-        python,
-        "-m",
-        "pushwatch",
-        "run",
-        scenario,
-        "--json",
-        "--no-progress",
-        "--no-record",
-        "--seed",
-        str(seed),
-        "--clock",
-        clock,
-        "--faults",
-        str(plan),
-    ]
+    return command(run_spec(scenario, seed, plan, clock=clock), python=python)
 
 
 # ---- one run
@@ -107,7 +109,7 @@ class RunRecord:
     delay_ticks: int
     seed: int
     returncode: int | None
-    summary: dict[str, Any] | None
+    summary: RunReport | None
     error: str | None
     wall_s: float
 
@@ -116,26 +118,27 @@ class RunRecord:
         return Cell(self.delay_ticks, self.drop)
 
 
-def parse_summary(stdout: str) -> dict[str, Any] | None:
-    """`pushwatch run --json` prints its summary object as the last line of stdout."""
-    lines = [line for line in stdout.splitlines() if line.strip()]
-    if not lines:
-        return None
+def parse_summary(stdout: str) -> RunReport | None:
+    """`pushwatch run --json` prints its report as the last line of stdout; None without one."""
     try:
-        data = json.loads(lines[-1])
-    except json.JSONDecodeError:
+        return last_report(stdout)
+    except ReportError:
         return None
-    return data if isinstance(data, dict) else None
 
 
 def record_of(
     cell: Cell, seed: int, returncode: int | None, stdout: str, stderr: str, wall_s: float
 ) -> RunRecord:
-    summary = parse_summary(stdout)
-    error = None
-    if summary is None:
-        tail = stderr.strip().splitlines()[-1:] or ["no output"]
-        error = f"exit {returncode}: {tail[0][:300]}"
+    summary, error = None, None
+    try:
+        summary = last_report(stdout)
+    except ReportError as err:
+        last = stdout.strip().splitlines()[-1:]
+        if last and last[0].startswith("{"):  # a line meant as a report: say what is wrong
+            error = f"exit {returncode}: {err}"[:300]
+        else:
+            tail = stderr.strip().splitlines()[-1:] or ["no output"]
+            error = f"exit {returncode}: {tail[0][:300]}"
     return RunRecord(cell.drop, cell.delay_ticks, seed, returncode, summary, error, wall_s)
 
 
@@ -227,16 +230,11 @@ def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
 
 
-def _number(summary: dict[str, Any], name: str) -> float | None:
-    value = summary.get(name)
-    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
-
-
 def cell_stats(cell: Cell, records: list[RunRecord]) -> CellStats:
     summaries = [r.summary for r in records if r.summary is not None]
-    wins = [s for s in summaries if s.get("success") is True]
-    deviations = [v for s in summaries if (v := _number(s, "mean_deviation_m")) is not None]
-    times = [v for s in wins if (v := _number(s, "sim_time_s")) is not None]
+    wins = [s for s in summaries if s.success]
+    deviations = [s.mean_deviation_m for s in summaries if s.mean_deviation_m is not None]
+    times = [s.sim_time_s for s in wins]
     return CellStats(
         drop=cell.drop,
         delay_ticks=cell.delay_ticks,
@@ -245,10 +243,8 @@ def cell_stats(cell: Cell, records: list[RunRecord]) -> CellStats:
         success_rate=len(wins) / len(summaries) if summaries else None,
         mean_deviation_m=_mean(deviations),
         mean_time_to_goal_s=_mean(times),
-        collisions=sum(int(_number(s, "obstacle_collisions") or 0) for s in summaries),
-        wheel_limit_violations=sum(
-            int(_number(s, "wheel_limit_violations") or 0) for s in summaries
-        ),
+        collisions=sum(s.obstacle_collisions for s in summaries),
+        wheel_limit_violations=sum(s.wheel_limit_violations for s in summaries),
         errors=len(records) - len(summaries),
     )
 
@@ -319,7 +315,9 @@ def plot(stats: list[CellStats], path: Path, title: str) -> Path:
 def results_document(
     meta: dict[str, Any], records: list[RunRecord], stats: list[CellStats]
 ) -> dict[str, Any]:
-    return {**meta, "cells": [asdict(s) for s in stats], "runs": [asdict(r) for r in records]}
+    # msgspec, not dataclasses.asdict: a record holds its RunReport, a Struct.
+    runs: list[dict[str, Any]] = msgspec.to_builtins(records)
+    return {**meta, "cells": [asdict(s) for s in stats], "runs": runs}
 
 
 # ---- the command

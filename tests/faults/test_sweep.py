@@ -8,13 +8,15 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
+import msgspec
 import pytest
 from rich.console import Console
 
 from pushwatch.faults import Action, FaultEngine, load
 from pushwatch.launch import sweep
+from pushwatch.launch.report import RunReport, encode_report
+from pushwatch.launch.spec import RunSpec
 from pushwatch.launch.sweep import Cell, RunRecord
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -26,20 +28,25 @@ def parse(*argv: str) -> argparse.Namespace:
     return parser.parse_args(list(argv))
 
 
-def summary(
-    success: bool, dev: float, t: float, collisions: int = 0, wheels: int = 0
-) -> dict[str, Any]:
-    return {
-        "success": success,
-        "reason": "x",
-        "sim_time_s": t,
-        "mean_deviation_m": dev,
-        "obstacle_collisions": collisions,
-        "wheel_limit_violations": wheels,
-    }
+def summary(success: bool, dev: float, t: float, collisions: int = 0, wheels: int = 0) -> RunReport:
+    return RunReport(
+        success=success,
+        reason="x",
+        sim_time_s=t,
+        wall_time_s=1.0,
+        final_distance_m=0.9,
+        mean_deviation_m=dev,
+        max_deviation_m=2 * dev,
+        obstacle_collisions=collisions,
+        wheel_limit_violations=wheels,
+        seed=0,
+        clock="lockstep",
+        scenario="paper_static",
+        run_id="r",
+    )
 
 
-def record(drop: float, delay: int, seed: int, s: dict[str, Any] | None) -> RunRecord:
+def record(drop: float, delay: int, seed: int, s: RunReport | None) -> RunRecord:
     return RunRecord(drop, delay, seed, 0 if s else None, s, None if s else "exit None: boom", 1.0)
 
 
@@ -110,27 +117,40 @@ def test_cell_plans_are_valid_files_with_the_rules_of_the_cell(tmp_path: Path) -
 
 
 def test_run_command() -> None:
+    assert sweep.run_spec("paper_static", 3, Path("p.toml")) == RunSpec(
+        scenario="paper_static", seed=3, clock="lockstep", faults="p.toml", record=False,
+        progress=False, json_report=True,
+    )  # fmt: skip
     cmd = sweep.run_command("paper_static", 3, Path("p.toml"), python="py")
     assert cmd == [
-        "py", "-m", "pushwatch", "run", "paper_static", "--json", "--no-progress", "--no-record",
-        "--seed", "3", "--clock", "lockstep", "--faults", "p.toml",
+        "py", "-m", "pushwatch", "run", "paper_static", "--seed=3", "--clock=lockstep",
+        "--rate=1.0", "--faults=p.toml", "--no-record", "--no-progress", "--json",
     ]  # fmt: skip
+    realtime = sweep.run_command("wall", 0, Path("q.toml"), clock="realtime", python="py")
+    assert "--clock=realtime" in realtime
 
 
 def test_parse_summary_takes_the_last_line() -> None:
-    assert sweep.parse_summary('table\n{"success": true}\n\n') == {"success": True}
+    line = encode_report(summary(True, 0.001, 10.0))
+    assert sweep.parse_summary(f"table\n{line}\n\n") == summary(True, 0.001, 10.0)
     assert sweep.parse_summary("table only") is None
     assert sweep.parse_summary("") is None
     assert sweep.parse_summary("[1, 2]") is None
+    assert sweep.parse_summary('{"success": true}') is None  # not a whole report
 
 
 def test_record_of_keeps_the_error_when_there_is_no_summary() -> None:
-    ok = sweep.record_of(Cell(2, 0.1), 5, 1, '{"success": false}', "", 3.0)
+    failed = encode_report(summary(False, 0.01, 180.0))
+    ok = sweep.record_of(Cell(2, 0.1), 5, 1, f"table\n{failed}\n", "", 3.0)
     assert (ok.drop, ok.delay_ticks, ok.seed, ok.returncode, ok.error) == (0.1, 2, 5, 1, None)
+    assert ok.summary == summary(False, 0.01, 180.0)
     bad = sweep.record_of(
         Cell(0, 0.0), 1, 2, "", "warning\npushwatch run: unknown scenario 'x'", 0.1
     )
     assert bad.summary is None and bad.error == "exit 2: pushwatch run: unknown scenario 'x'"
+    skewed = sweep.record_of(Cell(0, 0.0), 1, 0, '{"success": false}', "", 0.1)
+    assert skewed.summary is None and skewed.error is not None
+    assert skewed.error.startswith("exit 0: not a run report") and "`reason`" in skewed.error
 
 
 def test_aggregate_per_cell() -> None:
@@ -177,7 +197,7 @@ def test_run_all_runs_in_parallel_and_keeps_job_order() -> None:
         time.sleep(0.05 if cmd[0] == "slow" else 0.01)
         with lock:
             active[0] -= 1
-        return 0, json.dumps(summary(True, 0.001, 10.0)), "", 0.0
+        return 0, encode_report(summary(True, 0.001, 10.0)), "", 0.0
 
     jobs = [(Cell(0, 0.0), s, ["slow" if s % 2 else "fast"]) for s in range(8)]
     records = sweep.run_all(jobs, fake, workers=4)
@@ -209,6 +229,8 @@ def test_report_writes_results_and_figure(
     assert code == 1  # one run produced no summary
     doc = json.loads((tmp_path / "results.json").read_text())
     assert len(doc["runs"]) == 8 and len(doc["cells"]) == 4 and doc["seeds"] == [0, 1]
+    assert doc["runs"][0]["summary"] == msgspec.to_builtins(FAKE[0].summary)
+    assert doc["runs"][5]["summary"] is None and doc["runs"][5]["error"] == "exit None: boom"
     assert (tmp_path / "sweep.png").read_bytes()[:8] == PNG_MAGIC
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert last["cells"][0]["success_rate"] == 1.0
