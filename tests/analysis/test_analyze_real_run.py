@@ -11,11 +11,12 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import msgspec
 from PIL import Image
 
 from pushwatch.analysis.command import analyze_command
 from pushwatch.analysis.metrics import RUN_KEYS, differences
-from tests.integration.runs import pushwatch, wait_until_gone
+from tests.integration.runs import pushwatch, run, spec_for, wait_until_gone
 
 MAX_GIF_BYTES = 5_000_000
 
@@ -29,14 +30,11 @@ def test_analysis_of_a_real_run_agrees_with_the_run(
     run_id: str, endpoint: str, tmp_path: Path, capsys: Any
 ) -> None:
     recording = tmp_path / "x.mcap"
-    run = pushwatch(
-        "run", "paper_static", "--json", "--no-progress", "--record", str(recording),
-        "--run-id", run_id, "--listen", endpoint,
-    )  # fmt: skip
-    assert run.returncode == 0, run.stderr[-3000:]
+    result = run(spec_for("paper_static", run_id, endpoint, recording_path=str(recording)))
+    assert result.returncode == 0, result.stderr[-3000:]
     assert wait_until_gone(run_id) == []
-    summary = run.summary
-    assert summary["success"] is True
+    assert result.summary.success is True
+    summary = msgspec.structs.asdict(result.summary)  # compared key by key with the analysis
 
     # the command users run
     cli = pushwatch("analyze", str(recording), "--json", "--no-animation", timeout_s=120)

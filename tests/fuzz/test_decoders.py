@@ -16,7 +16,6 @@ import os
 import random
 import signal
 import subprocess
-import sys
 import time
 from collections import Counter
 from contextlib import ExitStack
@@ -30,6 +29,8 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus
+from pushwatch.launch.report import last_report
+from pushwatch.launch.spec import RunSpec, command
 from tests.fuzz import payloads as fz
 
 SEED = 20_260_505
@@ -249,14 +250,18 @@ async def flood(run_id: str, endpoint: str, launcher: subprocess.Popen[bytes]) -
     return seen
 
 
+def live_run(run_id: str, endpoint: str) -> RunSpec:
+    return RunSpec(
+        scenario="paper_static", run_id=run_id, listen=endpoint, record=False, progress=False,
+        json_report=True,
+    )  # fmt: skip
+
+
 def test_a_live_lockstep_run_survives_thousands_of_malformed_payloads(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
     log = tmp_path / "launcher.log"
-    argv = [
-        sys.executable, "-m", "pushwatch", "run", "paper_static", "--json", "--no-progress",
-        "--no-record", "--run-id", run_id, "--listen", endpoint,
-    ]  # fmt: skip
+    argv = command(live_run(run_id, endpoint))
     with log.open("wb") as err:
         launcher = subprocess.Popen(
             argv,
@@ -276,18 +281,19 @@ def test_a_live_lockstep_run_survives_thousands_of_malformed_payloads(
     print(f"\nlive flood: {seen}")
 
     assert launcher.returncode == 0, stderr
-    summary = json.loads(out.decode().strip().splitlines()[-1])
-    assert summary["success"] is True, summary
-    assert summary["reason"] == "box delivered to the truck"
-    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
-    assert summary["deterministic"] is True, "a lockstep deadline tripped"
+    summary = last_report(out)
+    assert summary.success is True, summary
+    assert summary.reason == "box delivered to the truck"
+    assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
+    assert summary.deterministic is True, "a lockstep deadline tripped"
     assert seen["sent"] >= LIVE_MIN_SENT, seen
-    assert seen["first_tick"] <= 5 and seen["last_tick"] >= summary["ticks"] - 20, seen
+    assert summary.ticks is not None
+    assert seen["first_tick"] <= 5 and seen["last_tick"] >= summary.ticks - 20, seen
     # The router really delivered them: a bystander on the same keys got nearly all.
     assert seen["echoed"] >= 0.9 * seen["sent"], seen
-    assert math.isfinite(summary["mean_deviation_m"])
+    assert summary.mean_deviation_m is not None and math.isfinite(summary.mean_deviation_m)
     # ... and every process saw its share and refused it, as the summary reports.
-    rejected = summary["rejected_messages"]
+    rejected = summary.rejected_messages
     assert set(rejected) == {"sim", "watcher", "pusher_l", "pusher_r"}, rejected
     assert all(n > 0 for n in rejected.values()), rejected
 
@@ -309,10 +315,7 @@ async def _junk_on(key: str, run_id: str, endpoint: str, launcher: subprocess.Po
 def test_junk_on_the_verdict_key_does_not_end_the_run(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
-    argv = [
-        sys.executable, "-m", "pushwatch", "run", "paper_static", "--json", "--no-progress",
-        "--no-record", "--run-id", run_id, "--listen", endpoint,
-    ]  # fmt: skip
+    argv = command(live_run(run_id, endpoint))
     launcher = subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, start_new_session=True
     )
@@ -323,5 +326,5 @@ def test_junk_on_the_verdict_key_does_not_end_the_run(
         if launcher.poll() is None:
             os.killpg(launcher.pid, signal.SIGKILL)
             launcher.wait()
-    summary = json.loads(out.decode().strip().splitlines()[-1])
-    assert summary["success"] is True, summary
+    summary = last_report(out)
+    assert summary.success is True, summary

@@ -1,8 +1,11 @@
-"""Running `pushwatch run` as a user would, from tests: own port, own run id, nothing left behind."""
+"""Running `pushwatch run` as a user would, from tests: own port, own run id, nothing left behind.
+
+A test says what run it wants as a RunSpec (:func:`spec_for`), starts it with :func:`run`, and
+reads the RunReport it printed from :attr:`RunResult.summary`.
+"""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -11,6 +14,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import msgspec
+
+from pushwatch.launch.report import RunReport, last_report
+from pushwatch.launch.spec import RunSpec, to_argv
 
 RUN_TIMEOUT_S = 240
 
@@ -22,10 +30,38 @@ class RunResult:
     stderr: str
 
     @property
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> RunReport:
+        """The report of `pushwatch run --json`, its last line; ReportError if there is none."""
+        return last_report(self.stdout)
+
+    def printed_keys(self) -> list[str]:
+        """The keys of the JSON line as printed, defaults of the typed report aside."""
         last = self.stdout.strip().splitlines()[-1]
-        data: dict[str, Any] = json.loads(last)
-        return data
+        return list(msgspec.json.decode(last, type=dict[str, Any]))
+
+
+def spec_for(scenario: str, run_id: str, endpoint: str, **fields: Any) -> RunSpec:
+    """A run as the tests start it: its own run id and router port, no display, the report."""
+    return RunSpec(
+        scenario=scenario,
+        run_id=run_id,
+        listen=endpoint,
+        progress=False,
+        json_report=True,
+        **fields,
+    )
+
+
+def run(spec: RunSpec, timeout_s: float = RUN_TIMEOUT_S) -> RunResult:
+    """`pushwatch run` of this spec, in a fresh interpreter (see :func:`pushwatch`)."""
+    return pushwatch(*to_argv(spec), timeout_s=timeout_s)
+
+
+def figures(report: RunReport, volatile: set[str]) -> dict[str, Any]:
+    """The report's figures but the volatile ones; each volatile name must be a figure."""
+    values = msgspec.structs.asdict(report)
+    assert volatile <= values.keys(), volatile - values.keys()
+    return {key: value for key, value in values.items() if key not in volatile}
 
 
 def pushwatch(*argv: str, timeout_s: float = RUN_TIMEOUT_S, cwd: Path | None = None) -> RunResult:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
 from pushwatch.recording import iter_messages
-from tests.integration.runs import RunResult, pushwatch, wait_until_gone
+from tests.integration.runs import RunResult, figures, run, spec_for, wait_until_gone
 
 VOLATILE = {
     "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
@@ -17,11 +18,8 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def faulted_run(plan: str, run_id: str, endpoint: str, *extra: str) -> RunResult:
-    result = pushwatch(
-        "run", "paper_static", "--json", "--no-progress", "--faults", plan,
-        "--run-id", run_id, "--listen", endpoint, *extra,
-    )  # fmt: skip
+def faulted_run(plan: str, run_id: str, endpoint: str, **fields: Any) -> RunResult:
+    result = run(spec_for("paper_static", run_id, endpoint, faults=plan, **fields))
     assert wait_until_gone(run_id) == [], "processes outlived the run"
     return result
 
@@ -40,12 +38,12 @@ def test_named_fault_case_delivers_the_box_safely(
     plan: str, run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
     recording = tmp_path / "run.mcap"
-    result = faulted_run(plan, run_id, endpoint, "--record", str(recording))
+    result = faulted_run(plan, run_id, endpoint, recording_path=str(recording))
     assert result.returncode == 0, result.stderr[-3000:]
     summary = result.summary
-    assert summary["success"] is True, summary
-    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
-    assert summary["deterministic"] is True  # no lockstep deadline: faults never stall it
+    assert summary.success is True, summary
+    assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
+    assert summary.deterministic is True  # no lockstep deadline: faults never stall it
     faults = [
         codec.decode(m.Event, msg.payload)
         for msg in iter_messages(recording)
@@ -65,8 +63,8 @@ def test_same_seed_and_plan_give_the_same_run_and_the_same_payloads(
         path = tmp_path / f"r{i}.mcap"
         rid = f"{run_id}{i}"
         result = faulted_run(
-            "perception_loss_30", rid, f"tcp/127.0.0.1:{free_port()}", "--seed", "5",
-            "--record", str(path),
+            "perception_loss_30", rid, f"tcp/127.0.0.1:{free_port()}", seed=5,
+            recording_path=str(path),
         )  # fmt: skip
         assert result.returncode == 0, result.stderr[-3000:]
         prefix = f"pushwatch/{rid}/"
@@ -74,7 +72,7 @@ def test_same_seed_and_plan_give_the_same_run_and_the_same_payloads(
         for msg in iter_messages(path):
             if msg.topic.startswith(prefix):
                 payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
-        runs.append(({k: v for k, v in result.summary.items() if k not in VOLATILE}, payloads))
+        runs.append((figures(result.summary, VOLATILE), payloads))
     assert runs[0][0] == runs[1][0]
     assert runs[0][1] == runs[1][1]
 
@@ -90,11 +88,11 @@ def test_beyond_the_levels_the_team_stops_safely_instead_of_running_off(
         "drop = { probability = 0.98 }\n"
     )
     recording = tmp_path / "run.mcap"
-    result = faulted_run(str(plan), run_id, endpoint, "--record", str(recording))
+    result = faulted_run(str(plan), run_id, endpoint, recording_path=str(recording))
     assert result.returncode == 1, result.stderr[-3000:]
     summary = result.summary
-    assert summary["success"] is False and summary["reason"] == "time limit reached"
-    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
+    assert summary.success is False and summary.reason == "time limit reached"
+    assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
     prefix = f"pushwatch/{run_id}/"
     seen: dict[str, set[int]] = {"pusher_l": set(), "pusher_r": set()}
     moving: dict[str, list[int]] = {"pusher_l": [], "pusher_r": []}
@@ -119,7 +117,7 @@ def test_beyond_the_levels_the_team_stops_safely_instead_of_running_off(
         blind = [t for t in ticks if not seen[robot] & set(range(t - 10, t + 1))]
         assert blind == [], (robot, blind[:10])
     # Stopped near the box, not driven off to the truck without it.
-    assert summary["max_deviation_m"] < 1.5
+    assert summary.max_deviation_m is not None and summary.max_deviation_m < 1.5
 
 
 def test_a_bad_fault_plan_is_refused_before_anything_starts(

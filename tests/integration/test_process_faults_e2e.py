@@ -8,13 +8,14 @@ from __future__ import annotations
 
 from collections import defaultdict
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load_agent_view
+from pushwatch.launch.report import RunReport
 from pushwatch.recording import iter_messages
-from tests.integration.runs import RunResult, pushwatch, wait_until_gone
+from tests.integration.runs import RunResult, figures, run, spec_for, wait_until_gone
 
 M = TypeVar("M", bound=m.Message)
 
@@ -24,11 +25,11 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path, *extra: str) -> RunResult:
-    result = pushwatch(
-        "run", "paper_static", "--json", "--no-progress", "--faults", plan,
-        "--run-id", run_id, "--listen", endpoint, "--record", str(recording), *extra,
-    )  # fmt: skip
+def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path, **fields: Any) -> RunResult:
+    spec = spec_for(
+        "paper_static", run_id, endpoint, faults=plan, recording_path=str(recording), **fields
+    )
+    result = run(spec)
     assert wait_until_gone(run_id) == [], "processes outlived the run"
     return result
 
@@ -56,12 +57,12 @@ class Recorded:
         return self.decoded(m.Event, key)
 
 
-def assert_safe(result: RunResult) -> dict[str, object]:
+def assert_safe(result: RunResult) -> RunReport:
     assert result.returncode in (0, 1), result.stderr[-3000:]
     summary = result.summary
-    assert summary["obstacle_collisions"] == 0, summary
-    assert summary["wheel_limit_violations"] == 0, summary
-    assert summary["deterministic"] is True, summary  # no lockstep deadline tripped
+    assert summary.obstacle_collisions == 0, summary
+    assert summary.wheel_limit_violations == 0, summary
+    assert summary.deterministic is True, summary  # no lockstep deadline tripped
     return summary
 
 
@@ -70,7 +71,7 @@ def delivered(plan: str, run_id: str, endpoint: str, tmp_path: Path) -> Recorded
     recording = tmp_path / "run.mcap"
     result = faulted_run(plan, run_id, endpoint, recording)
     summary = assert_safe(result)
-    assert result.returncode == 0 and summary["success"] is True, summary
+    assert result.returncode == 0 and summary.success is True, summary
     return Recorded(recording, run_id)
 
 
@@ -112,8 +113,8 @@ def test_the_watcher_killed_for_good_leaves_the_pushers_stopped_safely(
     recording = tmp_path / "run.mcap"
     result = faulted_run("watcher_killed", run_id, endpoint, recording)  # kill at 15 s
     summary = assert_safe(result)
-    assert result.returncode == 1 and summary["success"] is False
-    assert summary["reason"] == "time limit reached"
+    assert result.returncode == 1 and summary.success is False
+    assert summary.reason == "time limit reached"
     rec = Recorded(recording, run_id)
     assert [(e.kind, e.header.tick) for e in rec.events("faults/sim")] == [("fault_kill", 150)]
     assert not [c for c in rec.commands("watcher") if c.header.tick >= 150]
@@ -163,8 +164,7 @@ def test_the_same_kill_and_restart_give_the_same_run_and_the_same_payloads(
         path = tmp_path / f"r{i}.mcap"
         result = faulted_run("pusher_restart", rid, f"tcp/127.0.0.1:{free_port()}", path)
         assert result.returncode == 0, result.stderr[-3000:]
-        summary = {k: v for k, v in result.summary.items() if k not in VOLATILE}
-        runs.append((summary, dict(Recorded(path, rid).payloads)))
+        runs.append((figures(result.summary, VOLATILE), dict(Recorded(path, rid).payloads)))
     assert runs[0][0] == runs[1][0]
     assert runs[0][1].keys() == runs[1][1].keys()
     for key in runs[0][1]:
@@ -177,13 +177,11 @@ def test_in_realtime_a_killed_pusher_is_restarted_and_the_box_still_arrives(
     """Realtime: nothing waits for the launcher; the restarted pusher joins whatever tick it
     first sees (its interpreter takes a while) and the pair forms again from there."""
     recording = tmp_path / "run.mcap"
-    result = faulted_run(
-        "pusher_restart", run_id, endpoint, recording, "--clock", "realtime", "--rate", "4"
-    )
+    result = faulted_run("pusher_restart", run_id, endpoint, recording, clock="realtime", rate=4.0)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = result.summary
-    assert summary["success"] is True and summary["clock"] == "realtime", summary
-    assert summary["obstacle_collisions"] == 0 and summary["wheel_limit_violations"] == 0
+    assert summary.success is True and summary.clock == "realtime", summary
+    assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
     rec = Recorded(recording, run_id)
     assert [e.kind for e in rec.events("faults/sim")] == ["fault_kill", "fault_restart"]
     second_life = [c for c in rec.commands("pusher_l") if c.header.seq == 0]

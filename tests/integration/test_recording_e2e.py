@@ -19,31 +19,30 @@ from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import RunKeys
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
+from pushwatch.launch.report import RunReport
 from pushwatch.recording import is_indexed, iter_messages, read_metadata, recover
 from pushwatch.recording.mcap_io import read_channels
-from tests.integration.runs import pushwatch, wait_until_gone
+from tests.integration.runs import pushwatch, run, spec_for, wait_until_gone
 
 
 @pytest.fixture(scope="module")
 def recorded_run(
     tmp_path_factory: pytest.TempPathFactory,
-) -> Iterator[tuple[Path, dict[str, object]]]:
+) -> Iterator[tuple[Path, RunReport]]:
     from tests.conftest import free_port
 
     folder = tmp_path_factory.mktemp("rec")
     path = folder / "paper_static.mcap"
     run_id = f"test-rec-{free_port()}"
-    result = pushwatch(
-        "run", "paper_static", "--json", "--no-progress", "--record", str(path),
-        "--run-id", run_id, "--listen", f"tcp/127.0.0.1:{free_port()}",
-    )  # fmt: skip
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = run(spec_for("paper_static", run_id, endpoint, recording_path=str(path)))
     assert result.returncode == 0, result.stderr[-3000:]
     assert wait_until_gone(run_id) == []
     yield path, result.summary
 
 
 def test_main_job_recording_is_indexed_complete_and_valid(
-    recorded_run: tuple[Path, dict[str, object]],
+    recorded_run: tuple[Path, RunReport],
 ) -> None:
     path, summary = recorded_run
     assert is_indexed(path)
@@ -62,9 +61,10 @@ def test_main_job_recording_is_indexed_complete_and_valid(
             assert codec.schema_name(kind) == channel.schema_name
             codec.decode(kind, msg.payload)
         counts[msg.topic] = counts.get(msg.topic, 0) + 1
-    run_id = str(summary["run_id"])
+    run_id = summary.run_id
     keys = RunKeys(run_id)
-    ticks = int(str(summary["ticks"]))
+    assert summary.ticks is not None
+    ticks = summary.ticks
     assert counts[keys.truth] == ticks + 1  # tick 0 .. final tick, every one recorded
     assert counts[keys.command("pusher_l")] == ticks + 1  # agents also answer the last tick
     assert counts[keys.summary] == 1
@@ -80,10 +80,10 @@ def test_main_job_recording_is_indexed_complete_and_valid(
 
 
 def test_replay_republishes_exactly_the_recorded_bytes(
-    recorded_run: tuple[Path, dict[str, object]], router: str, run_id: str
+    recorded_run: tuple[Path, RunReport], router: str, run_id: str
 ) -> None:
     path, summary = recorded_run
-    recorded_prefix = f"pushwatch/{summary['run_id']}/"
+    recorded_prefix = f"pushwatch/{summary.run_id}/"
     expected = [
         (msg.topic.removeprefix(recorded_prefix), msg.payload)
         for msg in iter_messages(path, start_ns=None)
@@ -193,7 +193,7 @@ def test_a_killed_recorder_leaves_a_file_recover_makes_whole(
 
 
 def test_resim_reproduces_the_recorded_trajectory_exactly(
-    recorded_run: tuple[Path, dict[str, object]],
+    recorded_run: tuple[Path, RunReport],
 ) -> None:
     path, _ = recorded_run
     result = pushwatch("resim", str(path), "--json")
@@ -204,7 +204,7 @@ def test_resim_reproduces_the_recorded_trajectory_exactly(
 
 
 def test_resim_reports_where_a_changed_world_diverges(
-    recorded_run: tuple[Path, dict[str, object]], tmp_path: Path
+    recorded_run: tuple[Path, RunReport], tmp_path: Path
 ) -> None:
     from bus_schemas.scenario import resolve
 

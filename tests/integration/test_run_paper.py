@@ -4,20 +4,25 @@ from __future__ import annotations
 
 import asyncio
 import subprocess
-import sys
 import time
 from collections import defaultdict
+from typing import Any
 
 import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
 from pushwatch.bus.zenoh_bus import BusConfig, BusError, open_bus
+from pushwatch.launch.report import RunReport, last_report
+from pushwatch.launch.spec import RunSpec, command
 from tests.integration.runs import (
+    RunResult,
     children_of,
     cmdline,
+    figures,
     processes_mentioning,
-    pushwatch,
+    run,
+    spec_for,
     wait_until_gone,
 )
 
@@ -28,22 +33,20 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def run_json(scenario: str, run_id: str, endpoint: str, *extra: str) -> dict[str, object]:
-    result = pushwatch(
-        "run", scenario, "--json", "--no-progress", "--no-record", "--run-id", run_id,
-        "--listen", endpoint, *extra,
-    )  # fmt: skip
+def run_json(scenario: str, run_id: str, endpoint: str, **fields: Any) -> RunResult:
+    result = run(spec_for(scenario, run_id, endpoint, record=False, **fields))
     assert result.returncode == 0, result.stderr[-3000:]
     assert wait_until_gone(run_id) == [], "processes outlived the run"
-    return result.summary
+    return result
 
 
-def assert_paper_figures(scenario: str, summary: dict[str, object]) -> None:
-    assert summary["success"] is True, summary
-    assert summary["obstacle_collisions"] == 0
-    assert summary["wheel_limit_violations"] == 0
-    assert isinstance(summary["final_distance_m"], float) and summary["final_distance_m"] <= 1.0
-    mean_dev = summary["mean_deviation_m"]
+def assert_paper_figures(scenario: str, summary: RunReport) -> None:
+    assert summary.success is True, summary
+    assert summary.obstacle_collisions == 0
+    assert summary.wheel_limit_violations == 0
+    distance = summary.final_distance_m
+    assert isinstance(distance, float) and distance <= 1.0
+    mean_dev = summary.mean_deviation_m
     assert isinstance(mean_dev, float) and mean_dev <= PAPER_MEAN_DEVIATION_M[scenario]
 
 
@@ -51,24 +54,25 @@ def assert_paper_figures(scenario: str, summary: dict[str, object]) -> None:
 def test_paper_scenario_lockstep_meets_the_papers_figures(
     scenario: str, run_id: str, endpoint: str
 ) -> None:
-    summary = run_json(scenario, run_id, endpoint)
+    result = run_json(scenario, run_id, endpoint)
+    summary = result.summary
     assert_paper_figures(scenario, summary)
-    assert summary["clock"] == "lockstep" and summary["deterministic"] is True
+    assert summary.clock == "lockstep" and summary.deterministic is True
     expected_keys = {
         "success", "reason", "sim_time_s", "wall_time_s", "final_distance_m", "mean_deviation_m",
         "max_deviation_m", "obstacle_collisions", "wheel_limit_violations", "seed", "clock",
     }  # fmt: skip
-    assert expected_keys <= summary.keys()
+    assert expected_keys <= set(result.printed_keys())  # as printed, not as decoded
 
 
 @pytest.mark.parametrize("scenario", ["paper_static", "paper_dynamic"])
 def test_paper_scenario_realtime(scenario: str, run_id: str, endpoint: str) -> None:
     # Paced to the wall clock at 4x so the suite stays short; agents act on the latest data.
-    summary = run_json(scenario, run_id, endpoint, "--clock", "realtime", "--rate", "4")
+    summary = run_json(scenario, run_id, endpoint, clock="realtime", rate=4.0).summary
     assert_paper_figures(scenario, summary)
-    assert summary["clock"] == "realtime"
-    sim_time = summary["sim_time_s"]
-    wall_time = summary["wall_time_s"]
+    assert summary.clock == "realtime"
+    sim_time = summary.sim_time_s
+    wall_time = summary.wall_time_s
     assert isinstance(sim_time, float) and isinstance(wall_time, float)
     assert wall_time >= sim_time / 4 * 0.95  # it really was paced, not run flat out
 
@@ -76,18 +80,15 @@ def test_paper_scenario_realtime(scenario: str, run_id: str, endpoint: str) -> N
 def test_two_lockstep_runs_with_the_same_seed_agree(endpoint: str, run_id: str) -> None:
     from tests.conftest import free_port
 
-    first = run_json("paper_static", run_id + "a", endpoint, "--seed", "7")
-    second = run_json("paper_static", run_id + "b", f"tcp/127.0.0.1:{free_port()}", "--seed", "7")
-    assert {k: v for k, v in first.items() if k not in VOLATILE} == {
-        k: v for k, v in second.items() if k not in VOLATILE
-    }
+    first = run_json("paper_static", run_id + "a", endpoint, seed=7).summary
+    second = run_json("paper_static", run_id + "b", f"tcp/127.0.0.1:{free_port()}", seed=7).summary
+    assert figures(first, VOLATILE) == figures(second, VOLATILE)
 
 
 def test_the_run_is_four_processes_talking_over_zenoh(endpoint: str, run_id: str) -> None:
     """A plain Zenoh subscriber sees every process's traffic; the processes are distinct PIDs."""
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "pushwatch", "run", "paper_static", "--json", "--no-progress",
-         "--no-record", "--run-id", run_id, "--listen", endpoint],
+        command(spec_for("paper_static", run_id, endpoint, record=False)),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -148,11 +149,10 @@ async def _observe(
 def test_ctrl_c_stops_everything(endpoint: str, run_id: str) -> None:
     import signal
 
+    spec = spec_for("paper_static", run_id, endpoint, record=False, clock="realtime")
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "pushwatch", "run", "paper_static", "--json", "--no-progress",
-         "--no-record", "--clock", "realtime", "--run-id", run_id, "--listen", endpoint],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        command(spec), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         deadline = time.monotonic() + 30
         while len(processes_mentioning(run_id)) < 5 and time.monotonic() < deadline:
@@ -166,7 +166,9 @@ def test_ctrl_c_stops_everything(endpoint: str, run_id: str) -> None:
             launcher.communicate()
     assert launcher.returncode == 1
     assert wait_until_gone(run_id) == []
-    assert '"success": false' in out.strip().splitlines()[-1]
+    assert '"success": false' in out.strip().splitlines()[-1]  # the line as users grep it
+    report = last_report(out)
+    assert report.success is False and report.reason == "interrupted by the user"
 
 
 def test_a_bad_scenario_is_one_line_and_exit_2(tmp_path: object) -> None:
@@ -174,9 +176,9 @@ def test_a_bad_scenario_is_one_line_and_exit_2(tmp_path: object) -> None:
 
     bad = Path(str(tmp_path)) / "bad.toml"
     bad.write_text('name = "bad"\n[truck]\nx_m = "five"\ny_m = 1.0\n[robots]\n')
-    result = pushwatch("run", str(bad), "--json")
+    result = run(RunSpec(scenario=str(bad), json_report=True))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "bad.toml" in lines[0] and "$.truck.x_m" in lines[0]
-    unknown = pushwatch("run", "no_such_scenario")
+    unknown = run(RunSpec(scenario="no_such_scenario"))
     assert unknown.returncode == 2 and "unknown scenario" in unknown.stderr

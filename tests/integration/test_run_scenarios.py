@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from bus_schemas.scenario import resolve
-from tests.integration.runs import pushwatch, wait_until_gone
+from tests.integration.runs import run, spec_for, wait_until_gone
 
 OWN = ["obstacle_left", "obstacle_right", "obstacles_row", "wall", "target_behind"]
 
@@ -35,24 +35,18 @@ def test_own_scenario_delivers_the_box_safely(
     scenario: str, noisy: bool, run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
     target = str(with_noise(scenario, tmp_path)) if noisy else scenario
-    result = pushwatch(
-        "run", target, "--json", "--no-progress", "--no-record", "--seed", "3",
-        "--run-id", run_id, "--listen", endpoint,
-    )  # fmt: skip
+    result = run(spec_for(target, run_id, endpoint, record=False, seed=3))
     assert result.returncode == 0, result.stderr[-3000:]
     summary = result.summary
-    assert summary["success"] is True, summary
-    assert summary["obstacle_collisions"] == 0
-    assert summary["wheel_limit_violations"] == 0
-    assert summary["mean_deviation_m"] < 0.0316
+    assert summary.success is True, summary
+    assert summary.obstacle_collisions == 0
+    assert summary.wheel_limit_violations == 0
+    assert summary.mean_deviation_m is not None and summary.mean_deviation_m < 0.0316
     assert wait_until_gone(run_id) == []
 
 
 def test_noisy_static_ships_with_noise_and_succeeds(run_id: str, endpoint: str) -> None:
     assert "[noise]" in resolve("noisy_static").read_text()
-    result = pushwatch(
-        "run", "noisy_static", "--json", "--no-progress", "--no-record",
-        "--run-id", run_id, "--listen", endpoint,
-    )  # fmt: skip
+    result = run(spec_for("noisy_static", run_id, endpoint, record=False))
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.summary["obstacle_collisions"] == 0
+    assert result.summary.obstacle_collisions == 0
