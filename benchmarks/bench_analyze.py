@@ -28,6 +28,7 @@ from bus_schemas import codec  # noqa: E402
 from pushwatch.analysis.figures import write_figures  # noqa: E402
 from pushwatch.analysis.metrics import compute_metrics  # noqa: E402
 from pushwatch.analysis.timeline import load_timeline  # noqa: E402
+from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 from pushwatch.recording import RecordingWriter, iter_messages, read_metadata  # noqa: E402
 
 ONCE = ("truth/world", "truth/summary")
@@ -35,11 +36,8 @@ ONCE = ("truth/world", "truth/summary")
 
 def record_seed_run(folder: Path) -> Path:
     path = folder / "seed.mcap"
-    subprocess.run(
-        [sys.executable, "-m", "pushwatch", "run", "paper_static", "--no-progress", "--record",
-         str(path)],
-        cwd=ROOT, check=True, capture_output=True,
-    )  # fmt: skip
+    spec = RunSpec(scenario="paper_static", recording_path=str(path), progress=False)
+    subprocess.run(command(spec), cwd=ROOT, check=True, capture_output=True)
     return path
 
 

@@ -49,7 +49,7 @@ import msgspec
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_run import baseline, median, pushwatch_run  # noqa: E402
+from benchmarks.bench_run import baseline, figure, median, pushwatch_run  # noqa: E402
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, partner_of  # noqa: E402
@@ -382,8 +382,8 @@ def real_run(scenario: str, record: str | None = None) -> dict[str, Any]:
     # The run's CPU figures cover each process's whole life (imports, session, start-up): not
     # comparable per tick, so only the time of the ticks themselves is taken.
     return {
-        "ms_per_tick": summary["stepping_s"] / summary["ticks"] * 1e3,
-        "real_time_factor": summary["real_time_factor"],
+        "ms_per_tick": figure(summary, "stepping_s") / figure(summary, "ticks") * 1e3,
+        "real_time_factor": figure(summary, "real_time_factor"),
     }
 
 

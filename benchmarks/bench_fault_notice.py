@@ -14,7 +14,6 @@ period: a loss noticed within one period costs the team at most one tick of acti
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -29,6 +28,8 @@ sys.path.insert(0, str(ROOT))
 
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
+from pushwatch.launch.report import last_report  # noqa: E402
+from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 from pushwatch.recording import iter_messages  # noqa: E402
 
 OBSERVERS = ("sim", "watcher", "pusher_r")
@@ -37,15 +38,14 @@ OBSERVERS = ("sim", "watcher", "pusher_r")
 def one_run(scenario: str, rate: float, folder: Path, index: int) -> dict[str, dict[str, float]]:
     recording = folder / f"notice{index}.mcap"
     run_id = f"bench-notice-{index}"
-    cmd = [
-        sys.executable, "-m", "pushwatch", "run", scenario, "--faults", "pusher_restart",
-        "--clock", "realtime", "--rate", str(rate), "--json", "--no-progress",
-        "--run-id", run_id, "--record", str(recording),
-    ]  # fmt: skip
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    summary = json.loads(done.stdout.strip().splitlines()[-1])
-    if not summary["success"]:
-        raise SystemExit(f"run failed: {summary['reason']}\n{done.stderr[-2000:]}")
+    spec = RunSpec(
+        scenario=scenario, faults="pusher_restart", clock="realtime", rate=rate, run_id=run_id,
+        recording_path=str(recording), progress=False, json_report=True,
+    )  # fmt: skip
+    done = subprocess.run(command(spec), capture_output=True, text=True, check=False)
+    summary = last_report(done.stdout)
+    if not summary.success:
+        raise SystemExit(f"run failed: {summary.reason}\n{done.stderr[-2000:]}")
     return notice_times(recording, run_id)
 
 

@@ -33,6 +33,7 @@ from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
 from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys  # noqa: E402
 from pushwatch.bus.security import install_secured_profile  # noqa: E402
+from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 from pushwatch.recording import iter_messages  # noqa: E402
 from tests.deploy.netns import Lab, NetnsUnavailable, check_available  # noqa: E402
 from tests.deploy.procs import DEPLOY, TEAM, Processes, start_team  # noqa: E402
@@ -71,11 +72,8 @@ def latencies(path: Path, run_id: str) -> tuple[list[float], list[float]]:
 def embedded(folder: Path) -> tuple[Path, str]:
     run_id = f"lat-{secrets.token_hex(3)}"
     path = folder / "embedded.mcap"
-    subprocess.run(
-        [sys.executable, "-m", "pushwatch", "run", "paper_static", "--no-progress",
-         "--record", str(path), "--run-id", run_id],
-        cwd=ROOT, check=True, capture_output=True,
-    )  # fmt: skip
+    spec = RunSpec(scenario="paper_static", recording_path=str(path), run_id=run_id, progress=False)
+    subprocess.run(command(spec), cwd=ROOT, check=True, capture_output=True)
     return path, run_id
 
 

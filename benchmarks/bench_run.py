@@ -13,7 +13,6 @@ single-process simulator such as ir-sim does.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -26,28 +25,45 @@ from rich.console import Console
 from rich.table import Table
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pushwatch.launch.report import RunReport, last_report  # noqa: E402
+from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 
 
-def distributed(scenario: str, record: bool) -> dict[str, Any]:
+def distributed(scenario: str, record: bool) -> RunReport:
     with tempfile.TemporaryDirectory() as tmp:
         return pushwatch_run(scenario, str(Path(tmp) / "bench.mcap") if record else None)
 
 
-def pushwatch_run(scenario: str, record_to: str | None) -> dict[str, Any]:
-    """`pushwatch run SCENARIO --json` (recording to ``record_to``, if given): its summary."""
-    rec = ["--record", record_to] if record_to else ["--no-record"]
-    out = subprocess.run(
-        [sys.executable, "-m", "pushwatch", "run", scenario, "--json", "--no-progress", *rec],
-        capture_output=True, text=True, cwd=ROOT, check=False,
-    )  # fmt: skip
+def pushwatch_run(scenario: str, record_to: str | None) -> RunReport:
+    """`pushwatch run SCENARIO --json` (recording to ``record_to``, if given): its report."""
+    spec = RunSpec(
+        scenario=scenario,
+        record=record_to is not None,
+        recording_path=record_to,
+        progress=False,
+        json_report=True,
+    )
+    out = subprocess.run(command(spec), capture_output=True, text=True, cwd=ROOT, check=False)
     if out.returncode != 0:
         raise SystemExit(f"run failed ({out.returncode}): {out.stderr[-2000:]}")
-    result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
-    return result
+    return last_report(out.stdout)
+
+
+def figure(report: RunReport, key: str) -> float:
+    """A number the run reported; the benchmark stops if the run did not measure it."""
+    value = getattr(report, key)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise SystemExit(f"the run reported no {key}: {report}")
+    return float(value)
+
+
+def _known(value: float | None) -> float:
+    return float("nan") if value is None else value
 
 
 def baseline(scenario: str) -> dict[str, float]:
-    sys.path.insert(0, str(ROOT))
     from tests.harness.closed_loop import run
 
     started = time.perf_counter()
@@ -82,11 +98,13 @@ def main() -> int:
         ("sim_time_s", "{:.1f}"), ("wall_time_s", "{:.2f}"),
         ("real_time_factor", "{:.1f}"), ("ticks_per_s", "{:.0f}"),
     ):  # fmt: skip
-        table.add_row(key, fmt.format(median(runs, key)), fmt.format(median(bases, key)))
-    table.add_row("startup_s", f"{median(runs, 'startup_s'):.2f}", "-")
-    for proc in runs[0]["peak_rss_mb"]:
-        rss = statistics.median(r["peak_rss_mb"][proc] for r in runs)
-        cpu = statistics.median(r["cpu_s"][proc] for r in runs)
+        ours = statistics.median(figure(r, key) for r in runs)
+        table.add_row(key, fmt.format(ours), fmt.format(median(bases, key)))
+    startup = statistics.median(figure(r, "startup_s") for r in runs)
+    table.add_row("startup_s", f"{startup:.2f}", "-")
+    for proc in runs[0].peak_rss_mb:
+        rss = statistics.median(_known(r.peak_rss_mb[proc]) for r in runs)
+        cpu = statistics.median(_known(r.cpu_s[proc]) for r in runs)
         table.add_row(f"{proc}: peak RSS / CPU", f"{rss:.0f} MB / {cpu:.2f} s", "-")
     Console().print(table)
     return 0
