@@ -18,7 +18,7 @@ from bus_schemas import messages as m
 from pushwatch.recording.mcap_reader import iter_messages
 from sim.world import World
 from tests.harness.closed_loop import run as harness_run
-from tests.integration.runs import pushwatch, wait_until_gone
+from tests.integration.runs import run, spec_for, wait_until_gone
 
 
 def truth_states(path: Path, run_id: str) -> list[m.GroundTruth]:
@@ -36,10 +36,7 @@ def test_harness_and_bus_run_give_the_same_trajectory(
     scenario: str, seed: int, run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
     recording = tmp_path / "run.mcap"
-    result = pushwatch(
-        "run", scenario, "--seed", str(seed), "--json", "--no-progress", "--run-id", run_id,
-        "--listen", endpoint, "--record", str(recording),
-    )  # fmt: skip
+    result = run(spec_for(scenario, run_id, endpoint, seed=seed, recording_path=str(recording)))
     assert result.returncode == 0, result.stderr[-3000:]
     assert wait_until_gone(run_id) == []
     on_bus = truth_states(recording, run_id)
@@ -56,7 +53,7 @@ def test_harness_and_bus_run_give_the_same_trajectory(
     for truth, (tick, robots, box) in zip(on_bus, in_memory, strict=True):
         assert truth.box == box, f"tick {tick}: the box moved differently"
         assert [r.pose for r in truth.robots] == robots, f"tick {tick}: a robot moved differently"
-    summary = result.summary
-    assert summary["ticks"] == harness.ticks
-    assert summary["mean_deviation_m"] == harness.mean_deviation_m
-    assert summary["success"] is harness.success is True
+    report = result.summary
+    assert report.ticks == harness.ticks
+    assert report.mean_deviation_m == harness.mean_deviation_m
+    assert report.success is harness.success is True
