@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from bus_schemas.keys import PUSHERS, WATCHER
+from bus_schemas.keys import WATCHER
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -17,21 +17,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     launcher.add_arguments(sub.add_parser("run", help="run a scenario as separate processes"))
 
-    from pushwatch.nodes import simulator
+    from pushwatch.nodes.commands import add_node_commands
 
-    simulator.add_arguments(sub.add_parser("sim", help="the simulator process alone"))
-
-    from pushwatch.nodes import agent_shell
-
-    agent = sub.add_parser("agent", help="one robot's agent process alone")
-    agent.add_argument("robot", choices=(WATCHER, *PUSHERS))
-    agent_shell.add_arguments(agent)
-
+    add_node_commands(sub)
     sub.add_parser("scenarios", help="list the shipped scenarios")
-
-    from pushwatch.nodes import recorder
-
-    recorder.add_arguments(sub.add_parser("record", help="record a run's messages to MCAP"))
     info = sub.add_parser("info", help="per-channel counts, rates and gaps of a recording")
     info.add_argument("file", metavar="FILE.mcap")
     info.add_argument("--json", action="store_true")

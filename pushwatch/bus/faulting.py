@@ -6,6 +6,14 @@ lockstep run with the same seed and plan is repeatable bit for bit. A message th
 held is *withheld*: a lockstep receiver treats its (key, tick) as settled instead of waiting for
 it. Every injected fault is published as an Event on ``faults/<receiver>``, stamped with the
 message's own tick and stamp.
+
+In lockstep the events leave in an order of their own, not in arrival order: messages of one
+tick from several senders (three agents' commands, a frozen receiver's backlog) arrive in an
+order that depends on timing, and each event takes the next ``seq`` of ``faults/<receiver>``.
+So they wait until their tick is settled for the receiver (``SETTLED_LAG_TICKS`` behind the
+tick it starts) and leave sorted by the message they are about: same run, same payloads. An
+event about a message that arrives after its tick was published (a frozen sender's backlog)
+leaves when the receiver is done, sorted with the rest: when it arrives depends on timing.
 """
 
 from __future__ import annotations
@@ -21,6 +29,14 @@ Handler = Callable[[str, bytes], None]
 Emit = Callable[[str, int, int, str], None]  # kind, tick, stamp_ns, detail
 
 WITHHELD_MEMORY_TICKS = 200  # a lockstep receiver asks about recent ticks only
+# When a lockstep receiver starts tick k, every message of tick k-2 and before has arrived or
+# been settled: a pusher starts k once its own inputs of k are in and decides k-1 only after
+# the partner's state and the perception of k-2; the simulator starts k after every command of
+# k-1. (The perception and partner state of k-1 may still be on their way at the start of k.)
+SETTLED_LAG_TICKS = 2
+
+# (message tick, relative key, sender, seq, index in its decision) -> the event to publish
+_PendingKey = tuple[int, str, str, int, int]
 
 
 class FaultFilter:
@@ -33,6 +49,10 @@ class FaultFilter:
     ) -> None:
         self._inbox = inbox
         self._emit = emit
+        self._sorted = inbox.clock == "lockstep"  # realtime: no run repeats, events leave now
+        self._pending: dict[_PendingKey, tuple[str, int, int, str]] = {}
+        self._late: dict[_PendingKey, tuple[str, int, int, str]] = {}  # published at the end
+        self._published_through = -1  # the newest tick whose events have been published
         self._loop = loop
         self._prefix = prefix
         self._withheld: set[tuple[str, int]] = set()
@@ -49,9 +69,15 @@ class FaultFilter:
             return
         receipt = self._inbox.receive(key, (handler, payload), header)
         rel = relative_key(key, self._prefix)
-        for fault in receipt.decision.faults:
+        for index, fault in enumerate(receipt.decision.faults):
             detail = f"{fault.rule}: {rel} from {header.sender} seq {header.seq}: {fault.detail}"
-            self._emit(fault.event_kind, header.tick, header.stamp_ns, detail)
+            event = (fault.event_kind, header.tick, header.stamp_ns, detail)
+            if self._sorted:
+                late = header.tick <= self._published_through
+                waiting = self._late if late else self._pending
+                waiting[(header.tick, rel, header.sender, header.seq, index)] = event
+            else:
+                self._emit(*event)
         for d in receipt.now:
             d.payload[0](d.key, d.payload[1])
         if receipt.withheld:
@@ -61,13 +87,33 @@ class FaultFilter:
         for delay_s, d in receipt.later:
             self._loop.call_later(delay_s, d.payload[0], d.key, d.payload[1])
 
-    def advance(self, tick: int) -> None:
-        """The receiver starts ``tick``: hand on what was held until now."""
+    def advance(self, tick: int, *, catching_up: bool = False) -> None:
+        """The receiver starts ``tick``: hand on what was held until now, and publish the fault
+        events of the ticks now settled. A receiver ``catching_up`` (it has seen a newer clock:
+        a frozen one working off its backlog) has not yet heard everything of older ticks; its
+        events wait until it has caught up."""
+        if not catching_up:
+            self._publish_settled(tick - SETTLED_LAG_TICKS)
         for d in self._inbox.advance(tick):
             d.payload[0](d.key, d.payload[1])
         floor = tick - WITHHELD_MEMORY_TICKS
         if any(t < floor for _, t in self._withheld):
             self._withheld = {(k, t) for k, t in self._withheld if t >= floor}
+
+    def flush(self) -> None:
+        """Publish every fault event still waiting (the receiver is done)."""
+        self._pending.update(self._late)
+        self._late.clear()
+        self._publish_settled(None)
+
+    def _publish_settled(self, up_to_tick: int | None) -> None:
+        if up_to_tick is not None:
+            self._published_through = max(self._published_through, up_to_tick)
+        if not self._pending:
+            return
+        ready = sorted(k for k in self._pending if up_to_tick is None or k[0] <= up_to_tick)
+        for k in ready:
+            self._emit(*self._pending.pop(k))
 
     def withheld(self, key: str, tick: int) -> bool:
         """True when the message of (key, tick) will not be handed on: dropped or held, or its

@@ -15,9 +15,10 @@ import os
 import signal
 import sys
 from collections.abc import Awaitable, Callable
+from contextlib import AbstractContextManager
 
 from bus_schemas.keys import PUSHERS, RunKeys, check_chunk
-from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError
+from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus
 
 PARENT_POLL_S = 0.5
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -78,6 +79,19 @@ def _run_id(text: str) -> str:
         return check_chunk(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+# How a node opens its bus: a session of its own (a process of its own, the default), or a Bus
+# over a session it shares with the other nodes of one process (the composed placement).
+BusOpener = Callable[[argparse.Namespace, asyncio.AbstractEventLoop], AbstractContextManager[Bus]]
+Body = Callable[[], Awaitable[None]]  # a node's whole life, once its configuration is read
+
+
+def own_bus(
+    args: argparse.Namespace, loop: asyncio.AbstractEventLoop
+) -> AbstractContextManager[Bus]:
+    """A session of the node's own, as its command line says."""
+    return open_bus(bus_config(args), loop)
 
 
 def bus_config(args: argparse.Namespace) -> BusConfig:
@@ -197,6 +211,12 @@ def install_faults(
     bus.faults = FaultFilter(inbox, emit, bus.loop, keys.prefix + "/")
     if on_withheld is not None:
         bus.faults.on_withheld(on_withheld)
+
+
+def flush_faults(bus: Bus) -> None:
+    """A node is done: the fault events still waiting for their tick to settle leave now."""
+    if bus.faults is not None:
+        bus.faults.flush()
 
 
 def _print_all(group: BaseExceptionGroup[BaseException]) -> None:

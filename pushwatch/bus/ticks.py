@@ -127,8 +127,13 @@ class TickInputs:
         """Whether an input may be settled without arriving (a fault plan is in force)."""
         return self._bus.faults is not None
 
-    def begin(self, tick: int) -> None:
-        """The receiver starts ``tick``: what faults held until now is handed on."""
+    def begin(self, tick: int, newest_clock_tick: int | None = None) -> None:
+        """The receiver starts ``tick``: what faults held until now is handed on.
+
+        ``newest_clock_tick``: the newest clock tick the receiver has seen (an agent; the
+        simulator is the clock and passes nothing). Newer than ``tick`` means it is catching up.
+        """
         faults = self._bus.faults
         if faults is not None:
-            faults.advance(tick)
+            behind = newest_clock_tick is not None and newest_clock_tick > tick
+            faults.advance(tick, catching_up=behind)

@@ -17,7 +17,7 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Protocol, cast
 
 import zenoh
 
@@ -58,6 +58,10 @@ def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
     settings: dict[str, object] = {
         "scouting/multicast/enabled": cfg.multicast_scouting,
     }
+    if cfg.mode == "router" and not cfg.multicast_scouting:
+        # A router waits scouting/delay (500 ms by default) for scouting before open returns;
+        # with multicast off there is nothing to wait for: 0.5 s -> 2 ms per router opened.
+        settings["scouting/delay"] = 0
     if cfg.connect:
         settings["connect/endpoints"] = list(cfg.connect)
     if cfg.listen:
@@ -101,19 +105,51 @@ class LoopInbox:
         self._items: deque[tuple[Sink, str, bytes]] = deque()
         self._lock = threading.Lock()
         self._scheduled = False
+        self._held = False  # a frozen node's inbox keeps what arrives until it is released
+        self._closed = False  # a closed (killed) node's inbox hands on nothing more
+        # The loop's thread: Zenoh delivers a put to a subscriber of the same session on the
+        # putting thread, so in one process (composed placement) most puts come from here.
+        self._loop_thread = threading.get_ident()
 
     def put(self, sink: Sink, key: str, payload: bytes) -> None:  # any thread
         with self._lock:
+            if self._closed:
+                return
             self._items.append((sink, key, payload))
-            if self._scheduled:
+            if self._scheduled or self._held:
                 return
             self._scheduled = True
+        if threading.get_ident() == self._loop_thread:
+            self._loop.call_soon(self._drain)  # no wake-up needed: the loop is running this
+            return
         # RuntimeError: the loop is closed, the process is shutting down.
         with contextlib.suppress(RuntimeError):
             self._loop.call_soon_threadsafe(self._drain)
 
+    def close(self) -> None:
+        """Hand on nothing more: what is waiting and whatever still arrives is dropped."""
+        with self._lock:
+            self._closed = True
+            self._items.clear()
+
+    def hold(self) -> None:
+        """Keep what arrives from now on (a frozen node hears nothing until released)."""
+        with self._lock:
+            self._held = True
+
+    def release(self) -> None:
+        """Hand on what was kept, in arrival order, and everything after it as usual."""
+        with self._lock:
+            self._held = False
+            if self._scheduled or not self._items:
+                return
+            self._scheduled = True
+        self._loop.call_soon_threadsafe(self._drain)
+
     def _drain(self) -> None:  # loop thread
         with self._lock:
+            if self._closed:
+                return
             items = list(self._items)
             self._items.clear()
             self._scheduled = False
@@ -187,7 +223,8 @@ def _pump(
 
 
 class Bus:
-    """A Zenoh session seen from asyncio. Create with :func:`open_bus`."""
+    """A Zenoh session seen from asyncio by one node. Create with :func:`open_bus` (a session of
+    its own) or :meth:`SharedSession.bus` (one of several nodes on one session)."""
 
     def __init__(self, session: zenoh.Session, loop: asyncio.AbstractEventLoop) -> None:
         self._session = session
@@ -198,12 +235,15 @@ class Bus:
         self._stop_pumps = threading.Event()
         self._inbox = LoopInbox(loop)  # one per session: a burst wakes the loop once
         self.faults: FaultFilter | None = None  # fault injection on receive (a fault plan)
+        self._closed = False
 
     @property
     def loop(self) -> asyncio.AbstractEventLoop:
         return self._loop
 
     def put(self, key: str, payload: bytes) -> None:
+        if self._closed:
+            return
         pub = self._publishers.get(key)
         if pub is None:
             pub = self._session.declare_publisher(
@@ -239,6 +279,35 @@ class Bus:
 
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._keep.append(self._session.declare_subscriber(key_expr, handler))
+
+    def hold(self) -> None:
+        """A frozen node: what arrives for it is kept, and it acts on nothing, until
+        :meth:`release` (as a SIGSTOPped process's socket keeps what arrives)."""
+        self._inbox.hold()
+
+    def release(self) -> None:
+        self._inbox.release()
+
+    def close(self) -> None:
+        """Undeclare everything this bus declared — its liveliness token vanishes for everyone,
+        its subscriptions end — and leave the session open (others may share it).
+
+        From the first line on, the node is as silent as a killed process: nothing more reaches
+        its handlers (not even its own token vanishing) and nothing it puts leaves."""
+        self._closed = True
+        self._inbox.close()
+        self._end_bulk()
+        for entity in reversed(self._keep):
+            with contextlib.suppress(zenoh.ZError):
+                if isinstance(entity, zenoh.KeyExpr):
+                    self._session.undeclare(entity)
+                else:
+                    cast(_Undeclarable, entity).undeclare()
+        self._keep.clear()
+        for pub in self._publishers.values():
+            with contextlib.suppress(zenoh.ZError):
+                pub.undeclare()  # type: ignore[no-untyped-call]
+        self._publishers.clear()
 
     def subscribe_bulk(self, key_expr: str, sink: Sink) -> None:
         """``sink(batch)`` with every burst of samples, in arrival order, on a thread of its own
@@ -323,6 +392,10 @@ class Bus:
 _ALIVE, _GONE = b"1", b"0"
 
 
+class _Undeclarable(Protocol):
+    def undeclare(self) -> None: ...
+
+
 @contextmanager
 def open_bus(cfg: BusConfig, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
     """Open a session; it is closed on exit, which also ends Zenoh's callback threads."""
@@ -337,6 +410,42 @@ def open_bus(cfg: BusConfig, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
         yield bus
     finally:
         bus._end_bulk()
+        session.close()  # type: ignore[no-untyped-call]
+
+
+class SharedSession:
+    """One Zenoh session for several nodes of one process (the composed placement).
+
+    Each node gets a :class:`Bus` of its own over it — its own subscriptions, liveliness token,
+    fault layer and inbox — so nothing in a node depends on where it is placed; a put reaches a
+    subscriber of the same session in microseconds, on the putting thread, with no socket and
+    no thread hand-off. Closing one node's bus undeclares what it declared (its token vanishes:
+    a kill, as its peers see it); the session stays up for the others.
+    """
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self._session = session
+
+    @contextmanager
+    def bus(self, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
+        bus = Bus(self._session, loop)
+        try:
+            yield bus
+        finally:
+            bus.close()
+
+
+@contextmanager
+def open_shared(cfg: BusConfig) -> Iterator[SharedSession]:
+    """A session to share among the nodes of this process; closed on exit."""
+    try:
+        session = zenoh.open(_zenoh_config(cfg))
+    except Exception as err:
+        where = ", ".join(cfg.listen) or ", ".join(cfg.connect) or "the bus"
+        raise BusError(f"cannot open Zenoh session ({cfg.mode}) on {where}: {err}") from None
+    try:
+        yield SharedSession(session)
+    finally:
         session.close()  # type: ignore[no-untyped-call]
 
 

@@ -12,16 +12,17 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import os
 import signal
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import msgspec
 
@@ -29,7 +30,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.scenario import Scenario, ScenarioError, load
-from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router
+from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
 from pushwatch.launch.report import RunReport, encode_report
@@ -55,6 +56,10 @@ class Child:
     started_s: float = field(default_factory=time.monotonic)
     peak_rss_mb: float | None = None
     cpu_s: float | None = None
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.returncode
 
     def poll(self) -> int | None:
         """Reap with wait4, so the child's peak memory is known once it has exited."""
@@ -150,6 +155,9 @@ class Team:
             if child.poll() is None:
                 child.popen.kill()
                 child.wait(time.monotonic() + KILL_GRACE_S)
+
+    async def finish(self, grace_s: float) -> None:
+        self.stop(grace_s)
 
     def pids(self) -> dict[str, int]:
         return {c.name: c.popen.pid for c in self.children}
@@ -277,7 +285,9 @@ def with_fault_plan_checked(spec: RunSpec) -> RunSpec:
     return msgspec.structs.replace(spec, faults=str(resolve(spec.faults).resolve()))
 
 
-def process_fault_executor(spec: RunSpec, team: Team, keys: RunKeys) -> ProcessFaultExecutor | None:
+def process_fault_executor(
+    spec: RunSpec, team: Members, keys: RunKeys
+) -> ProcessFaultExecutor | None:
     """The plan's kill/freeze steps, carried out on the team when the simulator says so."""
     if spec.faults is None:
         return None
@@ -365,30 +375,73 @@ class Outcome:
     rejected: dict[str, int]
 
 
+class Member(Protocol):
+    """A node of the run, as the launcher sees it: a child process or a composed node."""
+
+    name: str
+
+    @property
+    def returncode(self) -> int | None: ...
+
+
+class Members(Protocol):
+    """The nodes of one run (``Team`` for processes, ``composed.NodeTeam`` for one process)."""
+
+    @property
+    def children(self) -> Sequence[Member]: ...
+
+    def start(self, name: str, argv: list[str]) -> None: ...
+    def kill(self, name: str) -> None: ...
+    def restart(self, name: str, first_tick: int) -> None: ...
+    def freeze(self, name: str) -> None: ...
+    def resume(self, name: str) -> None: ...
+    def exited(self) -> Sequence[Member]: ...
+    async def finish(self, grace_s: float) -> None: ...
+    def peak_rss_mb(self) -> dict[str, float | None]: ...
+    def cpu_s(self) -> dict[str, float | None]: ...
+
+
 async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
+    """The run in processes: children of a router in this process (see :func:`run`)."""
+    loop = asyncio.get_running_loop()
+    with open_bus(BusConfig(connect=(launch.endpoint,)), loop) as bus:
+        return await _supervise(launch, scenario, bus, Team())
+
+
+async def supervise_composed(launch: Launch, scenario: Scenario) -> Outcome:
+    """The run composed: every node in this process, on one router session on the endpoint."""
+    from pushwatch.launch.composed import NodeTeam
+
+    loop = asyncio.get_running_loop()
+    with open_shared(BusConfig(mode="router", listen=(launch.endpoint,))) as shared:
+        gc.collect()
+        gc.freeze()  # as process.run does in each node's own process: see there
+        with shared.bus(loop) as bus:
+            return await _supervise(launch, scenario, bus, NodeTeam(shared))
+
+
+async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members) -> Outcome:
     keys = RunKeys(launch.run_id)
     loop = asyncio.get_running_loop()
     view = ProgressView(scenario.name, enabled=launch.spec.progress and sys.stderr.isatty())
-    team = Team()
     stop_requested = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop_requested.set)
     started = time.monotonic()
-    with open_bus(BusConfig(connect=(launch.endpoint,)), loop) as bus:
-        monitor = Monitor(keys, view)
-        monitor.wire(bus)
-        executor = process_fault_executor(launch.spec, team, keys)
-        if executor is not None:
-            executor.wire(bus)
-        try:
-            for name, argv in child_commands(launch, free_loopback_endpoint()).items():
-                team.start(name, argv)
-            with view:
-                reason = await _wait_for_end(monitor, team, stop_requested)
-            if monitor.summary is not None:
-                await _children_exit(team, CHILD_EXIT_GRACE_S)
-        finally:
-            team.stop(CHILD_EXIT_GRACE_S if monitor.summary else 0.5)
+    monitor = Monitor(keys, view)
+    monitor.wire(bus)
+    executor = process_fault_executor(launch.spec, team, keys)
+    if executor is not None:
+        executor.wire(bus)
+    try:
+        for name, argv in child_commands(launch, free_loopback_endpoint()).items():
+            team.start(name, argv)
+        with view:
+            reason = await _wait_for_end(monitor, team, stop_requested)
+        if monitor.summary is not None:
+            await _children_exit(team, CHILD_EXIT_GRACE_S)
+    finally:
+        await team.finish(CHILD_EXIT_GRACE_S if monitor.summary else 0.5)
     wall_s = time.monotonic() - started
     startup_s = None if monitor.first_tick_at is None else monitor.first_tick_at - started
     stepping_s = None
@@ -402,7 +455,7 @@ async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
     return Outcome(monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected)
 
 
-async def _children_exit(team: Team, grace_s: float) -> None:
+async def _children_exit(team: Members, grace_s: float) -> None:
     """Let the children finish while the loop runs: their last events still reach us."""
     deadline = time.monotonic() + grace_s
     while len(team.exited()) < len(team.children) and time.monotonic() < deadline:
@@ -410,7 +463,7 @@ async def _children_exit(team: Team, grace_s: float) -> None:
     await asyncio.sleep(0.05)  # the last batch handed over by Zenoh's thread
 
 
-async def _wait_for_end(monitor: Monitor, team: Team, stop_requested: asyncio.Event) -> str:
+async def _wait_for_end(monitor: Monitor, team: Members, stop_requested: asyncio.Event) -> str:
     while True:
         if monitor.done.is_set():
             return "finished"
@@ -421,7 +474,7 @@ async def _wait_for_end(monitor: Monitor, team: Team, stop_requested: asyncio.Ev
             await asyncio.sleep(0.5)  # a summary may still be in flight
             if monitor.done.is_set():
                 return "finished"
-            names = ", ".join(f"{c.name} (exit {c.popen.returncode})" for c in dead)
+            names = ", ".join(f"{c.name} (exit {c.returncode})" for c in dead)
             return f"process ended before the run did: {names}"
         await asyncio.sleep(0.05)
 
@@ -501,8 +554,11 @@ def run(spec: RunSpec) -> int:
         return 2
     launch = prepare(spec)
     try:
-        with open_router([launch.endpoint]):
-            outcome = asyncio.run(supervise(launch, scenario))
+        if spec.placement == "composed":
+            outcome = asyncio.run(supervise_composed(launch, scenario))
+        else:
+            with open_router([launch.endpoint]):
+                outcome = asyncio.run(supervise(launch, scenario))
     except BusError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return 2

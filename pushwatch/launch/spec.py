@@ -24,6 +24,10 @@ from bus_schemas.keys import check_chunk
 
 Clock = Literal["lockstep", "realtime"]
 CLOCKS: tuple[Clock, ...] = get_args(Clock)
+# processes: one OS process per node (the default, and what deploy/ does); composed: the same
+# nodes in this one process over one shared Zenoh session (launch/composed.py), for speed.
+Placement = Literal["processes", "composed"]
+PLACEMENTS: tuple[Placement, ...] = get_args(Placement)
 
 
 class RunSpecError(ValueError):
@@ -36,6 +40,7 @@ class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     scenario: str  # a shipped scenario's name (`pushwatch scenarios`) or a TOML file
     seed: int = 0  # the simulator's noise and the fault plan's draws
     clock: Clock = "lockstep"
+    placement: Placement = "processes"
     rate: float = 1.0  # realtime pace: sim seconds per wall second (a ratio, no unit)
     faults: str | None = None  # fault plan injected into the run: a shipped plan's name or TOML
     record: bool = True  # start the recorder
@@ -66,6 +71,8 @@ def _problem(spec: RunSpec) -> str | None:
         return f"seed must be a whole number, got {spec.seed!r}"
     if spec.clock not in CLOCKS:
         return f"clock must be one of {', '.join(CLOCKS)}, got {spec.clock!r}"
+    if spec.placement not in PLACEMENTS:
+        return f"placement must be one of {', '.join(PLACEMENTS)}, got {spec.placement!r}"
     rate = spec.rate
     if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
         return f"rate must be a number > 0 (sim seconds per wall second), got {rate!r}"
@@ -93,6 +100,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The `run` sub-command's arguments; :func:`from_args` makes them a RunSpec."""
     parser.add_argument("scenario", help="scenario name (see `pushwatch scenarios`) or TOML file")
     parser.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    parser.add_argument(
+        "--placement",
+        choices=PLACEMENTS,
+        default="processes",
+        help="processes: one OS process per node (default); composed: every node in this "
+        "process over one shared Zenoh session, same keys and bytes, for speed",
+    )
     parser.add_argument(
         "--rate", type=_positive, default=1.0, help="realtime: sim seconds per wall second"
     )
@@ -142,6 +156,7 @@ def from_args(args: argparse.Namespace) -> RunSpec:
         scenario=args.scenario,
         seed=args.seed,
         clock=args.clock,
+        placement=args.placement,
         rate=args.rate,
         faults=args.faults or None,
         record=not args.no_record,
@@ -160,6 +175,8 @@ def to_argv(spec: RunSpec) -> list[str]:
     """
     argv = ["run", spec.scenario, f"--seed={spec.seed}", f"--clock={spec.clock}"]
     argv.append(f"--rate={float(spec.rate)!r}")
+    if spec.placement != "processes":
+        argv.append(f"--placement={spec.placement}")
     if spec.faults is not None:
         argv.append(f"--faults={spec.faults}")
     if spec.run_id is not None:
@@ -184,7 +201,9 @@ def command(spec: RunSpec, *, python: str = sys.executable) -> list[str]:
 
 __all__ = [
     "CLOCKS",
+    "PLACEMENTS",
     "Clock",
+    "Placement",
     "RunSpec",
     "RunSpecError",
     "add_arguments",

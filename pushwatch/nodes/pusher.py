@@ -14,18 +14,20 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
 from bus_schemas import messages as m
+from bus_schemas.files import ConfigError
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
-from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
+from bus_schemas.scenario import AgentView, load_agent_view
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
-from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.nodes.agent_shell import (
     Inbound,
     Membership,
@@ -157,7 +159,7 @@ class Pusher:
             tick = self.next_tick
             if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
                 return  # nothing settles a tick before its clock arrives
-            self.inputs.begin(tick)
+            self.inputs.begin(tick, self.clocks.latest_tick)
             own = readiness(tick, (self.poses, self.boxes, self.clocks))
             if own is Readiness.WAIT:
                 return
@@ -288,24 +290,35 @@ class SharedPoints:
         return self._points
 
 
-async def serve(args: argparse.Namespace, view: AgentView, name: str) -> None:
+async def serve(
+    args: argparse.Namespace, view: AgentView, name: str, opener: process.BusOpener
+) -> None:
     loop = asyncio.get_running_loop()
-    with open_bus(process.bus_config(args), loop) as bus:
+    with opener(args, loop) as bus:
         pusher = Pusher(bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick)
         process.install_faults(bus, args, name, pusher.keys, on_withheld=pusher.step_ready)
         pusher.wire()
         await pusher.control.finished.wait()
+        process.flush_faults(bus)
         report_rejections(pusher.out, pusher.keys, name, pusher.inbound)
         await asyncio.sleep(0.1)  # let the event leave before the session closes
 
 
+def body(
+    args: argparse.Namespace, name: str, opener: process.BusOpener = process.own_bus
+) -> process.Body:
+    """The pusher's life for these arguments; ConfigError (one line) if they are unusable."""
+    view = load_agent_view(args.scenario)
+    return lambda: serve(args, view, name, opener)
+
+
 def main(args: argparse.Namespace, name: str) -> int:
     try:
-        view = load_agent_view(args.scenario)
-    except ScenarioError as err:
-        print(f"pushwatch {name}: {err}", file=__import__("sys").stderr)
+        life = body(args, name)
+    except ConfigError as err:
+        print(f"pushwatch {name}: {err}", file=sys.stderr)
         return 2
-    return process.run(lambda: serve(args, view, name), args.parent_pid)
+    return process.run(life, args.parent_pid)
 
 
 __all__ = ["main"]

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import msgspec
 
+from bus_schemas.files import ConfigError
 from bus_schemas.keys import RunKeys
 from bus_schemas.messages import Count
 from pushwatch.bus import process
-from pushwatch.bus.zenoh_bus import open_bus
 from pushwatch.recording.mcap_writer import RecordingWriter
 from pushwatch.viz.scene import SceneStream, scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
@@ -199,13 +199,13 @@ def _read_scenario(name_or_path: str) -> str:
         return f"# unreadable: {err}"
 
 
-async def serve(args: argparse.Namespace) -> None:
+async def serve(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> None:
     keys = RunKeys(args.run_id)
     loop = asyncio.get_running_loop()
     path = Path(args.output)
     # The bus first: an unreachable router must not leave an empty file behind.
     with (
-        open_bus(process.bus_config(args), loop) as bus,
+        opener(args, loop) as bus,
         path.open("wb") as stream,
         RecordingWriter(stream, metadata=run_metadata(args)) as writer,
     ):
@@ -233,18 +233,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--meta", action="append", metavar="NAME=VALUE", help="extra run metadata")
 
 
-def main(args: argparse.Namespace) -> int:
+def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
+    """The recorder's life for these arguments; ConfigError (one line) if they are unusable."""
     if args.faults:
-        from pushwatch.faults.plan import FaultPlanError, load
+        from pushwatch.faults.plan import load
 
-        try:
-            load(args.faults)  # a plan recorded as metadata must be one that loads
-        except FaultPlanError as err:
-            print(f"pushwatch record: {err}", file=sys.stderr)
-            return 2
+        load(args.faults)  # a plan recorded as metadata must be one that loads
     try:
         Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        print(f"pushwatch record: cannot create {args.output}: {err.strerror}", file=sys.stderr)
+        raise ConfigError(f"cannot create {args.output}: {err.strerror}") from None
+    return lambda: serve(args, opener)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        life = body(args)
+    except ConfigError as err:
+        print(f"pushwatch record: {err}", file=sys.stderr)
         return 2
-    return process.run(lambda: serve(args), args.parent_pid)
+    return process.run(life, args.parent_pid)

@@ -14,17 +14,19 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import sys
 import time
 from dataclasses import dataclass
 from typing import Literal
 
 from bus_schemas import messages as m
+from bus_schemas.files import ConfigError
 from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
-from bus_schemas.scenario import Scenario, ScenarioError, load
+from bus_schemas.scenario import Scenario, load
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickInputs
-from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.faults.schedule import ProcessTimeline
 from pushwatch.nodes.process_faults import ProcessFaultError, ProcessFaults
 from pushwatch.nodes.sim_clock import (
@@ -210,9 +212,11 @@ class Simulator:
         )
 
 
-async def serve(args: argparse.Namespace, opts: Options) -> None:
+async def serve(
+    args: argparse.Namespace, opts: Options, opener: process.BusOpener = process.own_bus
+) -> None:
     loop = asyncio.get_running_loop()
-    with open_bus(process.bus_config(args), loop) as bus:
+    with opener(args, loop) as bus:
         sim = Simulator(bus, opts)
         process.install_faults(
             bus, args, SIMULATOR, opts.keys, on_withheld=sim.commands.arrived.set
@@ -223,6 +227,7 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
             summary = await sim.run()
         except ProcessFaultError as err:
             raise process.Failed(str(err)) from None
+        process.flush_faults(bus)
         sim.event("run_finished", summary.reason)
         sim.pub.put(opts.keys.summary, summary)
         await asyncio.sleep(SUMMARY_LINGER_S)
@@ -245,22 +250,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def main(args: argparse.Namespace) -> int:
-    try:
-        scenario = load(args.scenario)
-    except ScenarioError as err:
-        print(f"pushwatch sim: {err}", file=__import__("sys").stderr)
-        return 2
+def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
+    """The simulator's life for these arguments; ConfigError (one line) if they are unusable."""
+    scenario = load(args.scenario)
     timeline = None
     if args.faults:
-        from pushwatch.faults.plan import FaultPlanError
         from pushwatch.faults.plan import load as load_plan
 
-        try:
-            plan = load_plan(args.faults)
-        except FaultPlanError as err:
-            print(f"pushwatch sim: {err}", file=__import__("sys").stderr)
-            return 2
+        plan = load_plan(args.faults)
         timeline = ProcessTimeline(plan) if plan.process_rules else None
     opts = Options(
         scenario=scenario,
@@ -271,4 +268,13 @@ def main(args: argparse.Namespace) -> int:
         wait_for=tuple(args.wait_for),
         process_faults=timeline,
     )
-    return process.run(lambda: serve(args, opts), args.parent_pid)
+    return lambda: serve(args, opts, opener)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        life = body(args)
+    except ConfigError as err:
+        print(f"pushwatch sim: {err}", file=sys.stderr)
+        return 2
+    return process.run(life, args.parent_pid)

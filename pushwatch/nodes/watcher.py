@@ -8,18 +8,20 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
 from bus_schemas import messages as m
+from bus_schemas.files import ConfigError
 from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
-from bus_schemas.scenario import AgentView, ScenarioError, load_agent_view
+from bus_schemas.scenario import AgentView, load_agent_view
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
-from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.nodes.agent_shell import (
     Inbound,
     Membership,
@@ -104,7 +106,7 @@ class Watcher:
             tick = self.next_tick
             if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
                 return  # nothing settles a tick before its clock arrives
-            self.inputs.begin(tick)
+            self.inputs.begin(tick, self.clocks.latest_tick)
             own = readiness(tick, (self.poses, self.scans, self.sightings, self.clocks))
             if own is Readiness.WAIT:
                 return
@@ -190,21 +192,28 @@ class Watcher:
         return self._shared[1]
 
 
-async def serve(args: argparse.Namespace, view: AgentView) -> None:
+async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOpener) -> None:
     loop = asyncio.get_running_loop()
-    with open_bus(process.bus_config(args), loop) as bus:
+    with opener(args, loop) as bus:
         watcher = Watcher(bus, RunKeys(args.run_id), view, first_tick=args.first_tick)
         process.install_faults(bus, args, WATCHER, watcher.keys, on_withheld=watcher.step_ready)
         watcher.wire()
         await watcher.control.finished.wait()
+        process.flush_faults(bus)
         report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)
         await asyncio.sleep(0.1)  # let the event leave before the session closes
 
 
+def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
+    """The watcher's life for these arguments; ConfigError (one line) if they are unusable."""
+    view = load_agent_view(args.scenario)
+    return lambda: serve(args, view, opener)
+
+
 def main(args: argparse.Namespace) -> int:
     try:
-        view = load_agent_view(args.scenario)
-    except ScenarioError as err:
-        print(f"pushwatch watcher: {err}", file=__import__("sys").stderr)
+        life = body(args)
+    except ConfigError as err:
+        print(f"pushwatch watcher: {err}", file=sys.stderr)
         return 2
-    return process.run(lambda: serve(args, view), args.parent_pid)
+    return process.run(life, args.parent_pid)

@@ -172,3 +172,42 @@ def test_query_alive_lists_the_tokens_present_now(router: str, run_id: str) -> N
             return await a.query_alive(f"pushwatch/{run_id}/alive/*")
 
     assert asyncio.run(body()) == {f"pushwatch/{run_id}/alive/a", f"pushwatch/{run_id}/alive/b"}
+
+
+def test_nodes_sharing_a_session_talk_and_a_closed_one_is_as_silent_as_a_killed_one(
+    run_id: str,
+) -> None:
+    """The composed placement: each node a Bus over one session. Closing one (a kill) takes
+    its token away for the others, and from then on it neither hears nor says anything."""
+    from pushwatch.bus.zenoh_bus import open_shared
+
+    key = f"pushwatch/{run_id}/x"
+
+    async def body() -> tuple[list[bytes], list[bytes], list[tuple[str, bool]]]:
+        loop = asyncio.get_running_loop()
+        heard_by_a: list[bytes] = []
+        heard_by_b: list[bytes] = []
+        seen: list[tuple[str, bool]] = []
+        with (
+            open_shared(BusConfig(mode="peer")) as shared,
+            shared.bus(loop) as b,
+            shared.bus(loop) as a,
+        ):
+            a.subscribe(key, lambda _k, p: heard_by_a.append(p))
+            b.subscribe(key, lambda _k, p: heard_by_b.append(p))
+            b.watch_alive(f"pushwatch/{run_id}/alive/*", lambda k, al: seen.append((k, al)))
+            a.declare_alive(f"pushwatch/{run_id}/alive/a")
+            await _until(lambda: seen)
+            b.put(key, b"before")
+            await _until(lambda: heard_by_a)
+            a.close()  # killed: the context's own close later is a no-op
+            await _until(lambda: len(seen) == 2)
+            b.put(key, b"after")  # a must not hear it
+            a.put(key, b"from the dead")  # nobody may hear it
+            await asyncio.sleep(0.05)
+        return heard_by_a, heard_by_b, seen
+
+    heard_by_a, heard_by_b, seen = asyncio.run(body())
+    assert heard_by_a == [b"before"]
+    assert heard_by_b == [b"before", b"after"]  # a bus hears its own session's puts too
+    assert [alive for _, alive in seen] == [True, False]

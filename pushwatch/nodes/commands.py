@@ -1,0 +1,53 @@
+"""The nodes' command lines, and each node's life from its arguments.
+
+A node learns its run from its command line, whether it is a process of its own (`pushwatch
+sim ...`, `pushwatch agent pusher_l ...`, `pushwatch record ...`) or one of the nodes of a
+composed run: the launcher writes the same argv for both placements, and here it becomes the
+node's :data:`~pushwatch.bus.process.Body` — with a session of its own, or a Bus over the
+session the composed run shares.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+from bus_schemas.keys import PUSHERS, WATCHER
+from pushwatch.bus import process
+from pushwatch.nodes import agent_shell, pusher, recorder, simulator, watcher
+
+
+def add_node_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """The `sim`, `agent` and `record` sub-commands."""
+    simulator.add_arguments(sub.add_parser("sim", help="the simulator process alone"))
+    agent = sub.add_parser("agent", help="one robot's agent process alone")
+    agent.add_argument("robot", choices=(WATCHER, *PUSHERS))
+    agent_shell.add_arguments(agent)
+    recorder.add_arguments(sub.add_parser("record", help="record a run's messages to MCAP"))
+
+
+def parse(argv: Sequence[str]) -> argparse.Namespace:
+    """A node's argv (after ``pushwatch``) as its own process would parse it."""
+    parser = argparse.ArgumentParser(prog="pushwatch", exit_on_error=False)
+    add_node_commands(parser.add_subparsers(dest="command", required=True))
+    return parser.parse_args(list(argv))
+
+
+def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
+    """The node's life; ConfigError (one line) if its configuration is unusable."""
+    if args.command == "sim":
+        return simulator.body(args, opener)
+    if args.command == "record":
+        return recorder.body(args, opener)
+    if args.robot == WATCHER:
+        return watcher.body(args, opener)
+    return pusher.body(args, args.robot, opener)
+
+
+def name_of(args: argparse.Namespace) -> str:
+    """The node's process name (the one its liveliness token carries)."""
+    if args.command == "sim":
+        return "sim"
+    if args.command == "record":
+        return "recorder"
+    return str(args.robot)
