@@ -13,18 +13,7 @@ independent check of what they claim.
 - :mod:`~pushwatch.analysis.animation`: a GIF of the run.
 - :mod:`~pushwatch.analysis.command`: ``analyze_command`` for ``pushwatch analyze``.
 
-matplotlib is imported only by figures and animation (and by the command when it draws).
+matplotlib is imported only by figures and animation (and by the command when it draws). The
+package itself imports nothing: the command line builds its parser (`resim`) without loading
+numpy, which no run needs.
 """
-
-from pushwatch.analysis.command import analyze_command
-from pushwatch.analysis.metrics import Metrics, compute_metrics
-from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline
-
-__all__ = [
-    "AnalysisError",
-    "Metrics",
-    "Timeline",
-    "analyze_command",
-    "compute_metrics",
-    "load_timeline",
-]

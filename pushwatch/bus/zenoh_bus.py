@@ -226,8 +226,11 @@ class Bus:
     """A Zenoh session seen from asyncio by one node. Create with :func:`open_bus` (a session of
     its own) or :meth:`SharedSession.bus` (one of several nodes on one session)."""
 
-    def __init__(self, session: zenoh.Session, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(
+        self, session: zenoh.Session, loop: asyncio.AbstractEventLoop, *, owns_session: bool = True
+    ) -> None:
         self._session = session
+        self._owns_session = owns_session  # False: the session outlives this node's bus
         self._loop = loop
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._keep: list[object] = []  # declared entities live as long as the bus
@@ -279,6 +282,13 @@ class Bus:
 
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._keep.append(self._session.declare_subscriber(key_expr, handler))
+
+    async def settle(self, linger_s: float) -> None:
+        """Before a node ends: give what it put ``linger_s`` to reach remote subscribers, if
+        its session closes with it. A session shared with other nodes stays open (and carries
+        the node's last messages on): then there is nothing to wait for."""
+        if self._owns_session:
+            await asyncio.sleep(linger_s)
 
     def hold(self) -> None:
         """A frozen node: what arrives for it is kept, and it acts on nothing, until
@@ -428,7 +438,7 @@ class SharedSession:
 
     @contextmanager
     def bus(self, loop: asyncio.AbstractEventLoop) -> Iterator[Bus]:
-        bus = Bus(self._session, loop)
+        bus = Bus(self._session, loop, owns_session=False)
         try:
             yield bus
         finally:

@@ -301,7 +301,7 @@ async def serve(
         await pusher.control.finished.wait()
         process.flush_faults(bus)
         report_rejections(pusher.out, pusher.keys, name, pusher.inbound)
-        await asyncio.sleep(0.1)  # let the event leave before the session closes
+        await bus.settle(0.1)  # let the event leave before the session closes
 
 
 def body(

@@ -230,7 +230,7 @@ async def serve(
         process.flush_faults(bus)
         sim.event("run_finished", summary.reason)
         sim.pub.put(opts.keys.summary, summary)
-        await asyncio.sleep(SUMMARY_LINGER_S)
+        await bus.settle(SUMMARY_LINGER_S)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

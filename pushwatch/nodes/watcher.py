@@ -201,7 +201,7 @@ async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOp
         await watcher.control.finished.wait()
         process.flush_faults(bus)
         report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)
-        await asyncio.sleep(0.1)  # let the event leave before the session closes
+        await bus.settle(0.1)  # let the event leave before the session closes
 
 
 def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
