@@ -416,8 +416,11 @@ async def supervise_composed(launch: Launch, scenario: Scenario) -> Outcome:
     with open_shared(BusConfig(mode="router", listen=(launch.endpoint,))) as shared:
         gc.collect()
         gc.freeze()  # as process.run does in each node's own process: see there
-        with shared.bus(loop) as bus:
-            return await _supervise(launch, scenario, bus, NodeTeam(shared))
+        try:
+            with shared.bus(loop) as bus:
+                return await _supervise(launch, scenario, bus, NodeTeam(shared))
+        finally:
+            gc.unfreeze()  # a warm worker runs again: this run's objects must not stay frozen
 
 
 async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members) -> Outcome:
@@ -544,6 +547,18 @@ def main(args: argparse.Namespace) -> int:
 
 def run(spec: RunSpec) -> int:
     """One run, in this process as the launcher: 0 delivered, 1 failed, 2 bad input."""
+    code, report = execute(spec)
+    if report is None:
+        return code
+    ProgressView.print_summary(msgspec.structs.asdict(report))
+    if spec.json_report:
+        print(encode_report(report), flush=True)
+    return code
+
+
+def execute(spec: RunSpec) -> tuple[int, RunReport | None]:
+    """One run and its report, printing nothing but a bad input's one line on stderr (then the
+    report is None and the code 2). Warm workers call this run after run."""
     from pushwatch.faults.plan import FaultPlanError
 
     try:
@@ -551,7 +566,7 @@ def run(spec: RunSpec) -> int:
         spec = with_fault_plan_checked(spec)
     except (ScenarioError, FaultPlanError) as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
-        return 2
+        return 2, None
     launch = prepare(spec)
     try:
         if spec.placement == "composed":
@@ -561,12 +576,9 @@ def run(spec: RunSpec) -> int:
                 outcome = asyncio.run(supervise(launch, scenario))
     except BusError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
-        return 2
+        return 2, None
     report = report_of(outcome, launch)
-    ProgressView.print_summary(msgspec.structs.asdict(report))
-    if spec.json_report:
-        print(encode_report(report), flush=True)
-    return 0 if report.success else 1
+    return (0 if report.success else 1), report
 
 
 __all__ = ["Launch", "add_arguments", "child_commands", "main", "report_of", "run"]

@@ -35,7 +35,8 @@ from rich.table import Table
 from pushwatch.faults.plan import Delay, Drop, FaultPlan, Rule
 from pushwatch.faults.writer import dumps
 from pushwatch.launch.report import ReportError, RunReport, last_report
-from pushwatch.launch.spec import Clock, RunSpec, command
+from pushwatch.launch.spec import PLACEMENTS, Clock, Placement, RunSpec, command
+from pushwatch.launch.workers import WarmPool
 
 DEFAULT_KEYS = ("agent/watcher/perception",)
 RUN_TIMEOUT_S = 600.0
@@ -81,12 +82,20 @@ def write_plans(cells: Iterable[Cell], keys: Sequence[str], folder: Path) -> dic
     return paths
 
 
-def run_spec(scenario: str, seed: int, plan: Path, *, clock: Clock = "lockstep") -> RunSpec:
+def run_spec(
+    scenario: str,
+    seed: int,
+    plan: Path,
+    *,
+    clock: Clock = "lockstep",
+    placement: Placement = "composed",
+) -> RunSpec:
     """One run of the sweep: the cell's plan, no recorder, no display, the report as JSON."""
     return RunSpec(
         scenario=scenario,
         seed=seed,
         clock=clock,
+        placement=placement,
         faults=str(plan),
         record=False,
         progress=False,
@@ -95,9 +104,15 @@ def run_spec(scenario: str, seed: int, plan: Path, *, clock: Clock = "lockstep")
 
 
 def run_command(
-    scenario: str, seed: int, plan: Path, *, clock: Clock = "lockstep", python: str = sys.executable
+    scenario: str,
+    seed: int,
+    plan: Path,
+    *,
+    clock: Clock = "lockstep",
+    placement: Placement = "composed",
+    python: str = sys.executable,
 ) -> list[str]:
-    return command(run_spec(scenario, seed, plan, clock=clock), python=python)
+    return command(run_spec(scenario, seed, plan, clock=clock, placement=placement), python=python)
 
 
 # ---- one run
@@ -150,6 +165,10 @@ class Runner:
         self._live: set[subprocess.Popen[str]] = set()
         self._lock = threading.Lock()
 
+    def run_spec(self, spec: RunSpec) -> tuple[int | None, str, str, float]:
+        """`pushwatch run` of ``spec`` as a process of its own (its nodes are its children)."""
+        return self.run(command(spec))
+
     def run(self, cmd: list[str]) -> tuple[int | None, str, str, float]:
         started = time.monotonic()
         proc = subprocess.Popen(
@@ -188,8 +207,8 @@ class Runner:
                 os.killpg(proc.pid, signal.SIGKILL)
 
 
-Job = tuple[Cell, int, list[str]]
-RunFn = Callable[[list[str]], tuple[int | None, str, str, float]]
+Job = tuple[Cell, int, RunSpec]
+RunFn = Callable[[RunSpec], tuple[int | None, str, str, float]]
 
 
 def run_all(
@@ -199,7 +218,7 @@ def run_all(
     task = progress.add_task("sweep", total=len(jobs), last="") if progress else None
     records: dict[int, RunRecord] = {}
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = {pool.submit(run, cmd): i for i, (_, _, cmd) in enumerate(jobs)}
+        futures = {pool.submit(run, spec): i for i, (_, _, spec) in enumerate(jobs)}
         for future in as_completed(futures):
             i = futures[future]
             cell, seed, _ = jobs[i]
@@ -375,6 +394,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="default: runs/sweep-<scenario>-<time>/")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument(
+        "--placement",
+        choices=PLACEMENTS,
+        default="composed",
+        help="composed (default): each run on a warm worker, every node in one process; "
+        "processes: each run as `pushwatch run` with its own processes, to check against",
+    )
+    parser.add_argument(
         "--timeout", type=float, default=RUN_TIMEOUT_S, help="seconds per run before it is killed"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -417,11 +443,12 @@ def main(args: argparse.Namespace) -> int:
     plans = write_plans(cells, keys, folder / "plans")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     jobs: list[Job] = [
-        (c, s, run_command(args.scenario, s, plans[c], clock=args.clock))
+        (c, s, run_spec(args.scenario, s, plans[c], clock=args.clock, placement=args.placement))
         for c in cells
         for s in seeds
     ]
     runner = Runner(args.timeout)
+    warm = WarmPool(args.jobs) if args.placement == "composed" else None
     progress = Progress(
         TextColumn("[cyan]{task.description}"),
         BarColumn(),
@@ -433,11 +460,16 @@ def main(args: argparse.Namespace) -> int:
     )
     try:
         with progress:
-            records = run_all(jobs, runner.run, args.jobs, progress)
+            records = run_all(
+                jobs, runner.run_spec if warm is None else warm.run, args.jobs, progress
+            )
     except KeyboardInterrupt:
         runner.kill_all()
         print("pushwatch sweep: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if warm is not None:
+            warm.close()
     return report(args, keys, folder, records)
 
 

@@ -67,7 +67,7 @@ def test_arguments_and_defaults() -> None:
         "paper_static", "--drop", "0,0.1,0.2,0.4", "--delay", "0,2,4", "--seeds", "3", "--jobs", "2"
     )
     assert args.drop == [0.0, 0.1, 0.2, 0.4] and args.delay == [0, 2, 4]
-    assert (args.seeds, args.jobs, args.clock) == (3, 2, "lockstep")
+    assert (args.seeds, args.jobs, args.clock, args.placement) == (3, 2, "lockstep", "composed")
     assert sweep.keys_of(args) == ["agent/watcher/perception"]
     more = parse("wall", "--keys", "agent/*/cmd,agent/*/state", "--keys", "sim/*/pose")
     assert sweep.keys_of(more) == ["agent/*/cmd", "agent/*/state", "sim/*/pose"]
@@ -118,14 +118,16 @@ def test_cell_plans_are_valid_files_with_the_rules_of_the_cell(tmp_path: Path) -
 
 def test_run_command() -> None:
     assert sweep.run_spec("paper_static", 3, Path("p.toml")) == RunSpec(
-        scenario="paper_static", seed=3, clock="lockstep", faults="p.toml", record=False,
-        progress=False, json_report=True,
+        scenario="paper_static", seed=3, clock="lockstep", placement="composed",
+        faults="p.toml", record=False, progress=False, json_report=True,
     )  # fmt: skip
-    cmd = sweep.run_command("paper_static", 3, Path("p.toml"), python="py")
+    cmd = sweep.run_command("paper_static", 3, Path("p.toml"), placement="processes", python="py")
     assert cmd == [
         "py", "-m", "pushwatch", "run", "paper_static", "--seed=3", "--clock=lockstep",
         "--rate=1.0", "--faults=p.toml", "--no-record", "--no-progress", "--json",
     ]  # fmt: skip
+    composed = sweep.run_command("paper_static", 3, Path("p.toml"), python="py")
+    assert "--placement=composed" in composed
     realtime = sweep.run_command("wall", 0, Path("q.toml"), clock="realtime", python="py")
     assert "--clock=realtime" in realtime
 
@@ -190,16 +192,16 @@ def test_plot_writes_a_png(tmp_path: Path) -> None:
 def test_run_all_runs_in_parallel_and_keeps_job_order() -> None:
     active, peak, lock = [0], [0], threading.Lock()
 
-    def fake(cmd: list[str]) -> tuple[int | None, str, str, float]:
+    def fake(spec: RunSpec) -> tuple[int | None, str, str, float]:
         with lock:
             active[0] += 1
             peak[0] = max(peak[0], active[0])
-        time.sleep(0.05 if cmd[0] == "slow" else 0.01)
+        time.sleep(0.05 if spec.seed % 2 else 0.01)
         with lock:
             active[0] -= 1
         return 0, encode_report(summary(True, 0.001, 10.0)), "", 0.0
 
-    jobs = [(Cell(0, 0.0), s, ["slow" if s % 2 else "fast"]) for s in range(8)]
+    jobs = [(Cell(0, 0.0), s, RunSpec(scenario="paper_static", seed=s)) for s in range(8)]
     records = sweep.run_all(jobs, fake, workers=4)
     assert [r.seed for r in records] == list(range(8)) and peak[0] > 1
 
@@ -288,3 +290,30 @@ def test_sweep_passes_each_seed_to_its_run(tmp_path: Path) -> None:
     ]
     (cell,) = doc["cells"]
     assert cell["success_rate"] == 1.0 and cell["mean_time_to_goal_s"] > 0
+
+
+def test_warm_composed_workers_and_separate_processes_give_the_same_results(
+    tmp_path: Path,
+) -> None:
+    """`--placement processes` checks the default against the real thing: same figures."""
+    results = {}
+    for placement in ("composed", "processes"):
+        out = tmp_path / placement
+        args = parse(
+            "paper_static", "--drop", "0,0.3", "--seeds", "1", "--first-seed", "4", "--jobs", "2",
+            "--no-progress", "--placement", placement, "--out", str(out),
+        )  # fmt: skip
+        assert sweep.main(args) == 0
+        runs = json.loads((out / "results.json").read_text())["runs"]
+        results[placement] = [
+            {k: v for k, v in r["summary"].items() if k in FIGURES} | {"seed": r["seed"]}
+            for r in runs
+        ]
+    assert results["composed"] == results["processes"]
+    assert all(r["success"] for r in results["composed"])
+
+
+FIGURES = {
+    "success", "reason", "sim_time_s", "final_distance_m", "mean_deviation_m", "max_deviation_m",
+    "obstacle_collisions", "wheel_limit_violations", "ticks", "deterministic", "seed", "clock",
+}  # fmt: skip

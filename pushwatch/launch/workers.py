@@ -1,0 +1,75 @@
+"""Warm workers: many runs back to back in processes that keep what they can.
+
+A worker is a fresh interpreter (spawned, never forked: no Zenoh session may be inherited)
+that imports pushwatch once and then runs composed runs one after the other — no interpreter
+start, no imports, no child processes per run. Each run opens its own router session on its
+own loopback port and closes it again (2 ms: cheaper than proving a shared one clean), has its
+own run id, seeds and fault engines; nothing of one run reaches the next (tested: a run after
+50 others records the same payloads as a fresh process).
+
+The pool is Python's ProcessPoolExecutor: the local pool DESIGN.md asks for, no scheduler of
+our own. A run that hangs is ended by its own lockstep deadline; the pool cannot kill one run
+without its worker.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import msgspec
+
+from pushwatch.launch.report import encode_report
+from pushwatch.launch.spec import RunSpec
+
+# What a run in a worker hands back, as a separate process would: exit code, stdout (the
+# report's JSON line, if any), stderr, wall seconds.
+Result = tuple[int | None, str, str, float]
+
+_SPEC = msgspec.json.Decoder(RunSpec)
+
+
+def _warm_up() -> None:
+    """In each worker, once: everything a run imports."""
+    from pushwatch.launch import composed, launcher  # noqa: F401
+    from pushwatch.nodes import commands  # noqa: F401
+
+
+def run_in_this_process(spec_json: bytes) -> Result:
+    """One run here, its output captured: what `pushwatch run` would have printed."""
+    from pushwatch.launch.launcher import execute
+
+    spec = msgspec.structs.replace(_SPEC.decode(spec_json), progress=False)
+    err = io.StringIO()
+    started = time.monotonic()
+    with contextlib.redirect_stderr(err):
+        code, report = execute(spec)
+    out = "" if report is None else encode_report(report) + "\n"
+    return code, out, err.getvalue(), time.monotonic() - started
+
+
+class WarmPool:
+    """``workers`` warm worker processes; :meth:`run` blocks until its run is done (call it
+    from as many threads as runs should go on at once)."""
+
+    def __init__(self, workers: int) -> None:
+        self._pool = ProcessPoolExecutor(
+            max_workers=max(1, workers),
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_warm_up,
+        )
+
+    def run(self, spec: RunSpec) -> Result:
+        return self._pool.submit(run_in_this_process, msgspec.json.encode(spec)).result()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> WarmPool:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
