@@ -18,6 +18,7 @@ import msgspec
 from msgspec import Meta
 
 from bus_schemas.files import ConfigError, ShippedFiles
+from bus_schemas.geometry import rectangle_corners
 
 Positive = Annotated[float, Meta(gt=0.0, le=1.0e6)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1.0e6)]
@@ -71,6 +72,13 @@ class ObstacleSpec(Spec, frozen=True, kw_only=True):
     height_m: NonNegative = 0.0  # along its own y
     theta_rad: Angle = 0.0
     vertices: list[tuple[Coordinate, Coordinate]] = []
+
+    def polygon(self) -> list[tuple[float, float]]:
+        """World-frame vertices: the given polygon, or the rectangle's corners
+        (counter-clockwise from its rear right one). What the simulator builds and publishes."""
+        if self.vertices:
+            return [(float(x), float(y)) for x, y in self.vertices]
+        return rectangle_corners(self.x_m, self.y_m, self.theta_rad, self.width_m, self.height_m)
 
 
 class RobotParams(Spec, frozen=True, kw_only=True):

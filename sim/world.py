@@ -80,16 +80,6 @@ class ObstacleContact(NamedTuple):
     obstacle_index: int  # position in the scenario's obstacle list
 
 
-def obstacle_vertices(spec: ObstacleSpec) -> list[tuple[float, float]]:
-    """World-frame vertices of a scenario obstacle (a rotated rectangle or a given polygon)."""
-    if spec.vertices:
-        return [(float(x), float(y)) for x, y in spec.vertices]
-    c, s = math.cos(spec.theta_rad), math.sin(spec.theta_rad)
-    hw, hh = spec.width_m / 2.0, spec.height_m / 2.0
-    corners = ((-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh))
-    return [(spec.x_m + c * u - s * v, spec.y_m + s * u + c * v) for u, v in corners]
-
-
 def _clamp_wheel(phi_radps: float, phi_max_radps: float) -> tuple[float, bool]:
     """The speed the motor can actually run, and whether the command asked for more (or less)."""
     if not math.isfinite(phi_radps):
@@ -336,7 +326,7 @@ class World:
                 self._space.add(joint)
 
     def _add_obstacle(self, spec: ObstacleSpec) -> _Obstacle:
-        shape = pymunk.Poly(self._space.static_body, obstacle_vertices(spec))
+        shape = pymunk.Poly(self._space.static_body, spec.polygon())
         shape.friction = OBSTACLE_FRICTION
         shape.elasticity = 0.0
         shape.filter = _OBSTACLE_FILTER

@@ -11,7 +11,7 @@ import pytest
 from bus_schemas.geometry import box_corners
 from bus_schemas.scenario import Scenario, ScenarioError, builtin_names, load
 from sim.metrics import point_polygon_distance, polygon_distance
-from sim.world import World, obstacle_vertices
+from sim.world import World
 
 SHIPPED = builtin_names()
 REQUIRED = {
@@ -35,7 +35,7 @@ def scenario_file(name: str) -> Path:
 
 
 def polygons(scenario: Scenario) -> list[list[tuple[float, float]]]:
-    return [obstacle_vertices(spec) for spec in scenario.obstacles]
+    return [spec.polygon() for spec in scenario.obstacles]
 
 
 def test_the_required_scenarios_are_shipped() -> None:
