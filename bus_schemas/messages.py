@@ -26,6 +26,8 @@ ModeName = Annotated[str, Meta(max_length=32)]
 
 MAX_RAYS = 4096
 MAX_POINTS = 20000
+MAX_OBSTACLES = 1024  # a WorldDescription's polygons, hence a scenario's obstacles
+MAX_POLYGON_VERTICES = 1024
 
 
 class Struct(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -150,14 +152,14 @@ class GroundTruth(Message, frozen=True, kw_only=True):
 
 
 class Polygon(Struct, frozen=True, kw_only=True):
-    vertices: Annotated[list[Point], Meta(max_length=1024)]
+    vertices: Annotated[list[Point], Meta(max_length=MAX_POLYGON_VERTICES)]
 
 
 class WorldDescription(Message, frozen=True, kw_only=True):
     """The static world (published once at start, for recorders and viewers only)."""
 
     scenario: Name
-    obstacles: Annotated[list[Polygon], Meta(max_length=1024)]
+    obstacles: Annotated[list[Polygon], Meta(max_length=MAX_OBSTACLES)]
     box_width_m: Range
     box_depth_m: Range
     truck_width_m: Range

@@ -17,13 +17,29 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
+from bus_schemas import scenario_checks
 from bus_schemas.files import ConfigError, ShippedFiles
-from bus_schemas.geometry import rectangle_corners
+from bus_schemas.geometry import box_corners, rectangle_corners
+from bus_schemas.messages import MAX_OBSTACLES, MAX_POLYGON_VERTICES
 
+# Bounds. Every field is bounded where the world gives a bound (the reasons are next to each
+# field and in bus_schemas/README.md); the checks that relate several fields (placement, the
+# goal, the physics step) are in bus_schemas/scenario_checks.py. Agents decode the same tables
+# through AgentView, so they refuse exactly what the launcher and the simulator refuse.
 Positive = Annotated[float, Meta(gt=0.0, le=1.0e6)]
 NonNegative = Annotated[float, Meta(ge=0.0, le=1.0e6)]
 Coordinate = Annotated[float, Meta(ge=-1.0e5, le=1.0e5)]
 Angle = Annotated[float, Meta(ge=-4 * math.pi, le=4 * math.pi)]
+# A length in the world (the goal radius, a sensor's reach): at most 1 km.
+Length = Annotated[float, Meta(gt=0.0, le=1000.0)]
+# Coefficients of friction: real surface pairs stay below about 1.5 (rubber on dry concrete is
+# about 1); 2 leaves room and keeps a typing slip (60 for 0.6) out.
+Friction = Annotated[float, Meta(ge=0.0, le=2.0)]
+# A box or truck side: from 5 cm (smaller than any robot that could push it) to 50 m.
+BodySide = Annotated[float, Meta(ge=0.05, le=50.0)]
+ObstacleSide = Annotated[float, Meta(ge=0.0, le=1000.0)]  # 0: the obstacle is a polygon
+Sigma = Annotated[float, Meta(ge=0.0, le=10.0)]  # a noise standard deviation in metres
+SigmaAngle = Annotated[float, Meta(ge=0.0, le=math.pi)]
 
 
 class Spec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -36,21 +52,31 @@ class SimSpec(Spec, frozen=True, kw_only=True):
     # within a millimetre (closed loop, every shipped scenario), and every control tick is a
     # round trip over the bus, so the rate sets how fast a distributed run can go.
     control_hz: Annotated[int, Meta(ge=1, le=1000)] = 10
-    max_time_s: Positive = 180.0
-    goal_distance_m: Positive = 1.0  # box centre to truck centre, the paper's termination
+    # At most a day of simulated time: a truck at its top speed (10 m/s) from the edge of the
+    # coordinates (1e5 m) then stays inside the messages' ±1e6 m.
+    max_time_s: Annotated[float, Meta(gt=0.0, le=86400.0)] = 180.0
+    goal_distance_m: Length = 1.0  # box centre to truck centre, the paper's termination
     iterations: Annotated[int, Meta(ge=1, le=100)] = 10
-    collision_slop_m: NonNegative = 0.002
+    # The overlap pymunk tolerates between touching shapes: a centimetre at most, well under
+    # the smallest robot radius (5 cm), or resting contacts sink visibly into each other.
+    collision_slop_m: Annotated[float, Meta(ge=0.0, le=0.01)] = 0.002
 
 
 class BoxSpec(Spec, frozen=True, kw_only=True):
     x_m: Coordinate = 0.0
     y_m: Coordinate = 0.0
     theta_rad: Angle = 0.0
-    width_m: Positive = 1.6  # across the direction of travel (the pushers' edge)
-    depth_m: Positive = 0.8  # along the direction of travel
-    mass_kg: Positive = 10.0
-    ground_mu: NonNegative = 0.15
-    friction: NonNegative = 0.5
+    width_m: BodySide = 1.6  # across the direction of travel (the pushers' edge)
+    depth_m: BodySide = 0.8  # along the direction of travel
+    # 100 g (a shoebox) to 10 t (a loaded pallet and more): a 1e-300 kg box was accepted and
+    # turned the box's pose into NaN. The physics stays finite at both ends (tests/sim).
+    mass_kg: Annotated[float, Meta(ge=0.1, le=10000.0)] = 10.0
+    ground_mu: Friction = 0.15
+    friction: Friction = 0.5
+
+    def corners(self) -> list[tuple[float, float]]:
+        """World corners (counter-clockwise) at the start; depth along θ."""
+        return box_corners(self.x_m, self.y_m, self.theta_rad, self.width_m, self.depth_m)
 
 
 class TruckSpec(Spec, frozen=True, kw_only=True):
@@ -59,8 +85,12 @@ class TruckSpec(Spec, frozen=True, kw_only=True):
     theta_rad: Angle = 0.0
     vx_mps: Annotated[float, Meta(ge=-10.0, le=10.0)] = 0.0
     vy_mps: Annotated[float, Meta(ge=-10.0, le=10.0)] = 0.0
-    width_m: Positive = 2.0
-    depth_m: Positive = 4.0
+    width_m: BodySide = 2.0  # across its heading, as the box's width
+    depth_m: BodySide = 4.0  # along its heading
+
+    def corners(self) -> list[tuple[float, float]]:
+        """World corners (counter-clockwise) at the start; depth along θ, as a box's."""
+        return box_corners(self.x_m, self.y_m, self.theta_rad, self.width_m, self.depth_m)
 
 
 class ObstacleSpec(Spec, frozen=True, kw_only=True):
@@ -68,10 +98,13 @@ class ObstacleSpec(Spec, frozen=True, kw_only=True):
 
     x_m: Coordinate = 0.0
     y_m: Coordinate = 0.0
-    width_m: NonNegative = 0.0  # along the obstacle's own x
-    height_m: NonNegative = 0.0  # along its own y
+    width_m: ObstacleSide = 0.0  # along the obstacle's own x
+    height_m: ObstacleSide = 0.0  # along its own y
     theta_rad: Angle = 0.0
-    vertices: list[tuple[Coordinate, Coordinate]] = []
+    # As many as WorldDescription can carry (the simulator publishes every obstacle).
+    vertices: Annotated[
+        list[tuple[Coordinate, Coordinate]], Meta(max_length=MAX_POLYGON_VERTICES)
+    ] = []
 
     def polygon(self) -> list[tuple[float, float]]:
         """World-frame vertices: the given polygon, or the rectangle's corners
@@ -82,13 +115,18 @@ class ObstacleSpec(Spec, frozen=True, kw_only=True):
 
 
 class RobotParams(Spec, frozen=True, kw_only=True):
-    radius_m: Positive = 0.15
-    mass_kg: Positive = 15.0
-    wheel_radius_m: Positive = 0.05
-    axle_m: Positive = 0.30  # distance between the drive wheels (the paper's d)
-    phi_max_radps: Positive = 8.0  # the paper's φ̇_MAX
-    traction_mu: NonNegative = 0.6
-    friction: NonNegative = 0.5
+    # 5 cm to 2 m: a robot that can push a box and drive among obstacles (the paper's are
+    # 0.15 m); 1000 m was accepted, and meant three robots on top of each other and the box.
+    radius_m: Annotated[float, Meta(ge=0.05, le=2.0)] = 0.15
+    mass_kg: Annotated[float, Meta(ge=0.5, le=1000.0)] = 15.0  # a toy robot to a forklift
+    wheel_radius_m: Annotated[float, Meta(ge=0.005, le=1.0)] = 0.05
+    # The paper's d; the wheels are on the robot, so at most its diameter (scenario_checks).
+    axle_m: Annotated[float, Meta(ge=0.01, le=4.0)] = 0.30
+    # The paper's φ̇_MAX. 200 rad/s is ~1900 rpm at the wheel, beyond any drive of this size;
+    # scenario_checks relates the top speed r·φ̇_MAX to the physics step.
+    phi_max_radps: Annotated[float, Meta(gt=0.0, le=200.0)] = 8.0
+    traction_mu: Friction = 0.6
+    friction: Friction = 0.5
 
 
 class InitialPose(Spec, frozen=True, kw_only=True):
@@ -105,20 +143,24 @@ class RobotsSpec(Spec, frozen=True, kw_only=True):
 
 class SensorSpec(Spec, frozen=True, kw_only=True):
     lidar_rays: Annotated[int, Meta(ge=4, le=4096)] = 72
-    lidar_range_m: Positive = 5.0
+    lidar_range_m: Length = 5.0
     box_rays: Annotated[int, Meta(ge=1, le=64)] = 5
     box_fov_rad: Annotated[float, Meta(gt=0.0, le=2 * math.pi)] = math.pi / 3
-    box_range_m: Positive = 1.0
-    target_range_m: Positive = 100.0  # the watcher's vision sees the truck up to here
+    box_range_m: Length = 1.0
+    target_range_m: Annotated[float, Meta(gt=0.0, le=1.0e5)] = 100.0  # vision sees the truck
 
 
 class NoiseSpec(Spec, frozen=True, kw_only=True):
-    """Gaussian sensor noise (standard deviations), drawn from the run's seed. Off by default."""
+    """Gaussian sensor noise (standard deviations), drawn from the run's seed. Off by default.
 
-    range_sigma_m: NonNegative = 0.0
-    bearing_sigma_rad: NonNegative = 0.0
-    pose_sigma_m: NonNegative = 0.0
-    pose_sigma_rad: NonNegative = 0.0
+    Bounded to 10 m and π rad: beyond, a reading is noise alone, and a pose off by a Gaussian
+    tail of 1e6 m could no longer be published (the messages' coordinates stop at ±1e6 m).
+    """
+
+    range_sigma_m: Sigma = 0.0
+    bearing_sigma_rad: SigmaAngle = 0.0
+    pose_sigma_m: Sigma = 0.0
+    pose_sigma_rad: SigmaAngle = 0.0
 
 
 class StrategyParams(Spec, frozen=True, kw_only=True):
@@ -149,7 +191,7 @@ class Scenario(Spec, frozen=True, kw_only=True):
     sim: SimSpec = SimSpec()
     box: BoxSpec = BoxSpec()
     truck: TruckSpec
-    obstacles: list[ObstacleSpec] = []
+    obstacles: Annotated[list[ObstacleSpec], Meta(max_length=MAX_OBSTACLES)] = []
     robot: RobotParams = RobotParams()
     robots: RobotsSpec
     sensors: SensorSpec = SensorSpec()
@@ -191,12 +233,12 @@ def resolve(name_or_path: str) -> Path:
 
 def load(name_or_path: str) -> Scenario:
     raw, source = SHIPPED.read(name_or_path)
-    return _checked(SHIPPED.decode(raw, source, Scenario), source)
+    return checked(SHIPPED.decode(raw, source, Scenario), source)
 
 
 def loads(text: str, source: str) -> Scenario:
     """A scenario from TOML text (e.g. the copy a recording carries); ``source`` names it."""
-    return _checked(SHIPPED.decode(text.encode(), source, Scenario), source)
+    return checked(SHIPPED.decode(text.encode(), source, Scenario), source)
 
 
 def load_agent_view(name_or_path: str) -> AgentView:
@@ -207,48 +249,14 @@ def loads_agent_view(text: str, source: str) -> AgentView:
     return SHIPPED.decode(text.encode(), source, AgentView)
 
 
-def _checked(scenario: Scenario, source: str) -> Scenario:
-    _check_consistency(Path(source), scenario)
-    return scenario
+def checked(scenario: Scenario, source: str) -> Scenario:
+    """``scenario`` if its fields agree with each other and its world can be right
+    (bus_schemas/scenario_checks.py); else a ScenarioError naming ``source`` and the field.
 
-
-def _check_consistency(path: Path, scenario: Scenario) -> None:
-    """Checks that span fields: msgspec validates each field, these relate several."""
-    if scenario.sim.physics_hz % scenario.sim.control_hz:
-        raise ScenarioError(
-            f"{path}: `$.sim.physics_hz` ({scenario.sim.physics_hz}) must be a multiple of "
-            f"`$.sim.control_hz` ({scenario.sim.control_hz})"
-        )
-    for i, obstacle in enumerate(scenario.obstacles):
-        has_rect = obstacle.width_m > 0 and obstacle.height_m > 0
-        has_poly = len(obstacle.vertices) >= 3
-        if has_rect == has_poly:
-            raise ScenarioError(
-                f"{path}: `$.obstacles[{i}]` needs either width_m and height_m > 0 "
-                f"or at least 3 vertices (not both)"
-            )
-        if has_poly and not _is_convex_polygon(obstacle.vertices):
-            raise ScenarioError(
-                f"{path}: `$.obstacles[{i}].vertices` must list a convex polygon with non-zero "
-                f"area, vertex after vertex around it"
-            )
-
-
-def _is_convex_polygon(vertices: list[tuple[float, float]]) -> bool:
-    """Every turn the same way round (straight runs allowed), once round, non-zero area.
-
-    The simulator would silently replace anything else by its convex hull.
+    ``load`` and ``loads`` call it; a Scenario built in code (``msgspec.convert``) is not
+    checked until it is passed here.
     """
-    n = len(vertices)
-    turns: list[float] = []
-    twice_area = 0.0
-    for k in range(n):
-        (ax, ay), (bx, by), (cx, cy) = vertices[k], vertices[(k + 1) % n], vertices[(k + 2) % n]
-        e1, e2 = (bx - ax, by - ay), (cx - bx, cy - by)
-        if e1 == (0.0, 0.0):
-            return False  # a repeated vertex
-        turns.append(math.atan2(e1[0] * e2[1] - e1[1] * e2[0], e1[0] * e2[0] + e1[1] * e2[1]))
-        twice_area += ax * by - bx * ay
-    same_way = all(t >= 0.0 for t in turns) or all(t <= 0.0 for t in turns)
-    once_round = abs(abs(sum(turns)) - 2.0 * math.pi) < 1e-6
-    return same_way and once_round and abs(twice_area) > 1e-9
+    problem = scenario_checks.first_problem(scenario)
+    if problem is not None:
+        raise ScenarioError(f"{source}: {problem}")
+    return scenario

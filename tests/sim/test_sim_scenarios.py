@@ -212,9 +212,9 @@ def test_the_valid_template_itself_loads(tmp_path: Path) -> None:
 
 def test_a_convex_polygon_in_either_order_loads(tmp_path: Path) -> None:
     path = tmp_path / "poly.toml"
-    for vertices in (
-        "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]",
-        "[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]",
+    for vertices in (  # off the route, clear of the start
+        "[[10.0, 0.0], [11.0, 0.0], [11.0, 1.0]]",
+        "[[10.0, 0.0], [11.0, 1.0], [11.0, 0.0]]",
     ):
         path.write_text(VALID + f"\n[[obstacles]]\nvertices = {vertices}\n", encoding="utf-8")
         assert len(load(str(path)).obstacles[0].vertices) == 3

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -17,7 +18,7 @@ import pytest
 
 import sim.world as world_module
 from bus_schemas import messages as m
-from bus_schemas.scenario import Scenario, load
+from bus_schemas.scenario import Scenario, ScenarioError, checked, load
 from sim.world import World
 
 # The readings are the contract's messages; what the simulator stamps on them means nothing here.
@@ -32,7 +33,10 @@ SPEED_UP_LAG_M = SPEED_MPS**2 / (2 * 0.6 * 9.81)
 
 
 def make_scenario(**tables: Any) -> Scenario:
-    """The paper's start (box at the origin, robots at their postures), no obstacles, overridden."""
+    """The paper's start (box at the origin, robots at their postures), no obstacles, overridden.
+
+    Checked as a scenario file is (bus_schemas/scenario_checks.py): every world a test builds
+    is one the launcher would accept."""
     base: dict[str, Any] = {
         "name": "test",
         "truck": {"x_m": 5.0, "y_m": 15.0},
@@ -42,7 +46,7 @@ def make_scenario(**tables: Any) -> Scenario:
             "pusher_r": {"x_m": -0.55, "y_m": -0.6},
         },
     }
-    return msgspec.convert(_merged(base, tables), Scenario)
+    return checked(msgspec.convert(_merged(base, tables), Scenario), "make_scenario")
 
 
 def _merged(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -297,22 +301,29 @@ def test_goal_is_the_box_centre_within_goal_distance_of_the_truck() -> None:
     far = World(make_scenario(), seed=0)
     assert far.distance_to_goal_m() == pytest.approx(math.hypot(5.0, 15.0))
     assert not far.goal_reached()
-    near = World(make_scenario(truck={"x_m": 0.6, "y_m": 0.7}), seed=0)
+    # No world starts delivered (the scenario checks refuse it): the truck drives to the box.
+    # In 10 s at -1 m/s in y it comes from (x, 10.7) to (x, 0.7).
+    near = World(make_scenario(truck={"x_m": 0.6, "y_m": 10.7, "vy_mps": -1.0}), seed=0)
+    assert not near.goal_reached()
+    run(near, 10.0)
     assert near.distance_to_goal_m() == pytest.approx(math.hypot(0.6, 0.7))
     assert near.goal_reached()
-    assert not World(make_scenario(truck={"x_m": 0.8, "y_m": 0.7}), seed=0).goal_reached()
+    beside = World(make_scenario(truck={"x_m": 0.8, "y_m": 10.7, "vy_mps": -1.0}), seed=0)
+    run(beside, 10.0)
+    assert beside.distance_to_goal_m() == pytest.approx(math.hypot(0.8, 0.7))
+    assert not beside.goal_reached()
 
 
 def test_obstacle_polygons_are_the_world_frame_corners() -> None:
-    rotated = {"x_m": 2.0, "y_m": 1.0, "width_m": 2.0, "height_m": 1.0, "theta_rad": math.pi / 2}
+    rotated = {"x_m": 2.0, "y_m": 4.0, "width_m": 2.0, "height_m": 1.0, "theta_rad": math.pi / 2}
     triangle = {"vertices": [[5.0, 0.0], [6.0, 0.0], [5.0, 1.0]]}
     world = World(make_scenario(obstacles=[rotated, triangle]), seed=0)
     first, second = world.obstacle_polygons()
     assert sorted((round(x, 9), round(y, 9)) for x, y in first) == [
-        (1.5, 0.0),
-        (1.5, 2.0),
-        (2.5, 0.0),
-        (2.5, 2.0),
+        (1.5, 3.0),
+        (1.5, 5.0),
+        (2.5, 3.0),
+        (2.5, 5.0),
     ]
     assert sorted(second) == [(5.0, 0.0), (5.0, 1.0), (6.0, 0.0)]
 
@@ -357,17 +368,23 @@ def test_lidar_sees_obstacles_only() -> None:
 def test_lidar_culling_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
     """Casting only the rays that can meet an obstacle gives what casting every ray gives."""
     obstacles = [square(3.0, 1.0, 0.8), {"vertices": [[-2.0, -2.0], [2.0, -2.5], [0.0, -3.0]]}]
-    poses = [
+    # The box and the pushers out of the way (the lidar does not see them): the watcher's
+    # poses are a grid round the obstacles, those that would start on an obstacle left out.
+    box = {"x_m": -8.0, "y_m": 8.0}
+    pushers = {"pusher_l": {"x_m": -8.55, "y_m": 8.6}, "pusher_r": {"x_m": -8.55, "y_m": 7.4}}
+    worlds = []
+    for x, y, theta in [
         (x * 0.7, y * 0.9, t * 0.8) for x in range(-3, 6) for y in range(-3, 4) for t in (0, 3)
-    ]
+    ]:
+        robots = {**pushers, "watcher": {"x_m": x, "y_m": y, "theta_rad": theta}}
+        with contextlib.suppress(ScenarioError):
+            worlds.append(make_scenario(box=box, robots=robots, obstacles=obstacles))
+    # Of 2 × 63 poses 2 × 6 start on an obstacle; 2 × 9 of the rest lie inside an obstacle's
+    # bounding circle, where culling casts every ray.
+    assert len(worlds) == 2 * 57
 
     def scans() -> list[list[float]]:
-        out = []
-        for x, y, theta in poses:
-            robots = {"watcher": {"x_m": x, "y_m": y, "theta_rad": theta}}
-            world = World(make_scenario(robots=robots, obstacles=obstacles), seed=0)
-            out.append(world.lidar("watcher", H).ranges_m)
-        return out
+        return [World(scenario, seed=0).lidar("watcher", H).ranges_m for scenario in worlds]
 
     culled = scans()
     monkeypatch.setattr(World, "_lidar_candidates", lambda self, *_: set(range(72)))

@@ -1,0 +1,207 @@
+"""What a scenario must satisfy beyond each field's own bounds: the checks that relate fields.
+
+msgspec checks every field on decode (type, bounds); these look at the world as a whole and
+yield each problem as one line naming the field path and what was expected, in the order a
+user should fix them (a malformed obstacle before where it stands). ``scenario.load`` reports
+the first, prefixed with the file.
+
+* **Rates**: the physics rate is a multiple of the control rate, and fine enough that a robot at
+  its top speed moves at most half its radius per physics step (pymunk has no continuous
+  collision detection: a faster robot passes through a thin obstacle or another robot).
+* **Hardware**: the axle (the distance between the drive wheels) is at most the robot's
+  diameter.
+* **Obstacles**: a rectangle with both sides > 0, or a convex polygon of at least 3 vertices.
+  Obstacles may overlap each other: a wall or an L-shaped obstacle is built from pieces (pymunk
+  takes only convex polygons), and static shapes do not collide with each other.
+* **Placement at the start**: robots are circles of ``robot.radius_m``, the box, the truck and
+  obstacles are polygons. No robot overlaps another robot, the box, the truck or an obstacle;
+  the box overlaps neither the truck nor an obstacle; no obstacle overlaps the truck. Touching
+  is allowed (the pushers start touching the box's rear edge): an overlap is deeper than
+  ``TOUCH_TOLERANCE_M``. The truck is intangible in the physics, but a box or robot starting
+  on it is not a transport, and an obstacle on it makes the goal unreachable.
+* **Goal**: the box's centre starts further than ``sim.goal_distance_m`` from the truck's
+  centre; otherwise the run is "delivered" at 0 s.
+
+The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
+from bus_schemas.overlap import (
+    Point,
+    circle_polygon_depth,
+    circles_depth,
+    polygons_depth,
+)
+
+if TYPE_CHECKING:
+    from bus_schemas.scenario import ObstacleSpec, Scenario
+
+# Shapes may touch: floating-point arithmetic on the start poses (the pushers at x = -0.55 with
+# radius 0.15 against the box's rear edge at -0.4) leaves overlaps of ~1e-16 m.
+TOUCH_TOLERANCE_M = 1e-6
+# A robot at its top speed moves at most this fraction of its radius per physics step.
+MAX_STEP_PER_RADIUS = 0.5
+
+
+def first_problem(scenario: Scenario) -> str | None:
+    """The first problem of :func:`problems`, or None when the scenario is sound."""
+    return next(problems(scenario), None)
+
+
+def problems(scenario: Scenario) -> Iterator[str]:
+    yield from _rates(scenario)
+    yield from _hardware(scenario)
+    yield from _obstacle_shapes(scenario.obstacles)
+    yield from _placement(scenario)
+    yield from _goal(scenario)
+
+
+# ---------------------------------------------------------------------- rates and hardware
+
+
+def _rates(scenario: Scenario) -> Iterator[str]:
+    sim, robot = scenario.sim, scenario.robot
+    if sim.physics_hz % sim.control_hz:
+        yield (
+            f"`$.sim.physics_hz` ({sim.physics_hz}) must be a multiple of "
+            f"`$.sim.control_hz` ({sim.control_hz})"
+        )
+    top_speed = robot.wheel_radius_m * robot.phi_max_radps
+    needed_hz = top_speed / (MAX_STEP_PER_RADIUS * robot.radius_m)
+    if sim.physics_hz < needed_hz:
+        yield (
+            f"`$.sim.physics_hz` ({sim.physics_hz}) is too coarse for the robots' top speed "
+            f"({top_speed:.3g} m/s = `$.robot.wheel_radius_m` × `$.robot.phi_max_radps`): "
+            f"expected at least {math.ceil(needed_hz)} Hz, so that a robot moves at most half "
+            f"its radius ({robot.radius_m:g} m) per physics step"
+        )
+
+
+def _hardware(scenario: Scenario) -> Iterator[str]:
+    robot = scenario.robot
+    if robot.axle_m > 2.0 * robot.radius_m:
+        yield (
+            f"`$.robot.axle_m` ({robot.axle_m:g}) must be at most the robot's diameter, "
+            f"2 × `$.robot.radius_m` = {2.0 * robot.radius_m:g} m: the wheels are on the robot"
+        )
+
+
+# ---------------------------------------------------------------------- obstacles
+
+
+def _obstacle_shapes(obstacles: Sequence[ObstacleSpec]) -> Iterator[str]:
+    for i, obstacle in enumerate(obstacles):
+        has_rect = obstacle.width_m > 0 and obstacle.height_m > 0
+        has_poly = len(obstacle.vertices) >= 3
+        if has_rect == has_poly:
+            yield (
+                f"`$.obstacles[{i}]` needs either width_m and height_m > 0 "
+                f"or at least 3 vertices (not both)"
+            )
+        elif has_poly and not is_convex_polygon(obstacle.vertices):
+            yield (
+                f"`$.obstacles[{i}].vertices` must list a convex polygon with non-zero "
+                f"area, vertex after vertex around it"
+            )
+
+
+def is_convex_polygon(vertices: Sequence[tuple[float, float]]) -> bool:
+    """Every turn the same way round (straight runs allowed), once round, non-zero area.
+
+    The simulator would silently replace anything else by its convex hull.
+    """
+    n = len(vertices)
+    turns: list[float] = []
+    twice_area = 0.0
+    for k in range(n):
+        (ax, ay), (bx, by), (cx, cy) = vertices[k], vertices[(k + 1) % n], vertices[(k + 2) % n]
+        e1, e2 = (bx - ax, by - ay), (cx - bx, cy - by)
+        if e1 == (0.0, 0.0):
+            return False  # a repeated vertex
+        turns.append(math.atan2(e1[0] * e2[1] - e1[1] * e2[0], e1[0] * e2[0] + e1[1] * e2[1]))
+        twice_area += ax * by - bx * ay
+    same_way = all(t >= 0.0 for t in turns) or all(t <= 0.0 for t in turns)
+    once_round = abs(abs(sum(turns)) - 2.0 * math.pi) < 1e-6
+    return same_way and once_round and abs(twice_area) > 1e-9
+
+
+# ---------------------------------------------------------------------- placement
+
+
+class Body(NamedTuple):
+    """A shape of the world at the start: a circle (``radius_m`` > 0) or a polygon."""
+
+    path: str  # where it is in the file, e.g. "$.robots.pusher_l"
+    centre: Point
+    radius_m: float = 0.0
+    polygon: Sequence[Point] = ()
+
+
+def depth(a: Body, b: Body) -> float:
+    """How deep ``a`` and ``b`` overlap (> 0), touch (0) or are apart (< 0): see overlap.py."""
+    if a.radius_m > 0.0 and b.radius_m > 0.0:
+        return circles_depth(a.centre, a.radius_m, b.centre, b.radius_m)
+    if a.radius_m > 0.0:
+        return circle_polygon_depth(a.centre, a.radius_m, b.polygon)
+    if b.radius_m > 0.0:
+        return circle_polygon_depth(b.centre, b.radius_m, a.polygon)
+    return polygons_depth(a.polygon, b.polygon)
+
+
+def _robots(scenario: Scenario) -> list[Body]:
+    starts, radius = scenario.robots, scenario.robot.radius_m
+    return [
+        Body(f"$.robots.{name}", (pose.x_m, pose.y_m), radius)
+        for name, pose in (
+            ("watcher", starts.watcher),
+            ("pusher_l", starts.pusher_l),
+            ("pusher_r", starts.pusher_r),
+        )
+    ]
+
+
+def _placement(scenario: Scenario) -> Iterator[str]:
+    robots = _robots(scenario)
+    box = Body("$.box", (scenario.box.x_m, scenario.box.y_m), polygon=scenario.box.corners())
+    truck = scenario.truck
+    on_truck = Body("$.truck", (truck.x_m, truck.y_m), polygon=truck.corners())
+    obstacles = [
+        Body(f"$.obstacles[{i}]", (spec.x_m, spec.y_m), polygon=spec.polygon())
+        for i, spec in enumerate(scenario.obstacles)
+    ]
+    apart = f"robots are circles of `$.robot.radius_m` ({scenario.robot.radius_m:g} m)"
+    rules: list[tuple[Sequence[Body], Sequence[Body], str]] = [
+        (robots, robots, f"the robots to start apart ({apart})"),
+        (robots, [box], f"the robots to start outside the box ({apart}; touching is fine)"),
+        ([box, *robots], [on_truck], "nothing to start on the truck"),
+        ([box, *robots], obstacles, "the start to be clear of every obstacle"),
+        (obstacles, [on_truck], "the truck to be clear of obstacles, or the box cannot reach it"),
+    ]
+    for group_a, group_b, expected in rules:
+        for a, b in _pairs(group_a, group_b):
+            overlap = depth(a, b)
+            if overlap > TOUCH_TOLERANCE_M:
+                yield f"`{a.path}` overlaps `{b.path}` by {overlap:.3g} m: expected {expected}"
+
+
+def _pairs(a: Sequence[Body], b: Sequence[Body]) -> Iterator[tuple[Body, Body]]:
+    """Every pair of a body of ``a`` and one of ``b``; each unordered pair once if a is b."""
+    for i, first in enumerate(a):
+        for second in b[i + 1 :] if a is b else b:
+            yield first, second
+
+
+def _goal(scenario: Scenario) -> Iterator[str]:
+    box, truck, goal = scenario.box, scenario.truck, scenario.sim.goal_distance_m
+    distance = math.hypot(truck.x_m - box.x_m, truck.y_m - box.y_m)
+    if distance <= goal:
+        yield (
+            f"`$.box` starts {distance:.3g} m from the truck's centre, within "
+            f"`$.sim.goal_distance_m` ({goal:g} m): expected it to start outside the goal "
+            f"radius (the run would end delivered at 0 s)"
+        )
