@@ -20,8 +20,39 @@ SCHEMA_PREFIX = "pushwatch."
 _ENCODER = msgspec.json.Encoder()
 
 
+class EncodeError(ValueError):
+    """A message that no receiver would accept: a number that is not finite, out of bounds."""
+
+
 def encode(msg: m.Struct) -> bytes:
-    return _ENCODER.encode(msg)
+    """The message's JSON, validated as every receiver will validate it.
+
+    msgspec writes NaN and ±inf as ``null`` and checks the ``Annotated`` bounds only when it
+    decodes, so a Struct holding a NaN, an inf or an absurd magnitude encodes without a word.
+    The payload is therefore decoded once with the type's own validating decoder (the one
+    receivers use) before it leaves: a message that is published is one that every receiver
+    accepts. That costs one decode per message (benchmarks/bench_encode.py: ~1-3 µs each,
+    a few per cent of a tick); the alternatives measured were slower or checked less.
+    Raises :class:`EncodeError` naming the type and the field path.
+    """
+    payload = _ENCODER.encode(msg)
+    try:
+        decoder(type(msg)).decode(payload)
+    except msgspec.ValidationError as err:
+        raise EncodeError(_refusal(type(msg), str(err))) from None
+    return payload
+
+
+def _refusal(kind: type[m.Struct], reason: str) -> str:
+    """``LidarScan `$.ranges_m[3]`: not a finite number (NaN or inf)`` from msgspec's words.
+
+    No field of a message is optional, so the only way a ``null`` gets into the JSON is a
+    float that is NaN or infinite.
+    """
+    what, _, path = reason.partition(" - at ")
+    if what.endswith("got `null`"):
+        what = "not a finite number (NaN or inf)"
+    return f"refusing to encode {kind.__name__} {path or '`$`'}: {what}"
 
 
 @cache

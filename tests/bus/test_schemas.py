@@ -71,9 +71,10 @@ def test_decoder_rejects_malformed_payloads(payload: bytes) -> None:
 
 
 def test_nan_never_decodes_as_a_number() -> None:
+    # codec.encode refuses it (tests/bus/test_encode.py); a foreign publisher may not.
     bad = m.WheelCommand(header=H, robot="a", phi_l_radps=float("nan"), phi_r_radps=0.0)
     with pytest.raises(msgspec.ValidationError):
-        codec.decode(m.WheelCommand, codec.encode(bad))
+        codec.decode(m.WheelCommand, msgspec.json.encode(bad))
 
 
 def test_messages_are_frozen_and_keyword_only() -> None:
