@@ -15,7 +15,8 @@ from msgspec import Meta
 
 # Finite, bounded numbers: a decoder built from these rejects NaN/inf (JSON has neither) and
 # absurd magnitudes, so nothing out of range ever reaches the strategy or the physics.
-Metres = Annotated[float, Meta(ge=-1.0e6, le=1.0e6)]
+METRES_MAX = 1.0e6  # no coordinate on the bus is further out than this
+Metres = Annotated[float, Meta(ge=-METRES_MAX, le=METRES_MAX)]
 Range = Annotated[float, Meta(ge=0.0, le=1.0e6)]
 Angle = Annotated[float, Meta(ge=-1.0e3, le=1.0e3)]
 Speed = Annotated[float, Meta(ge=-1.0e4, le=1.0e4)]

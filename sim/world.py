@@ -31,6 +31,7 @@ from pymunk._chipmunk_cffi import lib as _chipmunk
 from bus_schemas.geometry import wrap_angle
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
 from bus_schemas.messages import (
+    METRES_MAX,
     BoxSensing,
     Header,
     LidarScan,
@@ -281,6 +282,11 @@ class World:
         self._install_contact_callbacks()
         self._rays = _RayCaster(self._space)
         self._box_shape_cp = self._box_shape._shape  # what _RayCaster.first reports for the box
+        self._watched_bodies: tuple[tuple[str, object], ...] = (
+            ("box", self._box_body._body),
+            *((drive.name, drive.body._body) for drive in self._drives),
+            ("truck", self._truck._body),
+        )  # for divergence(): chipmunk's own bodies
 
         sensors = scenario.sensors
         n = sensors.lidar_rays
@@ -606,6 +612,24 @@ class World:
 
     def goal_reached(self) -> bool:
         return self.distance_to_goal_m() <= self.scenario.sim.goal_distance_m
+
+    def divergence(self) -> str | None:
+        """What has left the numbers the bus can carry, or None: a body whose position is not
+        finite or beyond the messages' ±METRES_MAX, or whose angle is not finite.
+
+        A diverged solver (a body given an infinite impulse: the 1e-300 kg box that the
+        scenario bounds now refuse) turns poses into NaN, and the messages built from them
+        could not be published. Asked every tick, so it reads the 5 bodies through chipmunk
+        directly, as pre_step does (~1.6 µs against ~4.6 µs through pymunk's properties).
+        """
+        for name, body in self._watched_bodies:
+            position = _chipmunk.cpBodyGetPosition(body)
+            x, y, angle = position.x, position.y, _chipmunk.cpBodyGetAngle(body)
+            if not (abs(x) <= METRES_MAX and abs(y) <= METRES_MAX):  # NaN fails both
+                return f"the {name}'s position is ({x:.6g}, {y:.6g})"
+            if not math.isfinite(angle):
+                return f"the {name}'s angle is {angle}"
+        return None
 
     def obstacle_polygons(self) -> list[list[tuple[float, float]]]:
         """World-frame vertices (counter-clockwise) of every obstacle, in scenario order."""

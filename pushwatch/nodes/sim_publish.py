@@ -24,6 +24,9 @@ class SimPublisher:
         self.world = world
         self.scenario = scenario
         self.deviation = DeviationTracker()
+        # The box's distance to the truck on the last truth published: the verdict's final
+        # distance, which stays finite when the run ends because the physics diverged.
+        self.distance_to_goal_m = world.distance_to_goal_m()
 
     def world_description(self) -> None:
         """The static world, for recorders and viewers (agents never read it)."""
@@ -92,6 +95,7 @@ class SimPublisher:
             (truth.box.x_m, truth.box.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m)
         )
         key = self.keys.truth
+        distance = self.world.distance_to_goal_m()
         self.out.put(
             key,
             m.GroundTruth(
@@ -101,6 +105,7 @@ class SimPublisher:
                 truck=truth.truck,
                 robots=truth.robots,
                 deviation_m=self.deviation.current_m,
-                distance_to_goal_m=self.world.distance_to_goal_m(),
+                distance_to_goal_m=distance,
             ),
         )
+        self.distance_to_goal_m = distance

@@ -7,6 +7,10 @@ clock (realtime), applies them and advances the physics by one control period.
 This module is the shell: wiring, the tick loop and the verdict. When a tick may advance and
 which command drives a robot is the clock policy (sim_clock.py: lockstep waits for every live
 agent, realtime for the wall clock); what goes on the bus each tick is sim_publish.py.
+
+Nothing that no receiver would accept is published (``codec.encode`` validates): when the
+physics diverges (a pose no longer finite, ``World.divergence``) the run ends there, with a
+verdict saying so, before the tick's messages are built.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
+from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
 from bus_schemas.scenario import Scenario, ScenarioError, load
@@ -169,10 +174,18 @@ class Simulator:
         while True:
             tick = self.world.tick
             self.commands.current_tick = tick
+            diverged = self.world.divergence()
+            if diverged is not None:  # NaN is never published: the run ends with a verdict
+                reason = f"physics diverged at tick {tick}: {diverged}"
+                break
             if self.nemesis is not None:  # before the tick: who is there to see it is settled
                 await self.nemesis.at(self.stamp_ns / 1e9, tick)
                 self.report_losses()
-            self.publish.tick(self.opts.clock)
+            try:
+                self.publish.tick(self.opts.clock)
+            except codec.EncodeError as err:  # anything else no receiver would accept
+                reason = f"tick {tick} could not be published: {err}"
+                break
             if self.world.goal_reached():
                 success, reason = True, "box delivered to the truck"
                 break
@@ -197,7 +210,7 @@ class Simulator:
             reason=reason,
             scenario=self.opts.scenario.name,
             sim_time_s=self.stamp_ns / 1e9,
-            final_distance_m=self.world.distance_to_goal_m(),
+            final_distance_m=self.publish.distance_to_goal_m,  # as last published: finite
             mean_deviation_m=self.publish.deviation.mean_m,
             max_deviation_m=self.publish.deviation.max_m,
             obstacle_collisions=self.world.obstacle_collisions,

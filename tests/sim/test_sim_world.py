@@ -220,6 +220,31 @@ def test_box_contact_begins_and_ends() -> None:
     assert not world.truth().robots[1].box_contact
 
 
+@pytest.mark.parametrize(
+    "tables",
+    [
+        {"box": {"mass_kg": 0.1}},
+        {"box": {"mass_kg": 10000.0}},
+        {"robot": {"mass_kg": 0.5}},
+        {"robot": {"mass_kg": 1000.0}},
+        {"box": {"mass_kg": 0.1}, "robot": {"mass_kg": 1000.0}},  # the largest mass ratios
+        {"box": {"mass_kg": 10000.0}, "robot": {"mass_kg": 0.5}},
+        {"box": {"ground_mu": 2.0, "friction": 2.0}, "robot": {"traction_mu": 2.0}},
+        {"box": {"ground_mu": 0.0, "friction": 0.0}, "robot": {"traction_mu": 0.0}},
+    ],
+    ids=str,
+)
+def test_the_physics_stays_finite_at_the_ends_of_the_bounds(tables: dict[str, Any]) -> None:
+    """The scenario bounds (bus_schemas/scenario.py) keep the solver finite: the extremes of
+    masses and friction push for 5 s and every body is still where the bus can say it is."""
+    world = World(make_scenario(**tables), seed=0)
+    push(world)
+    world.set_wheels("watcher", PHI_MAX, PHI_MAX)
+    for _ in range(50):
+        world.advance()
+        assert world.divergence() is None
+
+
 # ---------------------------------------------------------------------- wheel limits
 
 
