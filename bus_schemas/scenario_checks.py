@@ -174,7 +174,7 @@ def _placement(scenario: Scenario) -> Iterator[str]:
         Body(f"$.obstacles[{i}]", (spec.x_m, spec.y_m), polygon=spec.polygon())
         for i, spec in enumerate(scenario.obstacles)
     ]
-    apart = f"robots are circles of `$.robot.radius_m` ({scenario.robot.radius_m:g} m)"
+    apart = f"robots are circles of radius `$.robot.radius_m` = {scenario.robot.radius_m:g} m"
     rules: list[tuple[Sequence[Body], Sequence[Body], str]] = [
         (robots, robots, f"the robots to start apart ({apart})"),
         (robots, [box], f"the robots to start outside the box ({apart}; touching is fine)"),

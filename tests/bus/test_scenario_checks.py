@@ -90,7 +90,7 @@ def test_overlapping_pushers_are_refused(tmp_path: Path) -> None:
     message = refusal(tmp_path, moved(VALID, "robots.pusher_r", -0.55, 0.5))
     assert "`$.robots.pusher_l` overlaps `$.robots.pusher_r` by 0.2 m" in message
     assert "expected the robots to start apart" in message
-    assert "`$.robot.radius_m` (0.15 m)" in message
+    assert "robots are circles of radius `$.robot.radius_m` = 0.15 m" in message
 
 
 def test_the_truck_on_the_box_is_refused(tmp_path: Path) -> None:
