@@ -15,7 +15,8 @@ from msgspec import Meta
 
 # Finite, bounded numbers: a decoder built from these rejects NaN/inf (JSON has neither) and
 # absurd magnitudes, so nothing out of range ever reaches the strategy or the physics.
-Metres = Annotated[float, Meta(ge=-1.0e6, le=1.0e6)]
+METRES_MAX = 1.0e6  # no coordinate on the bus is further out than this
+Metres = Annotated[float, Meta(ge=-METRES_MAX, le=METRES_MAX)]
 Range = Annotated[float, Meta(ge=0.0, le=1.0e6)]
 Angle = Annotated[float, Meta(ge=-1.0e3, le=1.0e3)]
 Speed = Annotated[float, Meta(ge=-1.0e4, le=1.0e4)]
@@ -26,6 +27,8 @@ ModeName = Annotated[str, Meta(max_length=32)]
 
 MAX_RAYS = 4096
 MAX_POINTS = 20000
+MAX_OBSTACLES = 1024  # a WorldDescription's polygons, hence a scenario's obstacles
+MAX_POLYGON_VERTICES = 1024
 
 
 class Struct(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -150,14 +153,14 @@ class GroundTruth(Message, frozen=True, kw_only=True):
 
 
 class Polygon(Struct, frozen=True, kw_only=True):
-    vertices: Annotated[list[Point], Meta(max_length=1024)]
+    vertices: Annotated[list[Point], Meta(max_length=MAX_POLYGON_VERTICES)]
 
 
 class WorldDescription(Message, frozen=True, kw_only=True):
     """The static world (published once at start, for recorders and viewers only)."""
 
     scenario: Name
-    obstacles: Annotated[list[Polygon], Meta(max_length=1024)]
+    obstacles: Annotated[list[Polygon], Meta(max_length=MAX_OBSTACLES)]
     box_width_m: Range
     box_depth_m: Range
     truck_width_m: Range

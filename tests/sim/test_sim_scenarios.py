@@ -11,7 +11,7 @@ import pytest
 from bus_schemas.geometry import box_corners
 from bus_schemas.scenario import Scenario, ScenarioError, builtin_names, load
 from sim.metrics import point_polygon_distance, polygon_distance
-from sim.world import World, obstacle_vertices
+from sim.world import World
 
 SHIPPED = builtin_names()
 REQUIRED = {
@@ -35,7 +35,7 @@ def scenario_file(name: str) -> Path:
 
 
 def polygons(scenario: Scenario) -> list[list[tuple[float, float]]]:
-    return [obstacle_vertices(spec) for spec in scenario.obstacles]
+    return [spec.polygon() for spec in scenario.obstacles]
 
 
 def test_the_required_scenarios_are_shipped() -> None:
@@ -212,9 +212,9 @@ def test_the_valid_template_itself_loads(tmp_path: Path) -> None:
 
 def test_a_convex_polygon_in_either_order_loads(tmp_path: Path) -> None:
     path = tmp_path / "poly.toml"
-    for vertices in (
-        "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]",
-        "[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]",
+    for vertices in (  # off the route, clear of the start
+        "[[10.0, 0.0], [11.0, 0.0], [11.0, 1.0]]",
+        "[[10.0, 0.0], [11.0, 1.0], [11.0, 0.0]]",
     ):
         path.write_text(VALID + f"\n[[obstacles]]\nvertices = {vertices}\n", encoding="utf-8")
         assert len(load(str(path)).obstacles[0].vertices) == 3
