@@ -18,6 +18,11 @@ open chunk, still in memory) is missing. :func:`~pushwatch.recording.mcap_recove
 rebuilds a fully indexed file from what is on disk. Neither SIGKILL nor a crash of Python loses
 data that the OS already has; surviving a power cut as well would need an fsync per chunk, which
 this module does not do.
+
+A write the stream refuses (a full disk, EIO, ...) leaves the writer *broken*: the file holds
+the records before the failing one and perhaps part of it, which is what ``recover`` reads. From
+then on every call raises :class:`WriterBroken` (nothing more is compressed or written, and no
+summary is written over a data section with a hole in it).
 """
 
 from __future__ import annotations
@@ -64,6 +69,14 @@ _MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, entr
 _UNARMED = -1  # chunk deadline before the chunk's first message has set it
 _MAX_ID = 0xFFFF  # schema and channel ids are uint16 in MCAP
 _BIG_ENDIAN = sys.byteorder == "big"
+
+
+class WriterBroken(RuntimeError):
+    """An earlier write to the stream failed; the writer takes nothing more. ``cause`` is why."""
+
+    def __init__(self, cause: BaseException) -> None:
+        super().__init__(f"an earlier write failed: {cause}")
+        self.cause = cause
 
 
 def _library_name() -> str:
@@ -115,8 +128,9 @@ class _ChunkedWriter:
         self._start_ns = 0
         self._end_ns = 0
         self._finished = False
+        self._broken: BaseException | None = None  # the write that failed, see WriterBroken
         self._write(_MAGIC + _record_bytes(Header(profile="", library=_library_name())))
-        self._out.flush()
+        self._flush()
 
     # --- registration and metadata: written outside chunks, flushed at once (crash safety)
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -213,6 +227,7 @@ class _ChunkedWriter:
         self._deadline_ns = _UNARMED
         if not self._buf:
             return
+        self._check_open()
         used = [slot for slot in self._slots if slot.index]
         start_ns = min(min(slot.index[0::2]) for slot in used)
         end_ns = max(max(slot.index[0::2]) for slot in used)
@@ -266,7 +281,7 @@ class _ChunkedWriter:
         """Close the open chunk (if any) and flush: everything so far survives a crash."""
         self._check_open()
         self.close_chunk()
-        self._out.flush()
+        self._flush()
 
     def close_chunk_if_older(self, now_ns: int) -> bool:
         """Close the open chunk if it has been open past its deadline (for an idle timer)."""
@@ -276,9 +291,12 @@ class _ChunkedWriter:
         return False
 
     def finish(self) -> None:
-        """Close the open chunk and write the data end, the summary and the footer."""
+        """Close the open chunk and write the data end, the summary and the footer.
+
+        Raises :class:`WriterBroken` after a failed write: the file stays unfinished."""
         if self._finished:
             return
+        self._check_open()
         self.close_chunk()
         self._write(_record_bytes(DataEnd(data_section_crc=0)))
         summary_start = self._pos
@@ -293,7 +311,7 @@ class _ChunkedWriter:
             summary_crc=crc,
         )
         self._write(summary + _record_bytes(footer) + _MAGIC)
-        self._out.flush()
+        self._flush()
         self._finished = True
 
     def _summary(self, summary_start: int) -> tuple[bytes, int]:
@@ -343,21 +361,39 @@ class _ChunkedWriter:
     def bytes_written(self) -> int:
         return self._pos
 
+    @property
+    def broken(self) -> BaseException | None:
+        """The error of the write that failed, or None."""
+        return self._broken
+
     def _check_open(self) -> None:
+        if self._broken is not None:
+            raise WriterBroken(self._broken)
         if self._finished:
             raise RuntimeError("the recording is finished")
 
     def _write_now(self, data: bytes) -> None:
         self._write(data)
-        self._out.flush()
+        self._flush()
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
-        while view:
-            # A raw (unbuffered) stream may take only part of it (None: nothing, try again).
-            written = self._out.write(view)
-            view = view[written or 0 :]
+        try:
+            while view:
+                # A raw (unbuffered) stream may take only part of it (None: nothing, try again).
+                written = self._out.write(view)
+                view = view[written or 0 :]
+        except Exception as err:  # OSError (ENOSPC, EIO, ...) or a closed stream's ValueError
+            self._broken = err
+            raise
         self._pos += len(data)
+
+    def _flush(self) -> None:
+        try:
+            self._out.flush()
+        except Exception as err:
+            self._broken = err
+            raise
 
 
 def _initial_position(stream: IO[bytes]) -> int:

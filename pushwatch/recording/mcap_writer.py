@@ -12,7 +12,7 @@ from types import TracebackType
 from typing import IO, Any
 
 from bus_schemas import codec
-from pushwatch.recording.mcap_chunked import _ChunkedWriter, _Slot
+from pushwatch.recording.mcap_chunked import WriterBroken, _ChunkedWriter, _Slot
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -20,6 +20,7 @@ __all__ = [
     "MESSAGE_ENCODING",
     "SCHEMA_ENCODING",
     "RecordingWriter",
+    "WriterBroken",
 ]
 
 MESSAGE_ENCODING = "json"
@@ -39,8 +40,11 @@ class RecordingWriter:
     """Writes bus messages to MCAP: one channel per key, one JSON Schema per message type.
 
     Not thread-safe: the recorder must call it from one thread (or under one lock). The stream
-    is not closed by :meth:`finish`. Call :meth:`close_chunk_if_older` from an idle timer if the
-    bus can go quiet, so an open chunk does not wait for the next message to be written.
+    is not closed by :meth:`finish`. A write the stream refuses (a full disk, ...) raises, and
+    from then on every call raises :class:`WriterBroken`: the file stays unfinished, readable up
+    to its last complete chunk, and ``recover`` rebuilds it. Call :meth:`close_chunk_if_older`
+    from an idle timer if the bus can go quiet, so an open chunk does not wait for the next
+    message to be written.
     """
 
     def __init__(
@@ -127,6 +131,11 @@ class RecordingWriter:
     @property
     def message_count(self) -> int:
         return self._writer.message_count
+
+    @property
+    def broken(self) -> BaseException | None:
+        """Why the writer takes nothing more (the write that failed), or None."""
+        return self._writer.broken
 
     @property
     def bytes_written(self) -> int:

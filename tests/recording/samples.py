@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import io
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,3 +118,47 @@ def record_bytes(messages: Iterable[Sent], *, chunk_size: int = 4096) -> bytes:
     write_messages(writer, messages)
     writer.finish()
     return stream.getvalue()
+
+
+def corrupt_chunk(path: Path, which: int = 1) -> int:
+    """Flip bytes inside the compressed records of chunk ``which`` (file order) of a finished
+    recording, leaving its framing and the summary intact. Returns the chunk's offset."""
+    from mcap.reader import make_reader  # tests may import mcap; product code may not
+
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    chunks = sorted(summary.chunk_indexes, key=lambda index: index.chunk_start_offset)
+    chunk = chunks[which]
+    data = bytearray(path.read_bytes())
+    end = chunk.chunk_start_offset + chunk.chunk_length
+    for at in range(end - 40, end - 10):  # the tail of its zstd frame
+        data[at] ^= 0x5A
+    path.write_bytes(bytes(data))
+    return int(chunk.chunk_start_offset)
+
+
+class FailingRaw(io.RawIOBase):
+    """A file that fills up: it takes ``capacity`` bytes (the last write only in part), then
+    every write raises ENOSPC, as a full disk does. ``data`` is what reached the "disk"."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.data = bytearray()
+        self.writes = 0  # calls that reached the raw file, failed ones included
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, b: object) -> int:
+        self.writes += 1
+        view = memoryview(b).cast("B")  # type: ignore[arg-type]
+        room = self.capacity - len(self.data)
+        if room <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        taken = min(room, len(view))
+        self.data += view[:taken]
+        return taken
+
+    def tell(self) -> int:
+        return len(self.data)
