@@ -11,6 +11,8 @@
 - :mod:`~pushwatch.recording.seqcheck`: loss, duplicates, reordering from header ``seq``.
 - :mod:`~pushwatch.recording.inspect`: the per-channel report, as a table or JSON.
 - :mod:`~pushwatch.recording.commands`: ``info`` and ``recover`` CLI entry points.
+- :mod:`~pushwatch.recording.destination`: may a recording be written at a path? (checked
+  before any process starts).
 """
 
 from pushwatch.recording.commands import info_command, recover_command
