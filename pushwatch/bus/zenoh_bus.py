@@ -289,6 +289,10 @@ class Bus:
         """A liveliness token: it vanishes for everyone when this process dies, however it dies."""
         self._keep.append(self._session.liveliness().declare_token(key))
 
+    def router_count(self) -> int:
+        """Routers this session is linked to now (0 while its link to the router is down)."""
+        return len(list(self._session.info.routers_zid()))
+
     async def query_alive(self, key_expr: str, timeout_s: float = 1.0) -> set[str]:
         """The keys of the liveliness tokens present now (a query, in a worker thread)."""
 

@@ -5,9 +5,21 @@
 subscription's own thread, as soon as they are taken from Zenoh (no hop to the event loop);
 the writer is not thread-safe, so every use of it holds :attr:`Recorder.lock`.
 
-On SIGINT/SIGTERM, or once the run's summary has arrived, the file is finished (summary and
-indexes). After a SIGKILL it is readable up to its last complete chunk (at most ~1 s is lost)
-and ``pushwatch recover`` rebuilds the indexes.
+The recording ends, always with one line on stderr saying why, and the exit code:
+
+- **0**, the file finished (summary and indexes): the run's summary has arrived, or SIGINT /
+  SIGTERM, or the launcher is gone;
+- **1**, the file finished, but the run was lost: the simulator (once seen) or the router has
+  been gone for ``--lost-timeout-s`` (default 10 s, see :data:`DEFAULT_LOST_TIMEOUT_S`);
+- **2**, bad input (an unusable path, a fault plan that does not load, an unreachable router):
+  nothing was recorded;
+- **3**, a write failed (a full disk, an I/O error): recording stopped at the first failure,
+  the file is left unfinished, readable up to its last complete chunk, and ``pushwatch
+  recover`` rebuilds it. The recorder says so on ``events/recorder`` (kind
+  ``recording_failed``) before it exits, so that the launcher's report gives the reason.
+
+After a SIGKILL the file is readable up to its last complete chunk (at most ~1 s is lost) and
+``pushwatch recover`` rebuilds the indexes.
 """
 
 from __future__ import annotations
@@ -15,28 +27,50 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import errno
 import importlib.metadata
+import os
 import platform
+import signal
 import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import msgspec
 
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import SIMULATOR, RunKeys
 from bus_schemas.messages import Count
 from pushwatch.bus import process
-from pushwatch.bus.zenoh_bus import open_bus
-from pushwatch.recording.mcap_writer import RecordingWriter
+from pushwatch.bus.outbox import Outbox
+from pushwatch.bus.zenoh_bus import Bus, open_bus
+from pushwatch.recording.destination import DestinationError, check_destination
+from pushwatch.recording.mcap_writer import RecordingWriter, WriterBroken
 from pushwatch.viz.scene import SceneStream, scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 RECORDER = "recorder"
 CHUNK_TIMER_S = 0.5
 LINGER_AFTER_SUMMARY_S = 0.5
+PRESENCE_POLL_S = 0.5  # how often the recorder looks whether the router and the simulator are there
+# How long the simulator (once seen) or the router may be gone before the recording ends. It must
+# outlast a link blip: another process's token vanishes for everyone whose link to the router is
+# down, and comes back only once both links are up again. After a 3 s outage of the router Zenoh's
+# client reconnects on its retry schedule (1 s, then doubling up to 4 s: tries at 1, 3, 7 s), so
+# the token is back ~7 s after it vanished (measured: a router down 3.0 s, the token gone 7.0 s).
+# 10 s leaves 3 s for a loaded machine on top; a dead simulator still ends the recording within
+# 10.5 s. A deployment with a longer retry period or blips sets --lost-timeout-s.
+DEFAULT_LOST_TIMEOUT_S = 10.0
+FAILED_EVENT = "recording_failed"  # the Event kind on events/recorder when a write failed
+EVENT_FLUSH_S = 0.2  # for that event to leave before the session closes
+
+EXIT_FINISHED = 0
+EXIT_RUN_LOST = 1
+EXIT_BAD_INPUT = 2
+EXIT_RECORDING_FAILED = 3
 PACKAGES = ("pushwatch", "eclipse-zenoh", "pymunk", "msgspec", "mcap", "numpy")
 
 
@@ -95,17 +129,23 @@ class Recorder:
     summary_seen: asyncio.Event = field(default_factory=asyncio.Event)
     scene: SceneStream | None = None  # the derived Foxglove 3D view; None: not written
     closed: bool = False
-    # on_batch may run on another thread than the loop: then summary_seen is set through it
+    # on_batch may run on another thread than the loop: then the events are set through it
     loop: asyncio.AbstractEventLoop | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)  # held for every writer call
+    # The error that stopped the recording (a write the file refused), and its event.
+    failure: BaseException | None = None
+    failed: asyncio.Event = field(default_factory=asyncio.Event)
 
     def on_batch(self, batch: list[tuple[str, bytes]]) -> None:
         """Record a burst as received now (any thread). The hot path: the stamp is decoded
         inline and only the few keys that the scene or the end of the run depend on get a
-        second look."""
+        second look. A write that fails stops the recording (:meth:`_fail`), never the bus."""
         with self.lock:
             if not self.closed:
-                self._write_batch(batch)
+                try:
+                    self._write_batch(batch)
+                except Exception as err:  # the file takes no more: ENOSPC, EIO, ...
+                    self._fail(err)
 
     def _write_batch(self, batch: list[tuple[str, bytes]]) -> None:
         now = time.time_ns()
@@ -122,15 +162,22 @@ class Recorder:
                 if self.scene is not None:
                     self.write_scene(key, payload, now)
                 if key == self.summary_key:
-                    self._summary_arrived()
+                    self._notify(self.summary_seen)
         self.received += len(batch)
 
-    def _summary_arrived(self) -> None:
+    def _fail(self, err: BaseException) -> None:
+        """Under the lock: nothing more is written (the writer refuses it anyway), and the loop
+        learns that the recording has failed."""
+        self.failure = err.cause if isinstance(err, WriterBroken) else err
+        self.closed = True
+        self._notify(self.failed)
+
+    def _notify(self, event: asyncio.Event) -> None:
         if self.loop is None:
-            self.summary_seen.set()
+            event.set()
             return
         with contextlib.suppress(RuntimeError):  # the loop is closed: nobody is waiting
-            self.loop.call_soon_threadsafe(self.summary_seen.set)
+            self.loop.call_soon_threadsafe(event.set)
 
     def _special_keys(self) -> frozenset[str]:
         if self.scene is None:
@@ -141,7 +188,8 @@ class Recorder:
     def write_scene(self, key: str, payload: bytes, now_ns: int) -> None:
         """Write the SceneUpdate that ``key``/``payload`` completes, if any (same log time).
 
-        The view must never cost the recording: if building it fails, it is switched off.
+        The view must never cost the recording: if building it fails, it is switched off. A
+        write that fails is the recording's failure, not the view's: it is raised.
         """
         assert self.scene is not None
         try:
@@ -152,6 +200,8 @@ class Recorder:
                 self.writer.add_channel(
                     scene_topic, schema_name=SCENE_SCHEMA_NAME, schema_data=scene_schema_bytes()
                 )
+        except (OSError, WriterBroken):
+            raise
         except Exception as err:  # a bug in the view: keep recording the bus without it
             self.scene = None
             print(
@@ -166,12 +216,95 @@ class Recorder:
             await asyncio.sleep(CHUNK_TIMER_S)
             with self.lock:
                 if not self.closed:
-                    self.writer.close_chunk_if_older(time.time_ns())
+                    try:
+                        self.writer.close_chunk_if_older(time.time_ns())
+                    except Exception as err:
+                        self._fail(err)
 
     def close(self) -> None:
         """No more writes: whatever arrives from now on is dropped (the file is finished next)."""
         with self.lock:
             self.closed = True
+
+    def finish(self) -> BaseException | None:
+        """No more writes, and the file's summary and indexes, unless a write failed before
+        (then the file stays as it is: unfinished, what ``recover`` reads). Returns the
+        failure, if any, this one included."""
+        with self.lock:
+            self.closed = True
+            if self.failure is None:
+                try:
+                    self.writer.finish()
+                except Exception as err:
+                    self._fail(err)
+            return self.failure
+
+
+@dataclass
+class Presence:
+    """Is the run still there? The simulator's liveliness token and the session's router.
+
+    Each counts as gone only once it has been there (the recorder may start long before the
+    simulator), and comes back when it reappears: a blip shorter than ``timeout_s`` ends
+    nothing. :meth:`lost` says why the recording should end, once either has been gone that
+    long (the router first: when it goes, the simulator's token goes with it).
+    """
+
+    timeout_s: float
+    sim_gone_since: float | None = None
+    router_gone_since: float | None = None
+    sim_seen: bool = False
+    router_seen: bool = False
+
+    def on_sim(self, alive: bool, now: float) -> None:
+        if alive:
+            self.sim_seen, self.sim_gone_since = True, None
+        elif self.sim_seen and self.sim_gone_since is None:
+            self.sim_gone_since = now
+
+    def on_routers(self, count: int, now: float) -> None:
+        if count > 0:
+            self.router_seen, self.router_gone_since = True, None
+        elif self.router_seen and self.router_gone_since is None:
+            self.router_gone_since = now
+
+    def lost(self, now: float) -> str | None:
+        router, sim = self.router_gone_since, self.sim_gone_since
+        if router is not None and now - router >= self.timeout_s:
+            return f"the router has been unreachable for {now - router:.1f} s"
+        if sim is not None and now - sim >= self.timeout_s:
+            return f"the simulator has been gone for {now - sim:.1f} s, with no run summary"
+        return None
+
+
+@dataclass
+class Ending:
+    """Why the recording ends: the first reason given wins."""
+
+    reason: str | None = None
+    code: int = EXIT_FINISHED
+    event: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def end(self, reason: str, code: int) -> None:
+        if self.reason is None:
+            self.reason, self.code = reason, code
+        self.event.set()
+
+
+@dataclass
+class Result:
+    """What ``pushwatch record`` prints on stderr (one line) and exits with."""
+
+    code: int = EXIT_FINISHED
+    line: str | None = None
+
+
+def describe_failure(err: BaseException) -> str:
+    """A failed write in a few words: ``No space left on device (ENOSPC)``."""
+    if isinstance(err, OSError) and err.errno is not None:
+        name = errno.errorcode.get(err.errno, str(err.errno))
+        return f"{err.strerror or err} ({name})"
+    return f"{type(err).__name__}: {err}"
 
 
 def run_metadata(args: argparse.Namespace) -> dict[str, dict[str, str]]:
@@ -199,27 +332,122 @@ def _read_scenario(name_or_path: str) -> str:
         return f"# unreadable: {err}"
 
 
-async def serve(args: argparse.Namespace) -> None:
+def _open_recording(path: Path, args: argparse.Namespace) -> tuple[IO[bytes], RecordingWriter]:
+    stream = path.open("wb")
+    try:
+        return stream, RecordingWriter(stream, metadata=run_metadata(args))
+    except BaseException:
+        with contextlib.suppress(OSError):
+            stream.close()
+        raise
+
+
+async def serve(args: argparse.Namespace, result: Result) -> None:
+    """Record until the run ends (:class:`Ending`), then finish the file and fill ``result``."""
+    # process.run installs its own SIGINT/SIGTERM handlers when its tasks first run; ours,
+    # below, replace them so that the line can name the signal. (Should they ever come later,
+    # a signal still stops the process through process.run and the line says "stopped".)
+    await asyncio.sleep(0)
     keys = RunKeys(args.run_id)
     loop = asyncio.get_running_loop()
     path = Path(args.output)
     # The bus first: an unreachable router must not leave an empty file behind.
-    with (
-        open_bus(process.bus_config(args), loop) as bus,
-        path.open("wb") as stream,
-        RecordingWriter(stream, metadata=run_metadata(args)) as writer,
-    ):
-        recorder = Recorder(writer, keys.summary, scene=SceneStream(keys), loop=loop)
-        for expr in args.keys or ["**"]:
-            bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch)
-        bus.declare_alive(keys.alive(RECORDER))  # only now: the sim waits for this
-        timer = asyncio.ensure_future(recorder.close_idle_chunks())
+    with open_bus(process.bus_config(args), loop) as bus:
         try:
-            await recorder.summary_seen.wait()
-            await asyncio.sleep(LINGER_AFTER_SUMMARY_S)
+            stream, writer = _open_recording(path, args)
+        except (OSError, WriterBroken) as err:
+            cause = err.cause if isinstance(err, WriterBroken) else err
+            why = describe_failure(cause)
+            result.code = EXIT_RECORDING_FAILED
+            result.line = f"{path}: recording failed before it started: {why}"
+            await _say_failed(bus, keys, why)
+            return
+        recorder = Recorder(writer, keys.summary, scene=SceneStream(keys), loop=loop)
+        ending = Ending()
+        failure: BaseException | None = None
+        try:
+            await _record(bus, keys, args, recorder, ending)
         finally:
-            timer.cancel()
-            recorder.close()  # the file is finished next: later arrivals are not ours
+            failure = recorder.finish()
+            try:
+                stream.close()
+            except OSError as err:  # the buffer's last bytes did not fit either
+                failure = failure or err
+            result.code, result.line = _outcome(path, recorder, ending, failure, args)
+        if failure is not None:
+            await _say_failed(bus, keys, describe_failure(failure))
+
+
+async def _record(
+    bus: Bus, keys: RunKeys, args: argparse.Namespace, recorder: Recorder, ending: Ending
+) -> None:
+    loop = asyncio.get_running_loop()
+    presence = Presence(args.lost_timeout_s)
+    bus.watch_alive(keys.alive(SIMULATOR), lambda _key, up: presence.on_sim(up, time.monotonic()))
+    for expr in args.keys or ["**"]:
+        bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch)
+    bus.declare_alive(keys.alive(RECORDER))  # only now: the sim waits for this
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, ending.end, f"stopped by {sig.name}", EXIT_FINISHED)
+
+    async def until_summary() -> None:
+        await recorder.summary_seen.wait()
+        await asyncio.sleep(LINGER_AFTER_SUMMARY_S)
+        ending.end("the run ended", EXIT_FINISHED)
+
+    async def until_failed() -> None:
+        await recorder.failed.wait()
+        ending.end("a write failed", EXIT_RECORDING_FAILED)
+
+    async def until_lost() -> None:
+        while True:
+            now = time.monotonic()
+            presence.on_routers(bus.router_count(), now)
+            why = presence.lost(now)
+            if why is not None:
+                ending.end(why, EXIT_RUN_LOST)
+                return
+            await asyncio.sleep(PRESENCE_POLL_S)
+
+    tasks = [
+        asyncio.ensure_future(job)
+        for job in (recorder.close_idle_chunks(), until_summary(), until_failed(), until_lost())
+    ]
+    try:
+        await ending.event.wait()
+    finally:
+        for task in tasks:
+            task.cancel()
+
+
+def _outcome(
+    path: Path,
+    recorder: Recorder,
+    ending: Ending,
+    failure: BaseException | None,
+    args: argparse.Namespace,
+) -> tuple[int, str]:
+    if failure is not None:
+        return EXIT_RECORDING_FAILED, (
+            f"{path}: recording failed: {describe_failure(failure)}; "
+            "the file is readable up to its last complete chunk "
+            f"(`pushwatch recover {path}` rebuilds it)"
+        )
+    reason, code = ending.reason, ending.code
+    if recorder.summary_seen.is_set():
+        reason, code = "the run ended", EXIT_FINISHED
+    elif reason is None:  # cancelled from outside: process.run saw its launcher go, or a signal
+        gone = args.parent_pid is not None and os.getppid() != args.parent_pid
+        reason = "the launcher is gone" if gone else "stopped"
+    count = recorder.writer.message_count
+    return code, f"{path}: finished, {count} message{'' if count == 1 else 's'}; {reason}"
+
+
+async def _say_failed(bus: Bus, keys: RunKeys, why: str) -> None:
+    """Tell the launcher why (best effort: an ACL may not let the recorder publish)."""
+    with contextlib.suppress(Exception):
+        Outbox(bus, RECORDER).event(keys.events(RECORDER), 0, 0, FAILED_EVENT, why)
+        await asyncio.sleep(EVENT_FLUSH_S)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -231,6 +459,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--scenario", help="scenario name or file, stored in the metadata")
     parser.add_argument("--meta", action="append", metavar="NAME=VALUE", help="extra run metadata")
+    parser.add_argument(
+        "--lost-timeout-s", type=_positive_seconds, default=DEFAULT_LOST_TIMEOUT_S,
+        metavar="S",
+        help="end the recording (exit 1) once the simulator, after it was seen, or the router "
+        f"has been gone this long (default {DEFAULT_LOST_TIMEOUT_S:g}: longer than a link blip "
+        "and Zenoh's reconnect)",
+    )  # fmt: skip
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError("must be > 0 seconds")
+    return value
 
 
 def main(args: argparse.Namespace) -> int:
@@ -241,10 +486,16 @@ def main(args: argparse.Namespace) -> int:
             load(args.faults)  # a plan recorded as metadata must be one that loads
         except FaultPlanError as err:
             print(f"pushwatch record: {err}", file=sys.stderr)
-            return 2
+            return EXIT_BAD_INPUT
     try:
-        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        print(f"pushwatch record: cannot create {args.output}: {err.strerror}", file=sys.stderr)
-        return 2
-    return process.run(lambda: serve(args), args.parent_pid)
+        check_destination(args.output)
+    except DestinationError as err:
+        print(f"pushwatch record: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result = Result()
+    code = process.run(lambda: serve(args, result), args.parent_pid)
+    if code != 0:  # the bus could not be opened (one line already), or an interrupt
+        return code
+    if result.line is not None:
+        print(f"pushwatch record: {result.line}", file=sys.stderr)
+    return result.code

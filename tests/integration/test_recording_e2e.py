@@ -166,6 +166,10 @@ def test_a_signalled_recorder_leaves_a_finalized_file(
             proc.kill()
     assert is_indexed(path)
     assert sum(1 for _ in iter_messages(path)) == sent
+    assert proc.stderr is not None
+    assert proc.stderr.read().decode().splitlines() == [
+        f"pushwatch record: {path}: finished, {sent} messages; stopped by {sig.name}"
+    ]
 
 
 def test_a_killed_recorder_leaves_a_file_recover_makes_whole(
