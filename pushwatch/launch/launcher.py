@@ -6,6 +6,12 @@ starts the simulator and the three agents as fresh interpreters (never forked af
 session exists), shows progress, and stops everything at the end or on Ctrl-C. Children run in
 their own sessions so the terminal's Ctrl-C reaches only the launcher, which then stops them in
 order; each child also exits by itself if the launcher dies.
+
+The recording is not the run: a recorder that stops before the run ends (a write failed, e.g. a
+full disk; it says why on ``events/recorder``) leaves the run going on, and the report says that
+the recording failed and why (``recording_error``); `pushwatch run` then exits 3
+(:data:`EXIT_RECORDING_FAILED`), whatever the verdict. A recording path no recorder could write
+is refused before anything starts (exit 2).
 """
 
 from __future__ import annotations
@@ -34,11 +40,17 @@ from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
 from pushwatch.launch.report import RunReport, encode_report
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
+from pushwatch.nodes.recorder import EXIT_RECORDING_FAILED, FAILED_EVENT, RECORDER
+from pushwatch.recording.destination import DestinationError, check_destination
 
 M = TypeVar("M", bound=m.Message)
 
 CHILD_EXIT_GRACE_S = 5.0
 KILL_GRACE_S = 2.0
+EXIT_DELIVERED = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+# EXIT_RECORDING_FAILED = 3 (from the recorder): the run's recording stopped before its end
 
 
 def free_loopback_endpoint() -> str:
@@ -112,6 +124,12 @@ class Team:
         child.wait(time.monotonic() + KILL_GRACE_S)
         self.children.remove(child)
         self.retired.append(child)
+
+    def retire(self, child: Child) -> None:
+        """A child whose end is no end of the run (the recorder): out of the team, figures kept."""
+        if child in self.children:
+            self.children.remove(child)
+            self.retired.append(child)
 
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
@@ -199,6 +217,7 @@ class Monitor:
     first_tick_at: float | None = None
     summary_at: float | None = None
     rejected: dict[str, int] = field(default_factory=dict)  # inbound messages refused, per process
+    recording_failed: str | None = None  # why, as the recorder said on events/recorder
 
     def on_truth(self, _key: str, payload: bytes) -> None:
         truth = _decoded(m.GroundTruth, payload)
@@ -220,6 +239,8 @@ class Monitor:
             self.first_tick_at = time.monotonic()
         elif event.kind == "rejected_messages" and event.detail.isdigit():
             self.rejected[event.source] = int(event.detail)
+        elif event.kind == FAILED_EVENT and event.source == RECORDER:
+            self.recording_failed = event.detail
 
     def on_summary(self, _key: str, payload: bytes) -> None:
         summary = _decoded(m.RunSummary, payload)
@@ -363,6 +384,7 @@ class Outcome:
     peak_rss_mb: dict[str, float | None]
     cpu_s: dict[str, float | None]
     rejected: dict[str, int]
+    recording_error: str | None = None  # why the recording stopped before the run's end
 
 
 async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
@@ -389,6 +411,8 @@ async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
                 await _children_exit(team, CHILD_EXIT_GRACE_S)
         finally:
             team.stop(CHILD_EXIT_GRACE_S if monitor.summary else 0.5)
+        recorder = next((c for c in [*team.children, *team.retired] if c.name == RECORDER), None)
+        recording_error = _recording_error(recorder, monitor)
     wall_s = time.monotonic() - started
     startup_s = None if monitor.first_tick_at is None else monitor.first_tick_at - started
     stepping_s = None
@@ -399,7 +423,28 @@ async def supervise(launch: Launch, scenario: Scenario) -> Outcome:
     rejected = dict(sorted(monitor.rejected.items()))
     if monitor.summary is not None:
         rejected["sim"] = monitor.summary.rejected_messages
-    return Outcome(monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected)
+    return Outcome(
+        monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected, recording_error
+    )
+
+
+def _recording_error(recorder: Child | None, monitor: Monitor) -> str | None:
+    """Why the recording failed, or None: the recorder's own word, else what its exit says.
+
+    A recorder that exited 0 finished its file (the run ended, or it was stopped, by the
+    launcher's SIGTERM); any other end left the file unfinished or short."""
+    if recorder is None:
+        return None
+    code = recorder.poll()
+    if code == 0 and monitor.recording_failed is None:
+        return None
+    if monitor.recording_failed is not None:
+        why = monitor.recording_failed
+    elif code is not None and code < 0:
+        why = f"the recorder was killed by {signal.Signals(-code).name}"
+    else:
+        why = f"the recorder exited with code {code}"
+    return f"{why}; the file is readable up to its last complete chunk (`pushwatch recover`)"
 
 
 async def _children_exit(team: Team, grace_s: float) -> None:
@@ -417,6 +462,9 @@ async def _wait_for_end(monitor: Monitor, team: Team, stop_requested: asyncio.Ev
         if stop_requested.is_set():
             return "interrupted by the user"
         dead = team.exited()
+        for child in [c for c in dead if c.name == RECORDER]:
+            team.retire(child)  # the run goes on without its recording (see _recording_error)
+            dead.remove(child)
         if dead:
             await asyncio.sleep(0.5)  # a summary may still be in flight
             if monitor.done.is_set():
@@ -455,6 +503,7 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
         cpu_s=outcome.cpu_s,
         rejected_messages=outcome.rejected,
         recording=None if launch.recording is None else str(launch.recording),
+        recording_error=outcome.recording_error,
     )
     summary = outcome.summary
     if summary is None:
@@ -485,12 +534,13 @@ def main(args: argparse.Namespace) -> int:
         spec = from_args(args)
     except RunSpecError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     return run(spec)
 
 
 def run(spec: RunSpec) -> int:
-    """One run, in this process as the launcher: 0 delivered, 1 failed, 2 bad input."""
+    """One run, in this process as the launcher: 0 delivered, 1 failed, 2 bad input, 3 the
+    recording failed (whatever the verdict: the report says both)."""
     from pushwatch.faults.plan import FaultPlanError
 
     try:
@@ -498,19 +548,27 @@ def run(spec: RunSpec) -> int:
         spec = with_fault_plan_checked(spec)
     except (ScenarioError, FaultPlanError) as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     launch = prepare(spec)
+    if launch.recording is not None:
+        try:
+            check_destination(spec.recording_path or launch.recording)  # as given: "dir/" too
+        except DestinationError as err:
+            print(f"pushwatch run: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     try:
         with open_router([launch.endpoint]):
             outcome = asyncio.run(supervise(launch, scenario))
     except BusError as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     report = report_of(outcome, launch)
     ProgressView.print_summary(msgspec.structs.asdict(report))
     if spec.json_report:
         print(encode_report(report), flush=True)
-    return 0 if report.success else 1
+    if report.recording_error is not None:
+        return EXIT_RECORDING_FAILED
+    return EXIT_DELIVERED if report.success else EXIT_FAILED
 
 
 __all__ = ["Launch", "add_arguments", "child_commands", "main", "report_of", "run"]

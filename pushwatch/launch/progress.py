@@ -60,9 +60,10 @@ class ProgressView:
     def print_summary(result: dict[str, object]) -> None:
         console = Console(stderr=False, highlight=False)
         ok = bool(result.get("success"))
-        table = Table(
-            title=f"pushwatch run: {'SUCCESS' if ok else 'FAILED'} — {result.get('reason')}"
-        )
+        title = f"pushwatch run: {'SUCCESS' if ok else 'FAILED'} — {result.get('reason')}"
+        if result.get("recording_error"):
+            title += " — the RECORDING FAILED (see recording_error)"
+        table = Table(title=title)
         table.add_column("figure")
         table.add_column("value", justify="right")
         for key, value in result.items():

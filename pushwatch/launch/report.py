@@ -48,6 +48,9 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     cpu_s: dict[str, float | None] = msgspec.field(default_factory=dict)  # per process, all lives
     rejected_messages: dict[str, int] = msgspec.field(default_factory=dict)  # per process
     recording: str | None = None  # the MCAP file written, None without the recorder
+    # Why the recording stopped before the run's end (a write failed, e.g. a full disk: the file is
+    # left readable up to its last complete chunk), None if it did not; `pushwatch run` exits 3.
+    recording_error: str | None = None
 
 
 _encoder = msgspec.json.Encoder()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -42,14 +43,17 @@ LINE_BEFORE = (
     '"pusher_r": 0.568107}, "rejected_messages": {"pusher_l": 0, "pusher_r": 0, "watcher": 0, '
     '"sim": 0}, "recording": null}'
 )
+# Keys added since, in order: a line of before decodes, and encodes as itself plus these.
+KEYS_ADDED = ["recording_error"]
+KEYS_NOW = [*KEYS_BEFORE, *KEYS_ADDED]
 
 
 def test_the_line_of_before_decodes_and_encodes_back_to_itself() -> None:
     report = decode_report(LINE_BEFORE)
     assert report.success is True and report.ticks == 450 and report.recording is None
     assert report.peak_rss_mb["pusher_l"] == 53.625 and report.rejected_messages["sim"] == 0
-    assert encode_report(report) == LINE_BEFORE
-    assert list(json.loads(encode_report(report))) == KEYS_BEFORE
+    assert encode_report(report) == LINE_BEFORE[:-1] + ', "recording_error": null}'
+    assert list(json.loads(encode_report(report))) == KEYS_NOW
 
 
 def test_a_report_round_trips() -> None:
@@ -132,7 +136,17 @@ def test_the_launcher_reports_the_verdict_and_its_own_figures() -> None:
         peak_rss_mb={"sim": 50.0, "watcher": None}, cpu_s={"sim": 0.5, "watcher": None},
         rejected_messages={"watcher": 0, "sim": 2}, recording="runs/x.mcap",
     )  # fmt: skip
-    assert list(json.loads(encode_report(report))) == KEYS_BEFORE
+    assert list(json.loads(encode_report(report))) == KEYS_NOW
+
+
+def test_a_failed_recording_is_reported_beside_the_verdict() -> None:
+    spec = RunSpec(scenario="paper_static")
+    launch = Launch(spec, "r1", "tcp/127.0.0.1:1", Path("runs/x.mcap"))
+    failed = dataclasses.replace(outcome(SUMMARY), recording_error="No space left (ENOSPC)")
+    report = report_of(failed, launch)
+    assert report.success is True and report.recording == "runs/x.mcap"
+    assert report.recording_error == "No space left (ENOSPC)"
+    assert report_of(outcome(SUMMARY), launch).recording_error is None
 
 
 def test_without_a_verdict_the_run_failed_and_every_key_is_still_there() -> None:
@@ -148,4 +162,4 @@ def test_without_a_verdict_the_run_failed_and_every_key_is_still_there() -> None
     assert report.final_distance_m is None and report.ticks is None and report.recording is None
     assert report.real_time_factor is None and report.ticks_per_s is None
     assert (report.obstacle_collisions, report.wheel_limit_violations) == (0, 0)
-    assert list(json.loads(encode_report(report))) == KEYS_BEFORE  # ticks, deterministic: null
+    assert list(json.loads(encode_report(report))) == KEYS_NOW  # ticks, deterministic: null
