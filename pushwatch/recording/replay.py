@@ -4,6 +4,12 @@ Messages go out in log-time order, paced so that their spacing is the recorded s
 by ``--rate``. Keys are moved to another run id by default (``<run-id>-replay``), so a replay
 never collides with a live run; ``--keep-keys`` publishes under the recorded keys instead.
 Derived channels that never were on the bus (e.g. ``/foxglove/scene``) are not published.
+
+A recording is read through once before anything is published (every chunk the selection needs
+is decompressed and checked): a corrupt or cut one is one line and exit 2, with nothing sent
+(half a run on the bus would be worse than none). Should the file change under a running replay
+(``--loop``) and a chunk then fail, the replay stops there, saying how many messages it sent
+(exit 1).
 """
 
 from __future__ import annotations
@@ -65,21 +71,30 @@ def retarget(topic: str, run_id: str | None) -> str:
     return f"{ROOT}/{run_id}/{rest}"
 
 
+def check_selection(sel: Selection, origin_ns: int) -> int:
+    """Read the selection through once, publishing nothing: how many messages it has, or
+    :class:`RecordingError` at the first corrupt chunk."""
+    return sum(1 for _ in selected(sel, origin_ns))
+
+
 async def replay_once(
     bus: Bus, sel: Selection, origin_ns: int, rate: float, run_id: str | None
 ) -> int:
     count = 0
     started = time.monotonic()
     first: int | None = None
-    for msg in selected(sel, origin_ns):
-        if first is None:
-            first = msg.log_time_ns
-        due = started + (msg.log_time_ns - first) / 1e9 / rate
-        wait = due - time.monotonic()
-        if wait > SLEEP_THRESHOLD_S:
-            await asyncio.sleep(wait)
-        bus.put(retarget(msg.topic, run_id), msg.payload)
-        count += 1
+    try:
+        for msg in selected(sel, origin_ns):
+            if first is None:
+                first = msg.log_time_ns
+            due = started + (msg.log_time_ns - first) / 1e9 / rate
+            wait = due - time.monotonic()
+            if wait > SLEEP_THRESHOLD_S:
+                await asyncio.sleep(wait)
+            bus.put(retarget(msg.topic, run_id), msg.payload)
+            count += 1
+    except RecordingError as err:  # checked before, so the file changed since
+        raise process.Failed(f"replay stopped after {count} messages: {err}") from None
     return count
 
 
@@ -131,8 +146,10 @@ def main(args: argparse.Namespace) -> int:
             print(f"pushwatch replay: {path} holds no messages", file=sys.stderr)
             return 2
         recorded_run = next((r for m in iter_messages(path) if (r := run_id_of(m.topic))), None)
+        sel = Selection(path, tuple(args.keys), args.start, args.end)
+        check_selection(sel, origin)
     except RecordingError as err:
-        print(f"pushwatch replay: {err}", file=sys.stderr)
+        print(f"pushwatch replay: {err}; nothing was published", file=sys.stderr)
         return 2
     run_id: str | None = None
     if not args.keep_keys:
@@ -141,5 +158,4 @@ def main(args: argparse.Namespace) -> int:
         except ValueError as err:
             print(f"pushwatch replay: {err}", file=sys.stderr)
             return 2
-    sel = Selection(path, tuple(args.keys), args.start, args.end)
     return process.run(lambda: serve(args, sel, origin, run_id), args.parent_pid)
