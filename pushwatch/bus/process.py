@@ -84,7 +84,8 @@ def _run_id(text: str) -> str:
 # How a node opens its bus: a session of its own (a process of its own, the default), or a Bus
 # over a session it shares with the other nodes of one process (the composed placement).
 BusOpener = Callable[[argparse.Namespace, asyncio.AbstractEventLoop], AbstractContextManager[Bus]]
-Body = Callable[[], Awaitable[None]]  # a node's whole life, once its configuration is read
+# A node's whole life, once its configuration is read; it may end with an exit code.
+Body = Callable[[], Awaitable[int | None]]
 
 
 def own_bus(
@@ -125,7 +126,7 @@ async def _wait_for_signal() -> None:
     raise Stop("signal")
 
 
-async def _supervise(body: Callable[[], Awaitable[None]], parent_pid: int | None) -> None:
+async def _supervise(body: Body, parent_pid: int | None) -> None:
     async def run_body() -> None:
         await body()
         raise Stop("done")
@@ -140,7 +141,7 @@ async def _supervise(body: Callable[[], Awaitable[None]], parent_pid: int | None
         pass
 
 
-def run(body: Callable[[], Awaitable[None]], parent_pid: int | None = None) -> int:
+def run(body: Body, parent_pid: int | None = None) -> int:
     """Run ``body`` until it returns, a signal arrives or the parent dies. Returns an exit code."""
     # Everything imported so far lives for the whole process: freeze it out of the collector,
     # so a full collection in the middle of a tick does not walk zenoh's, pymunk's and numpy's

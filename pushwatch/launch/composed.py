@@ -51,6 +51,10 @@ class Node:
     def done(self) -> bool:
         return self.task is None or self.task.done()
 
+    def poll(self) -> int | None:
+        """The node's exit status once it has ended, as a process's would read."""
+        return self.returncode if self.done() else None
+
 
 @dataclass
 class NodeTeam:
@@ -74,8 +78,7 @@ class NodeTeam:
         """The node's life, ending with the exit status its process would have had."""
         try:
             life = commands.body(commands.parse(argv), self._opener(node))
-            await life()
-            node.returncode = 0
+            node.returncode = await life() or 0
         except asyncio.CancelledError:
             node.returncode = KILLED
             raise
@@ -113,6 +116,12 @@ class NodeTeam:
             node.task.cancel()
         self.children.remove(node)
         self.retired.append(node)
+
+    def retire(self, node: Node) -> None:
+        """A node whose end is no end of the run (the recorder): out of the team, kept."""
+        if node in self.children:
+            self.children.remove(node)
+            self.retired.append(node)
 
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
