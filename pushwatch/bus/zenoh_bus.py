@@ -306,9 +306,15 @@ class Bus:
         its handlers (not even its own token vanishing) and nothing it puts leaves."""
         self._closed = True
         self._inbox.close()
-        self._end_bulk()
+        if self._owns_session:
+            self._end_bulk()
+        else:
+            # A pump waiting on a quiet subscription cannot be woken from here; it ends when the
+            # shared session closes. Its sink refuses what still comes (the node is finished).
+            self._stop_pumps.set()
         for entity in reversed(self._keep):
-            with contextlib.suppress(zenoh.ZError):
+            # RuntimeError: a bulk subscription its pump is still waiting on (see above).
+            with contextlib.suppress(zenoh.ZError, RuntimeError):
                 if isinstance(entity, zenoh.KeyExpr):
                     self._session.undeclare(entity)
                 else:

@@ -367,6 +367,8 @@ def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
     ]
     if launch.recording is not None:
         sim += ["--wait-for", "recorder"]  # nothing is published before the recorder listens
+    for name in spec.wait_for:
+        sim += ["--wait-for", name]
     # The simulator is a router too and the agents are its clients: every tick's sensors and
     # commands cross one link instead of two (sim -> router -> agent), and the launcher's
     # router no longer wakes for them. The recorder and the launcher stay on the launcher's

@@ -49,6 +49,9 @@ class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     listen: str | None = None  # the launcher's router endpoint; None: a free loopback port
     progress: bool = True  # the live display (on stderr, when it is a terminal)
     json_report: bool = False  # the RunReport as one JSON line, the last of stdout
+    # Processes outside the run (a viewer, a recorder or tool on another host) that must hold
+    # their liveliness token under the run's prefix before tick 0 is published.
+    wait_for: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         problem = _problem(self)
@@ -71,6 +74,11 @@ def _problem(spec: RunSpec) -> str | None:
         return f"seed must be a whole number, got {spec.seed!r}"
     if spec.clock not in CLOCKS:
         return f"clock must be one of {', '.join(CLOCKS)}, got {spec.clock!r}"
+    for name in spec.wait_for:
+        try:
+            check_chunk(name)
+        except ValueError as err:
+            return f"wait_for: {name!r}: {err}"
     if spec.placement not in PLACEMENTS:
         return f"placement must be one of {', '.join(PLACEMENTS)}, got {spec.placement!r}"
     rate = spec.rate
@@ -122,6 +130,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-progress", action="store_true", help="no live progress display")
     parser.add_argument(
+        "--wait-for",
+        action="append",
+        default=[],
+        type=_run_id,
+        metavar="PROCESS",
+        help="before tick 0, also wait for PROCESS's liveliness token under the run's prefix "
+        "(alive/PROCESS): a tool attached from outside sees the whole run (repeatable)",
+    )
+    parser.add_argument(
         "--faults", metavar="PLAN", help="fault plan (name or TOML file) injected into the run"
     )
     rec = parser.add_mutually_exclusive_group()
@@ -165,6 +182,7 @@ def from_args(args: argparse.Namespace) -> RunSpec:
         listen=args.listen or None,
         progress=not args.no_progress,
         json_report=args.json,
+        wait_for=tuple(args.wait_for),
     )
 
 
@@ -191,6 +209,7 @@ def to_argv(spec: RunSpec) -> list[str]:
         argv.append("--no-progress")
     if spec.json_report:
         argv.append("--json")
+    argv += [f"--wait-for={name}" for name in spec.wait_for]
     return argv
 
 

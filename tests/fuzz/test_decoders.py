@@ -229,6 +229,8 @@ async def flood(run_id: str, endpoint: str, launcher: subprocess.Popen[bytes]) -
         bus.subscribe(keys.clock, on_clock)
         bus.subscribe(keys.summary, on_summary)
         bystander.subscribe(f"{keys.prefix}/**", on_echo)
+        # Only now may the run start (it waits for this token): the flood covers it from tick 0.
+        bus.declare_alive(keys.alive(FLOODER))
         deadline = time.monotonic() + LIVE_TIMEOUT_S
         i = 0
         while not seen["summary"] and launcher.poll() is None and time.monotonic() < deadline:
@@ -250,10 +252,13 @@ async def flood(run_id: str, endpoint: str, launcher: subprocess.Popen[bytes]) -
     return seen
 
 
+FLOODER = "flooder"
+
+
 def live_run(run_id: str, endpoint: str) -> RunSpec:
     return RunSpec(
         scenario="paper_static", run_id=run_id, listen=endpoint, record=False, progress=False,
-        json_report=True,
+        json_report=True, wait_for=(FLOODER,),
     )  # fmt: skip
 
 
@@ -304,6 +309,7 @@ async def _junk_on(key: str, run_id: str, endpoint: str, launcher: subprocess.Po
     with ExitStack() as stack:
         bus = await _connect(stack, endpoint, timeout_s=20.0)
         bus.subscribe(keys.clock, lambda _k, _p: ticks.append(1))
+        bus.declare_alive(RunKeys(run_id).alive(FLOODER))  # the run starts now
         deadline = time.monotonic() + LIVE_TIMEOUT_S
         while len(ticks) < 20 and launcher.poll() is None and time.monotonic() < deadline:
             await asyncio.sleep(0.01)
