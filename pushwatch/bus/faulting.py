@@ -14,6 +14,9 @@ So they wait until their tick is settled for the receiver (``SETTLED_LAG_TICKS``
 tick it starts) and leave sorted by the message they are about: same run, same payloads. An
 event about a message that arrives after its tick was published (a frozen sender's backlog)
 leaves when the receiver is done, sorted with the rest: when it arrives depends on timing.
+When the receiver is done, only the events about messages a tick it began could use are
+published: whether a message meant for a tick after the run's last (the watcher's last
+perception) arrives before the run's end or after it is timing too.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ class FaultFilter:
         self._pending: dict[_PendingKey, tuple[str, int, int, str]] = {}
         self._late: dict[_PendingKey, tuple[str, int, int, str]] = {}  # published at the end
         self._published_through = -1  # the newest tick whose events have been published
+        self._begun = -1  # the newest tick this receiver began
         self._loop = loop
         self._prefix = prefix
         self._withheld: set[tuple[str, int]] = set()
@@ -87,11 +91,16 @@ class FaultFilter:
         for delay_s, d in receipt.later:
             self._loop.call_later(delay_s, d.payload[0], d.key, d.payload[1])
 
-    def advance(self, tick: int, *, catching_up: bool = False) -> None:
+    def advance(
+        self, tick: int, *, catching_up: bool = False, clock_tick: int | None = None
+    ) -> None:
         """The receiver starts ``tick``: hand on what was held until now, and publish the fault
         events of the ticks now settled. A receiver ``catching_up`` (it has seen a newer clock:
         a frozen one working off its backlog) has not yet heard everything of older ticks; its
         events wait until it has caught up."""
+        # An agent starts looking at tick k+1 as soon as it is done with k (a fault may settle
+        # it without its clock): it has begun k+1 only once the clock of k+1 is there.
+        self._begun = max(self._begun, tick if clock_tick is None else min(tick, clock_tick))
         if not catching_up:
             self._publish_settled(tick - SETTLED_LAG_TICKS)
         for d in self._inbox.advance(tick):
@@ -101,9 +110,14 @@ class FaultFilter:
             self._withheld = {(k, t) for k, t in self._withheld if t >= floor}
 
     def flush(self) -> None:
-        """Publish every fault event still waiting (the receiver is done)."""
+        """The receiver is done: publish the events still waiting about messages that a tick it
+        began could use (see the module's docstring); forget the others."""
         self._pending.update(self._late)
         self._late.clear()
+        used = self._inbox.consumed_at
+        self._pending = {
+            k: event for k, event in self._pending.items() if used(k[1], k[0]) <= self._begun
+        }
         self._publish_settled(None)
 
     def _publish_settled(self, up_to_tick: int | None) -> None:

@@ -136,4 +136,4 @@ class TickInputs:
         faults = self._bus.faults
         if faults is not None:
             behind = newest_clock_tick is not None and newest_clock_tick > tick
-            faults.advance(tick, catching_up=behind)
+            faults.advance(tick, catching_up=behind, clock_tick=newest_clock_tick)

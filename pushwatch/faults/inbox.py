@@ -141,6 +141,11 @@ class FaultInbox(Generic[P]):
             self._queue.hold(_held(due, d))
         return ()
 
+    def consumed_at(self, rel: str, tick: int) -> int:
+        """The receiver's tick that uses the message of (``rel``, ``tick``): a pusher decides
+        tick k from the perception and partner state of k-1 (``consume_lag``)."""
+        return tick + self._lag(rel)
+
     def _lag(self, rel: str) -> int:
         found = self._lag_of.get(rel)
         if found is None:
