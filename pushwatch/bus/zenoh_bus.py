@@ -174,6 +174,7 @@ def _pump(
     sink: Sink,
     declare: Callable[[str], None],
     stop: threading.Event,
+    on_idle: Callable[[], None] | None = None,
 ) -> None:
     """A bulk subscription's thread: wait for a sample, take all that are queued, hand them to
     ``sink`` (on this thread: the batch is written while its bytes are still in the cache).
@@ -212,6 +213,8 @@ def _pump(
             _deliver(sink, batch)
             batch = []
             if sample is None:
+                if on_idle is not None:
+                    on_idle()
                 time.sleep(BULK_NAP_S)
                 sample = try_recv()
     except zenoh.ZError:
@@ -325,7 +328,9 @@ class Bus:
                 pub.undeclare()  # type: ignore[no-untyped-call]
         self._publishers.clear()
 
-    def subscribe_bulk(self, key_expr: str, sink: Sink) -> None:
+    def subscribe_bulk(
+        self, key_expr: str, sink: Sink, on_idle: Callable[[], None] | None = None
+    ) -> None:
         """``sink(batch)`` with every burst of samples, in arrival order, on a thread of its own
         (not the event loop: ``sink`` must do its own locking). For a recorder at hundreds of
         thousands of messages per second.
@@ -334,13 +339,14 @@ class Bus:
         a slow sink slows the sender (congestion control BLOCK) and nothing is dropped. The
         subscription's thread drains the queue in bursts, holding the GIL for a whole burst
         instead of taking it once per sample as a Python callback does. It ends when the bus
-        is closed.
+        is closed. ``on_idle()`` (on that thread) each time it has handed on everything queued:
+        whatever reached the session before that is in the sink.
         """
         sub = self._session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY))
         self._keep.append(sub)
         pump = threading.Thread(
             target=_pump,
-            args=(sub, sink, self._declare_key, self._stop_pumps),
+            args=(sub, sink, self._declare_key, self._stop_pumps, on_idle),
             name="pushwatch-bulk",
             daemon=True,
         )

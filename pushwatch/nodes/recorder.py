@@ -55,6 +55,9 @@ from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 RECORDER = "recorder"
 CHUNK_TIMER_S = 0.5
+# After the run's summary the recorder waits for the others to leave — their last events (fault
+# counts, rejections) come after the summary — and for its own queue to be written; at most
+# this long (a process that never leaves, or one of another run's tools on the same prefix).
 LINGER_AFTER_SUMMARY_S = 0.5
 PRESENCE_POLL_S = 0.5  # how often the recorder looks whether the router and the simulator are there
 # How long the simulator (once seen) or the router may be gone before the recording ends. It must
@@ -278,6 +281,25 @@ class Presence:
         return None
 
 
+POLL_AFTER_SUMMARY_S = 0.005
+
+
+@dataclass
+class Others:
+    """The other processes of the run that hold a liveliness token (not this recorder)."""
+
+    own_key: str
+    alive: set[str] = field(default_factory=set)
+
+    def on_alive(self, key: str, up: bool) -> None:
+        if key == self.own_key:
+            return
+        if up:
+            self.alive.add(key)
+        else:
+            self.alive.discard(key)
+
+
 @dataclass
 class Ending:
     """Why the recording ends: the first reason given wins."""
@@ -399,15 +421,25 @@ async def _record(
     loop = asyncio.get_running_loop()
     presence = Presence(args.lost_timeout_s)
     bus.watch_alive(keys.alive(SIMULATOR), lambda _key, up: presence.on_sim(up, time.monotonic()))
+    others = Others(keys.alive(RECORDER))
+    bus.watch_alive(keys.all_alive, others.on_alive)
+    written = threading.Event()  # set by the pump each time it has written all it had
     for expr in args.keys or ["**"]:
-        bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch)
+        bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch, on_idle=written.set)
     bus.declare_alive(keys.alive(RECORDER))  # only now: the sim waits for this
     for sig in (signal.SIGINT, signal.SIGTERM) if own_signals else ():
         loop.add_signal_handler(sig, ending.end, f"stopped by {sig.name}", EXIT_FINISHED)
 
     async def until_summary() -> None:
         await recorder.summary_seen.wait()
-        await asyncio.sleep(LINGER_AFTER_SUMMARY_S)
+        deadline = loop.time() + LINGER_AFTER_SUMMARY_S
+        # Everyone else gone: what they sent before their token vanished is on its way or in
+        # the queue; once the pump has been idle after that, it is all written.
+        while others.alive and loop.time() < deadline:
+            await asyncio.sleep(POLL_AFTER_SUMMARY_S)
+        written.clear()
+        while not written.is_set() and loop.time() < deadline:
+            await asyncio.sleep(POLL_AFTER_SUMMARY_S)
         ending.end("the run ended", EXIT_FINISHED)
 
     async def until_failed() -> None:
