@@ -12,13 +12,19 @@ from pushwatch.bus.zenoh_bus import Bus
 
 
 class Outbox:
-    """Headers and puts for one sender; every key's ``seq`` runs 0, 1, 2, ... without gaps."""
+    """Headers and puts for one sender; every key's ``seq`` runs 0, 1, 2, ... without gaps.
+
+    It keeps the last payload it put on each key, so that a message lost with a cut link can
+    be sent again as it was (:meth:`resend`): the same bytes, the same ``seq``; a receiver that
+    had it already sees a duplicate, which every tick buffer absorbs.
+    """
 
     def __init__(self, bus: Bus, sender: str) -> None:
         self._bus = bus
         self._sender = sender
         self._seq: dict[str, Sequencer] = {}
         self._burst: list[tuple[str, bytes]] | None = None
+        self._last: dict[str, bytes] = {}
 
     def header(self, key: str, tick: int, stamp_ns: int) -> m.Header:
         seq = self._seq.get(key)
@@ -33,10 +39,22 @@ class Outbox:
 
     def put(self, key: str, msg: m.Struct) -> None:
         payload = codec.encode(msg)
+        self._last[key] = payload
         if self._burst is None:
             self._bus.put(key, payload)
         else:
             self._burst.append((key, payload))
+
+    def resend(self, keys: tuple[str, ...]) -> None:
+        """Put the last message of each of ``keys`` again, in that order (never sent: skipped)."""
+        for key in keys:
+            payload = self._last.get(key)
+            if payload is None:
+                continue
+            if self._burst is None:
+                self._bus.put(key, payload)
+            else:
+                self._burst.append((key, payload))
 
     @contextmanager
     def burst(self) -> Iterator[None]:

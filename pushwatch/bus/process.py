@@ -14,6 +14,7 @@ import gc
 import os
 import signal
 import sys
+import time
 from collections.abc import Awaitable, Callable
 
 from bus_schemas.keys import PUSHERS, RunKeys, check_chunk
@@ -71,6 +72,39 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--connect-timeout-s", type=float, help=argparse.SUPPRESS)
+
+
+def positive_seconds(text: str) -> float:
+    """An option's duration in seconds: finite and > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 < value < 1e9:
+        raise argparse.ArgumentTypeError("must be > 0 s and finite")
+    return value
+
+
+class LinkNotice:
+    """One line on stderr when this process loses its link to the router, and one when it is
+    back (with how long it was down). Zenoh reconnects by itself; the process goes on meanwhile.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.down_since: float | None = None
+
+    def __call__(self, up: bool) -> None:
+        now = time.monotonic()
+        if not up and self.down_since is None:
+            self.down_since = now
+            print(f"pushwatch {self.name}: link to the router lost; reconnecting", file=sys.stderr)
+        elif up and self.down_since is not None:
+            down_s, self.down_since = now - self.down_since, None
+            print(
+                f"pushwatch {self.name}: link to the router back after {down_s:.2f} s",
+                file=sys.stderr,
+            )
 
 
 def _run_id(text: str) -> str:

@@ -25,6 +25,7 @@ from pushwatch.bus.faulting import FaultFilter
 
 Handler = Callable[[str, bytes], None]
 LivelinessHandler = Callable[[str, bool], None]
+LinkHandler = Callable[[bool], None]
 Mode = Literal["client", "peer", "router"]
 
 zenoh.init_log_from_env_or("error")
@@ -46,18 +47,30 @@ class BusConfig:
     extra: dict[str, object] = field(default_factory=dict)  # Zenoh config path -> JSON value
 
 
+# How a process that lost its router link gets it back. Zenoh's client reconnects by itself, for
+# ever (its runtime restarts the client's connect loop when the session to the router closes),
+# sleeping `connect/retry` between attempts; the default (1 s, doubling up to 4 s) left a 3 s
+# blip unhealed for up to 7 s. 50 ms doubling up to 200 ms: back within 0.2 s of the link,
+# for the price of five refused TCP connects a second while it is down. The same retry paces a
+# first connect that waits (`connect/timeout_ms`, --connect-timeout-s) and a router's links to
+# the routers it connects to. A config file that sets `connect/retry` keeps its own.
+RECONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 200, "period_increase_factor": 2}
+
+
 def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
+    settings: dict[str, object] = {}
     if cfg.config_file:
         try:
             conf = zenoh.Config.from_file(cfg.config_file)
         except Exception as err:  # zenoh raises ZError or OSError variants
             raise BusError(f"{cfg.config_file}: not a usable Zenoh config: {err}") from None
+        if json.loads(conf.get_json("connect/retry")) is None:
+            settings["connect/retry"] = RECONNECT_RETRY
     else:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(cfg.mode))
-    settings: dict[str, object] = {
-        "scouting/multicast/enabled": cfg.multicast_scouting,
-    }
+        settings["connect/retry"] = RECONNECT_RETRY
+    settings["scouting/multicast/enabled"] = cfg.multicast_scouting
     if cfg.connect:
         settings["connect/endpoints"] = list(cfg.connect)
     if cfg.listen:
@@ -317,6 +330,44 @@ class Bus:
 
         self._keep.append(
             self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
+        )
+
+    def watch_link(self, handler: LinkHandler) -> None:
+        """``handler(up)`` on the loop whenever this process's link to the Zenoh routers changes:
+        False when its last transport to a router closed, True when one is open again (and once
+        at the start, for the link it opened with).
+
+        Through the same inbox as messages and liveliness: when the link is reported back, the
+        tokens and messages that arrived before it were delivered first. Zenoh reconnects by
+        itself (see RECONNECT_RETRY); this only tells the process. A router that connects to no
+        other router (the hub) has no such link and never reports.
+        """
+        inbox = self._inbox
+        routers: set[str] = set()
+        lock = threading.Lock()
+
+        def deliver(batch: list[tuple[str, bytes]]) -> None:
+            for _key, flag in batch:
+                handler(flag == _ALIVE)
+
+        def on_event(event: zenoh.TransportEvent) -> None:  # Zenoh thread: hand over only
+            transport = event.transport
+            if transport.whatami != zenoh.WhatAmI.ROUTER:
+                return
+            with lock:
+                before = bool(routers)
+                if event.kind == zenoh.SampleKind.PUT:
+                    routers.add(str(transport.zid))
+                else:
+                    routers.discard(str(transport.zid))
+                after = bool(routers)
+            if before != after:
+                inbox.put(deliver, "link", _ALIVE if after else _GONE)
+
+        self._keep.append(
+            self._session.info.declare_transport_events_listener(
+                zenoh.handlers.Callback(on_event, indirect=False), history=True
+            )
         )
 
 

@@ -151,3 +151,20 @@ def test_systemd_accepts_the_units(tmp_path: Path) -> None:
     assert about_units == [], done.stderr
     if done.returncode != 0:  # systemd-analyze could not run here at all
         pytest.skip(f"systemd-analyze verify failed: {done.stderr.strip()[:200]}")
+
+
+def test_every_client_config_retries_a_lost_link_as_pushwatch_does() -> None:
+    """Issue 11: each shipped client config paces Zenoh's reconnection like the configs
+    pushwatch builds itself (RECONNECT_RETRY), so a blip heals as fast on every host."""
+    import json
+
+    from pushwatch.bus.zenoh_bus import RECONNECT_RETRY, BusConfig, _zenoh_config
+
+    configs = [DEPLOY / "client.json5", *DEPLOY.glob("hosts/*.json5")]
+    configs += DEPLOY.glob("mtls/hosts/*.json5")
+    for path in configs:
+        conf = _zenoh_config(BusConfig(config_file=str(path)))
+        retry = json.loads(conf.get_json("connect/retry"))
+        assert retry == {
+            k: float(v) if k.endswith("factor") else v for k, v in RECONNECT_RETRY.items()
+        }, path
