@@ -37,6 +37,7 @@ class TickBuffer(Generic[T]):
         self._keep = keep
         self._low: int | None = None  # every tick held is >= this (None: nothing put yet)
         self.latest_tick = -1
+        self._aside: dict[int, T] | None = None  # see set_aside
 
     def put(self, tick: int, item: T) -> None:
         self._by_tick[tick] = item
@@ -62,9 +63,32 @@ class TickBuffer(Generic[T]):
 
     def clear(self) -> None:
         """Forget everything, as if new (a restarted sender's old messages mean nothing)."""
-        self._by_tick.clear()
+        self._by_tick = {}
         self._low = None
         self.latest_tick = -1
+        self._aside = None
+
+    def set_aside(self) -> None:
+        """Hold nothing for now, but keep what was held: for a sender that came back, until its
+        first message says whether it is a new life (:meth:`clear`: the old messages are
+        nobody's) or the same one back from a cut link (:meth:`take_back`)."""
+        aside = self._aside or {}
+        aside.update(self._by_tick)
+        self._aside = aside
+        self._by_tick = {}
+        self._low = None
+        self.latest_tick = -1
+
+    def take_back(self) -> None:
+        """What :meth:`set_aside` put aside is held again (what arrived since wins a tick)."""
+        aside, self._aside = self._aside, None
+        if not aside:
+            return
+        by_tick = {**aside, **self._by_tick}
+        self._by_tick = by_tick
+        self._low = min(by_tick)
+        self.latest_tick = max(by_tick)
+        self._prune_below(self.latest_tick - self._keep)
 
     def get(self, tick: int) -> T | None:
         return self._by_tick.get(tick)

@@ -18,6 +18,9 @@ from pushwatch.bus.zenoh_bus import Bus
 S = TypeVar("S", bound=m.Message)
 
 
+UNSEEN_LIMIT_S = 60.0  # an agent gives up when the simulator has been out of sight this long
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name or TOML file (agents read only their part)")
     process.add_bus_options(parser)
@@ -28,6 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="K",
         help="join a run at tick K (a restarted agent; default: the first tick it sees)",
     )
+    parser.add_argument(
+        "--unseen-limit-s",
+        type=process.positive_seconds,
+        default=UNSEEN_LIMIT_S,
+        metavar="S",
+        help="give up (exit 1) when the simulator, once seen, has been out of sight this long: "
+        f"its link or ours down, or it is gone (default {UNSEEN_LIMIT_S:g})",
+    )
 
 
 def _tick(text: str) -> int:
@@ -37,19 +48,37 @@ def _tick(text: str) -> int:
     return value
 
 
+PEER_LOST, PEER_BACK = "peer_lost", "peer_back"
+PEER_RESTARTED, PEER_RECONNECTED = "peer_restarted", "peer_reconnected"
+_NOT_AWAITED = -2
+
+
 @dataclass
 class Membership:
-    """Who of the team is alive, who was lost, and when this agent itself joined the run.
+    """Who of the team is in sight, who was lost, and when this agent itself joined the run.
 
     ``gone`` holds the processes seen alive and then lost: one whose token has not reached us
-    yet is not gone (not waiting for it would make a lockstep run depend on timing).
-    ``returns`` counts, per process, how often it came back after being lost (a restart).
+    yet is not gone (not waiting for it would make a lockstep run depend on timing). Lost means
+    out of sight, not ended: the peer may have died, or its link (or ours) may be down.
+
+    A peer that was lost and speaks again is told apart by the sequence numbers of what it
+    says (:meth:`heard`): a restarted process numbers its messages from 0 again, one that only
+    lost its link goes on where it was (what it sends again after a cut is the same message,
+    the same number). ``returns`` counts, per process, the restarts; ``reconnects`` the links
+    that came back.
     """
 
     alive: set[str] = field(default_factory=set)
     gone: set[str] = field(default_factory=set)
     returns: dict[str, int] = field(default_factory=dict)
+    reconnects: dict[str, int] = field(default_factory=dict)
     joined_tick: int | None = None  # the first tick this agent handled
+    # The simulator was out of sight since the last tick handled: a lockstep run may have gone on
+    # without this agent (a deadline tripped), and then it joins the newest tick it sees.
+    rejoin: bool = False
+    heard_seq: dict[str, int] = field(default_factory=dict)  # the last seq heard, per peer
+    # peers lost whose next message tells how they came back -> the last seq heard before
+    unsettled: dict[str, int | None] = field(default_factory=dict)
 
     def on_alive(self, key: str, alive: bool) -> str | None:
         """Record a token change; returns "peer_lost" / "peer_back" when one went or came back."""
@@ -57,28 +86,56 @@ class Membership:
         change = None
         if alive:
             if name in self.gone:
-                self.returns[name] = self.returns.get(name, 0) + 1
-                change = "peer_back"
+                change = PEER_BACK
             self.alive.add(name)
             self.gone.discard(name)
         elif name in self.alive:
             self.alive.discard(name)
             self.gone.add(name)
-            change = "peer_lost"
+            self.unsettled.setdefault(name, self.heard_seq.get(name))
+            if name == SIMULATOR:
+                self.rejoin = True
+            change = PEER_LOST
         return change
+
+    def awaits_word_from(self, name: str) -> bool:
+        """Whether ``name`` was lost and has not spoken since (a return not yet told apart)."""
+        return name in self.unsettled
+
+    def heard(self, name: str, seq: int) -> str | None:
+        """A message from ``name`` numbered ``seq`` (on the one key this agent reads it by).
+
+        The first after a loss tells how the peer came back: "peer_restarted" when its numbers
+        started again (lower than the last heard, or none heard before), "peer_reconnected"
+        when they go on (the same as the last: a message sent again after the cut).
+        """
+        before = self.unsettled.pop(name, _NOT_AWAITED)
+        self.heard_seq[name] = seq
+        if before == _NOT_AWAITED:
+            return None
+        if before is None or seq < before:
+            self.returns[name] = self.returns.get(name, 0) + 1
+            return PEER_RESTARTED
+        self.reconnects[name] = self.reconnects.get(name, 0) + 1
+        return PEER_RECONNECTED
 
     def next_tick(self, next_tick: int, newest_clock_tick: int, told: bool) -> int:
         """The tick to handle next. Before this agent has handled any, one started late by hand
         (not ``told`` its first tick with ``--first-tick``) joins at the newest tick the clock
         has shown: in lockstep the simulator cannot have released a later tick than the first
-        without this agent's answer, unless it was not waiting for it."""
-        if self.joined_tick is None and not told and newest_clock_tick > next_tick:
+        without this agent's answer, unless it was not waiting for it. The same after the
+        simulator was out of sight: if it went on meanwhile, the ticks missed are not coming."""
+        if newest_clock_tick > next_tick and (
+            (self.joined_tick is None and not told)
+            or (self.rejoin and self.joined_tick is not None)
+        ):
             return newest_clock_tick
         return next_tick
 
     def handled(self, tick: int) -> None:
         if self.joined_tick is None:
             self.joined_tick = tick
+        self.rejoin = False
 
     def rejoining(self, tick: int) -> bool:
         """True at the tick a restarted (or late) agent joins: it has no history to act on."""
@@ -106,21 +163,40 @@ class Inbound:
 
 @dataclass
 class RunControl:
-    """The clock mode seen on the bus, and when the run is over for this agent."""
+    """The clock mode seen on the bus, and when the run is over for this agent.
+
+    It is over when the simulator's verdict arrives (``truth/summary``), or when the simulator,
+    once seen, stays out of sight for ``unseen_limit_s`` (``failure`` then says so). Out of sight
+    is not over: a link that is down comes back (Zenoh reconnects), and the run goes on.
+    """
 
     clock: str | None = None
     finished: asyncio.Event = field(default_factory=asyncio.Event)
     period_ns: int = 0
+    unseen_limit_s: float = UNSEEN_LIMIT_S
+    failure: str | None = None
+    _give_up: asyncio.TimerHandle | None = None
 
     def wire(self, bus: Bus, keys: RunKeys, inbound: Inbound) -> None:
         # Only a summary that decodes ends the run: junk on the key is counted, not obeyed.
         bus.subscribe(keys.summary, inbound.handler(m.RunSummary, lambda _s: self.finished.set()))
 
         def on_alive(key: str, alive: bool) -> None:
-            if key.rsplit("/", 1)[-1] == SIMULATOR and not alive:
-                self.finished.set()  # the simulator is gone: nothing left to drive
+            if key.rsplit("/", 1)[-1] != SIMULATOR:
+                return
+            if alive:
+                if self._give_up is not None:
+                    self._give_up.cancel()
+                    self._give_up = None
+            elif self._give_up is None:
+                self._give_up = bus.loop.call_later(self.unseen_limit_s, self._gave_up)
 
         bus.watch_alive(keys.alive(SIMULATOR), on_alive)
+
+    def _gave_up(self) -> None:
+        self._give_up = None
+        self.failure = f"the simulator has been out of sight for {self.unseen_limit_s:g} s"
+        self.finished.set()
 
 
 def publish_stop(out: Outbox, key: str, robot: str, tick: int, control_hz: int) -> None:
@@ -164,13 +240,18 @@ def track_peer(
     tick: int,
     control_hz: int,
     run_over: bool,
-) -> None:
+) -> str | None:
     """A token change: into ``members``, and an event when a robot went or came back while the
-    run goes on (at its end everyone leaves: not news)."""
-    change = members.on_alive(key, alive)
+    run goes on (at its end everyone leaves: not news). Returns the change, if any.
+
+    Its own token is no peer: seen to vanish, it only says that this agent's link is down."""
     peer = key.rsplit("/", 1)[-1]
+    if peer == sender:
+        return None
+    change = members.on_alive(key, alive)
     if change is not None and peer in ROBOTS and not run_over:
         report_membership(out, keys, sender, change, peer, tick, control_hz)
+    return change
 
 
 def report_membership(
@@ -179,8 +260,16 @@ def report_membership(
     """An event when a peer is lost or comes back, stamped with the tick this agent is at:
     the recording then shows when each agent noticed (``pushwatch info``, the fault tests)."""
     key = keys.events(sender)
-    what = "lost its liveliness token" if change == "peer_lost" else "is back"
+    what = _WHAT[change]
     out.event(key, tick, tick * (1_000_000_000 // control_hz), change, f"{peer} {what}")
+
+
+_WHAT = {
+    PEER_LOST: "lost its liveliness token",
+    PEER_BACK: "is back",
+    PEER_RESTARTED: "restarted (its sequence numbers begin again)",
+    PEER_RECONNECTED: "reconnected (its sequence numbers go on: a link came back)",
+}
 
 
 def report_rejections(out: Outbox, keys: RunKeys, sender: str, inbound: Inbound) -> None:

@@ -27,11 +27,15 @@ from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.nodes.agent_shell import (
+    PEER_BACK,
+    PEER_RESTARTED,
+    UNSEEN_LIMIT_S,
     Inbound,
     Membership,
     OneAtATime,
     RunControl,
     publish_stop,
+    report_membership,
     report_rejections,
     track_peer,
 )
@@ -46,12 +50,13 @@ class Pusher:
     view: AgentView
     name: str
     first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
+    unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
 
     def __post_init__(self) -> None:
         self.partner = partner_of(self.name)
         self.out = Outbox(self.bus, self.name)
         self.inbound = Inbound()
-        self.control = RunControl()
+        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
         k, inputs = self.keys, TickInputs(self.bus)
         self.inputs = inputs
         self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(self.name))
@@ -76,6 +81,7 @@ class Pusher:
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
         self.state_key = self.keys.state(self.name)
+        self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
         self.shared_points = SharedPoints()
 
     # ---- wiring
@@ -85,11 +91,9 @@ class Pusher:
         self.bus.subscribe(
             k.box_sensing(self.name), i.handler(m.BoxSensing, self._store(self.boxes))
         )
-        self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._store(self.clocks)))
-        self.bus.subscribe(
-            k.state(self.partner), i.handler(m.AgentState, self._store(self.partner_states))
-        )
-        self.bus.subscribe(k.perception, i.handler(m.Perception, self._store(self.perceptions)))
+        self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
+        self.bus.subscribe(k.state(self.partner), i.handler(m.AgentState, self._on_partner_state))
+        self.bus.subscribe(k.perception, i.handler(m.Perception, self._on_perception))
         self.bus.watch_alive(k.all_alive, self._on_alive)
         self.control.wire(self.bus, k, i)
         self.bus.declare_alive(k.alive(self.name))
@@ -106,14 +110,56 @@ class Pusher:
         return self.members.gone
 
     def _on_alive(self, key: str, alive: bool) -> None:
-        returns = self.members.returns.get(self.partner, 0)
-        track_peer(
+        change = track_peer(
             self.members, key, alive, out=self.out, keys=self.keys, sender=self.name,
             tick=self.next_tick, control_hz=self.view.sim.control_hz,
             run_over=self.control.finished.is_set(),
         )  # fmt: skip
-        if self.members.returns.get(self.partner, 0) != returns:
+        partner = self.partner
+        back = change == PEER_BACK and key.rsplit("/", 1)[-1] == partner
+        if back and self.members.awaits_word_from(partner):
+            # Restarted, or back from a cut link? Its next state says (_on_partner_state);
+            # until then what it said before is not taken for its word of now.
+            self.partner_states.set_aside()
+        self.step_ready()
+
+    def _heard(self, peer: str, seq: int) -> str | None:
+        """A message of ``peer``: after a loss, an event saying how it came back."""
+        change = self.members.heard(peer, seq)
+        if change is not None and not self.control.finished.is_set():
+            report_membership(
+                self.out, self.keys, self.name, change, peer, self.next_tick,
+                self.view.sim.control_hz,
+            )  # fmt: skip
+        return change
+
+    def _on_partner_state(self, state: m.AgentState) -> None:
+        change = self._heard(self.partner, state.header.seq)
+        if change == PEER_RESTARTED:
             self.partner_states.clear()  # the poses of its previous life are nobody's now
+        elif change is not None:
+            self.partner_states.take_back()  # the same life: its history stands
+        self.partner_states.put(state.header.tick, state)
+        self.step_ready()
+
+    def _on_perception(self, perception: m.Perception) -> None:
+        # A restarted watcher maps again; until it shares a perception, the last one stands in
+        # (stale after perception_stale_ticks) either way: telling them apart is for the record.
+        self._heard(WATCHER, perception.header.seq)
+        self.perceptions.put(perception.header.tick, perception)
+        self.step_ready()
+
+    def _on_clock(self, clock: m.ClockTick) -> None:
+        """A clock tick; one of a tick already answered, numbered anew, is the simulator asking
+        again (a link was cut, the answer may be lost): the same answer again, as it was."""
+        tick = clock.header.tick
+        known = self.clocks.get(tick)
+        self.clocks.put(tick, clock)
+        if known is not None and known.header.seq != clock.header.seq:
+            if tick < self.next_tick:
+                self.out.resend(self.answer_keys)
+            elif tick <= self.states_published:  # its state is out, its decision waits
+                self.out.resend((self.state_key,))
         self.step_ready()
 
     # ---- readiness
@@ -291,10 +337,16 @@ class SharedPoints:
 async def serve(args: argparse.Namespace, view: AgentView, name: str) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
-        pusher = Pusher(bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick)
+        pusher = Pusher(
+            bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick,
+            unseen_limit_s=args.unseen_limit_s,
+        )  # fmt: skip
         process.install_faults(bus, args, name, pusher.keys, on_withheld=pusher.step_ready)
+        bus.watch_link(process.LinkNotice(name))
         pusher.wire()
         await pusher.control.finished.wait()
+        if pusher.control.failure is not None:
+            raise process.Failed(f"{name}: {pusher.control.failure}")
         report_rejections(pusher.out, pusher.keys, name, pusher.inbound)
         await asyncio.sleep(0.1)  # let the event leave before the session closes
 

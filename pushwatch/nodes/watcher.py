@@ -21,6 +21,7 @@ from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.nodes.agent_shell import (
+    UNSEEN_LIMIT_S,
     Inbound,
     Membership,
     OneAtATime,
@@ -42,11 +43,12 @@ class Watcher:
     keys: RunKeys
     view: AgentView
     first_tick: int | None = None  # --first-tick: a restarted watcher joins the run there
+    unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
 
     def __post_init__(self) -> None:
         self.out = Outbox(self.bus, WATCHER)
         self.inbound = Inbound()
-        self.control = RunControl()
+        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
         k, inputs = self.keys, TickInputs(self.bus)
         self.inputs = inputs
         self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(WATCHER))
@@ -64,6 +66,9 @@ class Watcher:
         self.command_key = self.keys.command(WATCHER)
         self.state_key = self.keys.state(WATCHER)
         self.perception_key = self.keys.perception
+        # What it says each tick, in the order it says it (the command last): sent again as it
+        # was when the simulator asks for a tick again (see _on_clock).
+        self.answer_keys = (self.perception_key, self.state_key, self.command_key)
         self._shared: tuple[tuple[core.Point, ...], list[m.Point]] = ((), [])
 
     def wire(self) -> None:
@@ -73,7 +78,7 @@ class Watcher:
         self.bus.subscribe(
             k.target(WATCHER), i.handler(m.TargetSighting, self._store(self.sightings))
         )
-        self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._store(self.clocks)))
+        self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
         self.control.wire(self.bus, k, i)
         self.bus.declare_alive(k.alive(WATCHER))  # last: everything above is ready to receive
@@ -84,6 +89,16 @@ class Watcher:
             tick=self.next_tick, control_hz=self.view.sim.control_hz,
             run_over=self.control.finished.is_set(),
         )  # fmt: skip
+        self.step_ready()
+
+    def _on_clock(self, clock: m.ClockTick) -> None:
+        """A clock tick; one of a tick already answered, numbered anew, is the simulator asking
+        again (a link was cut, the answer may be lost): the same answer again, as it was."""
+        tick = clock.header.tick
+        known = self.clocks.get(tick)
+        self.clocks.put(tick, clock)
+        if known is not None and known.header.seq != clock.header.seq and tick < self.next_tick:
+            self.out.resend(self.answer_keys)
         self.step_ready()
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
@@ -193,10 +208,16 @@ class Watcher:
 async def serve(args: argparse.Namespace, view: AgentView) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
-        watcher = Watcher(bus, RunKeys(args.run_id), view, first_tick=args.first_tick)
+        watcher = Watcher(
+            bus, RunKeys(args.run_id), view, first_tick=args.first_tick,
+            unseen_limit_s=args.unseen_limit_s,
+        )  # fmt: skip
         process.install_faults(bus, args, WATCHER, watcher.keys, on_withheld=watcher.step_ready)
+        bus.watch_link(process.LinkNotice(WATCHER))
         watcher.wire()
         await watcher.control.finished.wait()
+        if watcher.control.failure is not None:
+            raise process.Failed(f"{WATCHER}: {watcher.control.failure}")
         report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)
         await asyncio.sleep(0.1)  # let the event leave before the session closes
 

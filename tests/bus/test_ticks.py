@@ -63,3 +63,24 @@ def test_tick_buffer_behaves_like_the_naive_one_on_random_arrivals() -> None:
             for t in range(put - 70, put + 3):
                 assert fast.has(t) == (t in naive.by_tick)
                 assert fast.get(t) == naive.by_tick.get(t)
+
+
+def test_a_buffer_set_aside_holds_nothing_until_taken_back_or_cleared() -> None:
+    """A sender back after a loss: what it said before waits until its next message says
+    whether it restarted (clear: gone) or only lost its link (take_back: the history stands)."""
+    buf: TickBuffer[str] = TickBuffer(keep=10)
+    for tick in range(5):
+        buf.put(tick, f"old{tick}")
+    buf.set_aside()
+    assert not buf.has(4) and buf.latest_tick == -1 and buf.latest_at_or_before(9) is None
+    buf.put(6, "new6")
+    buf.take_back()
+    assert buf.latest_tick == 6 and buf.get(6) == "new6" and buf.get(3) == "old3"
+    assert buf.latest_at_or_before(5) == (4, "old4")
+    buf.put(20, "new20")  # the window still prunes what was taken back
+    assert not buf.has(6) and buf.latest_at_or_before(19) is None
+    buf.set_aside()
+    buf.put(21, "life2")
+    buf.clear()
+    buf.take_back()  # nothing aside any more: a restart's old messages are nobody's
+    assert buf.latest_tick == -1 and buf.latest() is None

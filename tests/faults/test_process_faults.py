@@ -29,10 +29,52 @@ def test_membership_knows_lost_and_returned_peers() -> None:
     team = Membership()
     assert team.on_alive(alive("pusher_l"), False) is None  # never seen: not gone
     assert team.on_alive(alive("pusher_l"), True) is None
+    assert team.heard("pusher_l", 0) is None and team.heard("pusher_l", 1) is None
     assert team.on_alive(alive("pusher_l"), False) == "peer_lost"
     assert team.gone == {"pusher_l"} and team.returns == {}
     assert team.on_alive(alive("pusher_l"), True) == "peer_back"
-    assert team.gone == set() and team.returns == {"pusher_l": 1}
+    assert team.gone == set() and team.awaits_word_from("pusher_l")
+    # Its next message says how it came back: numbered from 0 again, it restarted.
+    assert team.heard("pusher_l", 0) == "peer_restarted"
+    assert team.returns == {"pusher_l": 1} and not team.awaits_word_from("pusher_l")
+    assert team.heard("pusher_l", 1) is None
+
+
+def test_a_peer_back_from_a_cut_link_is_not_a_restart() -> None:
+    """Its numbers go on (the same number again: what it sends again after the cut)."""
+    team = Membership()
+    team.on_alive(alive("watcher"), True)
+    team.heard("watcher", 41)
+    team.on_alive(alive("watcher"), False)
+    assert team.on_alive(alive("watcher"), True) == "peer_back"
+    assert team.heard("watcher", 41) == "peer_reconnected"
+    assert team.returns == {} and team.reconnects == {"watcher": 1}
+    # Lost again, and this time it spoke before its token was back: still told apart.
+    team.on_alive(alive("watcher"), False)
+    assert team.heard("watcher", 57) == "peer_reconnected"
+    assert team.on_alive(alive("watcher"), True) == "peer_back"
+    assert not team.awaits_word_from("watcher")
+    # A peer lost before it said anything has no history to keep: taken for a restart.
+    team.on_alive(alive("pusher_r"), True)
+    team.on_alive(alive("pusher_r"), False)
+    assert team.heard("pusher_r", 5) == "peer_restarted"
+
+
+def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> None:
+    """In lockstep the simulator waits for it (the newest tick is its next): no jump. If it went
+    on without it (a deadline tripped), the ticks missed are not coming: it joins the newest."""
+    agent = Membership()
+    agent.on_alive(alive("sim"), True)
+    agent.handled(0)
+    assert agent.next_tick(40, newest_clock_tick=45, told=False) == 40  # not lost: no jump
+    agent.on_alive(alive("sim"), False)
+    assert agent.rejoin
+    agent.on_alive(alive("sim"), True)
+    assert agent.next_tick(40, newest_clock_tick=40, told=False) == 40
+    assert agent.next_tick(40, newest_clock_tick=140, told=False) == 140
+    agent.handled(140)
+    assert not agent.rejoin and not agent.rejoining(140)  # not a restart: its history stands
+    assert agent.next_tick(141, newest_clock_tick=150, told=False) == 141
 
 
 def test_a_late_agent_joins_at_the_newest_tick_unless_told() -> None:

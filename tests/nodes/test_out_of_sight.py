@@ -1,0 +1,58 @@
+"""An agent that cannot see the simulator goes on waiting: it is out of sight, not ended (its
+link or the simulator's may be down). Only after ``--unseen-limit-s`` does it give up, with
+one line on stderr and exit code 1."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import time
+
+from bus_schemas.keys import SIMULATOR, WATCHER, RunKeys
+from pushwatch.bus.zenoh_bus import BusConfig, open_bus
+
+LIMIT_S = 1.5
+
+
+def test_an_agent_waits_out_a_lost_simulator_then_gives_up_in_one_line(
+    router: str, run_id: str
+) -> None:
+    keys = RunKeys(run_id)
+    agent = subprocess.Popen(
+        [sys.executable, "-m", "pushwatch", "agent", WATCHER, "paper_static", "--run-id", run_id,
+         "--connect", router, "--unseen-limit-s", str(LIMIT_S)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    async def stand_in_simulator() -> float:
+        """A simulator's token that comes, goes, comes back within the limit and goes."""
+        loop = asyncio.get_running_loop()
+        cfg = BusConfig(connect=(router,))
+        with open_bus(cfg, loop) as watch:
+            seen: list[bool] = []
+            watch.watch_alive(keys.alive(WATCHER), lambda _k, alive: seen.append(alive))
+            for _ in range(3):  # out of sight shortly, twice: not over, the limit starts again
+                with open_bus(cfg, loop) as sim:
+                    sim.declare_alive(keys.alive(SIMULATOR))
+                    deadline = time.monotonic() + 30
+                    while not seen and time.monotonic() < deadline:
+                        await asyncio.sleep(0.05)  # the agent is up and sees us
+                    await asyncio.sleep(0.2)
+                await asyncio.sleep(LIMIT_S * 0.6)
+                assert agent.poll() is None, agent.communicate()
+        return time.monotonic()
+
+    try:
+        gone_at = asyncio.run(stand_in_simulator()) - LIMIT_S * 0.6
+        _, err = agent.communicate(timeout=30)
+        gave_up_after = time.monotonic() - gone_at
+    finally:
+        if agent.poll() is None:
+            agent.kill()
+            agent.communicate()
+    assert agent.returncode == 1
+    assert err.strip().splitlines() == [
+        f"pushwatch: {WATCHER}: the simulator has been out of sight for {LIMIT_S:g} s"
+    ]
+    assert gave_up_after >= LIMIT_S
