@@ -60,7 +60,11 @@ class ProcessFaults:
     """Fires the plan's process steps at their ticks and, in lockstep, waits until they are done.
 
     ``alive`` is the simulator's own view of the liveliness tokens, kept by ``on_alive(key,
-    up)``; a query of the bus stands in for a token notification that is slow to come.
+    up)``; a query of the bus stands in for a token notification that is slow to come. The
+    plan is how the simulator knows that an agent has *ended* (``ended``: killed, until it is
+    restarted): a token that vanishes otherwise is only out of sight. ``returned`` is the
+    clock's set of agents back from a loss to be asked their tick again: a restarted agent is
+    not one (it starts at the tick it was started for).
     """
 
     def __init__(
@@ -73,6 +77,8 @@ class ProcessFaults:
         alive: set[str],
         on_alive: Callable[[str, bool], None],
         emit: Emit,
+        ended: set[str] | None = None,
+        returned: set[str] | None = None,
     ) -> None:
         self.bus = bus
         self.keys = keys
@@ -81,6 +87,8 @@ class ProcessFaults:
         self.alive = alive
         self.on_alive = on_alive
         self.emit = emit
+        self.ended = set() if ended is None else ended
+        self.returned = set() if returned is None else returned
         self.acks = Acknowledgements()
         self.fired: list[ProcessStep] = []
         self.frozen: set[str] = set()
@@ -90,6 +98,10 @@ class ProcessFaults:
 
     async def at(self, sim_time_s: float, tick: int) -> None:
         for step in self.timeline.due(sim_time_s):
+            if step.op == "kill":
+                self.ended.add(step.process)  # before it is carried out: its loss is planned
+            elif step.op == "restart":
+                self.ended.discard(step.process)
             self.emit(step.event_kind, step.detail)
             self.fired.append(step)
             if step.op == "freeze":
@@ -135,6 +147,7 @@ class ProcessFaults:
             )
         elif step.op == "restart":
             await self._came_back(step.process)
+            self.returned.discard(step.process)
 
     async def _came_back(self, process: str) -> None:
         key = self.keys.alive(process)

@@ -24,6 +24,13 @@ class SimPublisher:
         self.world = world
         self.scenario = scenario
         self.deviation = DeviationTracker()
+        self.clock_mode: Literal["lockstep", "realtime"] = "lockstep"
+        self.sensor_keys = (
+            *(keys.pose(robot) for robot in ROBOTS),
+            keys.lidar(WATCHER),
+            keys.target(WATCHER),
+            *(keys.box_sensing(robot) for robot in PUSHERS),
+        )
 
     def world_description(self) -> None:
         """The static world, for recorders and viewers (agents never read it)."""
@@ -57,11 +64,22 @@ class SimPublisher:
         sensor put, which the agents wait for.
         """
         tick, stamp = self.world.tick, self.world.sim_time_ns
+        self.clock_mode = clock
         with self.out.burst():
-            self._sensors(tick, stamp, clock)
+            self._sensors(tick, stamp)
+            self._clock(tick, stamp)
         self._truth(tick, stamp)
 
-    def _sensors(self, tick: int, stamp: int, clock: Literal["lockstep", "realtime"]) -> None:
+    def reask(self) -> None:
+        """The tick in progress once more, for agents back from a lost link that may have missed
+        it: every reading as it was (the same bytes, the same numbers), then a clock tick of the
+        same tick numbered anew, which tells an agent that had answered to answer again (its
+        answer may be what the cut lost)."""
+        with self.out.burst():
+            self.out.resend(self.sensor_keys)
+            self._clock(self.world.tick, self.world.sim_time_ns)
+
+    def _sensors(self, tick: int, stamp: int) -> None:
         world, keys, out = self.world, self.keys, self.out
         for robot in ROBOTS:
             key = keys.pose(robot)
@@ -73,14 +91,16 @@ class SimPublisher:
         for robot in PUSHERS:
             key = keys.box_sensing(robot)
             out.put(key, world.box_sensing(robot, out.header(key, tick, stamp)))
-        key = keys.clock
+
+    def _clock(self, tick: int, stamp: int) -> None:
+        key, out = self.keys.clock, self.out
         out.put(
             key,
             m.ClockTick(
                 header=out.header(key, tick, stamp),
                 sim_time_ns=stamp,
-                control_period_ns=world.control_period_ns,
-                clock=clock,
+                control_period_ns=self.world.control_period_ns,
+                clock=self.clock_mode,
             ),
         )
 

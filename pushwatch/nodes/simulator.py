@@ -29,6 +29,7 @@ from pushwatch.faults.schedule import ProcessTimeline
 from pushwatch.nodes.process_faults import ProcessFaultError, ProcessFaults
 from pushwatch.nodes.sim_clock import (
     LOCKSTEP_DEADLINE_S,
+    UNSEEN_LIMIT_S,
     Commands,
     Liveness,
     LockstepClock,
@@ -53,6 +54,7 @@ class Options:
     wait_for: tuple[str, ...]
     lockstep_deadline_s: float = LOCKSTEP_DEADLINE_S
     process_faults: ProcessTimeline | None = None  # the plan's kill/freeze steps, if any
+    unseen_limit_s: float = UNSEEN_LIMIT_S  # no agent in sight this long ends the run
 
 
 class Simulator:
@@ -72,7 +74,8 @@ class Simulator:
         if opts.clock == "lockstep":
             self.clock = LockstepClock(
                 self.commands, self.liveness, self.inputs, self.keys, self.event, wake,
-                opts.lockstep_deadline_s,
+                opts.lockstep_deadline_s, reask=self.publish.reask,
+                unseen_limit_s=opts.unseen_limit_s,
             )  # fmt: skip
         else:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
@@ -88,6 +91,8 @@ class Simulator:
                 alive=self.liveness.alive,
                 on_alive=self.liveness.on_change,
                 emit=self.process_fault_event,
+                ended=self.liveness.ended,
+                returned=self.liveness.returned,
             )
 
     # ---- bus wiring
@@ -136,19 +141,36 @@ class Simulator:
         self.pub.event(self.keys.faults(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
 
     def apply_commands(self, tick: int) -> None:
-        """Each robot's command that drives this tick (the clock says which), else stop."""
+        """Each robot's command that drives this tick (the clock says which), else stop.
+
+        An agent out of sight (its link may be down) is no different: its command drives while
+        the clock says it does (lockstep: the command of the tick; realtime: one not too old).
+        """
         for robot in ROBOTS:
             cmd = self.commands.latest.get(robot)
-            if robot not in self.liveness.alive or cmd is None or not self.clock.drives(cmd, tick):
+            if robot in self.liveness.ended or cmd is None or not self.clock.drives(cmd, tick):
                 self.world.stop(robot)
             else:
                 self.world.set_wheels(robot, cmd.phi_l_radps, cmd.phi_r_radps)
 
     def report_losses(self) -> None:
+        """Tokens lost and back, as events (the order they went and came in)."""
         while self.liveness.lost:
             name = self.liveness.lost.pop(0)
             self.agents_lost.append(name)
             self.event("process_lost", f"{name} lost its liveliness token")
+        while self.liveness.back:
+            name = self.liveness.back.pop(0)
+            self.event("process_back", f"{name} is back in sight")
+
+    def over(self) -> str | None:
+        """Why the run ends without a verdict on the box, if it does: every agent ended (the
+        fault plan killed them), or none in sight for ``unseen_limit_s``."""
+        if self.liveness.all_ended():
+            return "every agent is gone"
+        if self.liveness.out_of_sight_s() >= self.opts.unseen_limit_s:
+            return f"no agent in sight for {self.opts.unseen_limit_s:g} s"
+        return None
 
     def report_collisions(self) -> None:
         while self.collisions_reported < self.world.obstacle_collisions:
@@ -164,6 +186,7 @@ class Simulator:
         )
         if isinstance(self.clock, RealtimeClock):
             self.clock.start()
+        self.liveness.unplanned_losses = 0  # a token lost before tick 0 did not shape the run
         reason = "time limit reached"
         success = False
         while True:
@@ -178,12 +201,15 @@ class Simulator:
                 break
             if tick >= max_ticks:
                 break
-            if not (set(ROBOTS) & self.liveness.alive):
-                reason = "every agent is gone"
+            if (why := self.over()) is not None:
+                reason = why
                 break
             self.inputs.begin(tick)  # commands held until this tick arrive now
             await self.clock.wait(tick)
             self.report_losses()
+            if (why := self.over()) is not None:
+                reason = why
+                break
             self.apply_commands(tick)
             self.world.advance()
             self.report_collisions()
@@ -217,6 +243,7 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
         process.install_faults(
             bus, args, SIMULATOR, opts.keys, on_withheld=sim.commands.arrived.set
         )
+        bus.watch_link(process.LinkNotice(SIMULATOR))
         sim.wire()
         await sim.wait_for_team()
         try:
@@ -235,6 +262,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument(
         "--rate", type=float, default=1.0, help="realtime: sim seconds per wall second"
+    )
+    parser.add_argument(
+        "--unseen-limit-s",
+        type=process.positive_seconds,
+        default=UNSEEN_LIMIT_S,
+        metavar="S",
+        help="end the run when no agent has been in sight this long: the links are down or "
+        f"everyone is gone (default {UNSEEN_LIMIT_S:g}); one agent out of sight is waited for",
     )
     parser.add_argument(
         "--wait-for",
@@ -270,5 +305,6 @@ def main(args: argparse.Namespace) -> int:
         rate=args.rate,
         wait_for=tuple(args.wait_for),
         process_faults=timeline,
+        unseen_limit_s=args.unseen_limit_s,
     )
     return process.run(lambda: serve(args, opts), args.parent_pid)
