@@ -81,6 +81,7 @@ _BY_SUFFIX: dict[tuple[str, ...], type[m.Message]] = {
     ("sim", "*", "lidar"): m.LidarScan,
     ("sim", "*", "target"): m.TargetSighting,
     ("sim", "*", "box"): m.BoxSensing,
+    ("sim", "*", "end"): m.Event,
     ("truth", "state"): m.GroundTruth,
     ("truth", "world"): m.WorldDescription,
     ("truth", "summary"): m.RunSummary,

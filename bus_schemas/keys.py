@@ -55,6 +55,12 @@ class RunKeys:
     def box_sensing(self, robot: str) -> str:
         return f"{self.prefix}/sim/{robot}/box"
 
+    def end(self, robot: str) -> str:
+        """The run is over (an Event, after the verdict): the end that reaches an agent where
+        an ACL keeps ``truth/**``, the verdict included, from it (deploy/router-secured.json5
+        lets each agent read ``sim/<itself>/*``)."""
+        return f"{self.prefix}/sim/{robot}/end"
+
     @property
     def truth(self) -> str:
         return f"{self.prefix}/truth/state"

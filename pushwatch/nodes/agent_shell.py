@@ -165,9 +165,11 @@ class Inbound:
 class RunControl:
     """The clock mode seen on the bus, and when the run is over for this agent.
 
-    It is over when the simulator's verdict arrives (``truth/summary``), or when the simulator,
-    once seen, stays out of sight for ``unseen_limit_s`` (``failure`` then says so). Out of sight
-    is not over: a link that is down comes back (Zenoh reconnects), and the run goes on.
+    It is over when the simulator says so: its verdict (``truth/summary``) or its end notice to
+    this agent (``sim/<robot>/end``, what reaches an agent that an ACL keeps from ``truth/**``);
+    or when the simulator, once seen, stays out of sight for ``unseen_limit_s`` (``failure``
+    then says so). Out of sight is not over: a link that is down comes back (Zenoh reconnects),
+    and the run goes on.
     """
 
     clock: str | None = None
@@ -177,9 +179,10 @@ class RunControl:
     failure: str | None = None
     _give_up: asyncio.TimerHandle | None = None
 
-    def wire(self, bus: Bus, keys: RunKeys, inbound: Inbound) -> None:
-        # Only a summary that decodes ends the run: junk on the key is counted, not obeyed.
+    def wire(self, bus: Bus, keys: RunKeys, inbound: Inbound, robot: str) -> None:
+        # Only a message that decodes ends the run: junk on the key is counted, not obeyed.
         bus.subscribe(keys.summary, inbound.handler(m.RunSummary, lambda _s: self.finished.set()))
+        bus.subscribe(keys.end(robot), inbound.handler(m.Event, self._on_end))
 
         def on_alive(key: str, alive: bool) -> None:
             if key.rsplit("/", 1)[-1] != SIMULATOR:
@@ -192,6 +195,10 @@ class RunControl:
                 self._give_up = bus.loop.call_later(self.unseen_limit_s, self._gave_up)
 
         bus.watch_alive(keys.alive(SIMULATOR), on_alive)
+
+    def _on_end(self, event: m.Event) -> None:
+        if event.source == SIMULATOR and event.kind == "run_finished":
+            self.finished.set()
 
     def _gave_up(self) -> None:
         self._give_up = None

@@ -95,7 +95,7 @@ class Pusher:
         self.bus.subscribe(k.state(self.partner), i.handler(m.AgentState, self._on_partner_state))
         self.bus.subscribe(k.perception, i.handler(m.Perception, self._on_perception))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.control.wire(self.bus, k, i)
+        self.control.wire(self.bus, k, i, self.name)
         self.bus.declare_alive(k.alive(self.name))
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:

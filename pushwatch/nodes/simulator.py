@@ -41,6 +41,7 @@ from sim.world import World
 Clock = Literal["lockstep", "realtime"]
 
 STARTUP_TIMEOUT_S = 60.0
+RUN_FINISHED = "run_finished"
 SUMMARY_LINGER_S = 0.3  # let the summary reach subscribers before the session closes
 
 
@@ -135,6 +136,14 @@ class Simulator:
 
     def event(self, kind: str, detail: str) -> None:
         self.pub.event(self.keys.events(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
+
+    def announce_end(self) -> None:
+        """The run is over, to each agent on a key of its own (``sim/<robot>/end``): an agent
+        ends on it, or on the verdict, never on the simulator's token out of sight (a link may
+        only be down). Where the ACL keeps ``truth/**`` from the agents this is all they get."""
+        for robot in ROBOTS:
+            key = self.keys.end(robot)
+            self.pub.event(key, self.world.tick, self.stamp_ns, RUN_FINISHED, "the run is over")
 
     def process_fault_event(self, kind: str, detail: str) -> None:
         """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
@@ -250,8 +259,9 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
             summary = await sim.run()
         except ProcessFaultError as err:
             raise process.Failed(str(err)) from None
-        sim.event("run_finished", summary.reason)
+        sim.event(RUN_FINISHED, summary.reason)
         sim.pub.put(opts.keys.summary, summary)
+        sim.announce_end()
         await asyncio.sleep(SUMMARY_LINGER_S)
 
 

@@ -80,7 +80,7 @@ class Watcher:
         )
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.control.wire(self.bus, k, i)
+        self.control.wire(self.bus, k, i, WATCHER)
         self.bus.declare_alive(k.alive(WATCHER))  # last: everything above is ready to receive
 
     def _on_alive(self, key: str, alive: bool) -> None:

@@ -1,6 +1,6 @@
 """An agent that cannot see the simulator goes on waiting: it is out of sight, not ended (its
-link or the simulator's may be down). Only after ``--unseen-limit-s`` does it give up, with
-one line on stderr and exit code 1."""
+link or the simulator's may be down). It ends when the simulator says so (the verdict, or its
+end notice), or after ``--unseen-limit-s`` without it: one line on stderr, exit code 1."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 import time
 
 from bus_schemas.keys import SIMULATOR, WATCHER, RunKeys
+from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 
 LIMIT_S = 1.5
@@ -56,3 +57,39 @@ def test_an_agent_waits_out_a_lost_simulator_then_gives_up_in_one_line(
         f"pushwatch: {WATCHER}: the simulator has been out of sight for {LIMIT_S:g} s"
     ]
     assert gave_up_after >= LIMIT_S
+
+
+def test_an_agent_ends_on_the_simulators_end_notice(router: str, run_id: str) -> None:
+    """Where an ACL keeps truth/** (the verdict too) from the agents, the end notice on the
+    agent's own sim/<robot>/end is what ends it: exit 0, nothing on stderr."""
+    keys = RunKeys(run_id)
+    agent = subprocess.Popen(
+        [sys.executable, "-m", "pushwatch", "agent", "pusher_l", "paper_static", "--run-id",
+         run_id, "--connect", router],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    async def stand_in_simulator() -> None:
+        loop = asyncio.get_running_loop()
+        with open_bus(BusConfig(connect=(router,)), loop) as sim:
+            seen: list[bool] = []
+            sim.watch_alive(keys.alive("pusher_l"), lambda _k, alive: seen.append(alive))
+            sim.declare_alive(keys.alive(SIMULATOR))
+            deadline = time.monotonic() + 30
+            while not seen and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            out = Outbox(sim, SIMULATOR)
+            out.event(keys.end("pusher_l"), 0, 0, "not_the_end", "ignored")
+            await asyncio.sleep(0.5)
+            assert agent.poll() is None
+            out.event(keys.end("pusher_l"), 0, 0, "run_finished", "the run is over")
+            await asyncio.to_thread(agent.wait, 20)
+
+    try:
+        asyncio.run(stand_in_simulator())
+        _, err = agent.communicate(timeout=5)
+    finally:
+        if agent.poll() is None:
+            agent.kill()
+            agent.communicate()
+    assert agent.returncode == 0 and err == ""
