@@ -82,6 +82,7 @@ class Simulator:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
         self.collisions_reported = 0
         self.agents_lost: list[str] = []
+        self.gave_up: str | None = None  # the run ended on --unseen-limit-s
         self.nemesis: ProcessFaults | None = None
         if opts.process_faults is not None:
             self.nemesis = ProcessFaults(
@@ -178,7 +179,8 @@ class Simulator:
         if self.liveness.all_ended():
             return "every agent is gone"
         if self.liveness.out_of_sight_s() >= self.opts.unseen_limit_s:
-            return f"no agent in sight for {self.opts.unseen_limit_s:g} s"
+            self.gave_up = f"no agent in sight for {self.opts.unseen_limit_s:g} s"
+            return self.gave_up
         return None
 
     def report_collisions(self) -> None:
@@ -263,6 +265,8 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
         sim.pub.put(opts.keys.summary, summary)
         sim.announce_end()
         await asyncio.sleep(SUMMARY_LINGER_S)
+        if sim.gave_up is not None:  # a verdict was sent (for whoever hears it), but: exit 1
+            raise process.Failed(f"{SIMULATOR}: {sim.gave_up}")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -9,7 +9,9 @@ import subprocess
 import sys
 import time
 
-from bus_schemas.keys import SIMULATOR, WATCHER, RunKeys
+from bus_schemas import codec
+from bus_schemas import messages as m
+from bus_schemas.keys import ROBOTS, SIMULATOR, WATCHER, RunKeys
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 
@@ -93,3 +95,53 @@ def test_an_agent_ends_on_the_simulators_end_notice(router: str, run_id: str) ->
             agent.kill()
             agent.communicate()
     assert agent.returncode == 0 and err == ""
+
+
+def test_a_simulator_with_no_agent_in_sight_waits_then_ends_the_run_in_one_line(
+    router: str, run_id: str
+) -> None:
+    """No agent in sight at all (its own link down, or everyone's) stops no clock and trips no
+    deadline; only after --unseen-limit-s does it end the run: a verdict saying so, exit 1."""
+    keys = RunKeys(run_id)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "pushwatch", "sim", "paper_static", "--run-id", run_id,
+         "--connect", router, "--unseen-limit-s", str(LIMIT_S)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    async def stand_in_agents() -> tuple[list[m.RunSummary], float]:
+        loop = asyncio.get_running_loop()
+        cfg = BusConfig(connect=(router,))
+        summaries: list[m.RunSummary] = []
+        with open_bus(cfg, loop) as watch:
+            ticks: list[int] = []
+            watch.subscribe(keys.clock, lambda _k, _p: ticks.append(0))
+            watch.subscribe(
+                keys.summary, lambda _k, p: summaries.append(codec.decode(m.RunSummary, p))
+            )
+            with open_bus(cfg, loop) as team:
+                for robot in ROBOTS:
+                    team.declare_alive(keys.alive(robot))
+                deadline = time.monotonic() + 30
+                while not ticks and time.monotonic() < deadline:
+                    await asyncio.sleep(0.05)  # tick 0 is out: the simulator waits for us
+                assert ticks
+            gone_at = time.monotonic()
+            await asyncio.sleep(LIMIT_S * 0.6)
+            assert sim.poll() is None and not summaries  # waiting, not over
+            await asyncio.to_thread(sim.wait, 20)
+            await asyncio.sleep(0.1)
+        return summaries, time.monotonic() - gone_at
+
+    try:
+        summaries, ended_after = asyncio.run(stand_in_agents())
+        _, err = sim.communicate(timeout=5)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.communicate()
+    assert sim.returncode == 1
+    assert err.strip().splitlines() == [f"pushwatch: sim: no agent in sight for {LIMIT_S:g} s"]
+    assert [s.reason for s in summaries] == [f"no agent in sight for {LIMIT_S:g} s"]
+    assert summaries[0].ticks == 0 and not summaries[0].success
+    assert ended_after >= LIMIT_S
