@@ -197,7 +197,7 @@ class RunControl:
         bus.watch_alive(keys.alive(SIMULATOR), on_alive)
 
     def _on_end(self, event: m.Event) -> None:
-        if event.source == SIMULATOR and event.kind == "run_finished":
+        if event.source == SIMULATOR and event.kind == "run_over":
             self.finished.set()
 
     def _gave_up(self) -> None:

@@ -41,7 +41,7 @@ from sim.world import World
 Clock = Literal["lockstep", "realtime"]
 
 STARTUP_TIMEOUT_S = 60.0
-RUN_FINISHED = "run_finished"
+RUN_OVER = "run_over"  # the end notice to each agent (run_finished is the run's own event)
 SUMMARY_LINGER_S = 0.3  # let the summary reach subscribers before the session closes
 
 
@@ -144,7 +144,7 @@ class Simulator:
         only be down). Where the ACL keeps ``truth/**`` from the agents this is all they get."""
         for robot in ROBOTS:
             key = self.keys.end(robot)
-            self.pub.event(key, self.world.tick, self.stamp_ns, RUN_FINISHED, "the run is over")
+            self.pub.event(key, self.world.tick, self.stamp_ns, RUN_OVER, "the run is over")
 
     def process_fault_event(self, kind: str, detail: str) -> None:
         """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
@@ -261,7 +261,7 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
             summary = await sim.run()
         except ProcessFaultError as err:
             raise process.Failed(str(err)) from None
-        sim.event(RUN_FINISHED, summary.reason)
+        sim.event("run_finished", summary.reason)
         sim.pub.put(opts.keys.summary, summary)
         sim.announce_end()
         await asyncio.sleep(SUMMARY_LINGER_S)

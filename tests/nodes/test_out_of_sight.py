@@ -84,7 +84,7 @@ def test_an_agent_ends_on_the_simulators_end_notice(router: str, run_id: str) ->
             out.event(keys.end("pusher_l"), 0, 0, "not_the_end", "ignored")
             await asyncio.sleep(0.5)
             assert agent.poll() is None
-            out.event(keys.end("pusher_l"), 0, 0, "run_finished", "the run is over")
+            out.event(keys.end("pusher_l"), 0, 0, "run_over", "the run is over")
             await asyncio.to_thread(agent.wait, 20)
 
     try:
