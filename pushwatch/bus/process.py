@@ -93,8 +93,11 @@ class LinkNotice:
     def __init__(self, name: str) -> None:
         self.name = name
         self.down_since: float | None = None
+        self.quiet = False  # set when the run is over: a link that goes then is no news
 
     def __call__(self, up: bool) -> None:
+        if self.quiet:
+            return
         now = time.monotonic()
         if not up and self.down_since is None:
             self.down_since = now

@@ -342,9 +342,11 @@ async def serve(args: argparse.Namespace, view: AgentView, name: str) -> None:
             unseen_limit_s=args.unseen_limit_s,
         )  # fmt: skip
         process.install_faults(bus, args, name, pusher.keys, on_withheld=pusher.step_ready)
-        bus.watch_link(process.LinkNotice(name))
+        link = process.LinkNotice(name)
+        bus.watch_link(link)
         pusher.wire()
         await pusher.control.finished.wait()
+        link.quiet = True
         if pusher.control.failure is not None:
             raise process.Failed(f"{name}: {pusher.control.failure}")
         report_rejections(pusher.out, pusher.keys, name, pusher.inbound)

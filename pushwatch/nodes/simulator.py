@@ -254,13 +254,15 @@ async def serve(args: argparse.Namespace, opts: Options) -> None:
         process.install_faults(
             bus, args, SIMULATOR, opts.keys, on_withheld=sim.commands.arrived.set
         )
-        bus.watch_link(process.LinkNotice(SIMULATOR))
+        link = process.LinkNotice(SIMULATOR)
+        bus.watch_link(link)
         sim.wire()
         await sim.wait_for_team()
         try:
             summary = await sim.run()
         except ProcessFaultError as err:
             raise process.Failed(str(err)) from None
+        link.quiet = True
         sim.event("run_finished", summary.reason)
         sim.pub.put(opts.keys.summary, summary)
         sim.announce_end()

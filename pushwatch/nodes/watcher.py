@@ -213,9 +213,11 @@ async def serve(args: argparse.Namespace, view: AgentView) -> None:
             unseen_limit_s=args.unseen_limit_s,
         )  # fmt: skip
         process.install_faults(bus, args, WATCHER, watcher.keys, on_withheld=watcher.step_ready)
-        bus.watch_link(process.LinkNotice(WATCHER))
+        link = process.LinkNotice(WATCHER)
+        bus.watch_link(link)
         watcher.wire()
         await watcher.control.finished.wait()
+        link.quiet = True
         if watcher.control.failure is not None:
             raise process.Failed(f"{WATCHER}: {watcher.control.failure}")
         report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)
