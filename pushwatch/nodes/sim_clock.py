@@ -164,14 +164,20 @@ class LockstepClock:
         (``reask``), every ``REASK_S`` until it answers.
 
         An agent that misses the deadline is not waited for again until it answers a tick on
-        time (its robot is stopped meanwhile): one hung agent costs one deadline, not one per
-        tick for the rest of the run. The deadline does not run while no agent at all is in
-        sight (the simulator's own link is down, or everyone's): then the wait ends only when
-        they are back, or after ``unseen_limit_s`` (the run then ends, see Simulator.run).
+        time, or comes back in sight after a loss (its robot is stopped meanwhile): one hung
+        agent costs one deadline, not one per tick for the rest of the run. The deadline does
+        not run while no agent at all is in sight (the simulator's own link is down, or
+        everyone's): then the wait ends only when they are back, or after ``unseen_limit_s``
+        (the run then ends, see Simulator.run).
         """
         for robot in [r for r in self.unresponsive if self.commands.answered(r, tick)]:
             self.unresponsive.discard(robot)
             self.report("agent_responsive", f"{robot} answers again at tick {tick}")
+        # One that tripped the deadline out of sight and is back was cut off longer than the
+        # deadline, not hung: it is waited for (and asked) again.
+        for robot in [r for r in self.unresponsive if r in self.liveness.returned]:
+            self.unresponsive.discard(robot)
+            self.report("agent_responsive", f"{robot} is back in sight at tick {tick}")
         pending = self.pending(tick)
         if not pending:
             self._settle_returned(tick)

@@ -189,3 +189,35 @@ def test_a_hung_agent_trips_the_deadline_once_and_the_run_is_no_longer_determini
     assert [(e.kind, e.detail) for e in events] == [
         ("lockstep_deadline", f"tick 0: no command from {hung}")
     ]
+
+
+def test_an_agent_cut_off_longer_than_the_deadline_is_waited_for_again_when_back(
+    router: str, run_id: str
+) -> None:
+    """Out of sight past the deadline, it is not waited for (its robot stands); back in sight,
+    it is waited for and asked again: a long cut costs one deadline, not the rest of the run."""
+    cut = ROBOTS[2]
+    others = list(ROBOTS[:2])
+
+    async def body() -> tuple[Simulator, int]:
+        loop = asyncio.get_running_loop()
+        asked: list[float] = []
+        with open_bus(BusConfig(connect=(router,)), loop) as bus:
+            sim = _simulator(bus, run_id)
+            clock(sim).reask = lambda: asked.append(loop.time())
+            sim.liveness.on_change(sim.keys.alive(cut), False)
+            _answer(sim, 0, others)
+            await asyncio.wait_for(clock(sim).wait(0), 10 * DEADLINE_S)  # the deadline trips
+            assert clock(sim).unresponsive == {cut}
+            sim.commands.current_tick = 1
+            sim.liveness.on_change(sim.keys.alive(cut), True)
+            _answer(sim, 1, others)
+            waiting = asyncio.create_task(clock(sim).wait(1))
+            await asyncio.sleep(DEADLINE_S / 2)
+            assert not waiting.done()  # waited for again
+            _answer(sim, 1, [cut])
+            await asyncio.wait_for(waiting, DEADLINE_S)
+            return sim, len(asked)
+
+    sim, asked = asyncio.run(body())
+    assert asked >= 1 and not clock(sim).unresponsive and not sim.liveness.returned
