@@ -103,6 +103,7 @@ BULK_DECLARED_KEYS = 4096
 # arrive while the keys they name are still declared (else Zenoh logs an error for each).
 BULK_CLOSE_DRAIN_S = 0.1
 BULK_STOP_WAIT_S = 0.2
+DRAINED_POLL_S = 0.002
 
 
 class LoopInbox:
@@ -251,6 +252,7 @@ class Bus:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._keep: list[object] = []  # declared entities live as long as the bus
         self._pumps: list[threading.Thread] = []
+        self._pump_idle: list[threading.Event] = []  # set by each pump when its queue is empty
         self._stop_pumps = threading.Event()
         self._inbox = LoopInbox(loop)  # one per session: a burst wakes the loop once
         self.faults: FaultFilter | None = None  # fault injection on receive (a fault plan)
@@ -341,30 +343,49 @@ class Bus:
                 pub.undeclare()  # type: ignore[no-untyped-call]
         self._publishers.clear()
 
-    def subscribe_bulk(
-        self, key_expr: str, sink: Sink, on_idle: Callable[[], None] | None = None
-    ) -> None:
+    def subscribe_bulk(self, key_expr: str, sink: Sink) -> None:
         """``sink(batch)`` with every burst of samples, in arrival order, on a thread of its own
         (not the event loop: ``sink`` must do its own locking). For a recorder at hundreds of
         thousands of messages per second.
+
+        On a session shared with other nodes (composed) the samples come from the loop's own
+        thread, put by the other nodes: the sink then runs on the loop too, in bursts through
+        the inbox. A thread of its own there only fought the nodes for the GIL (measured: the
+        run stepped at an RTF of 40 with it, 95 without recording).
 
         Zenoh queues the samples in a bounded FIFO; a full queue blocks its receive thread, so
         a slow sink slows the sender (congestion control BLOCK) and nothing is dropped. The
         subscription's thread drains the queue in bursts, holding the GIL for a whole burst
         instead of taking it once per sample as a Python callback does. It ends when the bus
-        is closed. ``on_idle()`` (on that thread) each time it has handed on everything queued:
-        whatever reached the session before that is in the sink.
+        is closed. :meth:`drained` says when what has reached the session is in the sink.
         """
+        if not self._owns_session:
+            self.subscribe_batches(key_expr, sink)
+            return
         sub = self._session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(BULK_CAPACITY))
         self._keep.append(sub)
+        idle = threading.Event()
+        self._pump_idle.append(idle)
         pump = threading.Thread(
             target=_pump,
-            args=(sub, sink, self._declare_key, self._stop_pumps, on_idle),
+            args=(sub, sink, self._declare_key, self._stop_pumps, idle.set),
             name="pushwatch-bulk",
             daemon=True,
         )
         self._pumps.append(pump)
         pump.start()
+
+    async def drained(self, timeout_s: float) -> None:
+        """Until what reached the session so far is in the bulk sinks (at most ``timeout_s``):
+        each pump has found its queue empty since the call; on the loop, the pending drains
+        have run."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        for idle in self._pump_idle:
+            idle.clear()
+        await asyncio.sleep(0)  # drains already scheduled on the loop run first
+        while not all(idle.is_set() for idle in self._pump_idle) and loop.time() < deadline:
+            await asyncio.sleep(DRAINED_POLL_S)
 
     def _end_bulk(self) -> None:
         """Before the session closes: bulk subscriptions end and what is in flight lands.

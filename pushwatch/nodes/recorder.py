@@ -423,9 +423,8 @@ async def _record(
     bus.watch_alive(keys.alive(SIMULATOR), lambda _key, up: presence.on_sim(up, time.monotonic()))
     others = Others(keys.alive(RECORDER))
     bus.watch_alive(keys.all_alive, others.on_alive)
-    written = threading.Event()  # set by the pump each time it has written all it had
     for expr in args.keys or ["**"]:
-        bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch, on_idle=written.set)
+        bus.subscribe_bulk(f"{keys.prefix}/{expr}", recorder.on_batch)
     bus.declare_alive(keys.alive(RECORDER))  # only now: the sim waits for this
     for sig in (signal.SIGINT, signal.SIGTERM) if own_signals else ():
         loop.add_signal_handler(sig, ending.end, f"stopped by {sig.name}", EXIT_FINISHED)
@@ -434,12 +433,10 @@ async def _record(
         await recorder.summary_seen.wait()
         deadline = loop.time() + LINGER_AFTER_SUMMARY_S
         # Everyone else gone: what they sent before their token vanished is on its way or in
-        # the queue; once the pump has been idle after that, it is all written.
+        # the queue; once the bus says it has all been handed on, it is written.
         while others.alive and loop.time() < deadline:
             await asyncio.sleep(POLL_AFTER_SUMMARY_S)
-        written.clear()
-        while not written.is_set() and loop.time() < deadline:
-            await asyncio.sleep(POLL_AFTER_SUMMARY_S)
+        await bus.drained(max(0.0, deadline - loop.time()))
         ending.end("the run ended", EXIT_FINISHED)
 
     async def until_failed() -> None:
