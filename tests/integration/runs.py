@@ -129,3 +129,15 @@ def cmdline(pid: int) -> list[str]:
     except OSError:
         return []
     return raw.decode(errors="replace").split("\0")[:-1]
+
+
+def recorded_payloads(path: Path, run_id: str) -> dict[str, list[bytes]]:
+    """Every bus key's payloads in a recording (relative to the run's prefix), as published."""
+    from pushwatch.recording.mcap_reader import iter_messages
+
+    prefix = f"pushwatch/{run_id}/"
+    payloads: dict[str, list[bytes]] = {}
+    for msg in iter_messages(path):
+        if msg.topic.startswith(prefix):
+            payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
+    return payloads

@@ -13,24 +13,13 @@ from pathlib import Path
 import pytest
 
 from pushwatch.launch.report import RunReport
-from pushwatch.recording.mcap_reader import iter_messages
 from tests.conftest import free_port
-from tests.integration.runs import figures, run, spec_for, wait_until_gone
+from tests.integration.runs import figures, recorded_payloads, run, spec_for, wait_until_gone
 
 VOLATILE = {
     "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
     "recording", "ticks_per_s", "stepping_s", "rejected_messages",
 }  # fmt: skip
-
-
-def recorded(path: Path, run_id: str) -> dict[str, list[bytes]]:
-    """Every bus key's payloads, in the order its publisher sent them (seq order)."""
-    prefix = f"pushwatch/{run_id}/"
-    payloads: dict[str, list[bytes]] = {}
-    for msg in iter_messages(path):
-        if msg.topic.startswith(prefix):
-            payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
-    return payloads
 
 
 def placed_run(
@@ -45,7 +34,7 @@ def placed_run(
     result = run(spec)
     assert result.returncode in (0, 1), result.stderr[-3000:]
     assert wait_until_gone(rid) == [], "processes outlived the run"
-    return result.summary, recorded(path, rid)
+    return result.summary, recorded_payloads(path, rid)
 
 
 @pytest.mark.parametrize(

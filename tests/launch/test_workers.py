@@ -8,18 +8,9 @@ from bus_schemas.scenario import resolve
 from pushwatch.launch.report import last_report
 from pushwatch.launch.spec import RunSpec
 from pushwatch.launch.workers import WarmPool
-from pushwatch.recording.mcap_reader import iter_messages
 from tests.conftest import free_port
+from tests.integration.runs import recorded_payloads
 from tests.integration.runs import run as fresh_run
-
-
-def recorded(path: Path, run_id: str) -> dict[str, list[bytes]]:
-    prefix = f"pushwatch/{run_id}/"
-    payloads: dict[str, list[bytes]] = {}
-    for msg in iter_messages(path):
-        if msg.topic.startswith(prefix):
-            payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
-    return payloads
 
 
 def spec(scenario: str, seed: int, run_id: str, **fields: object) -> RunSpec:
@@ -57,7 +48,7 @@ def test_a_run_after_50_others_records_what_a_fresh_process_records(
     assert result.returncode == 0, result.stderr[-2000:]
     fresh = result.summary
     assert (warm.ticks, warm.mean_deviation_m) == (fresh.ticks, fresh.mean_deviation_m)
-    on_warm = recorded(warm_path, f"{run_id}-warm")
-    on_fresh = recorded(fresh_path, f"{run_id}-fresh")
+    on_warm = recorded_payloads(warm_path, f"{run_id}-warm")
+    on_fresh = recorded_payloads(fresh_path, f"{run_id}-fresh")
     assert sorted(on_warm) == sorted(on_fresh)
     assert [k for k in sorted(on_warm) if on_warm[k] != on_fresh[k]] == []
