@@ -34,7 +34,7 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.keys import LAUNCHER, PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
@@ -367,6 +367,7 @@ def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
     ]
     if launch.recording is not None:
         sim += ["--wait-for", "recorder"]  # nothing is published before the recorder listens
+    sim += ["--wait-for", LAUNCHER]  # nor before the launcher does: it reports the run's start
     for name in spec.wait_for:
         sim += ["--wait-for", name]
     # The simulator is a router too and the agents are its clients: every tick's sensors and
@@ -466,6 +467,9 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
     executor = process_fault_executor(launch.spec, team, keys)
     if executor is not None:
         executor.wire(bus)
+    # Last, once it listens: the simulator waits for this token before tick 0, so the launcher
+    # hears the run from its start (routers open in 2 ms; the first events came too early).
+    bus.declare_alive(keys.alive(LAUNCHER))
     try:
         for name, argv in child_commands(launch, free_loopback_endpoint()).items():
             team.start(name, argv)

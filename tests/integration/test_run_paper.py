@@ -63,6 +63,10 @@ def test_paper_scenario_lockstep_meets_the_papers_figures(
         "max_deviation_m", "obstacle_collisions", "wheel_limit_violations", "seed", "clock",
     }  # fmt: skip
     assert expected_keys <= set(result.printed_keys())  # as printed, not as decoded
+    # The launcher heard the run from its first tick (it once missed the start without a
+    # recorder to wait for, and reported no start-up, stepping or real-time factor).
+    assert summary.startup_s is not None and summary.stepping_s is not None
+    assert summary.real_time_factor is not None and summary.real_time_factor > 1.0
 
 
 @pytest.mark.parametrize("scenario", ["paper_static", "paper_dynamic"])

@@ -166,8 +166,9 @@ def test_the_launcher_fills_in_what_the_spec_leaves_open() -> None:
     assert recording_path(RunSpec(scenario="wall", recording_path="a.mcap"), "r") == Path("a.mcap")
 
 
-# What the children received before the spec existed (from `git show 262b6d6`'s launcher),
-# unchanged: a child learns its run from this argv.
+# What the children received before the spec existed (from `git show 262b6d6`'s launcher): a
+# child learns its run from this argv. One addition since: the simulator also waits for the
+# launcher's token before tick 0 (routers open in 2 ms now; the launcher missed the first events).
 FAULTED_CHILDREN = {
     "recorder": [
         "record", "runs/x.mcap", "--run-id", "r1", "--connect", "tcp/127.0.0.1:1111",
@@ -178,7 +179,7 @@ FAULTED_CHILDREN = {
         "sim", "paper_static", "--run-id", "r1", "--connect", "tcp/127.0.0.1:1111",
         "--faults", "/abs/plan.toml", "--fault-seed", "3", "--fault-clock", "realtime",
         "--seed", "3", "--clock", "realtime", "--rate", "2.5", "--wait-for", "recorder",
-        "--mode", "router", "--listen", "tcp/127.0.0.1:2222",
+        "--wait-for", "launcher", "--mode", "router", "--listen", "tcp/127.0.0.1:2222",
     ],
     **{
         robot: [
@@ -192,7 +193,7 @@ FAULTED_CHILDREN = {
 PLAIN_CHILDREN = {
     "sim": [
         "sim", "paper_static", "--run-id", "r1", "--connect", "tcp/127.0.0.1:1111",
-        "--seed", "0", "--clock", "lockstep", "--rate", "1.0",
+        "--seed", "0", "--clock", "lockstep", "--rate", "1.0", "--wait-for", "launcher",
         "--mode", "router", "--listen", "tcp/127.0.0.1:2222",
     ],
     **{
