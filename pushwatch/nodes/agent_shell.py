@@ -6,7 +6,7 @@ import argparse
 import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 from bus_schemas import codec
 from bus_schemas import messages as m
@@ -282,3 +282,31 @@ _WHAT = {
 def report_rejections(out: Outbox, keys: RunKeys, sender: str, inbound: Inbound) -> None:
     """A last event with how many inbound messages failed validation (for the run summary)."""
     out.event(keys.events(sender), 0, 0, "rejected_messages", str(inbound.rejected))
+
+
+class AgentNode(Protocol):
+    """What the watcher and pusher shells have in common, for :func:`live`."""
+
+    keys: RunKeys
+    out: Outbox
+    inbound: Inbound
+    control: RunControl
+    step_ready: OneAtATime
+
+    def wire(self) -> None: ...
+
+
+async def live(agent: AgentNode, bus: Bus, args: argparse.Namespace, name: str) -> None:
+    """An agent's life on its bus: faults and link notices installed, wired, until the run is
+    over for it; then its last fault events and rejection count leave before the bus closes."""
+    process.install_faults(bus, args, name, agent.keys, on_withheld=agent.step_ready)
+    link = process.LinkNotice(name)
+    bus.watch_link(link)
+    agent.wire()
+    await agent.control.finished.wait()
+    process.flush_faults(bus)
+    link.quiet = True
+    if agent.control.failure is not None:
+        raise process.Failed(f"{name}: {agent.control.failure}")
+    report_rejections(agent.out, agent.keys, name, agent.inbound)
+    await bus.settle(0.1)  # let the event leave before the session closes

@@ -36,9 +36,9 @@ from pushwatch.nodes.agent_shell import (
     Membership,
     OneAtATime,
     RunControl,
+    live,
     publish_stop,
     report_membership,
-    report_rejections,
     track_peer,
 )
 
@@ -345,17 +345,7 @@ async def serve(
             bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick,
             unseen_limit_s=args.unseen_limit_s,
         )  # fmt: skip
-        process.install_faults(bus, args, name, pusher.keys, on_withheld=pusher.step_ready)
-        link = process.LinkNotice(name)
-        bus.watch_link(link)
-        pusher.wire()
-        await pusher.control.finished.wait()
-        process.flush_faults(bus)
-        link.quiet = True
-        if pusher.control.failure is not None:
-            raise process.Failed(f"{name}: {pusher.control.failure}")
-        report_rejections(pusher.out, pusher.keys, name, pusher.inbound)
-        await bus.settle(0.1)  # let the event leave before the session closes
+        await live(pusher, bus, args, name)
 
 
 def body(

@@ -29,8 +29,8 @@ from pushwatch.nodes.agent_shell import (
     OneAtATime,
     RunControl,
     add_arguments,
+    live,
     publish_stop,
-    report_rejections,
     track_peer,
 )
 
@@ -214,17 +214,7 @@ async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOp
             bus, RunKeys(args.run_id), view, first_tick=args.first_tick,
             unseen_limit_s=args.unseen_limit_s,
         )  # fmt: skip
-        process.install_faults(bus, args, WATCHER, watcher.keys, on_withheld=watcher.step_ready)
-        link = process.LinkNotice(WATCHER)
-        bus.watch_link(link)
-        watcher.wire()
-        await watcher.control.finished.wait()
-        process.flush_faults(bus)
-        link.quiet = True
-        if watcher.control.failure is not None:
-            raise process.Failed(f"{WATCHER}: {watcher.control.failure}")
-        report_rejections(watcher.out, watcher.keys, WATCHER, watcher.inbound)
-        await bus.settle(0.1)  # let the event leave before the session closes
+        await live(watcher, bus, args, WATCHER)
 
 
 def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
