@@ -36,7 +36,7 @@ from pushwatch.faults.plan import Delay, Drop, FaultPlan, Rule
 from pushwatch.faults.writer import dumps
 from pushwatch.launch.report import ReportError, RunReport, last_report
 from pushwatch.launch.spec import PLACEMENTS, Clock, Placement, RunSpec, command
-from pushwatch.launch.workers import WarmPool
+from pushwatch.launch.workers import Pool, add_pool_arguments, open_pool
 
 DEFAULT_KEYS = ("agent/watcher/perception",)
 RUN_TIMEOUT_S = 600.0
@@ -388,9 +388,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seeds", type=_count, default=1, metavar="N", help="seeds per cell")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds run from here up")
-    parser.add_argument(
-        "--jobs", type=_count, default=os.cpu_count() or 1, metavar="J", help="runs in parallel"
-    )
+    add_pool_arguments(parser)
     parser.add_argument("--out", metavar="DIR", help="default: runs/sweep-<scenario>-<time>/")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument(
@@ -448,7 +446,7 @@ def main(args: argparse.Namespace) -> int:
         for s in seeds
     ]
     runner = Runner(args.timeout)
-    warm = WarmPool(args.jobs) if args.placement == "composed" else None
+    warm: Pool | None = open_pool(args) if args.placement == "composed" else None
     progress = Progress(
         TextColumn("[cyan]{task.description}"),
         BarColumn(),

@@ -14,11 +14,14 @@ without its worker.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import Protocol
 
 import msgspec
 
@@ -49,6 +52,35 @@ def run_in_this_process(spec_json: bytes) -> Result:
         code, report = execute(spec)
     out = "" if report is None else encode_report(report) + "\n"
     return code, out, err.getvalue(), time.monotonic() - started
+
+
+class Pool(Protocol):
+    """Where many runs go: :meth:`run` blocks until its run is done and may be called from
+    several threads at once. The local :class:`WarmPool` is one; a cluster's pool is another.
+    Every pool hands back what a separate `pushwatch run` would have (:data:`Result`)."""
+
+    def run(self, spec: RunSpec) -> Result: ...
+
+    def close(self) -> None: ...
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be >= 1")
+    return value
+
+
+def add_pool_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that choose where a campaign's runs go (sweep and hunt share them)."""
+    parser.add_argument(
+        "--jobs", type=_count, default=os.cpu_count() or 1, metavar="J", help="runs in parallel"
+    )
+
+
+def open_pool(args: argparse.Namespace) -> Pool:
+    """The pool those options ask for."""
+    return WarmPool(args.jobs)
 
 
 class WarmPool:
