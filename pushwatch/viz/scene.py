@@ -5,7 +5,9 @@ The recorder calls :meth:`SceneStream.feed` with every message it writes; after 
 payload, which it writes on :data:`scene_topic` with the schema of
 :mod:`pushwatch.viz.scene_schema` (``foxglove.SceneUpdate``). Every update carries the whole
 scene, so that after a seek (when Foxglove shows only the latest message of a topic) nothing is
-missing:
+missing. Building it afresh is most of what recording costs a run (0.8 ms per update, against
+0.1 ms with :class:`Fragments`, which the recorder's stream keeps: the parts that did not change
+stay encoded; benchmarks/bench_scene.py). The scene holds:
 
 - ``obstacles``: each obstacle polygon as a 0.5 m tall prism (triangles) with its outline;
 - ``truck`` (a translucent cube: the truck is a marker the box must reach) and ``goal`` (the
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import msgspec
@@ -55,6 +57,7 @@ ROBOT_HEIGHT_M = 0.2
 _DECIMALS = 6  # µm: plenty for a view, and half the bytes of full doubles
 
 Json = dict[str, Any]
+_ENCODER = msgspec.json.Encoder()
 
 # ------------------------------------------------------------------------------ the scene
 
@@ -101,7 +104,7 @@ _VIRTUAL = _colour("#7b3294")
 _WHITE = _colour("#ffffff")
 
 
-def _entity(entity_id: str, stamp_ns: int, **primitives: list[Json]) -> Json:
+def _entity(entity_id: str, stamp_ns: int, **primitives: Any) -> Json:
     entity: Json = {
         "timestamp": _time(stamp_ns),
         "frame_id": FRAME_ID,
@@ -165,108 +168,168 @@ def _circle(
     ]
 
 
-def scene_update(
-    world: m.WorldDescription, truth: m.GroundTruth, perception: m.Perception | None = None
-) -> Json:
-    """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object."""
-    stamp = truth.sim_time_ns
-    entities: list[Json] = []
-    prisms, outlines = [], []
-    for polygon in world.obstacles:
-        vertices = [(v.x_m, v.y_m) for v in polygon.vertices]
-        if len(vertices) < 3:
-            continue
-        prisms.append(_prism(vertices, OBSTACLE_HEIGHT_M))
-        outlines.append(
-            _line([(x, y, OBSTACLE_HEIGHT_M) for x, y in vertices], _OUTLINE, True, 0.02)
-        )
-    entities.append(_entity("obstacles", stamp, triangles=prisms, lines=outlines))
+class Fragments:
+    """Encoded parts of the scene, remembered per input value (the recorder keeps one).
 
-    t = truth.truck
-    truck_cube = {
-        "pose": _pose(t.x_m, t.y_m, TRUCK_HEIGHT_M / 2, t.theta_rad),
-        "size": _vec(world.truck_depth_m, world.truck_width_m, TRUCK_HEIGHT_M),
-        "color": _TRUCK,
+    Most of a scene is static or changes on a fraction of ticks: the obstacle prisms, the truck
+    and its goal circle (for a parked truck), the watcher's mapped cells. :meth:`get` builds a
+    part once per input and hands back its JSON as :class:`msgspec.Raw`, which the encoder
+    splices in as it is, so the scene's bytes are exactly those of the part built afresh. The
+    key is the *encoded* input: bytes compare exactly (0.0 and -0.0, which compare equal as
+    floats, differ there, as they do in the output).
+    """
+
+    def __init__(self) -> None:
+        self._parts: dict[str, tuple[bytes, msgspec.Raw]] = {}
+
+    def get(self, name: str, key: bytes, build: Callable[[], Any]) -> Any:
+        held = self._parts.get(name)
+        if held is None or held[0] != key:
+            held = (key, msgspec.Raw(_ENCODER.encode(build())))
+            self._parts[name] = held
+        return held[1]
+
+
+class _Afresh:
+    """No memory: every part is built (the reference :func:`scene_update` uses this)."""
+
+    def get(self, name: str, key: bytes, build: Callable[[], Any]) -> Any:
+        return build()
+
+
+def _obstacle_prisms(world: m.WorldDescription) -> list[Json]:
+    return [_prism(vertices, OBSTACLE_HEIGHT_M) for vertices in _polygons(world)]
+
+
+def _obstacle_outlines(world: m.WorldDescription) -> list[Json]:
+    return [
+        _line([(x, y, OBSTACLE_HEIGHT_M) for x, y in vertices], _OUTLINE, True, 0.02)
+        for vertices in _polygons(world)
+    ]
+
+
+def _polygons(world: m.WorldDescription) -> list[list[tuple[float, float]]]:
+    polygons = [[(v.x_m, v.y_m) for v in polygon.vertices] for polygon in world.obstacles]
+    return [vertices for vertices in polygons if len(vertices) >= 3]
+
+
+def _truck_cubes(world: m.WorldDescription, t: m.Pose2) -> list[Json]:
+    return [
+        {
+            "pose": _pose(t.x_m, t.y_m, TRUCK_HEIGHT_M / 2, t.theta_rad),
+            "size": _vec(world.truck_depth_m, world.truck_width_m, TRUCK_HEIGHT_M),
+            "color": _TRUCK,
+        }
+    ]
+
+
+def _goal_lines(world: m.WorldDescription, t: m.Pose2) -> list[Json]:
+    return [_line(_circle(t.x_m, t.y_m, world.goal_distance_m, 0.02), _OUTLINE, True, 0.03)]
+
+
+def _box_cubes(world: m.WorldDescription, b: m.Pose2) -> list[Json]:
+    return [
+        {
+            "pose": _pose(b.x_m, b.y_m, BOX_HEIGHT_M / 2, b.theta_rad),
+            "size": _vec(world.box_depth_m, world.box_width_m, BOX_HEIGHT_M),
+            "color": _BOX,
+        }
+    ]
+
+
+def _mapped_cells(perception: m.Perception | None) -> list[Json]:
+    if perception is None:
+        return []
+    size = max(perception.map_resolution_m, 0.02)
+    return [
+        {"pose": _pose(p.x_m, p.y_m, 0.03), "size": _vec(size, size, 0.06), "color": _MAPPED}
+        for p in perception.obstacle_points[:MAX_MAPPED_CELLS]
+    ]
+
+
+def _robot_entity(robot: m.RobotTruth, radius: float, stamp: int) -> Json:
+    p = robot.pose
+    colour = _colour(_ROBOT_COLOURS.get(robot.name, "#9467bd"))
+    cylinder = {
+        "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M / 2, p.theta_rad),
+        "size": _vec(2 * radius, 2 * radius, ROBOT_HEIGHT_M),
+        "bottom_scale": 1.0,
+        "top_scale": 1.0,
+        "color": colour,
     }
-    entities.append(_entity("truck", stamp, cubes=[truck_cube]))
-    goal = _line(_circle(t.x_m, t.y_m, world.goal_distance_m, 0.02), _OUTLINE, True, 0.03)
-    entities.append(_entity("goal", stamp, lines=[goal]))
+    arrow = {
+        "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.02, p.theta_rad),
+        "shaft_length": 1.2 * radius,
+        "shaft_diameter": 0.3 * radius,
+        "head_length": 0.6 * radius,
+        "head_diameter": 0.7 * radius,
+        "color": _WHITE,
+    }
+    label = {
+        "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.35),
+        "billboard": True,
+        "font_size": 14.0,
+        "scale_invariant": True,
+        "color": colour,
+        "text": robot.name + (" · box contact" if robot.box_contact else ""),
+    }
+    return _entity(
+        f"robot/{robot.name}", stamp, cylinders=[cylinder], arrows=[arrow], texts=[label]
+    )
 
+
+def _virtual_robot_entity(left: m.Pose2, right: m.Pose2, truth: m.GroundTruth) -> Json:
     b = truth.box
-    box_cube = {
-        "pose": _pose(b.x_m, b.y_m, BOX_HEIGHT_M / 2, b.theta_rad),
-        "size": _vec(world.box_depth_m, world.box_width_m, BOX_HEIGHT_M),
-        "color": _BOX,
+    vx, vy = (left.x_m + right.x_m) / 2, (left.y_m + right.y_m) / 2
+    sphere = {"pose": _pose(vx, vy, 0.1), "size": _vec(0.12, 0.12, 0.12), "color": _VIRTUAL}
+    link = _line([(vx, vy, 0.1), (b.x_m, b.y_m, 0.1)], _VIRTUAL, False, 0.02)
+    text = {
+        "pose": _pose(vx, vy, 0.4),
+        "billboard": True,
+        "font_size": 12.0,
+        "scale_invariant": True,
+        "color": _VIRTUAL,
+        "text": f"|d−d0| {truth.deviation_m * 1000:.2f} mm",
     }
-    entities.append(_entity("box", stamp, cubes=[box_cube]))
+    return _entity("virtual_robot", truth.sim_time_ns, spheres=[sphere], lines=[link], texts=[text])
 
-    radius = world.robot_radius_m
+
+def scene_update(
+    world: m.WorldDescription,
+    truth: m.GroundTruth,
+    perception: m.Perception | None = None,
+    fragments: Fragments | None = None,
+) -> Json:
+    """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object.
+
+    With ``fragments``, the rarely changing parts come from there (as encoded JSON): the
+    encoded scene is the same bytes, built in a fraction of the time.
+    """
+    part: Fragments | _Afresh = fragments if fragments is not None else _Afresh()
+    stamp = truth.sim_time_ns
+    world_key, truck_key, t = _ENCODER.encode(world), _ENCODER.encode(truth.truck), truth.truck
+    entities = [
+        _entity(
+            "obstacles",
+            stamp,
+            triangles=part.get("prisms", world_key, lambda: _obstacle_prisms(world)),
+            lines=part.get("outlines", world_key, lambda: _obstacle_outlines(world)),
+        ),
+        _entity("truck", stamp, cubes=part.get("truck", truck_key, lambda: _truck_cubes(world, t))),
+        _entity("goal", stamp, lines=part.get("goal", truck_key, lambda: _goal_lines(world, t))),
+        _entity("box", stamp, cubes=_box_cubes(world, truth.box)),
+    ]
+    entities += [_robot_entity(robot, world.robot_radius_m, stamp) for robot in truth.robots]
     poses = {r.name: r.pose for r in truth.robots}
-    for robot in truth.robots:
-        p = robot.pose
-        colour = _colour(_ROBOT_COLOURS.get(robot.name, "#9467bd"))
-        cylinder = {
-            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M / 2, p.theta_rad),
-            "size": _vec(2 * radius, 2 * radius, ROBOT_HEIGHT_M),
-            "bottom_scale": 1.0,
-            "top_scale": 1.0,
-            "color": colour,
-        }
-        arrow = {
-            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.02, p.theta_rad),
-            "shaft_length": 1.2 * radius,
-            "shaft_diameter": 0.3 * radius,
-            "head_length": 0.6 * radius,
-            "head_diameter": 0.7 * radius,
-            "color": _WHITE,
-        }
-        label = {
-            "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M + 0.35),
-            "billboard": True,
-            "font_size": 14.0,
-            "scale_invariant": True,
-            "color": colour,
-            "text": robot.name + (" · box contact" if robot.box_contact else ""),
-        }
-        entities.append(
-            _entity(
-                f"robot/{robot.name}", stamp, cylinders=[cylinder], arrows=[arrow], texts=[label]
-            )
-        )
-
     if all(p in poses for p in PUSHERS):
         left, right = (poses[p] for p in PUSHERS)
-        vx, vy = (left.x_m + right.x_m) / 2, (left.y_m + right.y_m) / 2
-        sphere = {"pose": _pose(vx, vy, 0.1), "size": _vec(0.12, 0.12, 0.12), "color": _VIRTUAL}
-        link = _line([(vx, vy, 0.1), (b.x_m, b.y_m, 0.1)], _VIRTUAL, False, 0.02)
-        text = {
-            "pose": _pose(vx, vy, 0.4),
-            "billboard": True,
-            "font_size": 12.0,
-            "scale_invariant": True,
-            "color": _VIRTUAL,
-            "text": f"|d−d0| {truth.deviation_m * 1000:.2f} mm",
-        }
-        entities.append(
-            _entity("virtual_robot", stamp, spheres=[sphere], lines=[link], texts=[text])
-        )
-
-    cells: list[Json] = []
-    if perception is not None:
-        size = max(perception.map_resolution_m, 0.02)
-        for point in perception.obstacle_points[:MAX_MAPPED_CELLS]:
-            cells.append(
-                {
-                    "pose": _pose(point.x_m, point.y_m, 0.03),
-                    "size": _vec(size, size, 0.06),
-                    "color": _MAPPED,
-                }
-            )
+        entities.append(_virtual_robot_entity(left, right, truth))
+    cells_key = b"" if perception is None else _ENCODER.encode(
+        (perception.map_resolution_m, perception.obstacle_points)
+    )  # fmt: skip
+    cells = part.get("cells", cells_key, lambda: _mapped_cells(perception))
     entities.append(_entity("mapped_obstacles", stamp, cubes=cells))
     return {"deletions": [], "entities": entities}
-
-
-_ENCODER = msgspec.json.Encoder()
 
 
 class SceneStream:
@@ -292,6 +355,7 @@ class SceneStream:
         self._perception: m.Perception | None = None
         self._next_ns: int | None = None
         self._pending: m.GroundTruth | None = None  # the last truth not yet shown
+        self._fragments = Fragments()
         self.emitted = 0
         self.last_stamp_ns = 0  # simulation time of the last scene built
 
@@ -333,5 +397,5 @@ class SceneStream:
         self._next_ns = truth.sim_time_ns + self._interval_ns
         self.emitted += 1
         self.last_stamp_ns = truth.sim_time_ns
-        scene = scene_update(self._world, truth, self._latest_perception())
+        scene = scene_update(self._world, truth, self._latest_perception(), self._fragments)
         return _ENCODER.encode(scene)

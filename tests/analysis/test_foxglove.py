@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import time
 import tomllib
 from fnmatch import fnmatch
 from importlib import resources
 from pathlib import Path
 
 import jsonschema
+import msgspec
 import pytest
 
 from bus_schemas import codec
@@ -23,7 +23,7 @@ from pushwatch.viz.layout import (
     layout_template,
     message_path,
 )
-from pushwatch.viz.scene import FRAME_ID, SceneStream, scene_topic, scene_update
+from pushwatch.viz.scene import FRAME_ID, Fragments, SceneStream, scene_topic, scene_update
 from pushwatch.viz.scene_schema import (
     SCENE_SCHEMA_FILE,
     SCENE_SCHEMA_NAME,
@@ -127,14 +127,41 @@ def test_the_stream_downsamples_to_10_hz_and_flushes_the_end() -> None:
     assert stream.feed(keys.summary, b"{}") is None
 
 
-def test_scene_building_is_cheap() -> None:
+def _perception(header: m.Header, points: list[tuple[float, float]]) -> m.Perception:
+    return m.Perception(
+        header=header,
+        destination_valid=True,
+        destination=m.Point(x_m=5.75, y_m=0.0),
+        destination_vx_mps=0.0,
+        destination_vy_mps=0.0,
+        obstacle_points=[m.Point(x_m=x, y_m=y) for x, y in points],
+        map_resolution_m=0.05,
+    )
+
+
+def test_remembered_fragments_give_the_bytes_of_a_scene_built_afresh() -> None:
+    """The recorder's scenes reuse the parts whose inputs did not change; the bytes must be
+    those of the reference scene_update at every step — also when a coordinate turns from 0.0
+    to -0.0 (equal as floats, different in the JSON), when the truck moves, when the map
+    grows, and when the perception goes away."""
     header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
     world = syn.world_description(header)
-    truth = syn.truth_at(header, 3, 5.75)
-    started = time.perf_counter()
-    for _ in range(200):
-        scene_update(world, truth)
-    assert (time.perf_counter() - started) / 200 < 0.005  # well under the recorder's budget
+    maps: list[list[tuple[float, float]] | None] = [
+        [(2.025, 2.025)],
+        [(2.025, 2.025)],
+        [(2.025, 2.025), (2.075, 0.0)],
+        [(2.025, 2.025), (2.075, -0.0)],
+        None,
+        [(2.025, 2.025), (2.075, -0.0)],
+    ]
+    fragments = Fragments()
+    encoder = msgspec.json.Encoder()
+    for tick, points in enumerate(maps):
+        h = m.Header(sender="sim", seq=tick, tick=tick, stamp_ns=tick * syn.PERIOD_NS)
+        truth = syn.truth_at(h, tick, 5.75 + (0.1 if tick >= 3 else 0.0))
+        perception = None if points is None else _perception(h, points)
+        fresh = encoder.encode(scene_update(world, truth, perception))
+        assert encoder.encode(scene_update(world, truth, perception, fragments)) == fresh, tick
 
 
 def test_the_recording_carries_the_derived_channel(recording: Path) -> None:
