@@ -190,17 +190,15 @@ class Recorder:
 
     # --- derived channel: /foxglove/scene (pushwatch/viz/scene.py), after GroundTruth
     def write_scene(self, key: str, payload: bytes, now_ns: int) -> None:
-        """Write the SceneUpdate that ``key``/``payload`` completes, if any (same log time).
+        """Write the SceneUpdates that ``key``/``payload`` completes, if any (same log time).
 
         The view must never cost the recording: if building it fails, it is switched off. A
         write that fails is the recording's failure, not the view's: it is raised.
         """
         assert self.scene is not None
         try:
-            scene = self.scene.feed(key, payload)
-            if scene is None:
-                return
-            if not self.writer.has_channel(scene_topic):
+            scenes = self.scene.feed(key, payload)
+            if scenes and not self.writer.has_channel(scene_topic):
                 self.writer.add_channel(
                     scene_topic, schema_name=SCENE_SCHEMA_NAME, schema_data=scene_schema_bytes()
                 )
@@ -212,8 +210,10 @@ class Recorder:
                 f"pushwatch record: warning: no Foxglove scene from now on: {err}", file=sys.stderr
             )
             return
-        stamp = self.scene.last_stamp_ns
-        self.writer.write(scene_topic, scene, log_time_ns=now_ns, publish_time_ns=stamp)
+        for scene in scenes:
+            self.writer.write(
+                scene_topic, scene.payload, log_time_ns=now_ns, publish_time_ns=scene.stamp_ns
+            )
 
     async def close_idle_chunks(self) -> None:
         while True:

@@ -16,7 +16,8 @@ stay encoded; benchmarks/bench_scene.py). The scene holds:
 - ``robot/<name>``: a cylinder of the robot's radius with an arrow along its heading and a label;
 - ``virtual_robot``: the pushers' midpoint and its line to the box centre (the distance d whose
   deviation the paper reports);
-- ``mapped_obstacles``: the watcher's shared obstacle cells (latest Perception), as flat cubes.
+- ``mapped_obstacles``: the watcher's shared obstacle cells (its newest Perception of a tick
+  before the scene's), as flat cubes.
 
 Frame ``world`` (the simulator's plane, z up); timestamps are simulation time ``{sec, nsec}``.
 
@@ -39,7 +40,10 @@ from bus_schemas.keys import PUSHERS, RunKeys
 __all__ = [
     "FRAME_ID",
     "SCENE_INTERVAL_NS",
+    "SCENE_LAG_TICKS",
     "SCENE_TOPIC",
+    "Fragments",
+    "Scene",
     "SceneStream",
     "scene_topic",
     "scene_update",
@@ -332,17 +336,51 @@ def scene_update(
     return {"deletions": [], "entities": entities}
 
 
-class SceneStream:
-    """Turns the recorded bus into SceneUpdates: feed it every message, it answers with bytes.
+class Scene(msgspec.Struct, frozen=True):
+    """One SceneUpdate payload and the simulation time it shows."""
 
-    It keeps the run's WorldDescription and the latest Perception (decoded only when a scene is
-    built), and answers a GroundTruth with a SceneUpdate payload when ``interval_ns`` of
-    simulation time has passed since the last one (the first one always), otherwise None. The
-    run's summary flushes the last ground truth if it was skipped, so the final state is shown.
-    Input it cannot decode is ignored: the recorder must never fail because of the view.
+    stamp_ns: int
+    payload: bytes
+
+
+class _Ticked(msgspec.Struct):
+    """Only the header's tick of a message (every other field is skipped, not decoded)."""
+
+    class _Tick(msgspec.Struct):
+        tick: int = 0
+
+    header: _Tick
+
+
+_DECODE_TICK = msgspec.json.Decoder(_Ticked).decode
+
+# A scene of tick k is built when the ground truth of tick k + SCENE_LAG_TICKS arrives (or the
+# run's summary): by then the perception of tick k - 1 has reached the recorder whatever the
+# order in which its messages and the simulator's crossed the routers, since in lockstep the
+# simulator publishes tick k + 1 only after every agent has sent its commands of tick k.
+SCENE_LAG_TICKS = 2
+
+
+class SceneStream:
+    """Turns the recorded bus into SceneUpdates: feed it every message, it answers with scenes.
+
+    It keeps the run's WorldDescription and the watcher's recent Perceptions. Ground truths are
+    shown every ``interval_ns`` of simulation time (the first one always). The scene of tick k
+    shows the newest perception of a tick before k — a value fixed by the run, not by arrival
+    order — so two identical runs record identical scenes; that is why it is built
+    :data:`SCENE_LAG_TICKS` ground truths later (a perception delayed longer than that by a
+    fault is not waited for). The run's summary builds what is queued and the last ground truth
+    if it was skipped, so the final state is shown. Input it cannot decode is ignored: the
+    recorder must never fail because of the view.
     """
 
-    def __init__(self, keys: RunKeys, *, interval_ns: int = SCENE_INTERVAL_NS) -> None:
+    def __init__(
+        self,
+        keys: RunKeys,
+        *,
+        interval_ns: int = SCENE_INTERVAL_NS,
+        lag_ticks: int = SCENE_LAG_TICKS,
+    ) -> None:
         self._world_key = keys.world
         self._truth_key = keys.truth
         self._perception_key = keys.perception
@@ -350,52 +388,79 @@ class SceneStream:
         # The only keys feed() looks at: a caller may skip every other message.
         self.keys = frozenset((keys.world, keys.truth, keys.perception, keys.summary))
         self._interval_ns = max(int(interval_ns), 0)
+        self._lag = max(int(lag_ticks), 0)
         self._world: m.WorldDescription | None = None
-        self._perception_raw: bytes | None = None
-        self._perception: m.Perception | None = None
+        self._perceptions: dict[int, bytes] = {}  # by tick: the first one of each tick
+        self._decoded: tuple[int, m.Perception] | None = None
         self._next_ns: int | None = None
-        self._pending: m.GroundTruth | None = None  # the last truth not yet shown
+        self._queued: list[m.GroundTruth] = []  # to be shown, oldest first
+        self._skipped: m.GroundTruth | None = None  # the last truth not selected to be shown
         self._fragments = Fragments()
         self.emitted = 0
-        self.last_stamp_ns = 0  # simulation time of the last scene built
 
-    def feed(self, key: str, payload: bytes) -> bytes | None:
+    def feed(self, key: str, payload: bytes) -> list[Scene]:
         if key == self._truth_key:
             return self._on_truth(payload)
         if key == self._perception_key:
-            self._perception_raw, self._perception = payload, None
+            self._on_perception(payload)
         elif key == self._world_key and self._world is None:
             with contextlib.suppress(codec.DecodeError):
                 self._world = codec.decode(m.WorldDescription, payload)
-        elif key == self._summary_key and self._pending is not None:
-            return self._build(self._pending)
-        return None
+        elif key == self._summary_key:
+            if self._skipped is not None:
+                self._queued.append(self._skipped)
+                self._skipped = None
+            return self._build_up_to(None)
+        return []
 
-    def _on_truth(self, payload: bytes) -> bytes | None:
+    def _on_perception(self, payload: bytes) -> None:
+        try:
+            tick = _DECODE_TICK(payload).header.tick
+        except msgspec.DecodeError:
+            return
+        self._perceptions.setdefault(tick, payload)
+
+    def _on_truth(self, payload: bytes) -> list[Scene]:
         if self._world is None:
-            return None
+            return []
         try:
             truth = codec.decode(m.GroundTruth, payload)
         except codec.DecodeError:
-            return None
+            return []
         if self._next_ns is not None and truth.sim_time_ns < self._next_ns:
-            self._pending = truth
+            self._skipped = truth
+        else:
+            self._skipped = None
+            self._next_ns = truth.sim_time_ns + self._interval_ns
+            self._queued.append(truth)
+        return self._build_up_to(truth.header.tick - self._lag)
+
+    def _build_up_to(self, tick: int | None) -> list[Scene]:
+        """Scenes of the queued truths of ticks up to ``tick`` (None: all of them)."""
+        ready = [t for t in self._queued if tick is None or t.header.tick <= tick]
+        self._queued = self._queued[len(ready) :]
+        return [self._build(truth) for truth in ready]
+
+    def _perception_before(self, tick: int) -> m.Perception | None:
+        """The newest perception of a tick before ``tick``; older ones are let go."""
+        earlier = [t for t in self._perceptions if t < tick]
+        if not earlier:
             return None
-        return self._build(truth)
-
-    def _latest_perception(self) -> m.Perception | None:
-        if self._perception is None and self._perception_raw is not None:
+        newest = max(earlier)
+        for old in earlier:
+            if old != newest:
+                del self._perceptions[old]
+        if self._decoded is None or self._decoded[0] != newest:
             try:
-                self._perception = codec.decode(m.Perception, self._perception_raw)
+                self._decoded = (newest, codec.decode(m.Perception, self._perceptions[newest]))
             except codec.DecodeError:
-                self._perception_raw = None
-        return self._perception
+                del self._perceptions[newest]
+                return self._perception_before(tick)
+        return self._decoded[1]
 
-    def _build(self, truth: m.GroundTruth) -> bytes:
+    def _build(self, truth: m.GroundTruth) -> Scene:
         assert self._world is not None
-        self._pending = None
-        self._next_ns = truth.sim_time_ns + self._interval_ns
         self.emitted += 1
-        self.last_stamp_ns = truth.sim_time_ns
-        scene = scene_update(self._world, truth, self._latest_perception(), self._fragments)
-        return _ENCODER.encode(scene)
+        perception = self._perception_before(truth.header.tick)
+        scene = scene_update(self._world, truth, perception, self._fragments)
+        return Scene(truth.sim_time_ns, _ENCODER.encode(scene))

@@ -151,8 +151,7 @@ class _Recording:
             from pushwatch.viz.scene import scene_topic
             from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
-            derived = self.scene.feed(key, payload)
-            if derived is not None:
+            for scene in self.scene.feed(key, payload):
                 if not self.writer.has_channel(scene_topic):
                     self.writer.add_channel(
                         scene_topic,
@@ -160,10 +159,7 @@ class _Recording:
                         schema_data=scene_schema_bytes(),
                     )
                 self.writer.write(
-                    scene_topic,
-                    derived,
-                    log_time_ns=log_time,
-                    publish_time_ns=self.scene.last_stamp_ns,
+                    scene_topic, scene.payload, log_time_ns=log_time, publish_time_ns=scene.stamp_ns
                 )
 
     def send(self, key: str, msg: m.Struct, tick: int) -> None:

@@ -23,7 +23,14 @@ from pushwatch.viz.layout import (
     layout_template,
     message_path,
 )
-from pushwatch.viz.scene import FRAME_ID, Fragments, SceneStream, scene_topic, scene_update
+from pushwatch.viz.scene import (
+    FRAME_ID,
+    Fragments,
+    Scene,
+    SceneStream,
+    scene_topic,
+    scene_update,
+)
 from pushwatch.viz.scene_schema import (
     SCENE_SCHEMA_FILE,
     SCENE_SCHEMA_NAME,
@@ -108,23 +115,65 @@ def test_heading_is_a_rotation_about_z() -> None:
     assert q == {"x": 0.0, "y": 0.0, "z": pytest.approx(0.707107), "w": pytest.approx(0.707107)}
 
 
-def test_the_stream_downsamples_to_10_hz_and_flushes_the_end() -> None:
+def _truth_at(tick: int) -> m.GroundTruth:
+    h = m.Header(sender="sim", seq=tick, tick=tick, stamp_ns=tick * syn.PERIOD_NS)
+    return syn.truth_at(h, tick, 5.75)
+
+
+def test_the_stream_downsamples_to_10_hz_lags_and_flushes_the_end() -> None:
     keys = RunKeys("s")
-    stream = SceneStream(keys)
+    stream = SceneStream(keys, lag_ticks=2)
     header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
-    assert stream.feed(keys.truth, codec.encode(syn.truth_at(header, 0, 5.75))) is None  # no world
+    assert stream.feed(keys.truth, codec.encode(syn.truth_at(header, 0, 5.75))) == []  # no world
     stream.feed(keys.world, codec.encode(syn.world_description(header)))
-    out = []
-    for tick in range(0, 7):
-        h = m.Header(sender="sim", seq=tick, tick=tick, stamp_ns=tick * syn.PERIOD_NS)
-        out.append(stream.feed(keys.truth, codec.encode(syn.truth_at(h, tick, 5.75))))
-    assert [o is not None for o in out] == [True, False, True, False, True, False, True]
-    h = m.Header(sender="sim", seq=7, tick=7, stamp_ns=7 * syn.PERIOD_NS)
-    assert stream.feed(keys.truth, codec.encode(syn.truth_at(h, 7, 5.75))) is None
-    assert stream.feed(keys.truth, b"garbage") is None
-    final = stream.feed(keys.summary, b"{}")  # the summary shows the skipped last tick
-    assert final is not None and stream.last_stamp_ns == 7 * syn.PERIOD_NS
-    assert stream.feed(keys.summary, b"{}") is None
+    out = [
+        [s.stamp_ns for s in stream.feed(keys.truth, codec.encode(_truth_at(t)))] for t in range(7)
+    ]
+    # Every other tick is shown (10 Hz of 20 Hz), each one two ground truths later.
+    ns = syn.PERIOD_NS
+    assert out == [[], [], [0], [], [2 * ns], [], [4 * ns]]
+    assert stream.feed(keys.truth, codec.encode(_truth_at(7))) == []
+    assert stream.feed(keys.truth, b"garbage") == []
+    final = stream.feed(keys.summary, b"{}")  # the queued tick 6 and the skipped last tick 7
+    assert [s.stamp_ns for s in final] == [6 * ns, 7 * ns]
+    assert stream.feed(keys.summary, b"{}") == []
+
+
+def _scenes(order: list[tuple[str, bytes]], keys: RunKeys) -> list[bytes]:
+    stream = SceneStream(keys, interval_ns=0)
+    return [s.payload for key, payload in order for s in stream.feed(key, payload)]
+
+
+def test_a_scene_does_not_depend_on_when_the_perception_arrived() -> None:
+    """Two runs whose messages crossed the routers in different orders: the perception of
+    tick k-1 before or after the ground truth of tick k. The scenes are the same bytes."""
+    keys = RunKeys("s")
+    header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
+    world = (keys.world, codec.encode(syn.world_description(header)))
+    ticks = range(6)
+    truths = [(keys.truth, codec.encode(_truth_at(t))) for t in ticks]
+    perceptions = [
+        (
+            keys.perception,
+            codec.encode(
+                _perception(
+                    m.Header(sender="watcher", seq=t, tick=t, stamp_ns=t * syn.PERIOD_NS),
+                    [(2.0 + 0.05 * k, 2.0) for k in range(t + 1)],  # the map grows every tick
+                )
+            ),
+        )
+        for t in ticks
+    ]
+    summary = (keys.summary, b"{}")
+    early = [world, *(msg for t in ticks for msg in (perceptions[t], truths[t])), summary]
+    late = [world, truths[0], *(msg for t in ticks[1:] for msg in (truths[t], perceptions[t - 1]))]
+    late += [perceptions[-1], summary]
+    assert early != late
+    first, second = _scenes(early, keys), _scenes(late, keys)
+    assert len(first) == len(ticks)
+    assert first == second
+    cells = [len(msgspec.json.decode(s)["entities"][-1]["cubes"]) for s in first]
+    assert cells == [0, 1, 2, 3, 4, 5]  # tick k shows the map of tick k-1
 
 
 def _perception(header: m.Header, points: list[tuple[float, float]]) -> m.Perception:
@@ -211,7 +260,7 @@ def test_the_recorder_writes_the_scene_after_ground_truth(tmp_path: Path) -> Non
     assert len(scenes) == 21
     topics = [msg.topic for msg in iter_messages(path)]
     first_scene = topics.index(scene_topic)
-    assert topics[first_scene - 1] == keys.truth  # written right after the truth it shows
+    assert topics[first_scene - 1] == keys.truth  # written with the truth that completes it
 
 
 def test_recorder_survives_a_broken_view(
@@ -220,7 +269,7 @@ def test_recorder_survives_a_broken_view(
     from pushwatch.nodes.recorder import Recorder
 
     class Broken(SceneStream):
-        def feed(self, key: str, payload: bytes) -> bytes | None:
+        def feed(self, key: str, payload: bytes) -> list[Scene]:
             raise RuntimeError("boom")
 
     keys = RunKeys("r")

@@ -141,3 +141,11 @@ def recorded_payloads(path: Path, run_id: str) -> dict[str, list[bytes]]:
         if msg.topic.startswith(prefix):
             payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
     return payloads
+
+
+def recorded_scenes(path: Path) -> list[bytes]:
+    """The derived ``/foxglove/scene`` payloads of a recording, in order."""
+    from pushwatch.recording.mcap_reader import iter_messages
+    from pushwatch.viz.scene import scene_topic
+
+    return [msg.payload for msg in iter_messages(path, keys=[scene_topic])]

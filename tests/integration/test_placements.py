@@ -2,8 +2,9 @@
 
 Same scenario + seed + fault plan ⇒ identical recorded payloads on every bus key, whether the
 nodes are five OS processes or five nodes of one process over one Zenoh session (DESIGN.md,
-Placements) — with message faults, a kill and restart, and a freeze too. The derived
-``/foxglove/scene`` is not a bus key (the live-view issue's).
+Placements) — with message faults, a kill and restart, and a freeze too. The recorder's derived
+``/foxglove/scene`` is the same too: each scene shows data fixed by the run, not by the order in
+which messages crossed the routers.
 """
 
 from __future__ import annotations
@@ -14,7 +15,14 @@ import pytest
 
 from pushwatch.launch.report import RunReport
 from tests.conftest import free_port
-from tests.integration.runs import figures, recorded_payloads, run, spec_for, wait_until_gone
+from tests.integration.runs import (
+    figures,
+    recorded_payloads,
+    recorded_scenes,
+    run,
+    spec_for,
+    wait_until_gone,
+)
 
 VOLATILE = {
     "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
@@ -24,7 +32,7 @@ VOLATILE = {
 
 def placed_run(
     placement: str, scenario: str, run_id: str, tmp_path: Path, **fields: object
-) -> tuple[RunReport, dict[str, list[bytes]]]:
+) -> tuple[RunReport, dict[str, list[bytes]], list[bytes]]:
     path = tmp_path / f"{placement}.mcap"
     rid = f"{run_id}-{placement}"
     spec = spec_for(
@@ -34,7 +42,7 @@ def placed_run(
     result = run(spec)
     assert result.returncode in (0, 1), result.stderr[-3000:]
     assert wait_until_gone(rid) == [], "processes outlived the run"
-    return result.summary, recorded_payloads(path, rid)
+    return result.summary, recorded_payloads(path, rid), recorded_scenes(path)
 
 
 @pytest.mark.parametrize(
@@ -54,12 +62,14 @@ def test_composed_and_processes_record_the_same_payloads(
         placement: placed_run(placement, scenario, run_id, tmp_path, seed=seed, faults=plan)
         for placement in ("processes", "composed")
     }
-    (report_p, keys_p), (report_c, keys_c) = runs["processes"], runs["composed"]
+    (report_p, keys_p, scenes_p), (report_c, keys_c, scenes_c) = runs["processes"], runs["composed"]
     assert report_p.success is True and report_p.deterministic is True
     assert figures(report_p, VOLATILE) == figures(report_c, VOLATILE)
     assert sorted(keys_p) == sorted(keys_c)
     different = [key for key in sorted(keys_p) if keys_p[key] != keys_c[key]]
     assert different == [], f"payloads differ on {different}"
+    assert len(scenes_p) > 100
+    assert scenes_p == scenes_c
     if plan is not None:
         assert any(key.startswith("faults/") for key in keys_p)
 
