@@ -11,6 +11,7 @@ from bus_schemas.keys import WATCHER
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushwatch", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"pushwatch {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     from pushwatch.launch import launcher
@@ -20,7 +21,8 @@ def build_parser() -> argparse.ArgumentParser:
     from pushwatch.nodes.commands import add_node_commands
 
     add_node_commands(sub)
-    sub.add_parser("scenarios", help="list the shipped scenarios")
+    sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
+    sub.add_parser("plans", help="list the shipped fault plans, one line each")
     info = sub.add_parser("info", help="per-channel counts, rates and gaps of a recording")
     info.add_argument("file", metavar="FILE.mcap")
     info.add_argument("--json", action="store_true")
@@ -52,6 +54,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pushwatch")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def _list_shipped(kind: str) -> int:
+    """``name  description`` per shipped scenario or fault plan, names aligned."""
+    if kind == "scenarios":
+        from bus_schemas import scenario as shipped
+    else:
+        from pushwatch.faults import plan as shipped  # type: ignore[no-redef]
+
+    rows = [(name, shipped.load(name).description) for name in shipped.builtin_names()]
+    width = max((len(name) for name, _ in rows), default=0)
+    for name, description in rows:
+        print(f"{name:<{width}}  {description}".rstrip())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "run":
@@ -70,11 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pushwatch.nodes import pusher
 
         return pusher.main(args, args.robot)
-    if args.command == "scenarios":
-        from bus_schemas.scenario import builtin_names
-
-        print("\n".join(builtin_names()))
-        return 0
+    if args.command in ("scenarios", "plans"):
+        return _list_shipped(args.command)
     if args.command == "record":
         from pushwatch.nodes import recorder
 

@@ -19,12 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from rich import box
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
 from pushwatch.analysis.metrics import COMPARED_KEYS, Metrics, compute_metrics
 from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline
+from pushwatch.terminal import human_console
 
 __all__ = ["EXIT_FAILED", "EXIT_OK", "EXIT_UNREADABLE", "analyze_command", "default_out_dir"]
 
@@ -104,7 +104,7 @@ def _plain(value: Any) -> str:
 
 
 def _render(result: dict[str, Any], metrics: Metrics, timeline: Timeline) -> None:
-    console = Console()
+    console = human_console()
     summary = timeline.summary
     title = escape(f"{result['recording']} — run {metrics.run_id}")
     table = Table(title=title, box=box.SIMPLE_HEAD, title_justify="left")

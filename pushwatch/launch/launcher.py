@@ -612,7 +612,7 @@ def run(spec: RunSpec) -> int:
     code, report = execute(spec)
     if report is None:
         return code
-    ProgressView.print_summary(msgspec.structs.asdict(report))
+    ProgressView.print_summary(msgspec.structs.asdict(report), json_on_stdout=spec.json_report)
     if spec.json_report:
         print(encode_report(report), flush=True)
     return code

@@ -8,6 +8,8 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from pushwatch.terminal import human_console
+
 
 class ProgressView:
     def __init__(self, scenario: str, *, enabled: bool) -> None:
@@ -57,8 +59,9 @@ class ProgressView:
         return table
 
     @staticmethod
-    def print_summary(result: dict[str, object]) -> None:
-        console = Console(stderr=False, highlight=False)
+    def print_summary(result: dict[str, object], *, json_on_stdout: bool = False) -> None:
+        """The run's summary for a person: on stderr when stdout carries the JSON report."""
+        console = human_console(json_on_stdout=json_on_stdout)
         ok = bool(result.get("success"))
         title = f"pushwatch run: {'SUCCESS' if ok else 'FAILED'} — {result.get('reason')}"
         if result.get("recording_error"):

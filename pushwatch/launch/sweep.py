@@ -37,6 +37,7 @@ from pushwatch.faults.writer import dumps
 from pushwatch.launch.report import ReportError, RunReport, last_report
 from pushwatch.launch.spec import PLACEMENTS, Clock, Placement, RunSpec, command
 from pushwatch.launch.workers import Pool, add_pool_arguments, open_pool
+from pushwatch.terminal import human_console
 
 DEFAULT_KEYS = ("agent/watcher/perception",)
 RUN_TIMEOUT_S = 600.0
@@ -476,7 +477,7 @@ def report(
 ) -> int:
     stats = aggregate(records)
     title = f"pushwatch sweep {Path(args.scenario).stem}: loss × delay on {', '.join(keys)}"
-    Console(highlight=False).print(stats_table(stats, title))
+    human_console(json_on_stdout=args.json).print(stats_table(stats, title))
     png = plot(stats, folder / "sweep.png", title)
     meta = {
         "scenario": args.scenario,

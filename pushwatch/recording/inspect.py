@@ -18,6 +18,7 @@ from rich.text import Text
 
 from pushwatch.recording.mcap_reader import is_indexed, iter_messages
 from pushwatch.recording.seqcheck import Gap, SeqTracker
+from pushwatch.terminal import human_console
 
 __all__ = [
     "ChannelInfo",
@@ -260,4 +261,4 @@ def build_table(report: RecordingReport) -> Table:
 
 
 def render_table(report: RecordingReport, console: Console | None = None) -> None:
-    (console or Console()).print(build_table(report))
+    (console or human_console()).print(build_table(report))
