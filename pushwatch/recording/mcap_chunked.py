@@ -337,6 +337,8 @@ class _ChunkedWriter:
         builder = RecordBuilder()
         offsets: list[SummaryOffset] = []
         for opcode, records in groups:
+            if not records:  # no offset for an empty group (the spec: offsets point at groups)
+                continue
             group_start = builder.count
             for record in records:
                 record.write(builder)
