@@ -48,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     recover.add_argument("file", metavar="FILE.mcap")
     recover.add_argument("-o", "--output", metavar="DST.mcap")
 
+    deploy = sub.add_parser("deploy", help="the deployment assets (router profiles, units, ...)")
+    deploy_sub = deploy.add_subparsers(dest="deploy_command", required=True)
+    deploy_init = deploy_sub.add_parser("init", help="copy deploy/ (as in the repository) to DIR")
+    deploy_init.add_argument("dir", metavar="DIR")
+    deploy_init.add_argument("--force", action="store_true", help="overwrite files in DIR")
+
     router = sub.add_parser("router", help="run Zenoh's router in this process (no zenohd needed)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
     router.add_argument("--zenoh-config", metavar="FILE")
@@ -127,6 +133,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pushwatch.analysis import resim
 
         return resim.main(args)
+    if args.command == "deploy":
+        from pushwatch.assets import init_command
+
+        return init_command(args.dir, force=args.force)
     if args.command == "router":
         from pushwatch.nodes.router import main as router_main
 

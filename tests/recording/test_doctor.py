@@ -11,12 +11,13 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from tests.conftest import free_port
 from tests.integration.runs import run, spec_for
 
 
-def doctor(path: Path) -> dict[str, object]:
+def doctor(path: Path) -> dict[str, Any]:
     # Beside this interpreter (the venv's bin/, not always on PATH); a dev extra of ours.
     exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent))
     assert exe is not None, "pymcap-cli is missing: pip install -e '.[dev]'"
