@@ -16,9 +16,11 @@ FOLDER = "data"
 
 
 def load_json(name: str) -> dict[str, Any]:
-    """``pushwatch/viz/data/<name>``: a JSON object, parsed (key order as in the file)."""
-    text = (resources.files("pushwatch.viz") / FOLDER / name).read_text(encoding="utf-8")
-    value = json.loads(text)
+    """``pushwatch/viz/data/<name>``: a JSON object, parsed (key order as in the file).
+
+    ``name`` may name a file in a sub-folder, ``foxglove/SceneUpdate.json``."""
+    path = resources.files("pushwatch.viz").joinpath(FOLDER, *name.split("/"))
+    value = json.loads(path.read_text(encoding="utf-8"))
     if not isinstance(value, dict):
         raise ValueError(f"pushwatch/viz/{FOLDER}/{name}: not a JSON object")
     return value

@@ -1,9 +1,13 @@
-"""The schema of the ``/foxglove/scene`` channel: ``foxglove.SceneUpdate`` as JSON Schema.
+"""The schema of the ``/foxglove/scene`` channel: Foxglove's own SceneUpdate JSON Schema.
 
-The schema itself is package data, ``pushwatch/viz/data/scene_update.schema.json`` (draft
-2020-12, internal ``$ref`` only), written from Foxglove's documented field lists for SceneUpdate
-and its parts; its ``title`` is :data:`SCENE_SCHEMA_NAME`, the name Foxglove's 3D panel
-recognises. It is read once. The recorder registers the channel with :func:`scene_schema_bytes`,
+The schema is Foxglove's published file, ``schemas/jsonschema/SceneUpdate.json`` of
+https://github.com/foxglove/foxglove-sdk, shipped unchanged as package data in
+``pushwatch/viz/data/foxglove/`` with its MIT licence beside it (the ``README.md`` there says
+which commit). It is not written by hand, so it cannot drift from what Foxglove reads:
+``tests/viz/test_official_schema.py`` checks it, field by field, against the SceneUpdate schema
+compiled into the installed foxglove-sdk (protobuf), and validates our scenes against it. Its
+``title`` is :data:`SCENE_SCHEMA_NAME`, the name Foxglove's 3D panel recognises. It is read
+once. The recorder and the live view register the channel with :func:`scene_schema_bytes`,
 compact JSON with sorted keys: the bytes every recording carries, whatever the file's layout.
 """
 
@@ -18,12 +22,12 @@ from pushwatch.viz.package_data import load_json
 __all__ = ["SCENE_SCHEMA_FILE", "SCENE_SCHEMA_NAME", "scene_schema", "scene_schema_bytes"]
 
 SCENE_SCHEMA_NAME = "foxglove.SceneUpdate"
-SCENE_SCHEMA_FILE = "scene_update.schema.json"
+SCENE_SCHEMA_FILE = "foxglove/SceneUpdate.json"
 
 
 @cache
 def scene_schema() -> dict[str, Any]:
-    """JSON Schema (draft 2020-12) of ``foxglove.SceneUpdate``; one shared object: do not edit."""
+    """Foxglove's JSON Schema of ``foxglove.SceneUpdate``; one shared object: do not edit."""
     return load_json(SCENE_SCHEMA_FILE)
 
 

@@ -1,4 +1,5 @@
-"""The Foxglove view: SceneUpdates valid against their schema, the derived channel, the layout."""
+"""The Foxglove view: SceneUpdates valid against Foxglove's own schema, the derived channel, the
+layout. (That the shipped schema is the foxglove-sdk's SceneUpdate: tests/viz.)"""
 
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def validator() -> jsonschema.Draft202012Validator:
+    """Foxglove's published SceneUpdate schema (pushwatch/viz/data/foxglove/SceneUpdate.json)."""
     schema = scene_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
     return jsonschema.Draft202012Validator(schema)
@@ -275,19 +277,20 @@ def test_schema_bytes_are_stable() -> None:
 
 
 def test_the_schema_is_package_data_read_once() -> None:
-    shipped = resources.files("pushwatch.viz") / "data" / SCENE_SCHEMA_FILE
+    shipped = resources.files("pushwatch.viz").joinpath("data", *SCENE_SCHEMA_FILE.split("/"))
     assert json.loads(shipped.read_text(encoding="utf-8")) == scene_schema()
     assert scene_schema() is scene_schema()  # parsed once, then cached
     jsonschema.Draft202012Validator.check_schema(scene_schema())
-    assert scene_schema()["$id"] == scene_schema()["title"] == SCENE_SCHEMA_NAME
+    assert scene_schema()["title"] == SCENE_SCHEMA_NAME
 
 
 def test_a_wheel_would_carry_every_data_file() -> None:
     globs = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
         "package-data"
     ]["pushwatch"]
-    shipped = sorted(p.name for p in (REPO / "pushwatch/viz/data").iterdir())
-    assert SCENE_SCHEMA_FILE in shipped
+    data = REPO / "pushwatch/viz/data"
+    shipped = sorted(str(p.relative_to(data)) for p in data.rglob("*") if p.is_file())
+    assert SCENE_SCHEMA_FILE in shipped and "foxglove/LICENSE" in shipped
     for name in shipped:
         assert any(fnmatch(f"viz/data/{name}", g) for g in globs), name
 

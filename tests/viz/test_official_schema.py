@@ -1,0 +1,120 @@
+"""The /foxglove/scene schema is Foxglove's own: the shipped file against the installed SDK.
+
+``pushwatch/viz/data/foxglove/SceneUpdate.json`` is Foxglove's published JSON Schema. The
+foxglove-sdk carries SceneUpdate compiled as a protobuf descriptor (not as JSON Schema), so the
+comparison is field by field: every message, field, array, scalar type and enum value of the
+SDK's SceneUpdate must be in the JSON file, and nothing else. A foxglove-sdk whose SceneUpdate
+changed, or an edited file, fails here.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from typing import Any
+
+import pytest
+
+from pushwatch.viz.scene_schema import SCENE_SCHEMA_FILE, SCENE_SCHEMA_NAME, scene_schema
+from tests.viz.protobuf_descriptor import Enum, Field, Message, read_descriptor_set
+
+JSON_TYPE = {
+    "double": "number", "float": "number", "bool": "boolean", "string": "string",
+    "bytes": "string", "int32": "integer", "uint32": "integer", "int64": "integer",
+    "uint64": "integer", "fixed32": "integer", "fixed64": "integer", "sint32": "integer",
+    "sint64": "integer", "sfixed32": "integer", "sfixed64": "integer",
+}  # fmt: skip
+# protobuf's well-known time types are Foxglove's {sec, nsec} objects in JSON
+TIME_TYPES = {".google.protobuf.Timestamp": "time", ".google.protobuf.Duration": "duration"}
+
+
+def sdk_scene_update() -> tuple[dict[str, Message], dict[str, Enum]]:
+    from foxglove.messages import SceneUpdate
+
+    schema = SceneUpdate.get_schema()
+    assert schema.name == SCENE_SCHEMA_NAME and schema.encoding == "protobuf"
+    return read_descriptor_set(schema.data)
+
+
+def compare_message(
+    node: dict[str, Any], msg: Message, sdk: tuple[dict[str, Message], dict[str, Enum]], at: str
+) -> int:
+    """Asserts ``node`` (a JSON Schema object) is ``msg``; returns how many fields it checked."""
+    assert node.get("type") == "object", at
+    if "title" in node:
+        assert node["title"] == msg.name.lstrip("."), at
+    props = node["properties"]
+    assert set(props) == {f.name for f in msg.fields}, at
+    assert set(node.get("required", [])) <= set(props), at
+    return sum(compare_field(props[f.name], f, sdk, f"{at}.{f.name}") for f in msg.fields)
+
+
+def compare_field(
+    node: dict[str, Any], f: Field, sdk: tuple[dict[str, Message], dict[str, Enum]], at: str
+) -> int:
+    if f.repeated:
+        assert node.get("type") == "array", at
+        node = node["items"]
+    messages, enums = sdk
+    if f.type == "message" and f.type_name in TIME_TYPES:
+        assert node["type"] == "object" and node["title"] == TIME_TYPES[f.type_name], at
+        assert set(node["properties"]) == {"sec", "nsec"}, at
+        assert {v["type"] for v in node["properties"].values()} == {"integer"}, at
+        return 1
+    if f.type == "message":
+        return 1 + compare_message(node, messages[f.type_name], sdk, at)
+    if f.type == "enum":
+        values = {choice["title"]: choice["const"] for choice in node["oneOf"]}
+        assert values == enums[f.type_name].values, at
+        return 1
+    assert node.get("type") == JSON_TYPE[f.type], at
+    if f.type == "bytes":
+        assert node.get("contentEncoding") == "base64", at
+    return 1
+
+
+def test_the_shipped_scene_schema_is_the_sdks_scene_update() -> None:
+    sdk = sdk_scene_update()
+    checked = compare_message(scene_schema(), sdk[0][".foxglove.SceneUpdate"], sdk, "$")
+    assert checked > 100  # every primitive's every field, not just the top
+
+
+def test_a_drifted_schema_fails_the_comparison() -> None:
+    """The comparison can fail: a field gone, a type changed, an enum value renamed."""
+    import copy
+
+    sdk = sdk_scene_update()
+    root = sdk[0][".foxglove.SceneUpdate"]
+
+    def entity(schema: dict[str, Any]) -> dict[str, Any]:
+        node: dict[str, Any] = schema["properties"]["entities"]["items"]
+        return node
+
+    def no_frame_locked(schema: dict[str, Any]) -> None:
+        entity(schema)["properties"].pop("frame_locked")
+
+    def id_an_integer(schema: dict[str, Any]) -> None:
+        entity(schema)["properties"]["id"]["type"] = "integer"
+
+    def enum_renamed(schema: dict[str, Any]) -> None:
+        line_type = entity(schema)["properties"]["lines"]["items"]["properties"]["type"]
+        line_type["oneOf"][0]["title"] = "STRIP"
+
+    def cubes_nested(schema: dict[str, Any]) -> None:
+        entity(schema)["properties"]["cubes"]["items"]["type"] = "array"
+
+    edits = [no_frame_locked, id_an_integer, enum_renamed, cubes_nested]
+    for edit in edits:
+        drifted = copy.deepcopy(scene_schema())
+        edit(drifted)
+        with pytest.raises(AssertionError):
+            compare_message(drifted, root, sdk, "$")
+
+
+def test_the_schema_ships_with_its_licence() -> None:
+    folder = resources.files("pushwatch.viz").joinpath("data", *SCENE_SCHEMA_FILE.split("/")[:-1])
+    licence = folder.joinpath("LICENSE").read_text(encoding="utf-8")
+    assert licence.startswith("MIT License") and "Foxglove" in licence
+    assert (
+        "generated by https://github.com/foxglove/foxglove-sdk"
+        in scene_schema()["$comment"].lower()
+    )
