@@ -90,6 +90,7 @@ def json_schema(kind: type[m.Struct]) -> dict[str, Any]:
     return top
 
 
+@cache
 def json_schema_bytes(kind: type[m.Struct]) -> bytes:
     return json.dumps(json_schema(kind), sort_keys=True).encode()
 
@@ -136,6 +137,13 @@ def type_for_key(key: str) -> type[m.Message] | None:
         ):
             return kind
     return None
+
+
+def key_schema(key: str) -> tuple[str, bytes] | None:
+    """The schema name and JSON Schema (bytes) of what travels on a full key, or None if the key
+    is not one of ours: what a recording's channel and a live view's channel carry."""
+    kind = type_for_key(key)
+    return None if kind is None else (schema_name(kind), json_schema_bytes(kind))
 
 
 def type_by_schema_name(name: str) -> type[m.Message] | None:

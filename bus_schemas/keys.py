@@ -18,6 +18,7 @@ PUSHERS = (PUSHER_LEFT, PUSHER_RIGHT)
 ROBOTS = (WATCHER, PUSHER_LEFT, PUSHER_RIGHT)
 SIMULATOR = "sim"
 LAUNCHER = "launcher"  # `pushwatch run`: carries out process faults, says so on events/launcher
+VIEW = "view"  # `pushwatch view`: the run live in Foxglove; publishes nothing
 
 
 def check_chunk(chunk: str) -> str:

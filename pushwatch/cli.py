@@ -79,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pushwatch.nodes import recorder
 
         return recorder.main(args)
+    if args.command == "view":
+        from pushwatch.nodes import view
+
+        return view.main(args)
     if args.command == "info":
         from pushwatch.recording import info_command
 
@@ -88,6 +92,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return recover_command(args.file, args.output)
     if args.command == "replay":
+        if args.view is not None:  # the replay and a view of it (a layer above recording)
+            from pushwatch.launch import replay_view
+
+            return replay_view.main(args)
         from pushwatch.recording import replay
 
         return replay.main(args)

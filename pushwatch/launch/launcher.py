@@ -34,7 +34,7 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.keys import LAUNCHER, PUSHERS, ROBOTS, VIEW, WATCHER, RunKeys
 from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
@@ -59,6 +59,18 @@ def free_loopback_endpoint() -> str:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     return f"tcp/127.0.0.1:{port}"
+
+
+def _port_taken(port: int) -> str | None:
+    """Why the view could not listen on 127.0.0.1:``port``, or None: refused before the run
+    starts, rather than a view that ends at its start and takes the run with it."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server will
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as err:
+            return f"cannot listen on 127.0.0.1:{port}: {err.strerror or err}"
+    return None
 
 
 @dataclass
@@ -353,6 +365,8 @@ def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
             spec.scenario,
             *meta,
         ]
+    if spec.view_port is not None:
+        cmds[VIEW] = ["view", *_bus(launch.run_id, launch.endpoint), "--port", str(spec.view_port)]
     sim = [
         "sim",
         spec.scenario,
@@ -367,6 +381,8 @@ def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
     ]
     if launch.recording is not None:
         sim += ["--wait-for", "recorder"]  # nothing is published before the recorder listens
+    if spec.view_port is not None:
+        sim += ["--wait-for", VIEW]  # nor before the view does: the world is published once
     sim += ["--wait-for", LAUNCHER]  # nor before the launcher does: it reports the run's start
     for name in spec.wait_for:
         sim += ["--wait-for", name]
@@ -630,6 +646,11 @@ def execute(spec: RunSpec) -> tuple[int, RunReport | None]:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT, None
     launch = prepare(spec)
+    if spec.view_port:
+        problem = _port_taken(spec.view_port)
+        if problem is not None:
+            print(f"pushwatch run: --view {spec.view_port}: {problem}", file=sys.stderr)
+            return EXIT_BAD_INPUT, None
     if launch.recording is not None:
         try:
             check_destination(spec.recording_path or launch.recording)  # as given: "dir/" too

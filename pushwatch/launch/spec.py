@@ -28,6 +28,7 @@ CLOCKS: tuple[Clock, ...] = get_args(Clock)
 # nodes in this one process over one shared Zenoh session (launch/composed.py), for speed.
 Placement = Literal["processes", "composed"]
 PLACEMENTS: tuple[Placement, ...] = get_args(Placement)
+VIEW_PORT = 8765  # `--view` with no port: Foxglove's usual one
 
 
 class RunSpecError(ValueError):
@@ -52,6 +53,9 @@ class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     # Processes outside the run (a viewer, a recorder or tool on another host) that must hold
     # their liveliness token under the run's prefix before tick 0 is published.
     wait_for: tuple[str, ...] = ()
+    # Serve the run live to Foxglove (`pushwatch view`, a node of the run) on this port of
+    # 127.0.0.1; None: no view.
+    view_port: int | None = None
 
     def __post_init__(self) -> None:
         problem = _problem(self)
@@ -79,6 +83,11 @@ def _problem(spec: RunSpec) -> str | None:
             check_chunk(name)
         except ValueError as err:
             return f"wait_for: {name!r}: {err}"
+    port = spec.view_port
+    if port is not None and (isinstance(port, bool) or not isinstance(port, int)):
+        return f"view_port must be a port number, got {port!r}"
+    if port is not None and not 0 <= port <= 65535:
+        return f"view_port must be 0-65535, got {port}"
     if spec.placement not in PLACEMENTS:
         return f"placement must be one of {', '.join(PLACEMENTS)}, got {spec.placement!r}"
     rate = spec.rate
@@ -141,6 +150,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--faults", metavar="PLAN", help="fault plan (name or TOML file) injected into the run"
     )
+    parser.add_argument(
+        "--view",
+        nargs="?",
+        const=VIEW_PORT,
+        type=_port,
+        metavar="PORT",
+        help=f"serve the run live to Foxglove at ws://localhost:PORT (default {VIEW_PORT})",
+    )
     rec = parser.add_mutually_exclusive_group()
     rec.add_argument(
         "--record",
@@ -157,6 +174,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0:
         raise argparse.ArgumentTypeError("must be > 0")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"not a port number: {value}")
     return value
 
 
@@ -183,6 +210,7 @@ def from_args(args: argparse.Namespace) -> RunSpec:
         progress=not args.no_progress,
         json_report=args.json,
         wait_for=tuple(args.wait_for),
+        view_port=args.view,
     )
 
 
@@ -210,6 +238,8 @@ def to_argv(spec: RunSpec) -> list[str]:
     if spec.json_report:
         argv.append("--json")
     argv += [f"--wait-for={name}" for name in spec.wait_for]
+    if spec.view_port is not None:
+        argv.append(f"--view={spec.view_port}")
     return argv
 
 

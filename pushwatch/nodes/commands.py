@@ -12,18 +12,21 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from bus_schemas.keys import PUSHERS, WATCHER
+from bus_schemas.keys import PUSHERS, VIEW, WATCHER
 from pushwatch.bus import process
-from pushwatch.nodes import agent_shell, pusher, recorder, simulator, watcher
+from pushwatch.nodes import agent_shell, pusher, recorder, simulator, view, watcher
 
 
 def add_node_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """The `sim`, `agent` and `record` sub-commands."""
+    """The `sim`, `agent`, `record` and `view` sub-commands."""
     simulator.add_arguments(sub.add_parser("sim", help="the simulator process alone"))
     agent = sub.add_parser("agent", help="one robot's agent process alone")
     agent.add_argument("robot", choices=(WATCHER, *PUSHERS))
     agent_shell.add_arguments(agent)
     recorder.add_arguments(sub.add_parser("record", help="record a run's messages to MCAP"))
+    view.add_arguments(
+        sub.add_parser("view", help="serve a run live to Foxglove (WebSocket, ws://localhost:8765)")
+    )
 
 
 def parse(argv: Sequence[str]) -> argparse.Namespace:
@@ -39,6 +42,8 @@ def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) 
         return simulator.body(args, opener)
     if args.command == "record":
         return recorder.body(args, opener)
+    if args.command == "view":
+        return view.body(args, opener)
     if args.robot == WATCHER:
         return watcher.body(args, opener)
     return pusher.body(args, args.robot, opener)
@@ -50,4 +55,6 @@ def name_of(args: argparse.Namespace) -> str:
         return "sim"
     if args.command == "record":
         return "recorder"
+    if args.command == "view":
+        return VIEW
     return str(args.robot)

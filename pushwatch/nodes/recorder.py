@@ -43,7 +43,7 @@ from typing import IO
 import msgspec
 
 from bus_schemas.files import ConfigError
-from bus_schemas.keys import LAUNCHER, SIMULATOR, RunKeys
+from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW, RunKeys
 from bus_schemas.messages import Count
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
@@ -286,14 +286,15 @@ POLL_AFTER_SUMMARY_S = 0.005
 
 @dataclass
 class Others:
-    """The other processes of the run that hold a liveliness token: not this recorder, and not
-    a launcher (it stays until its children, this one included, have ended)."""
+    """The other processes of the run that hold a liveliness token: not this one, not a
+    launcher (it stays until its children, this one included, have ended), and not a view (it
+    publishes nothing, and stays a little for its viewers)."""
 
     own_key: str
     alive: set[str] = field(default_factory=set)
 
     def on_alive(self, key: str, up: bool) -> None:
-        if key == self.own_key or key.rsplit("/", 1)[-1] == LAUNCHER:
+        if key == self.own_key or key.rsplit("/", 1)[-1] in (LAUNCHER, VIEW):
             return
         if up:
             self.alive.add(key)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import contextlib
 from types import TracebackType
-from typing import IO, Any
+from typing import IO
 
 from bus_schemas import codec
 from pushwatch.recording.mcap_chunked import WriterBroken, _ChunkedWriter, _Slot
@@ -59,7 +59,7 @@ class RecordingWriter:
             stream, chunk_size=chunk_size, max_chunk_duration_ns=max_chunk_duration_ns
         )
         self._slots: dict[str, _Slot] = {}
-        self._schema_ids: dict[type[Any], int] = {}
+        self._schema_ids: dict[str, int] = {}  # by schema name
         self._explicit_schema_ids: dict[tuple[str, str, bytes], int] = {}  # see add_channel
         for name, data in metadata.items():
             self._writer.add_metadata(name, data)
@@ -72,15 +72,14 @@ class RecordingWriter:
         self._writer.append(slot, payload, log_time_ns, publish_time_ns)
 
     def _open_channel(self, key: str) -> _Slot:
-        kind = codec.type_for_key(key)
+        schema = codec.key_schema(key)
         schema_id = 0
-        if kind is not None:
-            schema_id = self._schema_ids.get(kind, 0)
+        if schema is not None:
+            name, data = schema
+            schema_id = self._schema_ids.get(name, 0)
             if schema_id == 0:
-                schema_id = self._writer.add_schema(
-                    codec.schema_name(kind), SCHEMA_ENCODING, codec.json_schema_bytes(kind)
-                )
-                self._schema_ids[kind] = schema_id
+                schema_id = self._writer.add_schema(name, SCHEMA_ENCODING, data)
+                self._schema_ids[name] = schema_id
         slot = self._writer.add_channel(key, MESSAGE_ENCODING, schema_id, {})
         self._slots[key] = slot
         return slot

@@ -103,13 +103,53 @@ async def serve(
 ) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
+        await publish(bus, args, sel, origin_ns, run_id)
+
+
+async def publish(
+    bus: Bus, args: argparse.Namespace, sel: Selection, origin_ns: int, run_id: str | None
+) -> None:
+    """The replay on ``bus``: once the ``--wait-for`` processes are there, or after
+    ``--settle``; again and again with ``--loop``."""
+    if args.wait_for:
+        await wait_for(bus, target_prefix(sel, run_id), args.wait_for)
+    else:
         await asyncio.sleep(args.settle)  # let subscribers' declarations reach us first
-        while True:
-            count = await replay_once(bus, sel, origin_ns, args.rate, run_id)
-            print(f"pushwatch replay: {count} messages published", file=sys.stderr)
-            if not args.loop or count == 0:
-                break
-        await asyncio.sleep(0.2)  # let the last messages leave before the session closes
+    while True:
+        count = await replay_once(bus, sel, origin_ns, args.rate, run_id)
+        print(f"pushwatch replay: {count} messages published", file=sys.stderr)
+        if not args.loop or count == 0:
+            break
+    await asyncio.sleep(0.2)  # let the last messages leave before the session closes
+
+
+def target_prefix(sel: Selection, run_id: str | None) -> str:
+    """``pushwatch/<run-id>``: where the replay publishes."""
+    return f"{ROOT}/{run_id or recorded_run_id(sel.path) or 'run'}"
+
+
+def recorded_run_id(path: Path) -> str | None:
+    return next((r for m in iter_messages(path) if (r := run_id_of(m.topic))), None)
+
+
+async def wait_for(bus: Bus, prefix: str, names: list[str]) -> None:
+    """Until each of ``names`` holds its liveliness token ``<prefix>/alive/<name>``."""
+    present: set[str] = set()
+    changed = asyncio.Event()
+
+    def on_alive(key: str, up: bool) -> None:
+        name = key.rsplit("/", 1)[-1]
+        if up:
+            present.add(name)
+        else:
+            present.discard(name)
+        changed.set()
+
+    bus.watch_alive(f"{prefix}/alive/*", on_alive)
+    print(f"pushwatch replay: waiting for {', '.join(names)}", file=sys.stderr, flush=True)
+    while not set(names) <= present:
+        changed.clear()
+        await changed.wait()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -132,30 +172,83 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--run-id", help="publish under pushwatch/<run-id>/ (default <recorded>-replay)"
     )
     target.add_argument("--keep-keys", action="store_true", help="publish under the recorded keys")
+    parser.add_argument(
+        "--wait-for", action="append", default=[], type=_chunk, metavar="PROCESS",
+        help="publish once PROCESS holds its liveliness token under the replay's prefix "
+        "(alive/PROCESS), e.g. a recorder or viewer attached from elsewhere (repeatable)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--view", nargs="?", const=8765, type=_port, metavar="PORT",
+        help="serve the replay live to Foxglove at ws://localhost:PORT (default 8765); with "
+        "no --connect, the replay needs no router",
+    )  # fmt: skip
+    parser.add_argument(
+        "--view-host", default="127.0.0.1", metavar="HOST",
+        help="with --view: the address it listens on (0.0.0.0: every interface)",
+    )  # fmt: skip
     parser.add_argument("--settle", type=float, default=0.5, help=argparse.SUPPRESS)
 
 
-def main(args: argparse.Namespace) -> int:
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"not a port number: {value}")
+    return value
+
+
+def _chunk(text: str) -> str:
+    try:
+        return check_chunk(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A replay ready to go: what to publish, from when, under which run id (None: as
+    recorded)."""
+
+    sel: Selection
+    origin_ns: int
+    run_id: str | None
+
+    @property
+    def prefix(self) -> str:
+        return target_prefix(self.sel, self.run_id)
+
+
+def plan(args: argparse.Namespace) -> Plan | str:
+    """The replay the arguments ask for, the recording read through once; or the one line
+    that says why there is none (exit 2, nothing published)."""
     path = Path(args.file)
     if not args.rate > 0:
-        print("pushwatch replay: --rate must be > 0", file=sys.stderr)
-        return 2
+        return "--rate must be > 0"
     try:
         origin = first_log_time_ns(path)
         if origin is None:
-            print(f"pushwatch replay: {path} holds no messages", file=sys.stderr)
-            return 2
-        recorded_run = next((r for m in iter_messages(path) if (r := run_id_of(m.topic))), None)
+            return f"{path} holds no messages"
+        recorded_run = recorded_run_id(path)
         sel = Selection(path, tuple(args.keys), args.start, args.end)
         check_selection(sel, origin)
     except RecordingError as err:
-        print(f"pushwatch replay: {err}; nothing was published", file=sys.stderr)
-        return 2
+        return f"{err}; nothing was published"
     run_id: str | None = None
     if not args.keep_keys:
         try:
             run_id = check_chunk(args.run_id or f"{recorded_run or 'run'}-replay")
         except ValueError as err:
-            print(f"pushwatch replay: {err}", file=sys.stderr)
-            return 2
-    return process.run(lambda: serve(args, sel, origin, run_id), args.parent_pid)
+            return str(err)
+    return Plan(sel, origin, run_id)
+
+
+def main(args: argparse.Namespace) -> int:
+    ready = plan(args)
+    if isinstance(ready, str):
+        print(f"pushwatch replay: {ready}", file=sys.stderr)
+        return 2
+    return process.run(
+        lambda: serve(args, ready.sel, ready.origin_ns, ready.run_id), args.parent_pid
+    )

@@ -383,6 +383,17 @@ class SceneStream:
             return None
         return self._build(truth)
 
+    def scene_of(self, truth_payload: bytes) -> bytes | None:
+        """The scene at this GroundTruth, built now whatever the interval (for a viewer that
+        has just arrived); None before the world is known or for a payload that is no truth."""
+        if self._world is None:
+            return None
+        try:
+            truth = codec.decode(m.GroundTruth, truth_payload)
+        except codec.DecodeError:
+            return None
+        return self._build(truth)
+
     def _latest_perception(self) -> m.Perception | None:
         if self._perception is None and self._perception_raw is not None:
             try:
