@@ -105,6 +105,11 @@ class LiveView:
         elif channel in self._latest:
             self._sink.log(channel, self._latest[channel], now_ns)
 
+    @property
+    def clients(self) -> int:
+        """Clients that hold a subscription now."""
+        return len(self._clients)
+
     def caught_up(self) -> bool:
         """Every client that subscribed to anything holds every channel advertised so far."""
         every = set(self._channels.values())
