@@ -359,6 +359,9 @@ _DECODE_TICK = msgspec.json.Decoder(_Ticked).decode
 # order in which its messages and the simulator's crossed the routers, since in lockstep the
 # simulator publishes tick k + 1 only after every agent has sent its commands of tick k.
 SCENE_LAG_TICKS = 2
+# Perceptions held for scenes still to come: a queued scene is at most the lag behind the newest
+# truth, so a few suffice; the bound keeps a stream that is fed no truths from growing.
+MAX_HELD_PERCEPTIONS = 4 * SCENE_LAG_TICKS + 8
 
 
 class SceneStream:
@@ -413,12 +416,27 @@ class SceneStream:
             return self._build_up_to(None)
         return []
 
+    def scene_of(self, truth_payload: bytes) -> bytes | None:
+        """The scene at this GroundTruth, built now whatever the interval and the lag (for a
+        live viewer, or one that has just arrived): it shows the newest perception held of a
+        tick before the truth's. None before the world is known or for a payload that is no
+        truth."""
+        if self._world is None:
+            return None
+        try:
+            truth = codec.decode(m.GroundTruth, truth_payload)
+        except codec.DecodeError:
+            return None
+        return self._build(truth).payload
+
     def _on_perception(self, payload: bytes) -> None:
         try:
             tick = _DECODE_TICK(payload).header.tick
         except msgspec.DecodeError:
             return
         self._perceptions.setdefault(tick, payload)
+        if len(self._perceptions) > MAX_HELD_PERCEPTIONS:  # nobody asked for scenes for a while
+            del self._perceptions[min(self._perceptions)]
 
     def _on_truth(self, payload: bytes) -> list[Scene]:
         if self._world is None:
