@@ -183,6 +183,16 @@ def run(body: Body, parent_pid: int | None = None) -> int:
     # Everything imported so far lives for the whole process: freeze it out of the collector,
     # so a full collection in the middle of a tick does not walk zenoh's, pymunk's and numpy's
     # objects (measured ~5 ms on this machine).
+    if parent_pid is not None and os.getppid() != parent_pid:
+        # A launcher's child command run again by hand, after that launcher (and its run) ended:
+        # it would wait for a router that is gone (a minute) and then fail. Say so at once.
+        print(
+            f"pushwatch: --parent-pid {parent_pid} is not this process's parent: the launcher "
+            "that started this command has ended, and its run with it (to join a run by hand, "
+            "leave out --parent-pid)",
+            file=sys.stderr,
+        )
+        return 2
     gc.collect()
     gc.freeze()
     code = 0

@@ -12,6 +12,12 @@ full disk; it says why on ``events/recorder``) leaves the run going on, and the 
 the recording failed and why (``recording_error``); `pushwatch run` then exits 3
 (:data:`EXIT_RECORDING_FAILED`), whatever the verdict. A recording path no recorder could write
 is refused before anything starts (exit 2).
+
+A process that ends when no plan said so (killed from outside, crashed) is the restart policy's
+(``--restart``, ``launch/restart_policy.py``): an agent is started again as a planned restart
+starts it, or the run ends there with exit 1 and a reason naming the process and how it ended.
+Either way the report lists the exit (``unplanned_exits``) and says how far the simulation got
+(``sim_time_s``, from the last clock tick the launcher heard). Ctrl-C ends the run with 130.
 """
 
 from __future__ import annotations
@@ -39,8 +45,10 @@ from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
-from pushwatch.launch.report import RunReport, encode_report
+from pushwatch.launch.report import RunReport, UnplannedExit, encode_report
+from pushwatch.launch.restart_policy import GiveUp, describe
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
+from pushwatch.launch.supervision import Supervisor
 from pushwatch.nodes.recorder import EXIT_RECORDING_FAILED, FAILED_EVENT, RECORDER
 from pushwatch.recording.destination import DestinationError, check_destination
 
@@ -51,6 +59,7 @@ KILL_GRACE_S = 2.0
 EXIT_DELIVERED = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+# 128 + N when a signal N stopped the launcher (130: Ctrl-C), as a shell reports it
 # EXIT_RECORDING_FAILED = 3 (from the recorder): the run's recording stopped before its end
 
 
@@ -226,6 +235,32 @@ class Monitor:
     summary_at: float | None = None
     rejected: dict[str, int] = field(default_factory=dict)  # inbound messages refused, per process
     recording_failed: str | None = None  # why, as the recorder said on events/recorder
+    last_clock: bytes | None = None  # the newest clock tick heard, decoded only when asked
+    supervisor: Supervisor | None = None  # notes when a restarted agent speaks again
+
+    def on_clock(self, _key: str, payload: bytes) -> None:
+        self.last_clock = payload  # every tick: keep it cheap
+
+    def clock(self) -> m.ClockTick | None:
+        return None if self.last_clock is None else _decoded(m.ClockTick, self.last_clock)
+
+    def sim_time_s(self) -> float:
+        """The simulated time the run has reached: that of the newest clock tick heard."""
+        clock = self.clock()
+        return 0.0 if clock is None else clock.sim_time_ns / 1e9
+
+    def tick(self) -> int:
+        clock = self.clock()
+        return 0 if clock is None else clock.header.tick
+
+    def on_command(self, key: str, payload: bytes) -> None:
+        """A restarted agent's first command (numbered from 0 again) is its rejoining."""
+        robot = key.split("/")[-2]
+        if self.supervisor is None or not self.supervisor.awaiting(robot):
+            return
+        cmd = _decoded(m.WheelCommand, payload)
+        if cmd is not None and cmd.header.seq == 0:
+            self.supervisor.rejoined(robot, time.monotonic())
 
     def on_truth(self, _key: str, payload: bytes) -> None:
         truth = _decoded(m.GroundTruth, payload)
@@ -260,6 +295,7 @@ class Monitor:
 
     def wire(self, bus: Bus) -> None:
         bus.subscribe(self.keys.summary, self.on_summary)
+        bus.subscribe(self.keys.clock, self.on_clock)
         bus.subscribe(self.keys.all_events, self.on_event)
         if self.view.enabled:  # only a person watching needs per-tick updates
             bus.subscribe(self.keys.truth, self.on_truth)
@@ -398,6 +434,9 @@ class Outcome:
     cpu_s: dict[str, float | None]
     rejected: dict[str, int]
     recording_error: str | None = None  # why the recording stopped before the run's end
+    sim_time_s: float = 0.0  # the newest clock tick the launcher heard (without a verdict)
+    unplanned: list[UnplannedExit] = field(default_factory=list)
+    stopped_by: int | None = None  # the signal that stopped the launcher before a verdict
 
 
 class Member(Protocol):
@@ -458,11 +497,11 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
     keys = RunKeys(launch.run_id)
     loop = asyncio.get_running_loop()
     view = ProgressView(scenario.name, enabled=launch.spec.progress and sys.stderr.isatty())
-    stop_requested = asyncio.Event()
+    stopped_by: list[signal.Signals] = []  # Ctrl-C (SIGINT) or SIGTERM to the launcher
     for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop_requested.set)
+        loop.add_signal_handler(sig, stopped_by.append, sig)
     started = time.monotonic()
-    monitor = Monitor(keys, view)
+    monitor = Monitor(keys, view, supervisor=Supervisor(launch.spec.restart))
     monitor.wire(bus)
     executor = process_fault_executor(launch.spec, team, keys)
     if executor is not None:
@@ -474,7 +513,7 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
         for name, argv in child_commands(launch, free_loopback_endpoint()).items():
             team.start(name, argv)
         with view:
-            reason = await _wait_for_end(monitor, team, stop_requested)
+            reason = await _wait_for_end(monitor, team, stopped_by, bus)
         if monitor.summary is not None:
             await _children_exit(team, CHILD_EXIT_GRACE_S)
     finally:
@@ -491,9 +530,12 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
     rejected = dict(sorted(monitor.rejected.items()))
     if monitor.summary is not None:
         rejected["sim"] = monitor.summary.rejected_messages
+    assert monitor.supervisor is not None
     return Outcome(
-        monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected, recording_error
-    )
+        monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected,
+        recording_error, sim_time_s=monitor.sim_time_s(), unplanned=monitor.supervisor.exits(),
+        stopped_by=stopped_by[0] if monitor.summary is None and stopped_by else None,
+    )  # fmt: skip
 
 
 def _recording_error(recorder: Member | None, monitor: Monitor) -> str | None:
@@ -523,23 +565,50 @@ async def _children_exit(team: Members, grace_s: float) -> None:
     await asyncio.sleep(0.05)  # the last batch handed over by Zenoh's thread
 
 
-async def _wait_for_end(monitor: Monitor, team: Members, stop_requested: asyncio.Event) -> str:
+async def _wait_for_end(
+    monitor: Monitor, team: Members, stopped_by: list[signal.Signals], bus: Bus
+) -> str:
     while True:
         if monitor.done.is_set():
             return "finished"
-        if stop_requested.is_set():
-            return "interrupted by the user"
+        if stopped_by:
+            return "interrupted" if stopped_by[0] == signal.SIGINT else "terminated by SIGTERM"
         dead = list(team.exited())
         for child in [c for c in dead if c.name == RECORDER]:
             team.retire(child)  # the run goes on without its recording (see _recording_error)
             dead.remove(child)
-        if dead:
-            await asyncio.sleep(0.5)  # a summary may still be in flight
-            if monitor.done.is_set():
+        for child in dead:
+            given_up = await _unplanned_exit(child, monitor, team, bus)
+            if given_up is not None:
+                await asyncio.sleep(0.5)  # a summary may still be in flight
+                if not monitor.done.is_set():
+                    return given_up
+                assert monitor.supervisor is not None
+                monitor.supervisor.forget_last()  # the run was over: that exit was its end
                 return "finished"
-            names = ", ".join(f"{c.name} (exit {c.returncode})" for c in dead)
-            return f"process ended before the run did: {names}"
         await asyncio.sleep(0.05)
+
+
+async def _unplanned_exit(child: Member, monitor: Monitor, team: Members, bus: Bus) -> str | None:
+    """A process ended that no plan ended: restart it (None) or the reason the run ends."""
+    supervisor = monitor.supervisor
+    assert supervisor is not None and child.returncode is not None
+    decision = supervisor.on_exit(
+        child.name, child.returncode, time.monotonic(), monitor.sim_time_s()
+    )
+    if isinstance(decision, GiveUp):
+        return decision.reason
+    said = describe(supervisor.entries[-1].exit)
+    print(f"pushwatch run: {said}; starting it again", file=sys.stderr)
+    team.retire(child)
+    if not any(e.exit.process == child.name for e in supervisor.entries[:-1]):
+        bus.subscribe(monitor.keys.command(child.name), monitor.on_command)  # its rejoining
+    await asyncio.sleep(decision.delay_s)
+    if not monitor.done.is_set():
+        # As a planned restart: the same command with --first-tick, the tick the run is at
+        # (if the simulator goes on meanwhile, the agent joins the newest tick it sees).
+        team.restart(child.name, first_tick=monitor.tick())
+    return None
 
 
 def report_of(outcome: Outcome, launch: Launch) -> RunReport:
@@ -550,7 +619,7 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
     no_verdict = RunReport(
         success=False,
         reason=outcome.reason,
-        sim_time_s=0.0,
+        sim_time_s=outcome.sim_time_s,
         wall_time_s=outcome.wall_s,
         final_distance_m=None,
         mean_deviation_m=None,
@@ -572,6 +641,7 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
         rejected_messages=outcome.rejected,
         recording=None if launch.recording is None else str(launch.recording),
         recording_error=outcome.recording_error,
+        unplanned_exits=outcome.unplanned,
     )
     summary = outcome.summary
     if summary is None:
@@ -648,6 +718,8 @@ def execute(spec: RunSpec) -> tuple[int, RunReport | None]:
     report = report_of(outcome, launch)
     if report.recording_error is not None:
         return EXIT_RECORDING_FAILED, report
+    if outcome.stopped_by is not None:
+        return 128 + outcome.stopped_by, report  # 130 after Ctrl-C, as a shell would say
     return (EXIT_DELIVERED if report.success else EXIT_FAILED), report
 
 

@@ -78,4 +78,6 @@ def _fmt(value: object) -> str:
         return f"{value:.4f}"
     if isinstance(value, dict):  # per-process figures: one short line each
         return "\n".join(f"{name}: {_fmt(v)}" for name, v in value.items())
+    if isinstance(value, list):  # e.g. the unplanned exits: one line each
+        return "\n".join(str(v) for v in value) or "none"
     return str(value)

@@ -19,6 +19,30 @@ class ReportError(ValueError):
     """Output that holds no run report; the message says why."""
 
 
+class UnplannedExit(msgspec.Struct, frozen=True, kw_only=True):
+    """A process of the run that ended when no fault plan said so (killed from outside, crashed)."""
+
+    process: str
+    signal: str | None  # the signal that ended it ("SIGKILL"), None if it exited by itself
+    exit_code: int | None  # its exit code, None if a signal ended it
+    sim_time_s: float  # the simulated time the run had reached when the launcher saw the exit
+    restarted: bool  # started again (--restart on-failure), or the run ended there
+    # Wall time from the exit seen to the new process publishing on the bus again; None if it
+    # was not restarted, or the run ended before it spoke.
+    rejoin_s: float | None = None
+
+    def __str__(self) -> str:
+        """One line for the summary table: ``pusher_l SIGKILL at sim 8.5 s: restarted, back
+        after 0.56 s``."""
+        how = self.signal or f"exit {self.exit_code}"
+        what = "not restarted"
+        if self.restarted:
+            what = "restarted, " + (
+                "not back" if self.rejoin_s is None else f"back after {self.rejoin_s:.2f} s"
+            )
+        return f"{self.process} {how} at sim {self.sim_time_s:.1f} s: {what}"
+
+
 class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     """The figures of one run, in the order `--json` prints them."""
 
@@ -51,6 +75,8 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     # Why the recording stopped before the run's end (a write failed, e.g. a full disk: the file is
     # left readable up to its last complete chunk), None if it did not; `pushwatch run` exits 3.
     recording_error: str | None = None
+    # Every process that ended unplanned, in order, and whether it was started again.
+    unplanned_exits: list[UnplannedExit] = msgspec.field(default_factory=list)
 
 
 _encoder = msgspec.json.Encoder()
@@ -78,4 +104,11 @@ def last_report(stdout: str | bytes) -> RunReport:
     return decode_report(lines[-1])
 
 
-__all__ = ["ReportError", "RunReport", "decode_report", "encode_report", "last_report"]
+__all__ = [
+    "ReportError",
+    "RunReport",
+    "UnplannedExit",
+    "decode_report",
+    "encode_report",
+    "last_report",
+]

@@ -21,6 +21,12 @@ from typing import Literal, get_args
 import msgspec
 
 from bus_schemas.keys import check_chunk
+from pushwatch.launch.restart_policy import (
+    DEFAULT_POLICY,
+    LIMITS,
+    RESTART_POLICIES,
+    RestartPolicy,
+)
 
 Clock = Literal["lockstep", "realtime"]
 CLOCKS: tuple[Clock, ...] = get_args(Clock)
@@ -52,6 +58,9 @@ class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     # Processes outside the run (a viewer, a recorder or tool on another host) that must hold
     # their liveliness token under the run's prefix before tick 0 is published.
     wait_for: tuple[str, ...] = ()
+    # An agent that ends unplanned (killed from outside, crashed): started again, or the run
+    # ends there (launch/restart_policy.py).
+    restart: RestartPolicy = DEFAULT_POLICY
 
     def __post_init__(self) -> None:
         problem = _problem(self)
@@ -81,6 +90,8 @@ def _problem(spec: RunSpec) -> str | None:
             return f"wait_for: {name!r}: {err}"
     if spec.placement not in PLACEMENTS:
         return f"placement must be one of {', '.join(PLACEMENTS)}, got {spec.placement!r}"
+    if spec.restart not in RESTART_POLICIES:
+        return f"restart must be one of {', '.join(RESTART_POLICIES)}, got {spec.restart!r}"
     rate = spec.rate
     if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
         return f"rate must be a number > 0 (sim seconds per wall second), got {rate!r}"
@@ -141,6 +152,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--faults", metavar="PLAN", help="fault plan (name or TOML file) injected into the run"
     )
+    parser.add_argument(
+        "--restart",
+        choices=RESTART_POLICIES,
+        default=DEFAULT_POLICY,
+        help="an agent that ends unplanned (killed from outside, crashed): on-failure (default) "
+        "starts it again and it rejoins the run, as systemd's Restart=on-failure would (at most "
+        f"{LIMITS.burst} restarts per agent within {LIMITS.interval_s:g} s; the report lists "
+        "each exit); never: the run ends there, exit 1, naming the process and the signal. "
+        "Default on-failure: the team stops safely while an agent is gone and goes on when it "
+        "is back, as a deployment does; never shows a failure as it happens",
+    )
     rec = parser.add_mutually_exclusive_group()
     rec.add_argument(
         "--record",
@@ -183,6 +205,7 @@ def from_args(args: argparse.Namespace) -> RunSpec:
         progress=not args.no_progress,
         json_report=args.json,
         wait_for=tuple(args.wait_for),
+        restart=args.restart,
     )
 
 
@@ -210,6 +233,8 @@ def to_argv(spec: RunSpec) -> list[str]:
     if spec.json_report:
         argv.append("--json")
     argv += [f"--wait-for={name}" for name in spec.wait_for]
+    if spec.restart != DEFAULT_POLICY:
+        argv.append(f"--restart={spec.restart}")
     return argv
 
 

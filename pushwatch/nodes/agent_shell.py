@@ -119,15 +119,17 @@ class Membership:
         self.reconnects[name] = self.reconnects.get(name, 0) + 1
         return PEER_RECONNECTED
 
-    def next_tick(self, next_tick: int, newest_clock_tick: int, told: bool) -> int:
-        """The tick to handle next. Before this agent has handled any, one started late by hand
-        (not ``told`` its first tick with ``--first-tick``) joins at the newest tick the clock
-        has shown: in lockstep the simulator cannot have released a later tick than the first
-        without this agent's answer, unless it was not waiting for it. The same after the
-        simulator was out of sight: if it went on meanwhile, the ticks missed are not coming."""
+    def next_tick(self, next_tick: int, newest_clock_tick: int) -> int:
+        """The tick to handle next. Before this agent has handled any, one that joins a run
+        under way — started late by hand, or restarted (after a kill from outside, its
+        ``--first-tick`` may be older than the tick the run is at when it is up) — joins at the
+        newest tick the clock has shown: in lockstep the simulator cannot have released a later
+        tick than the one it waits on without this agent's answer, unless it was not waiting
+        for it, and then the ticks before are not coming. (A planned restart's first tick is
+        held until the agent is back: no later one comes first.) The same after the simulator
+        was out of sight: if it went on meanwhile, the ticks missed are not coming."""
         if newest_clock_tick > next_tick and (
-            (self.joined_tick is None and not told)
-            or (self.rejoin and self.joined_tick is not None)
+            self.joined_tick is None or (self.rejoin and self.joined_tick is not None)
         ):
             return newest_clock_tick
         return next_tick

@@ -200,8 +200,7 @@ class Pusher:
             if newest > self.next_tick and self._own_ready(newest):
                 self.next_tick = newest  # realtime: act on the newest tick, skip the backlog
         while True:
-            told = self.first_tick is not None
-            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
+            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick)
             tick = self.next_tick
             if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
                 return  # nothing settles a tick before its clock arrives

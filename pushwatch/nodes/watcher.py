@@ -116,8 +116,7 @@ class Watcher:
         if newest and newest.clock == "realtime" and newest.header.tick > self.next_tick:
             self.next_tick = newest.header.tick
         while True:
-            told = self.first_tick is not None
-            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick, told)
+            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick)
             tick = self.next_tick
             if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
                 return  # nothing settles a tick before its clock arrives

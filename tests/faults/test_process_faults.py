@@ -66,26 +66,29 @@ def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> N
     agent = Membership()
     agent.on_alive(alive("sim"), True)
     agent.handled(0)
-    assert agent.next_tick(40, newest_clock_tick=45, told=False) == 40  # not lost: no jump
+    assert agent.next_tick(40, newest_clock_tick=45) == 40  # not lost: no jump
     agent.on_alive(alive("sim"), False)
     assert agent.rejoin
     agent.on_alive(alive("sim"), True)
-    assert agent.next_tick(40, newest_clock_tick=40, told=False) == 40
-    assert agent.next_tick(40, newest_clock_tick=140, told=False) == 140
+    assert agent.next_tick(40, newest_clock_tick=40) == 40
+    assert agent.next_tick(40, newest_clock_tick=140) == 140
     agent.handled(140)
     assert not agent.rejoin and not agent.rejoining(140)  # not a restart: its history stands
-    assert agent.next_tick(141, newest_clock_tick=150, told=False) == 141
+    assert agent.next_tick(141, newest_clock_tick=150) == 141
 
 
-def test_a_late_agent_joins_at_the_newest_tick_unless_told() -> None:
+def test_a_late_or_restarted_agent_joins_at_the_newest_tick() -> None:
     late = Membership()
-    assert late.next_tick(0, newest_clock_tick=-1, told=False) == 0  # nothing seen yet
-    assert late.next_tick(0, newest_clock_tick=57, told=False) == 57
+    assert late.next_tick(0, newest_clock_tick=-1) == 0  # nothing seen yet
+    assert late.next_tick(0, newest_clock_tick=57) == 57
     late.handled(57)
     assert late.rejoining(57) and not late.rejoining(58)
-    assert late.next_tick(58, newest_clock_tick=90, told=False) == 58  # joined: no more jumps
+    assert late.next_tick(58, newest_clock_tick=90) == 58  # joined: no more jumps
+    # Told its first tick (--first-tick 120): no earlier one, and a later one if the run is
+    # there already (restarted after a kill from outside, it was not waited for).
     told = Membership()
-    assert told.next_tick(120, newest_clock_tick=121, told=True) == 120
+    assert told.next_tick(120, newest_clock_tick=119) == 120
+    assert told.next_tick(120, newest_clock_tick=126) == 126
     first = Membership()
     first.handled(0)
     assert not first.rejoining(0)  # tick 0 is everyone's start, not a rejoin

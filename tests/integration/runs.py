@@ -6,11 +6,13 @@ reads the RunReport it printed from :attr:`RunResult.summary`.
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +57,48 @@ def spec_for(scenario: str, run_id: str, endpoint: str, **fields: Any) -> RunSpe
 def run(spec: RunSpec, timeout_s: float = RUN_TIMEOUT_S) -> RunResult:
     """`pushwatch run` of this spec, in a fresh interpreter (see :func:`pushwatch`)."""
     return pushwatch(*to_argv(spec), timeout_s=timeout_s)
+
+
+async def at_tick(
+    endpoint: str, run_id: str, launcher: subprocess.Popen[str], tick: int, act: Callable[[], None]
+) -> tuple[int, list[int]]:
+    """Listen to the run's clock as any tool could; ``act()`` once it has reached ``tick`` (a
+    kill, a Ctrl-C: at a tick of the simulation, never at a wall time). Listens on until the
+    launcher has ended. Returns the newest tick seen at ``act()`` and every tick seen."""
+    from bus_schemas import codec
+    from bus_schemas import messages as m
+    from bus_schemas.keys import RunKeys
+    from pushwatch.bus.zenoh_bus import BusConfig, BusError, open_bus
+
+    loop = asyncio.get_running_loop()
+    seen: list[int] = []
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while True:  # the launcher's router needs a moment to come up
+        try:
+            opened = open_bus(BusConfig(connect=(endpoint,)), loop)
+            bus = opened.__enter__()
+            break
+        except BusError:
+            if time.monotonic() > deadline or launcher.poll() is not None:
+                raise
+            await asyncio.sleep(0.1)
+    try:
+        bus.subscribe(
+            RunKeys(run_id).clock,
+            lambda _k, p: seen.append(codec.decode(m.ClockTick, p).header.tick),
+        )
+        while not seen or seen[-1] < tick:
+            assert launcher.poll() is None, f"the run ended before tick {tick}"
+            assert time.monotonic() < deadline, f"no tick {tick} seen"
+            await asyncio.sleep(0.002)
+        act()
+        at = seen[-1]
+        while launcher.poll() is None and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.2)  # the last ticks on their way to this session
+        return at, list(seen)
+    finally:
+        opened.__exit__(None, None, None)
 
 
 def figures(report: RunReport, volatile: set[str]) -> dict[str, Any]:

@@ -17,10 +17,10 @@ from pushwatch.launch.report import RunReport, last_report
 from pushwatch.launch.spec import RunSpec, command
 from tests.integration.runs import (
     RunResult,
+    at_tick,
     children_of,
     cmdline,
     figures,
-    processes_mentioning,
     run,
     spec_for,
     wait_until_gone,
@@ -150,29 +150,30 @@ async def _observe(
             await asyncio.sleep(0.1)
 
 
-def test_ctrl_c_stops_everything(endpoint: str, run_id: str) -> None:
+def test_ctrl_c_stops_everything_and_says_how_far_the_run_got(endpoint: str, run_id: str) -> None:
     import signal
 
-    spec = spec_for("paper_static", run_id, endpoint, record=False, clock="realtime")
+    spec = spec_for("paper_static", run_id, endpoint, record=False, clock="realtime", rate=4.0)
     launcher = subprocess.Popen(
-        command(spec), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        command(spec), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
     )
     try:
-        deadline = time.monotonic() + 30
-        while len(processes_mentioning(run_id)) < 5 and time.monotonic() < deadline:
-            time.sleep(0.1)
-        time.sleep(1.0)
-        launcher.send_signal(signal.SIGINT)
+        at, seen = asyncio.run(
+            at_tick(endpoint, run_id, launcher, 20, lambda: launcher.send_signal(signal.SIGINT))
+        )
         out, _ = launcher.communicate(timeout=30)
     finally:
         if launcher.poll() is None:
             launcher.kill()
             launcher.communicate()
-    assert launcher.returncode == 1
+    assert launcher.returncode == 130  # as a shell reports a command ended by Ctrl-C
     assert wait_until_gone(run_id) == []
     assert '"success": false' in out.strip().splitlines()[-1]  # the line as users grep it
     report = last_report(out)
-    assert report.success is False and report.reason == "interrupted by the user"
+    assert report.success is False and report.reason == "interrupted"
+    # The simulated time reached: that of the newest clock tick, as a listener heard it too.
+    assert at * 0.1 <= report.sim_time_s <= max(seen) * 0.1 + 1e-9
+    assert report.unplanned_exits == []
 
 
 def test_a_bad_scenario_is_one_line_and_exit_2(tmp_path: object) -> None:

@@ -44,7 +44,7 @@ LINE_BEFORE = (
     '"sim": 0}, "recording": null}'
 )
 # Keys added since, in order: a line of before decodes, and encodes as itself plus these.
-KEYS_ADDED = ["recording_error"]
+KEYS_ADDED = ["recording_error", "unplanned_exits"]
 KEYS_NOW = [*KEYS_BEFORE, *KEYS_ADDED]
 
 
@@ -52,7 +52,10 @@ def test_the_line_of_before_decodes_and_encodes_back_to_itself() -> None:
     report = decode_report(LINE_BEFORE)
     assert report.success is True and report.ticks == 450 and report.recording is None
     assert report.peak_rss_mb["pusher_l"] == 53.625 and report.rejected_messages["sim"] == 0
-    assert encode_report(report) == LINE_BEFORE[:-1] + ', "recording_error": null}'
+    assert (
+        encode_report(report)
+        == LINE_BEFORE[:-1] + ', "recording_error": null, "unplanned_exits": []}'
+    )
     assert list(json.loads(encode_report(report))) == KEYS_NOW
 
 
@@ -163,3 +166,26 @@ def test_without_a_verdict_the_run_failed_and_every_key_is_still_there() -> None
     assert report.real_time_factor is None and report.ticks_per_s is None
     assert (report.obstacle_collisions, report.wheel_limit_violations) == (0, 0)
     assert list(json.loads(encode_report(report))) == KEYS_NOW  # ticks, deterministic: null
+
+
+def test_without_a_verdict_the_time_reached_and_the_unplanned_exits_are_the_launchers() -> None:
+    from pushwatch.launch.report import UnplannedExit
+
+    spec = RunSpec(scenario="paper_static", restart="never")
+    launch = Launch(spec, "r3", "tcp/127.0.0.1:1", None)
+    killed = UnplannedExit(
+        process="pusher_l", signal="SIGKILL", exit_code=None, sim_time_s=8.6, restarted=False
+    )
+    ended = dataclasses.replace(
+        outcome(None, "pusher_l killed by SIGKILL at sim 8.6 s (--restart never)"),
+        sim_time_s=8.6,
+        unplanned=[killed],
+    )
+    report = report_of(ended, launch)
+    assert (report.success, report.sim_time_s, report.unplanned_exits) == (False, 8.6, [killed])
+    assert decode_report(encode_report(report)) == report
+    # With a verdict the simulator's time stands, and the exits are listed beside it.
+    restarted = msgspec.structs.replace(killed, restarted=True, rejoin_s=0.6)
+    delivered = dataclasses.replace(outcome(SUMMARY), sim_time_s=44.0, unplanned=[restarted])
+    report = report_of(delivered, launch)
+    assert report.sim_time_s == SUMMARY.sim_time_s and report.unplanned_exits == [restarted]

@@ -26,6 +26,7 @@ CLI_CASES = [
     ["run", "paper_static"],
     ["run", "paper_static", "--json", "--no-progress", "--no-record", "--seed", "3"],
     ["run", "wall", "--clock", "realtime", "--rate", "2.5", "--faults", "perception_loss_30"],
+    ["run", "paper_static", "--restart", "never"],
     ["run", "my.toml", "--seed", "-2", "--record", "runs/mine.mcap", "--run-id", "r1",
      "--listen", "tcp/127.0.0.1:7447"],
 ]  # fmt: skip
@@ -41,11 +42,13 @@ def test_cli_to_spec_to_argv_and_back_is_the_same_spec(argv: list[str]) -> None:
 def test_the_cli_reads_every_field() -> None:
     spec = parsed(
         ["run", "wall", "--clock", "realtime", "--rate", "2.5", "--seed", "4", "--faults", "p",
-         "--record", "x.mcap", "--run-id", "r1", "--listen", "tcp/h:1", "--no-progress", "--json"]
+         "--record", "x.mcap", "--run-id", "r1", "--listen", "tcp/h:1", "--no-progress", "--json",
+         "--restart", "never"]
     )  # fmt: skip
     assert spec == RunSpec(
         scenario="wall", seed=4, clock="realtime", rate=2.5, faults="p", record=True,
         recording_path="x.mcap", run_id="r1", listen="tcp/h:1", progress=False, json_report=True,
+        restart="never",
     )  # fmt: skip
     assert parsed(["run", "wall", "--no-record"]).record is False
 
@@ -92,6 +95,7 @@ def specs(draw: st.DrawFn) -> RunSpec:
         listen=draw(_maybe),
         progress=draw(st.booleans()),
         json_report=draw(st.booleans()),
+        restart=draw(st.sampled_from(["on-failure", "never"])),
     )
 
 
@@ -114,6 +118,8 @@ def test_any_spec_survives_its_argv(spec: RunSpec) -> None:
         ({"faults": ""}, "faults must be a non-empty string", None),
         ({"listen": "tcp/\0"}, "listen must be a non-empty string without NUL", None),
         ({"scenario": "-x.toml"}, "for such a file write ./-x.toml", None),
+        ({"restart": "always"}, "restart must be one of on-failure, never, got 'always'",
+         "Invalid enum value 'always' - at `$.restart`"),
         ({"progress": "no"}, "progress must be true or false",
          "Expected `bool`, got `str` - at `$.progress`"),
     ],

@@ -1,0 +1,96 @@
+"""The restart policy, a pure function: (policy, this exit, the exits before) -> restart or end."""
+
+from __future__ import annotations
+
+import pytest
+
+from pushwatch.launch.restart_policy import (
+    LIMITS,
+    Exit,
+    GiveUp,
+    Limits,
+    Restart,
+    decide,
+    describe,
+    how_it_ended,
+    signal_name,
+)
+from pushwatch.launch.supervision import Supervisor
+
+SIGKILL, SIGSEGV = -9, -11
+
+
+def killed(process: str = "pusher_l", wall_s: float = 100.0, sim_s: float = 8.6) -> Exit:
+    return Exit(process, SIGKILL, wall_s, sim_s)
+
+
+def test_on_failure_restarts_a_killed_or_crashed_agent_after_a_small_delay() -> None:
+    for robot in ("watcher", "pusher_l", "pusher_r"):
+        for code in (SIGKILL, SIGSEGV, 1, 3):
+            decision = decide("on-failure", Exit(robot, code, 5.0, 1.0), [])
+            assert decision == Restart(LIMITS.delay_s), (robot, code)
+    assert 0 < LIMITS.delay_s <= 1.0
+
+
+def test_never_ends_the_run_naming_the_process_the_signal_and_the_time() -> None:
+    decision = decide("never", killed(), [])
+    assert isinstance(decision, GiveUp)
+    assert decision.reason.startswith("pusher_l killed by SIGKILL at sim 8.6 s")
+
+
+@pytest.mark.parametrize(
+    ("exit_", "why"),
+    [
+        (Exit("sim", SIGKILL, 1.0, 3.0), "sim killed by SIGKILL at sim 3.0 s: only agents"),
+        (Exit("recorder", 1, 1.0, 3.0), "recorder exited with code 1 at sim 3.0 s: only agents"),
+        (Exit("watcher", 0, 1.0, 3.0), "stopped on purpose"),  # SIGTERM: an agent's clean stop
+        (Exit("pusher_r", 2, 1.0, 3.0), "bad input or no bus"),
+    ],
+)
+def test_on_failure_does_not_restart_what_a_restart_cannot_mend(exit_: Exit, why: str) -> None:
+    decision = decide("on-failure", exit_, [])
+    assert isinstance(decision, GiveUp) and why in decision.reason, decision
+
+
+def test_the_limit_is_per_process_and_per_window_of_wall_time() -> None:
+    limits = Limits(burst=2, interval_s=10.0, delay_s=0.1)
+    before = [killed(wall_s=1.0), killed(wall_s=5.0), killed("pusher_r", wall_s=6.0)]
+    # pusher_l: two restarts in the last 10 s already -> the third exit ends the run.
+    decision = decide("on-failure", killed(wall_s=9.0), before, limits)
+    assert isinstance(decision, GiveUp)
+    assert "restart limit reached (2 restarts within 10 s)" in decision.reason
+    assert decision.reason.startswith("pusher_l killed by SIGKILL")
+    # Later, the first has left the window: restarted again.
+    assert decide("on-failure", killed(wall_s=11.5), before, limits) == Restart(0.1)
+    # Another process has its own count.
+    assert decide("on-failure", killed("pusher_r", wall_s=9.0), before, limits) == Restart(0.1)
+
+
+def test_how_a_process_ended_reads_as_a_person_would_say_it() -> None:
+    assert how_it_ended(SIGKILL) == "killed by SIGKILL"
+    assert how_it_ended(1) == "exited with code 1"
+    assert how_it_ended(-200) == "killed by signal 200"
+    assert (signal_name(SIGKILL), signal_name(0), signal_name(-200)) == (
+        "SIGKILL", None, "signal 200"
+    )  # fmt: skip
+    assert describe(killed(sim_s=12.34)) == "pusher_l killed by SIGKILL at sim 12.3 s"
+
+
+def test_the_supervisor_books_each_exit_its_restart_and_its_rejoining() -> None:
+    book = Supervisor("on-failure", Limits(burst=1, interval_s=60.0, delay_s=0.1))
+    assert isinstance(book.on_exit("pusher_l", SIGKILL, 10.0, 8.0), Restart)
+    assert book.awaiting("pusher_l") and not book.awaiting("watcher")
+    book.rejoined("pusher_l", 11.5)
+    book.rejoined("pusher_l", 12.0)  # only the first word of the new life counts
+    assert not book.awaiting("pusher_l")
+    assert isinstance(book.on_exit("pusher_l", 1, 20.0, 9.0), GiveUp)  # limit: 1
+    first, second = book.exits()
+    assert (first.process, first.signal, first.exit_code, first.sim_time_s) == (
+        "pusher_l", "SIGKILL", None, 8.0
+    )  # fmt: skip
+    assert first.restarted is True and first.rejoin_s == pytest.approx(1.5)
+    assert (second.signal, second.exit_code, second.restarted, second.rejoin_s) == (
+        None, 1, False, None
+    )  # fmt: skip
+    book.forget_last()  # the run was over after all
+    assert [e.process for e in book.exits()] == ["pusher_l"]
