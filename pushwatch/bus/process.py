@@ -72,7 +72,13 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
         help=argparse.SUPPRESS,
     )
     parser.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
-    parser.add_argument("--connect-timeout-s", type=float, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--connect-timeout-s",
+        type=positive_seconds,
+        metavar="S",
+        help="at start, wait this long for the router (a client otherwise fails at once when "
+        "it is not up yet; the systemd units wait for it this way)",
+    )
 
 
 def positive_seconds(text: str) -> float:

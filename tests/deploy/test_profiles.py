@@ -129,6 +129,36 @@ def test_a_units_command_line_is_one_the_cli_accepts(unit: str, instance: str) -
     assert args.zenoh_config == f"/etc/pushwatch/hosts/{name}.json5"
 
 
+def _settings(unit: Path) -> dict[str, str]:
+    found = {}
+    for line in unit.read_text().splitlines():
+        if "=" in line and not line.startswith(("#", "ExecStart")):
+            name, value = line.split("=", 1)
+            found[name] = value
+    return found
+
+
+def test_an_agent_unit_restarts_as_pushwatch_run_does() -> None:
+    """The same semantics as `pushwatch run --restart on-failure` (launch/restart_policy.py):
+    a failure restarts it soon, at most LIMITS.burst times in LIMITS.interval_s (systemd counts
+    starts: the first one and the restarts), exit 2 is not restarted; and it waits for a router
+    that is not up yet by itself, since the start limit no longer retries for ever."""
+    from pushwatch.launch.restart_policy import BAD_INPUT, LIMITS
+
+    agent = _settings(SYSTEMD / "pushwatch-agent@.service")
+    assert agent["Restart"] == "on-failure"
+    assert agent["StartLimitBurst"] == str(LIMITS.burst + 1)
+    assert agent["StartLimitIntervalSec"] == f"{LIMITS.interval_s:g}"
+    assert agent["RestartPreventExitStatus"] == str(BAD_INPUT)
+    restart_s = float(agent["RestartSec"].removesuffix("s"))
+    assert 0 < restart_s <= 2  # well inside the lockstep deadline (10 s) with the start-up
+    argv = shlex.split(_exec_start(SYSTEMD / "pushwatch-agent@.service"))
+    assert "--first-tick" not in argv  # it joins the newest tick it sees
+    assert float(argv[argv.index("--connect-timeout-s") + 1]) >= 600
+    for unit in ("pushwatch-sim.service", "pushwatch-recorder.service"):  # they cannot rejoin
+        assert _settings(SYSTEMD / unit)["Restart"] == "no", unit
+
+
 def test_systemd_accepts_the_units(tmp_path: Path) -> None:
     analyze = shutil.which("systemd-analyze")
     if analyze is None:

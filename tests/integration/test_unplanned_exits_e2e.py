@@ -154,3 +154,38 @@ def command_of(argv: list[str]) -> list[str]:
     import sys
 
     return [sys.executable, "-m", "pushwatch", *argv]
+
+
+def test_composed_a_node_that_fails_is_restarted_as_a_task(
+    run_id: str, endpoint: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Composed, every node is a task of this one process: a node that ends with a failure is
+    started again as a task, from the same argv with --first-tick (an outside kill of the one
+    process is the whole run: nothing is left to supervise it). The failure is the one a node
+    really ends with (process.Failed: exit 1), raised by pusher_l's first life at a tick."""
+    from pushwatch.launch.launcher import execute
+    from pushwatch.nodes.pusher import Pusher
+
+    step = Pusher.step
+    failed: list[int] = []
+
+    def failing_step(self: Pusher, tick: int) -> None:
+        if self.name == "pusher_l" and tick == KILL_AT_TICK and not failed:
+            failed.append(tick)
+            self.control.failure = "failed on purpose (test)"
+            self.control.finished.set()  # its life ends with process.Failed: exit 1
+            return
+        step(self, tick)
+
+    monkeypatch.setattr(Pusher, "step", failing_step)
+    spec = spec_for("paper_static", run_id, endpoint, placement="composed", record=False)
+    code, report = execute(spec)
+    assert failed == [KILL_AT_TICK]
+    assert code == 0 and report is not None and report.success is True, report
+    assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
+    [exit_] = report.unplanned_exits
+    assert (exit_.process, exit_.signal, exit_.exit_code, exit_.restarted) == (
+        "pusher_l", None, 1, True
+    )  # fmt: skip
+    assert exit_.rejoin_s is not None
+    assert KILL_AT_TICK * PERIOD_S <= exit_.sim_time_s <= (KILL_AT_TICK + 2) * PERIOD_S
