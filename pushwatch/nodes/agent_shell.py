@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_tick,
         default=None,
         metavar="K",
-        help="join a run at tick K (a restarted agent; default: the first tick it sees)",
+        help="join a run at tick K, or at the newest tick it sees if the run is further on "
+        "(a restarted agent; default: the first tick it sees)",
     )
     parser.add_argument(
         "--unseen-limit-s",

@@ -99,11 +99,19 @@ def test_an_agent_killed_from_outside_is_restarted_and_the_box_is_delivered(
     [exit_] = report.unplanned_exits
     assert (exit_.process, exit_.signal, exit_.exit_code) == (victim, "SIGKILL", None)
     assert exit_.restarted is True and exit_.rejoin_s is not None and exit_.rejoin_s > 0
-    assert run.tick_at_kill * PERIOD_S <= exit_.sim_time_s <= (run.tick_at_kill + 2) * PERIOD_S
     # Two lives on the bus: the second numbers from 0 again, from where the run was.
     rec = Recorded(tmp_path / "run.mcap", run_id)
-    lives = [c for c in rec.commands(victim) if c.header.seq == 0]
-    assert len(lives) == 2 and lives[1].header.tick >= run.tick_at_kill
+    commands = rec.commands(victim)
+    lives = [i for i, c in enumerate(commands) if c.header.seq == 0]
+    assert len(lives) == 2
+    last_answer = commands[lives[1] - 1].header.tick  # the first life's last command
+    first_answer = commands[lives[1]].header.tick  # the second life's first
+    # Killed after tick_at_kill was out: it may not have answered that one yet.
+    assert last_answer >= run.tick_at_kill - 1 and first_answer > last_answer
+    # The time of the exit is the run's when it died: in lockstep the simulator cannot go on
+    # more than one tick past the last answer of an agent it waits for.
+    assert round(exit_.sim_time_s / PERIOD_S) - last_answer in (0, 1), (exit_, last_answer)
+    lives = [commands[i] for i in lives]
     if victim != "watcher":  # a pusher's first tick: no history to act on (the watcher
         assert not moving(lives[1])  # acts on its own sensors alone: it drives on at once)
     # ...and the team moved on after it: the formation pushes again.
@@ -126,10 +134,11 @@ def test_with_restart_never_the_run_ends_honestly_at_the_kill(
     assert report.sim_time_s == pytest.approx(last_clock.sim_time_ns / 1e9)
     assert report.sim_time_s > 0 and last_clock.header.tick == run.last_tick_seen
     last_answer = rec.commands("pusher_l")[-1].header.tick
-    assert last_clock.header.tick - last_answer in (0, 1)
-    assert run.tick_at_kill <= last_clock.header.tick <= run.tick_at_kill + 2
+    assert last_clock.header.tick - last_answer in (0, 1)  # it waited for pusher_l
+    assert last_answer >= run.tick_at_kill - 1  # killed after tick_at_kill was out
     [exit_] = report.unplanned_exits
     assert (exit_.process, exit_.signal, exit_.restarted) == ("pusher_l", "SIGKILL", False)
+    assert exit_.sim_time_s == report.sim_time_s
 
 
 def test_an_agent_started_with_a_dead_launchers_parent_pid_says_so_at_once(
