@@ -102,16 +102,16 @@ def test_an_agent_killed_from_outside_is_restarted_and_the_box_is_delivered(
     # Two lives on the bus: the second numbers from 0 again, from where the run was.
     rec = Recorded(tmp_path / "run.mcap", run_id)
     commands = rec.commands(victim)
-    lives = [i for i, c in enumerate(commands) if c.header.seq == 0]
-    assert len(lives) == 2
-    last_answer = commands[lives[1] - 1].header.tick  # the first life's last command
-    first_answer = commands[lives[1]].header.tick  # the second life's first
+    starts = [i for i, c in enumerate(commands) if c.header.seq == 0]
+    assert len(starts) == 2
+    last_answer = commands[starts[1] - 1].header.tick  # the first life's last command
+    first_answer = commands[starts[1]].header.tick  # the second life's first
     # Killed after tick_at_kill was out: it may not have answered that one yet.
     assert last_answer >= run.tick_at_kill - 1 and first_answer > last_answer
     # The time of the exit is the run's when it died: in lockstep the simulator cannot go on
     # more than one tick past the last answer of an agent it waits for.
     assert round(exit_.sim_time_s / PERIOD_S) - last_answer in (0, 1), (exit_, last_answer)
-    lives = [commands[i] for i in lives]
+    lives = [commands[i] for i in starts]
     if victim != "watcher":  # a pusher's first tick: no history to act on (the watcher
         assert not moving(lives[1])  # acts on its own sensors alone: it drives on at once)
     # ...and the team moved on after it: the formation pushes again.
