@@ -21,6 +21,12 @@ from typing import Literal, get_args
 import msgspec
 
 from bus_schemas.keys import check_chunk
+from pushwatch.launch.restart_policy import (
+    DEFAULT_POLICY,
+    LIMITS,
+    RESTART_POLICIES,
+    RestartPolicy,
+)
 
 Clock = Literal["lockstep", "realtime"]
 CLOCKS: tuple[Clock, ...] = get_args(Clock)
@@ -56,6 +62,9 @@ class RunSpec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     # Serve the run live to Foxglove (`pushwatch view`, a node of the run) on this port of
     # 127.0.0.1; None: no view.
     view_port: int | None = None
+    # An agent that ends unplanned (killed from outside, crashed): started again, or the run
+    # ends there (launch/restart_policy.py).
+    restart: RestartPolicy = DEFAULT_POLICY
 
     def __post_init__(self) -> None:
         problem = _problem(self)
@@ -90,6 +99,8 @@ def _problem(spec: RunSpec) -> str | None:
         return f"view_port must be 0-65535, got {port}"
     if spec.placement not in PLACEMENTS:
         return f"placement must be one of {', '.join(PLACEMENTS)}, got {spec.placement!r}"
+    if spec.restart not in RESTART_POLICIES:
+        return f"restart must be one of {', '.join(RESTART_POLICIES)}, got {spec.restart!r}"
     rate = spec.rate
     if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
         return f"rate must be a number > 0 (sim seconds per wall second), got {rate!r}"
@@ -158,6 +169,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PORT",
         help=f"serve the run live to Foxglove at ws://localhost:PORT (default {VIEW_PORT})",
     )
+    parser.add_argument(
+        "--restart",
+        choices=RESTART_POLICIES,
+        default=DEFAULT_POLICY,
+        help="an agent that ends unplanned (killed from outside, crashed): on-failure (default) "
+        "starts it again and it rejoins the run, as systemd's Restart=on-failure would (at most "
+        f"{LIMITS.burst} restarts per agent within {LIMITS.interval_s:g} s; the report lists "
+        "each exit); never: the run ends there, exit 1, naming the process and the signal. "
+        "Default on-failure: the team stops safely while an agent is gone and goes on when it "
+        "is back, as a deployment does; never shows a failure as it happens",
+    )
     rec = parser.add_mutually_exclusive_group()
     rec.add_argument(
         "--record",
@@ -211,6 +233,7 @@ def from_args(args: argparse.Namespace) -> RunSpec:
         json_report=args.json,
         wait_for=tuple(args.wait_for),
         view_port=args.view,
+        restart=args.restart,
     )
 
 
@@ -240,6 +263,8 @@ def to_argv(spec: RunSpec) -> list[str]:
     argv += [f"--wait-for={name}" for name in spec.wait_for]
     if spec.view_port is not None:
         argv.append(f"--view={spec.view_port}")
+    if spec.restart != DEFAULT_POLICY:
+        argv.append(f"--restart={spec.restart}")
     return argv
 
 
