@@ -512,7 +512,11 @@ async def supervise_composed(launch: Launch, scenario: Scenario) -> Outcome:
 async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members) -> Outcome:
     keys = RunKeys(launch.run_id)
     loop = asyncio.get_running_loop()
-    view = ProgressView(scenario.name, enabled=launch.spec.progress and sys.stderr.isatty())
+    view = ProgressView(
+        scenario.name,
+        enabled=launch.spec.progress and sys.stderr.isatty(),
+        limit_s=scenario.sim.max_time_s,
+    )
     stopped_by: list[signal.Signals] = []  # Ctrl-C (SIGINT) or SIGTERM to the launcher
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stopped_by.append, sig)
@@ -698,7 +702,7 @@ def run(spec: RunSpec) -> int:
     code, report = execute(spec)
     if report is None:
         return code
-    ProgressView.print_summary(msgspec.structs.asdict(report), json_on_stdout=spec.json_report)
+    ProgressView.print_summary(report, json_on_stdout=spec.json_report)
     if spec.json_report:
         print(encode_report(report), flush=True)
     return code

@@ -6,16 +6,21 @@ from types import TracebackType
 
 from rich.console import Console
 from rich.live import Live
+from rich.progress_bar import ProgressBar
 from rich.table import Table
 
+from pushwatch.launch.report import RunReport
+from pushwatch.launch.summary import summary
 from pushwatch.terminal import human_console
 
 
 class ProgressView:
-    def __init__(self, scenario: str, *, enabled: bool) -> None:
+    def __init__(self, scenario: str, *, enabled: bool, limit_s: float | None = None) -> None:
         self.scenario = scenario
         self.enabled = enabled
+        self.limit_s = limit_s  # the scenario's time limit: how far along the run is
         self.sim_time_s = 0.0
+        self.start_distance_m: float | None = None  # the first distance to go seen
         self.distance_m = float("nan")
         self.deviation_m = 0.0
         self.modes: dict[str, str] = {}
@@ -36,6 +41,8 @@ class ProgressView:
 
     def update_truth(self, sim_time_s: float, distance_m: float, deviation_m: float) -> None:
         self.sim_time_s, self.distance_m, self.deviation_m = sim_time_s, distance_m, deviation_m
+        if self.start_distance_m is None and distance_m == distance_m:  # not NaN
+            self.start_distance_m = distance_m
         self._refresh()
 
     def update_mode(self, robot: str, mode: str) -> None:
@@ -47,40 +54,24 @@ class ProgressView:
             self._live.update(self._render())
 
     def _render(self) -> Table:
+        """One line: how far the box has come (a bar), the time used of the limit, the
+        deviation and each robot's mode."""
         table = Table.grid(padding=(0, 2))
         modes = "  ".join(f"{robot}: [bold]{mode}[/]" for robot, mode in sorted(self.modes.items()))
+        start = self.start_distance_m
+        done = 0.0 if not start else min(max(1.0 - self.distance_m / start, 0.0), 1.0)
+        of_limit = f" / {self.limit_s:.0f}" if self.limit_s else ""
         table.add_row(
             f"[cyan]{self.scenario}[/]",
-            f"t = {self.sim_time_s:6.1f} s",
+            ProgressBar(total=1.0, completed=done, width=20),
             f"to go {self.distance_m:5.2f} m",
+            f"t = {self.sim_time_s:5.1f}{of_limit} s",
             f"dev {self.deviation_m * 1000:5.1f} mm",
             modes,
         )
         return table
 
     @staticmethod
-    def print_summary(result: dict[str, object], *, json_on_stdout: bool = False) -> None:
+    def print_summary(report: RunReport, *, json_on_stdout: bool = False) -> None:
         """The run's summary for a person: on stderr when stdout carries the JSON report."""
-        console = human_console(json_on_stdout=json_on_stdout)
-        ok = bool(result.get("success"))
-        title = f"pushwatch run: {'SUCCESS' if ok else 'FAILED'} — {result.get('reason')}"
-        if result.get("recording_error"):
-            title += " — the RECORDING FAILED (see recording_error)"
-        table = Table(title=title)
-        table.add_column("figure")
-        table.add_column("value", justify="right")
-        for key, value in result.items():
-            if key in ("success", "reason"):
-                continue
-            table.add_row(key, _fmt(value))
-        console.print(table)
-
-
-def _fmt(value: object) -> str:
-    if isinstance(value, float):
-        return f"{value:.4f}"
-    if isinstance(value, dict):  # per-process figures: one short line each
-        return "\n".join(f"{name}: {_fmt(v)}" for name, v in value.items())
-    if isinstance(value, list):  # e.g. the unplanned exits: one line each
-        return "\n".join(str(v) for v in value) or "none"
-    return str(value)
+        human_console(json_on_stdout=json_on_stdout).print(summary(report))

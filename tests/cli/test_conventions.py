@@ -45,7 +45,7 @@ def test_run_json_prints_json_alone_on_stdout(run_id: str, tmp_path: Path) -> No
     assert result.returncode == 0, result.stderr[-2000:]
     report = json.loads(result.stdout)  # the whole of stdout is one JSON document
     assert report["success"] is True
-    assert "pushwatch run: SUCCESS" in result.stderr  # the person's summary went to stderr
+    assert "DELIVERED: box delivered" in result.stderr  # the person's summary went to stderr
 
 
 def test_a_piped_table_keeps_long_topic_names_whole(run_id: str, tmp_path: Path) -> None:

@@ -204,12 +204,15 @@ def test_a_full_disk_stops_the_recording_not_the_run(
     assert report.recording_error is not None
     assert report.recording_error.startswith("No space left on device (ENOSPC)")
     assert "Traceback" not in result.stderr
-    about_it = [ln for ln in result.stderr.splitlines() if "No space left" in ln]
+    lines = result.stderr.splitlines()
+    summary_row = [ln for ln in lines if ln.startswith("recording ")]  # the human summary's
+    assert len(summary_row) == 1 and "FAILED: No space left" in summary_row[0]
+    about_it = [ln for ln in lines if "No space left" in ln and ln not in summary_row]
     assert about_it == [
         f"pushwatch record: {path}: recording failed: No space left on device (ENOSPC); the "
         f"file is readable up to its last complete chunk (`pushwatch recover {path}` rebuilds it)"
     ]
-    assert "RECORDING FAILED" in result.stdout  # the summary table's title
+    assert "RECORDING FAILED" in result.stderr  # the summary's headline (stdout is the JSON)
     # What is on the small disk is a prefix of the run that `recover` makes whole.
     fixed = tmp_path / "fixed.mcap"
     recovered = pushwatch("recover", str(path), "-o", str(fixed))

@@ -1,0 +1,77 @@
+"""The human summary reads like a short report: grouped, in mm and s, no JSON keys."""
+
+from __future__ import annotations
+
+import re
+
+from rich.console import Console
+
+from pushwatch.launch.progress import ProgressView
+from pushwatch.launch.report import RunReport, UnplannedExit
+from pushwatch.launch.summary import summary
+
+
+def report(**fields: object) -> RunReport:
+    base: dict[str, object] = dict(
+        success=True, reason="box delivered to the truck", sim_time_s=45.0, wall_time_s=1.05,
+        final_distance_m=0.979, mean_deviation_m=0.00091, max_deviation_m=0.0037,
+        obstacle_collisions=0, wheel_limit_violations=0, seed=3, clock="lockstep",
+        scenario="paper_static", ticks=450, deterministic=True, run_id="r1",
+        real_time_factor=91.2, stepping_s=0.49, startup_s=0.40,
+        cpu_s={"sim": 0.8, "watcher": 0.3}, peak_rss_mb={"sim": 88.0, "watcher": 71.0},
+        rejected_messages={"sim": 0, "watcher": 2}, recording="runs/x.mcap",
+    )  # fmt: skip
+    base.update(fields)
+    return RunReport(**base)  # type: ignore[arg-type]
+
+
+def text_of(renderable: object) -> str:
+    console = Console(width=200, record=True, color_system=None)
+    console.print(renderable)
+    return console.export_text()
+
+
+def test_a_delivered_run_reads_as_grouped_facts_in_human_units() -> None:
+    text = text_of(summary(report()))
+    first = text.splitlines()[0]
+    assert first == "paper_static · seed 3 · lockstep — DELIVERED: box delivered to the truck"
+    labels = [line.split()[0] for line in text.splitlines()[1:7]]
+    assert labels == ["outcome", "formation", "safety", "speed", "recording", "process"]
+    assert "mean 0.9 mm, max 3.7 mm" in text
+    assert "45.0 s simulated in 450 ticks, 0.98 m from the truck, repeatable" in text
+    assert "0 obstacle collisions, 0 wheel-limit violations" in text
+    assert "1.05 s wall (start-up 0.40 s, stepping 0.49 s), 91× real time" in text
+    assert re.search(r"watcher\s+0\.30\s+71\s+2", text)
+    assert "_m " not in text and "mean_deviation" not in text  # no JSON keys
+
+
+def test_a_failed_run_says_so_with_its_exits_and_the_recordings_failure() -> None:
+    exits = [UnplannedExit(process="pusher_l", signal="SIGKILL", exit_code=None,
+                           sim_time_s=8.2, restarted=False)]  # fmt: skip
+    text = text_of(
+        summary(
+            report(
+                success=False, reason="pusher_l killed by SIGKILL at sim 8.2 s",
+                mean_deviation_m=None, max_deviation_m=None, final_distance_m=None, ticks=None,
+                deterministic=None, unplanned_exits=exits, recording_error="No space left",
+                obstacle_collisions=1,
+            )
+        )
+    )  # fmt: skip
+    assert "FAILED: pusher_l killed by SIGKILL at sim 8.2 s — the RECORDING FAILED" in text
+    assert "formation" not in text  # no deviation without a verdict
+    assert "1 obstacle collision," in text
+    assert "pusher_l SIGKILL at sim 8.2 s: not restarted" in text
+    assert "FAILED: No space left" in text
+
+
+def test_the_live_line_shows_how_far_along_the_run_is() -> None:
+    view = ProgressView("paper_static", enabled=False, limit_s=180.0)
+    view.update_truth(0.0, 14.0, 0.0)
+    view.update_truth(20.0, 7.0, 0.0012)
+    text = text_of(view._render())
+    assert "to go  7.00 m" in text
+    assert "t =  20.0 / 180 s" in text
+    assert "dev   1.2 mm" in text
+    bar = re.search(r"([━╸╺─]+)", text)
+    assert bar is not None and 9 <= sum(c == "━" for c in bar.group(1)) <= 11  # half of 20
