@@ -163,6 +163,130 @@ class NoiseSpec(Spec, frozen=True, kw_only=True):
     pose_sigma_rad: SigmaAngle = 0.0
 
 
+# ---------------------------------------------------------------- the floor and disturbances
+# Nothing here reaches an agent (AgentView has no such tables): the strategy meets them only
+# through what its sensors and wheels do. Every draw comes from the run's seed (sim/).
+
+MAX_FLOOR_REGIONS = 256
+MAX_PUSHES = 256
+RegionName = Annotated[str, Meta(max_length=64, pattern=r"^[A-Za-z0-9_.-]*$")]
+BoxMass = Annotated[float, Meta(ge=0.1, le=10000.0)]  # as BoxSpec.mass_kg
+ComOffset = Annotated[float, Meta(ge=-25.0, le=25.0)]  # a quarter of the largest box side
+# An impulse (N·s) or force (N) on the box: bounded here for absurd values; scenario_checks
+# bounds the speed it gives the box (MAX_PUSH_DELTA_V_MPS).
+Impulse = Annotated[float, Meta(gt=0.0, le=1.0e5)]
+Force = Annotated[float, Meta(gt=0.0, le=1.0e6)]
+PushSeconds = Annotated[float, Meta(gt=0.0, le=60.0)]
+PushOffset = Annotated[float, Meta(ge=-25.0, le=25.0)]  # in the box frame; inside it (checks)
+WheelScaleSigma = Annotated[float, Meta(ge=0.0, le=0.2)]
+WheelNoiseSigma = Annotated[float, Meta(ge=0.0, le=0.3)]
+
+
+class FloorRegion(Spec, frozen=True, kw_only=True):
+    """A part of the floor with its own friction: a rectangle (a patch, a strip across the
+    path), a disc, or a convex polygon. Where regions overlap, the later one in the file wins
+    (a patch on a strip); outside every region the floor is the plain one (``box.ground_mu``,
+    ``robot.traction_mu``).
+
+    ``ground_mu`` is the box–floor coefficient there, ``traction_mu`` the wheel–floor one (the
+    traction limit μ·m·g of a robot's wheels); an unset one keeps the plain floor's. Each of
+    the box's support points and each wheel contact takes the coefficient of the region it is
+    on, every physics step.
+    """
+
+    name: RegionName = ""
+    x_m: Coordinate = 0.0
+    y_m: Coordinate = 0.0
+    width_m: ObstacleSide = 0.0  # a rectangle: along its own x
+    height_m: ObstacleSide = 0.0  # along its own y
+    theta_rad: Angle = 0.0
+    radius_m: ObstacleSide = 0.0  # a disc about (x_m, y_m)
+    vertices: Annotated[
+        list[tuple[Coordinate, Coordinate]], Meta(max_length=MAX_POLYGON_VERTICES)
+    ] = []
+    ground_mu: Friction | None = None
+    traction_mu: Friction | None = None
+
+    @property
+    def is_disc(self) -> bool:
+        return self.radius_m > 0.0
+
+    def polygon(self) -> list[tuple[float, float]]:
+        """World-frame vertices of a rectangle or polygon region ([] for a disc)."""
+        if self.vertices:
+            return [(float(x), float(y)) for x, y in self.vertices]
+        if self.is_disc:
+            return []
+        return rectangle_corners(self.x_m, self.y_m, self.theta_rad, self.width_m, self.height_m)
+
+
+class BoxDraws(Spec, frozen=True, kw_only=True):
+    """Box parameters drawn once per run, uniformly in ``[low, high]``, from the run's seed.
+
+    An unset one is the box's own (``[box]``). The centre-of-mass offset is in the box's frame
+    (x along its depth, the heading; y across its width) from its geometric centre; it also
+    shifts the box's weight over its friction support points (the heavier side drags more).
+    """
+
+    mass_kg: tuple[BoxMass, BoxMass] | None = None
+    ground_mu: tuple[Friction, Friction] | None = None
+    com_x_m: tuple[ComOffset, ComOffset] | None = None
+    com_y_m: tuple[ComOffset, ComOffset] | None = None
+
+
+class Push(Spec, frozen=True, kw_only=True):
+    """An external push on the box, from ``at_s`` on: an impulse (``impulse_ns``, all at once)
+    or a force (``force_n`` for ``duration_s``), exactly one of them.
+
+    It begins at the first control tick whose time is ``at_s`` or later. Its direction is
+    ``direction_rad`` in the world frame, or in the box's frame at the push's start with
+    ``frame = "box"``; it acts at the box-frame point (``x_m``, ``y_m``) from the box's
+    geometric centre (default: the centre), which moves with the box. Also a fault-plan
+    action (pushwatch/faults/README.md).
+    """
+
+    at_s: Annotated[float, Meta(ge=0.0, le=86400.0)]
+    impulse_ns: Impulse | None = None
+    force_n: Force | None = None
+    duration_s: PushSeconds | None = None
+    direction_rad: Angle = 0.0
+    frame: Literal["world", "box"] = "world"
+    x_m: PushOffset = 0.0
+    y_m: PushOffset = 0.0
+
+    @property
+    def impulse_total_ns(self) -> float:
+        """The impulse the push gives in all: N·s."""
+        if self.impulse_ns is not None:
+            return self.impulse_ns
+        return (self.force_n or 0.0) * (self.duration_s or 0.0)
+
+
+class WheelNoise(Spec, frozen=True, kw_only=True):
+    """What reaches the ground of a commanded wheel speed φ: φ · s · (1 + n).
+
+    ``s`` is a scale per wheel drawn once per run, 1 + N(0, ``scale_sigma``) (a worn tyre, a
+    mis-calibrated motor, a wheel that slips by a steady fraction); ``n`` is drawn per wheel
+    and control tick from N(0, ``noise_sigma``) (actuator noise, momentary slip). Both are
+    clipped at 3σ. Seeded per robot from the run's seed; applied by the world, after the
+    motor's [0, φ̇_MAX] clamp (which is what the wheel-limit count checks).
+    """
+
+    scale_sigma: WheelScaleSigma = 0.0
+    noise_sigma: WheelNoiseSigma = 0.0
+
+    @property
+    def max_factor(self) -> float:
+        """The largest s · (1 + n) can be."""
+        return (1.0 + 3.0 * self.scale_sigma) * (1.0 + 3.0 * self.noise_sigma)
+
+
+class DisturbanceSpec(Spec, frozen=True, kw_only=True):
+    box: BoxDraws = BoxDraws()
+    push: Annotated[list[Push], Meta(max_length=MAX_PUSHES)] = []
+    wheels: WheelNoise = WheelNoise()
+
+
 class StrategyParams(Spec, frozen=True, kw_only=True):
     """Everything the strategy is tuned by; see agents/strategy for what each one means."""
 
@@ -196,7 +320,15 @@ class Scenario(Spec, frozen=True, kw_only=True):
     robots: RobotsSpec
     sensors: SensorSpec = SensorSpec()
     noise: NoiseSpec = NoiseSpec()
+    floor: Annotated[list[FloorRegion], Meta(max_length=MAX_FLOOR_REGIONS)] = []
+    disturbances: DisturbanceSpec = DisturbanceSpec()
     strategy: StrategyParams = StrategyParams()
+
+    @property
+    def disturbed(self) -> bool:
+        """Whether the world has anything that no agent commands: floor regions, drawn box
+        parameters, pushes or wheel noise."""
+        return bool(self.floor) or self.disturbances != DisturbanceSpec()
 
 
 class AgentView(msgspec.Struct, frozen=True, kw_only=True):

@@ -21,6 +21,15 @@ the first, prefixed with the file.
   on it is not a transport, and an obstacle on it makes the goal unreachable.
 * **Goal**: the box's centre starts further than ``sim.goal_distance_m`` from the truck's
   centre; otherwise the run is "delivered" at 0 s.
+* **Floor regions**: a rectangle, a disc or a convex polygon (exactly one), that sets
+  ``ground_mu`` or ``traction_mu`` (or both: a region that sets neither is a slip), and lies
+  inside the coordinates' ±100 km.
+* **Disturbances**: every drawn range is ``[low, high]`` with low ≤ high; the centre of mass
+  stays inside the middle half of the box (``|com_x_m| ≤ depth/4``, ``|com_y_m| ≤ width/4``)
+  so that every friction support point still carries weight; a push is an impulse or a force
+  with a duration (exactly one), acts at a point on the box, begins before ``sim.max_time_s``
+  and changes the lightest box's speed by at most ``MAX_PUSH_DELTA_V_MPS`` (beyond, it is a
+  collision, and pymunk has no continuous collision detection).
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
@@ -39,13 +48,16 @@ from bus_schemas.overlap import (
 )
 
 if TYPE_CHECKING:
-    from bus_schemas.scenario import ObstacleSpec, Scenario
+    from bus_schemas.scenario import FloorRegion, ObstacleSpec, Push, Scenario
 
 # Shapes may touch: floating-point arithmetic on the start poses (the pushers at x = -0.55 with
 # radius 0.15 against the box's rear edge at -0.4) leaves overlaps of ~1e-16 m.
 TOUCH_TOLERANCE_M = 1e-6
 # A robot at its top speed moves at most this fraction of its radius per physics step.
 MAX_STEP_PER_RADIUS = 0.5
+# A push changes the box's speed by at most this (m/s): a shove, not a crash.
+MAX_PUSH_DELTA_V_MPS = 5.0
+COORDINATE_MAX_M = 1.0e5  # as scenario.Coordinate
 
 
 def first_problem(scenario: Scenario) -> str | None:
@@ -59,6 +71,8 @@ def problems(scenario: Scenario) -> Iterator[str]:
     yield from _obstacle_shapes(scenario.obstacles)
     yield from _placement(scenario)
     yield from _goal(scenario)
+    yield from _floor(scenario)
+    yield from _disturbances(scenario)
 
 
 # ---------------------------------------------------------------------- rates and hardware
@@ -71,12 +85,14 @@ def _rates(scenario: Scenario) -> Iterator[str]:
             f"`$.sim.physics_hz` ({sim.physics_hz}) must be a multiple of "
             f"`$.sim.control_hz` ({sim.control_hz})"
         )
-    top_speed = robot.wheel_radius_m * robot.phi_max_radps
+    # Wheel noise can make a wheel run faster over the ground than commanded (WheelNoise).
+    top_speed = robot.wheel_radius_m * robot.phi_max_radps * scenario.disturbances.wheels.max_factor
     needed_hz = top_speed / (MAX_STEP_PER_RADIUS * robot.radius_m)
     if sim.physics_hz < needed_hz:
         yield (
             f"`$.sim.physics_hz` ({sim.physics_hz}) is too coarse for the robots' top speed "
-            f"({top_speed:.3g} m/s = `$.robot.wheel_radius_m` × `$.robot.phi_max_radps`): "
+            f"({top_speed:.3g} m/s = `$.robot.wheel_radius_m` × `$.robot.phi_max_radps`"
+            f"{_noise_factor(scenario)}): "
             f"expected at least {math.ceil(needed_hz)} Hz, so that a robot moves at most half "
             f"its radius ({robot.radius_m:g} m) per physics step"
         )
@@ -204,4 +220,122 @@ def _goal(scenario: Scenario) -> Iterator[str]:
             f"`$.box` starts {distance:.3g} m from the truck's centre, within "
             f"`$.sim.goal_distance_m` ({goal:g} m): expected it to start outside the goal "
             f"radius (the run would end delivered at 0 s)"
+        )
+
+
+def _noise_factor(scenario: Scenario) -> str:
+    factor = scenario.disturbances.wheels.max_factor
+    return "" if factor == 1.0 else f" × {factor:.3g} (`$.disturbances.wheels` at 3σ)"
+
+
+# ---------------------------------------------------------------------- floor regions
+
+
+def _floor(scenario: Scenario) -> Iterator[str]:
+    for i, region in enumerate(scenario.floor):
+        at = f"$.floor[{i}]"
+        shapes = [
+            name
+            for name, given in (
+                (
+                    "a rectangle (width_m and height_m > 0)",
+                    region.width_m > 0 and region.height_m > 0,
+                ),
+                ("a disc (radius_m > 0)", region.radius_m > 0),
+                ("a polygon (3 or more vertices)", len(region.vertices) >= 3),
+            )
+            if given
+        ]
+        if len(shapes) != 1:
+            found = "; ".join(shapes) if shapes else "none"
+            yield (
+                f"`{at}` needs exactly one shape: a rectangle (width_m and height_m > 0), "
+                f"a disc (radius_m > 0) or at least 3 vertices (found: {found})"
+            )
+            continue
+        if region.vertices and not is_convex_polygon(region.vertices):
+            yield (
+                f"`{at}.vertices` must list a convex polygon with non-zero area, vertex after "
+                f"vertex around it (build other shapes from several regions)"
+            )
+        if region.ground_mu is None and region.traction_mu is None:
+            yield f"`{at}` sets neither ground_mu nor traction_mu: expected at least one"
+        reach = _region_reach(region)
+        if reach > COORDINATE_MAX_M:
+            yield (
+                f"`{at}` reaches {reach:.3g} m from the origin: expected it inside the "
+                f"coordinates' ±{COORDINATE_MAX_M:g} m"
+            )
+
+
+def _region_reach(region: FloorRegion) -> float:
+    """How far from the origin (in x or y) the region reaches."""
+    if region.is_disc:
+        return max(abs(region.x_m), abs(region.y_m)) + region.radius_m
+    return max(max(abs(x), abs(y)) for x, y in region.polygon())
+
+
+# ---------------------------------------------------------------------- disturbances
+
+
+def _disturbances(scenario: Scenario) -> Iterator[str]:
+    draws, box = scenario.disturbances.box, scenario.box
+    for name in ("mass_kg", "ground_mu", "com_x_m", "com_y_m"):
+        bounds = getattr(draws, name)
+        if bounds is not None and bounds[0] > bounds[1]:
+            yield (
+                f"`$.disturbances.box.{name}` ({bounds[0]:g}, {bounds[1]:g}): expected "
+                f"[low, high] with low <= high"
+            )
+            return
+    for name, side, what in (
+        ("com_x_m", box.depth_m, "depth_m"),
+        ("com_y_m", box.width_m, "width_m"),
+    ):
+        bounds = getattr(draws, name)
+        if bounds is not None and max(abs(bounds[0]), abs(bounds[1])) > side / 4.0:
+            yield (
+                f"`$.disturbances.box.{name}` reaches {max(map(abs, bounds)):g} m: expected "
+                f"at most a quarter of `$.box.{what}` ({side / 4.0:g} m), so that every "
+                f"friction support point of the box still carries weight"
+            )
+    for i, push in enumerate(scenario.disturbances.push):
+        yield from push_problems(push, f"$.disturbances.push[{i}]", scenario)
+
+
+def push_problems(push: Push, at: str, scenario: Scenario | None) -> Iterator[str]:
+    """What is wrong with one push (a scenario's or a fault plan's, at field path ``at``).
+
+    Without a scenario only the push's own fields are related; with one, the push is checked
+    against the box and the run's length as well.
+    """
+    if (push.impulse_ns is None) == (push.force_n is None):
+        yield f"`{at}` needs exactly one of impulse_ns (N·s, all at once) or force_n (N)"
+        return
+    if push.force_n is not None and push.duration_s is None:
+        yield f"`{at}.duration_s` is required with force_n (how long the force acts, s)"
+        return
+    if push.impulse_ns is not None and push.duration_s is not None:
+        yield f"`{at}.duration_s` does not apply to an impulse (use force_n for a force over time)"
+        return
+    if scenario is None:
+        return
+    box = scenario.box
+    if abs(push.x_m) > box.depth_m / 2.0 or abs(push.y_m) > box.width_m / 2.0:
+        yield (
+            f"`{at}` acts at ({push.x_m:g}, {push.y_m:g}) in the box frame: expected a point on "
+            f"the box, |x_m| <= {box.depth_m / 2.0:g} and |y_m| <= {box.width_m / 2.0:g}"
+        )
+    if push.at_s >= scenario.sim.max_time_s:
+        yield (
+            f"`{at}.at_s` ({push.at_s:g}) is not before `$.sim.max_time_s` "
+            f"({scenario.sim.max_time_s:g}): the push would never happen"
+        )
+    drawn = scenario.disturbances.box.mass_kg
+    lightest = box.mass_kg if drawn is None else min(drawn)
+    delta_v = push.impulse_total_ns / lightest
+    if delta_v > MAX_PUSH_DELTA_V_MPS:
+        yield (
+            f"`{at}` gives the box ({lightest:g} kg at its lightest) {delta_v:.3g} m/s: expected "
+            f"at most {MAX_PUSH_DELTA_V_MPS:g} m/s (a push, not a collision)"
         )

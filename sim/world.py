@@ -14,14 +14,30 @@ A top-down pymunk 7 model (gravity off, SI units) built from a :class:`Scenario`
   obstacles; the watcher with obstacles only (otherwise, parked at the truck, it would block the
   box's last metre).
 
+Disturbances (sim/disturbances.py; none by default):
+
+* **Floor regions** with their own friction: before every physics step each of the box's
+  support points and each wheel contact takes the coefficient of the region it is on (its
+  joint's force cap is μ times the weight it carries).
+* **The box's parameters** drawn from ranges: mass, floor friction and a centre-of-mass offset
+  (pymunk's centre of gravity; the weight over the support points shifts with it, so the
+  heavier side drags more). The box's pose is still its geometric centre's.
+* **Pushes** on the box: an impulse at the start of a control tick, or a force applied before
+  every physics step for its duration, at a box-frame point; from the scenario or, through
+  ``extra_pushes``, from a fault plan. What begins at a tick is :meth:`World.disturbance`.
+* **Wheel noise**: the wheels turn at the commanded speed times a per-wheel scale and a
+  per-tick noise factor (the robot's own streams), after the motor's [0, φ̇_MAX] clamp.
+
 Determinism: everything is added in a fixed order, dt is fixed, and the only randomness is the
-sensor noise streams of :class:`sim.sensors.SensorNoise`. Same scenario + seed + commands (and
-the same sequence of readings) ⇒ bit-identical results.
+sensor noise streams of :class:`sim.sensors.SensorNoise` and the disturbance streams, each
+seeded from the run's seed and its own name. Same scenario + seed + pushes + commands (and the
+same sequence of readings) ⇒ bit-identical results.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import pymunk
@@ -40,10 +56,19 @@ from bus_schemas.messages import (
     RobotTruth,
     TargetSighting,
 )
-from bus_schemas.scenario import InitialPose, ObstacleSpec, RobotParams, Scenario
+from bus_schemas.scenario import InitialPose, ObstacleSpec, Push, RobotParams, Scenario
+from sim.disturbances import (
+    BoxDraw,
+    FloorMap,
+    ScheduledPush,
+    WheelSlip,
+    draw_box,
+    push_schedule,
+    support_weights,
+)
 from sim.sensors import SensorNoise, Truth
 
-__all__ = ["ObstacleContact", "Truth", "World"]
+__all__ = ["AppliedPush", "DisturbanceState", "ObstacleContact", "Truth", "World"]
 
 GRAVITY_MPS2 = 9.81
 WHEEL_LIMIT_TOLERANCE_RADPS = 1e-9  # rounding in an agent's arithmetic is not a violation
@@ -81,6 +106,38 @@ class ObstacleContact(NamedTuple):
     obstacle_index: int  # position in the scenario's obstacle list
 
 
+class AppliedPush(NamedTuple):
+    """A push as the world applies it: world-frame impulse, where, for how long."""
+
+    source: str  # "scenario" or the fault rule's name
+    impulse_x_ns: float
+    impulse_y_ns: float
+    duration_s: float  # 0: an impulse, all at once
+    x_m: float  # the world point it acts at, at its start
+    y_m: float
+
+
+class DisturbanceState(NamedTuple):
+    """What the world does to the run at this tick that no agent commanded (truth only)."""
+
+    box_mass_kg: float
+    box_com_x_m: float  # box frame, from the geometric centre
+    box_com_y_m: float
+    box_ground_mu: float  # weight-weighted over the support points, now
+    traction_mu: dict[str, float]  # each robot's, the mean of its two wheel contacts, now
+    wheel_scales: dict[str, tuple[float, float]]  # each robot's per-run (left, right) scales
+    pushes: list[AppliedPush]  # those that begin at this tick
+
+
+class _ActivePush(NamedTuple):
+    source: str
+    force_x_n: float
+    force_y_n: float
+    local_x_m: float  # where on the box (its frame, from the body's origin)
+    local_y_m: float
+    substeps: int  # how many physics steps it still acts for
+
+
 def _clamp_wheel(phi_radps: float, phi_max_radps: float) -> tuple[float, bool]:
     """The speed the motor can actually run, and whether the command asked for more (or less)."""
     if not math.isfinite(phi_radps):
@@ -101,13 +158,18 @@ class _DiffDrive:
         "axle_m",
         "body",
         "ctrl",
+        "half_weight_n",
         "name",
+        "phi_l_radps",
         "phi_max_radps",
+        "phi_r_radps",
         "radius_m",
         "shape",
         "speed_mps",
         "turn_rate_radps",
+        "wheel_joints",
         "wheel_radius_m",
+        "wheel_regions",
     )
 
     def __init__(
@@ -124,8 +186,12 @@ class _DiffDrive:
         self.wheel_radius_m = params.wheel_radius_m
         self.axle_m = params.axle_m
         self.phi_max_radps = params.phi_max_radps
+        self.phi_l_radps = 0.0  # as commanded (clamped), before wheel noise
+        self.phi_r_radps = 0.0
         self.speed_mps = 0.0
         self.turn_rate_radps = 0.0
+        self.half_weight_n = params.mass_kg * GRAVITY_MPS2 / 2.0  # what each wheel carries
+        self.wheel_regions = [-1, -1]  # the floor region under each wheel (-1: plain floor)
 
         moment = pymunk.moment_for_circle(params.mass_kg, 0.0, params.radius_m)
         self.body = pymunk.Body(params.mass_kg, moment)
@@ -152,6 +218,7 @@ class _DiffDrive:
             joint.max_bias = 0.0
             joints.append(joint)
         space.add(self.body, self.shape, self.ctrl, *joints)
+        self.wheel_joints = tuple(joint._constraint for joint in joints)  # left (+y), right
         # pymunk's Body properties are Python wrappers (a __setattr__ hook, an assert, the
         # property) around one chipmunk call each, and pre_step runs 3 robots × every substep:
         # there the wrappers cost more than the physics step. pre_step calls the same chipmunk
@@ -160,6 +227,11 @@ class _DiffDrive:
         self._ctrl_cp = self.ctrl._body
 
     def command(self, phi_l_radps: float, phi_r_radps: float) -> None:
+        self.phi_l_radps, self.phi_r_radps = phi_l_radps, phi_r_radps
+        self.drive(phi_l_radps, phi_r_radps)
+
+    def drive(self, phi_l_radps: float, phi_r_radps: float) -> None:
+        """The wheels turn over the ground at these speeds (the command, or it with noise)."""
         r = self.wheel_radius_m
         self.speed_mps = r * (phi_r_radps + phi_l_radps) / 2.0
         self.turn_rate_radps = r * (phi_r_radps - phi_l_radps) / self.axle_m
@@ -250,7 +322,11 @@ def _make_fan(angle_min_rad: float, angle_increment_rad: float, count: int) -> _
 class World:
     """The box, three robots, static obstacles and a moving truck, stepped per control tick."""
 
-    def __init__(self, scenario: Scenario, seed: int) -> None:
+    def __init__(
+        self, scenario: Scenario, seed: int, extra_pushes: Sequence[tuple[str, Push]] = ()
+    ) -> None:
+        """``extra_pushes``: (source, push) pairs beyond the scenario's own, e.g. a fault
+        plan's push rules (source: the rule's name)."""
         sim = scenario.sim
         if sim.physics_hz % sim.control_hz:
             raise ValueError("physics_hz must be a multiple of control_hz")
@@ -265,6 +341,17 @@ class World:
         self._collision_events: list[ObstacleContact] = []
         self._box_contacts: set[str] = set()
         self._noise = SensorNoise(scenario.noise, seed)
+        self._floor = FloorMap(scenario.floor)
+        self.box_draw: BoxDraw = draw_box(scenario.box, scenario, seed)
+        self._pushes = push_schedule(scenario, extra_pushes, self.control_period_ns)
+        self._next_push = 0  # index of the first scheduled push not yet begun
+        self._active_pushes: list[_ActivePush] = []
+        # Per support point of the box's floor friction: its local anchor, its share of the
+        # weight, its joint (chipmunk's) and the floor region it is on.
+        self._support_local: list[tuple[float, float]] = []
+        self._support_share: list[float] = []  # of the box's weight
+        self._support_joints: list[object] = []
+        self._support_regions: list[int] = []
 
         self._space = pymunk.Space()
         self._space.gravity = (0.0, 0.0)
@@ -278,6 +365,10 @@ class World:
         }
         self._robots = self._add_robots()
         self._drives = tuple(self._robots.values())
+        wheels = scenario.disturbances.wheels
+        self._slips: dict[str, WheelSlip] | None = None
+        if wheels.scale_sigma > 0.0 or wheels.noise_sigma > 0.0:
+            self._slips = {d.name: WheelSlip(wheels, seed, d.name) for d in self._drives}
         self._truck = self._add_truck()
         self._install_contact_callbacks()
         self._rays = _RayCaster(self._space)
@@ -296,40 +387,59 @@ class World:
             -sensors.box_fov_rad / 2.0 + box_increment / 2.0, box_increment, sensors.box_rays
         )
         self._box_bound_radius_m = math.hypot(scenario.box.width_m, scenario.box.depth_m) / 2.0
+        self._box_cp = self._box_body._body
+        if self._floor:
+            self._update_floor()
 
     # ------------------------------------------------------------------ construction
 
     def _add_box(self) -> tuple[pymunk.Body, pymunk.Poly]:
-        spec = self.scenario.box
+        spec, drawn = self.scenario.box, self.box_draw
         size = (spec.depth_m, spec.width_m)  # heading is +x, so depth is along x
-        body = pymunk.Body(spec.mass_kg, pymunk.moment_for_box(spec.mass_kg, size))
-        body.position = (spec.x_m, spec.y_m)
+        # The moment of a uniform box, about the centre of mass wherever it is: a load that
+        # moves the centre of mass is not modelled in detail, only where it puts the weight.
+        body = pymunk.Body(drawn.mass_kg, pymunk.moment_for_box(drawn.mass_kg, size))
+        if drawn.com_x_m or drawn.com_y_m:
+            # First, then the angle, then the position: chipmunk keeps the centre of gravity's
+            # world position and derives the origin from it, so a centre of gravity or an angle
+            # set after the position would move the box's origin (pymunk's position, the box's
+            # geometric centre, which the truth reports) by the turned offset.
+            body.center_of_gravity = (drawn.com_x_m, drawn.com_y_m)
         body.angle = spec.theta_rad
+        body.position = (spec.x_m, spec.y_m)
         shape = pymunk.Poly.create_box(body, size)
         shape.friction = spec.friction
         shape.elasticity = 0.0
         shape.filter = _BOX_FILTER
         shape.collision_type = _TYPE_BOX
         self._space.add(body, shape)
-        self._add_ground_friction(body, size, spec.ground_mu)
+        self._add_ground_friction(body, size)
         return body, shape
 
-    def _add_ground_friction(
-        self, body: pymunk.Body, size: tuple[float, float], ground_mu: float
-    ) -> None:
-        """Coulomb friction at a grid of support points, each carrying an equal share of m·g."""
+    def _add_ground_friction(self, body: pymunk.Body, size: tuple[float, float]) -> None:
+        """Coulomb friction at a grid of support points, each carrying its share of m·g
+        (equal ones with the centre of mass at the centre; see ``support_weights``)."""
         nx, ny = FRICTION_GRID
         depth, width = size
-        per_point_n = ground_mu * body.mass * GRAVITY_MPS2 / (nx * ny)
-        for i in range(nx):
-            for j in range(ny):
-                local = ((i + 0.5) / nx * depth - depth / 2.0, (j + 0.5) / ny * width - width / 2.0)
-                joint = pymunk.PivotJoint(
-                    self._space.static_body, body, body.local_to_world(local), local
-                )
-                joint.max_bias = 0.0
-                joint.max_force = per_point_n
-                self._space.add(joint)
+        drawn = self.box_draw
+        points = [
+            ((i + 0.5) / nx * depth - depth / 2.0, (j + 0.5) / ny * width - width / 2.0)
+            for i in range(nx)
+            for j in range(ny)
+        ]
+        for local, share in zip(
+            points, support_weights(points, drawn.com_x_m, drawn.com_y_m), strict=True
+        ):
+            joint = pymunk.PivotJoint(
+                self._space.static_body, body, body.local_to_world(local), local
+            )
+            joint.max_bias = 0.0
+            joint.max_force = self._friction_cap(drawn.ground_mu, share)
+            self._space.add(joint)
+            self._support_local.append(local)
+            self._support_share.append(share)
+            self._support_joints.append(joint._constraint)
+            self._support_regions.append(-1)
 
     def _add_obstacle(self, spec: ObstacleSpec) -> _Obstacle:
         shape = pymunk.Poly(self._space.static_body, spec.polygon())
@@ -448,15 +558,151 @@ class World:
         self._drive(robot).command(0.0, 0.0)
 
     def advance(self) -> None:
-        """One control period: every physics substep, with the robots re-aimed before each."""
+        """One control period: every physics substep, with the robots re-aimed before each.
+
+        Disturbances first: the pushes that begin at this tick, this tick's wheel noise; and,
+        before every substep, the floor's friction under the box and the wheels and the forces
+        of the pushes still acting.
+        """
         step = self._space.step
         dt = self.physics_dt_s
         drives = self._drives
+        if self._slips is not None:
+            for drive in drives:
+                f_l, f_r = self._slips[drive.name].factors()
+                drive.drive(drive.phi_l_radps * f_l, drive.phi_r_radps * f_r)
+        self._begin_pushes()
+        floor = bool(self._floor)
         for _ in range(self.substeps):
+            if floor:
+                self._update_floor()
+            if self._active_pushes:
+                self._apply_forces()
             for drive in drives:
                 drive.pre_step()
             step(dt)
         self._tick += 1
+
+    # ------------------------------------------------------------------ disturbances
+
+    def _due_pushes(self) -> list[ScheduledPush]:
+        """The scheduled pushes that begin at this tick."""
+        due = []
+        k = self._next_push
+        while k < len(self._pushes) and self._pushes[k].tick <= self._tick:
+            due.append(self._pushes[k])
+            k += 1
+        return due
+
+    def _resolve(self, scheduled: ScheduledPush) -> tuple[AppliedPush, _ActivePush | None]:
+        """A push in the world's terms now: its impulse vector and point (and, for a force,
+        what acts every substep)."""
+        push, body = scheduled.push, self._box_body
+        direction = push.direction_rad + (body.angle if push.frame == "box" else 0.0)
+        c, s = math.cos(direction), math.sin(direction)
+        point = body.local_to_world((push.x_m, push.y_m))
+        if push.impulse_ns is not None:
+            total, duration, active = push.impulse_ns, 0.0, None
+        else:
+            assert push.force_n is not None and push.duration_s is not None  # checked on load
+            substeps = max(1, round(push.duration_s / self.physics_dt_s))
+            duration = substeps * self.physics_dt_s
+            total = push.force_n * duration
+            active = _ActivePush(
+                scheduled.source, push.force_n * c, push.force_n * s, push.x_m, push.y_m, substeps
+            )
+        applied = AppliedPush(
+            scheduled.source, total * c, total * s, duration, float(point.x), float(point.y)
+        )
+        return applied, active
+
+    def _begin_pushes(self) -> None:
+        for scheduled in self._due_pushes():
+            applied, active = self._resolve(scheduled)
+            self._next_push += 1
+            if active is None:
+                _chipmunk.cpBodyApplyImpulseAtWorldPoint(
+                    self._box_cp,
+                    (applied.impulse_x_ns, applied.impulse_y_ns),
+                    (applied.x_m, applied.y_m),
+                )
+            else:
+                self._active_pushes.append(active)
+
+    def _apply_forces(self) -> None:
+        """The forces of the pushes still acting, at their points on the box (chipmunk clears
+        a body's force after every step, so they are applied before each one)."""
+        body = self._box_body
+        still: list[_ActivePush] = []
+        for push in self._active_pushes:
+            point = body.local_to_world((push.local_x_m, push.local_y_m))
+            _chipmunk.cpBodyApplyForceAtWorldPoint(
+                self._box_cp, (push.force_x_n, push.force_y_n), (point.x, point.y)
+            )
+            if push.substeps > 1:
+                still.append(push._replace(substeps=push.substeps - 1))
+        self._active_pushes = still
+
+    def _update_floor(self) -> None:
+        """Each support point's and wheel's friction cap from the floor region it is on.
+
+        Only a point that changed region is written (most steps none is). The points' world
+        positions come from the bodies' origin and angle (the box's centre of gravity may be
+        elsewhere; pymunk's position is the origin).
+        """
+        floor = self._floor
+        position = _chipmunk.cpBodyGetPosition(self._box_cp)
+        angle = _chipmunk.cpBodyGetAngle(self._box_cp)
+        px, py, c, s = position.x, position.y, math.cos(angle), math.sin(angle)
+        plain_mu = self.box_draw.ground_mu
+        regions = self._support_regions
+        for k, (lx, ly) in enumerate(self._support_local):
+            index = floor.region_at(px + c * lx - s * ly, py + s * lx + c * ly, ground=True)
+            if index != regions[k]:
+                regions[k] = index
+                cap = self._friction_cap(floor.ground_mu(index, plain_mu), self._support_share[k])
+                _chipmunk.cpConstraintSetMaxForce(self._support_joints[k], cap)
+        plain_traction = self.scenario.robot.traction_mu
+        for drive in self._drives:
+            position = _chipmunk.cpBodyGetPosition(drive._body_cp)
+            angle = _chipmunk.cpBodyGetAngle(drive._body_cp)
+            half = drive.axle_m / 2.0
+            dx, dy = -math.sin(angle) * half, math.cos(angle) * half  # to the left wheel
+            for w, side in enumerate((1.0, -1.0)):
+                x, y = position.x + side * dx, position.y + side * dy
+                index = floor.region_at(x, y, ground=False)
+                if index != drive.wheel_regions[w]:
+                    drive.wheel_regions[w] = index
+                    cap = floor.traction_mu(index, plain_traction) * drive.half_weight_n
+                    _chipmunk.cpConstraintSetMaxForce(drive.wheel_joints[w], cap)
+
+    def _friction_cap(self, mu: float, share: float) -> float:
+        """μ times the weight a support point carries (written as μ·m·g·share, so that equal
+        shares of 1/8 give the same float as the μ·m·g/8 of before)."""
+        return mu * self.box_draw.mass_kg * GRAVITY_MPS2 * share
+
+    def disturbance(self) -> DisturbanceState:
+        """The disturbances at this tick: the box as drawn, the friction under the box and
+        each robot now, the wheels' scales, and the pushes that begin at this tick (as
+        :meth:`advance` will apply them). For the recording: no agent reads it."""
+        floor, drawn = self._floor, self.box_draw
+        box_mu = sum(
+            floor.ground_mu(index, drawn.ground_mu) * share
+            for index, share in zip(self._support_regions, self._support_share, strict=True)
+        )
+        plain = self.scenario.robot.traction_mu
+        traction = {
+            d.name: sum(floor.traction_mu(i, plain) for i in d.wheel_regions) / 2.0
+            for d in self._drives
+        }
+        scales = {
+            d.name: (1.0, 1.0) if self._slips is None else self._slips[d.name].scales()
+            for d in self._drives
+        }
+        pushes = [self._resolve(p)[0] for p in self._due_pushes()]
+        return DisturbanceState(
+            drawn.mass_kg, drawn.com_x_m, drawn.com_y_m, box_mu, traction, scales, pushes
+        )
 
     def take_collision_events(self) -> list[ObstacleContact]:
         """The obstacle contacts begun since the last call (for the simulator's event stream)."""
