@@ -116,6 +116,7 @@ _BY_SUFFIX: dict[tuple[str, ...], type[m.Message]] = {
     ("truth", "state"): m.GroundTruth,
     ("truth", "world"): m.WorldDescription,
     ("truth", "summary"): m.RunSummary,
+    ("truth", "disturbance"): m.Disturbance,
     ("agent", "*", "cmd"): m.WheelCommand,
     ("agent", "*", "state"): m.AgentState,
     ("agent", "*", "perception"): m.Perception,

@@ -66,6 +66,11 @@ class RunKeys:
         return f"{self.prefix}/truth/state"
 
     @property
+    def disturbance(self) -> str:
+        """What the world does that no agent commands (floor friction, pushes, box draws)."""
+        return f"{self.prefix}/truth/disturbance"
+
+    @property
     def world(self) -> str:
         return f"{self.prefix}/truth/world"
 

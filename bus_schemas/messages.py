@@ -152,6 +152,40 @@ class GroundTruth(Message, frozen=True, kw_only=True):
     distance_to_goal_m: Range
 
 
+class PushRecord(Struct, frozen=True, kw_only=True):
+    """A push on the box as the world applied it: its whole impulse in the world frame (a
+    force's is force × duration), for how long, and where it acted at its start."""
+
+    source: Name  # "scenario", or the fault plan rule's name
+    impulse_x_ns: Speed  # N·s
+    impulse_y_ns: Speed
+    duration_s: Range  # 0: an impulse, all at once
+    point: Point
+
+
+class RobotFloor(Struct, frozen=True, kw_only=True):
+    name: Name
+    traction_mu: Range  # wheel–floor coefficient under the robot now (mean of its wheels)
+    wheel_scale_l: Range  # the per-run scale of each wheel's speed over the ground (1: none)
+    wheel_scale_r: Range
+
+
+class Disturbance(Message, frozen=True, kw_only=True):
+    """What the world does to the run that no agent commands, for the recorder and analysis
+    only (like GroundTruth). Published by the simulator on ``truth/disturbance`` in a run with
+    any disturbance (floor regions, drawn box parameters, pushes, wheel noise): at tick 0, and
+    at every tick where it changes — the friction under the box or a robot, or pushes begin.
+    """
+
+    sim_time_ns: Count
+    box_mass_kg: Range  # as drawn for the run
+    box_com_x_m: Metres  # centre of mass, box frame, from the geometric centre
+    box_com_y_m: Metres
+    box_ground_mu: Range  # box–floor coefficient now, weighted by the weight on each point
+    robots: Annotated[list[RobotFloor], Meta(max_length=16)]
+    pushes: Annotated[list[PushRecord], Meta(max_length=256)]  # those that begin at this tick
+
+
 class Polygon(Struct, frozen=True, kw_only=True):
     vertices: Annotated[list[Point], Meta(max_length=MAX_POLYGON_VERTICES)]
 
@@ -211,4 +245,5 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     WorldDescription,
     Event,
     RunSummary,
+    Disturbance,
 )

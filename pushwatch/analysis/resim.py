@@ -4,7 +4,9 @@ The regression check for a change to the world: a fresh simulator is built from 
 and seed the recording carries (or from another scenario file, to see what a change does), the
 recorded commands of each tick are applied as the simulator applied them, and the resulting
 trajectory is compared tick by tick with the recorded ground truth. With an unchanged code base
-the trajectory is reproduced exactly (bit for bit: JSON floats round-trip exactly).
+the trajectory is reproduced exactly (bit for bit: JSON floats round-trip exactly). The pushes
+of a recorded fault plan (its push rules) act on the fresh world as they acted on the recorded
+one; the scenario's own disturbances come with the scenario and the seed.
 """
 
 from __future__ import annotations
@@ -20,8 +22,9 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
+from bus_schemas.files import ConfigError
 from bus_schemas.keys import ROBOTS
-from bus_schemas.scenario import Scenario, ScenarioError, load, loads
+from bus_schemas.scenario import Push, Scenario, load, loads
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from sim.world import World
@@ -33,6 +36,7 @@ class Recorded:
     seed: int
     truths: dict[int, m.GroundTruth]
     commands: dict[tuple[str, int], m.WheelCommand]
+    pushes: tuple[tuple[str, Push], ...] = ()  # the recorded fault plan's push rules
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,12 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
             raise RecordingError(f"{path} carries no scenario; pass --scenario")
         scenario = loads(text, f"{path}#scenario")
     seed = int(meta.get("run", {}).get("seed", "0"))
+    pushes: tuple[tuple[str, Push], ...] = ()
+    plan_text = meta.get("faults", {}).get("toml")
+    if plan_text:
+        from pushwatch.faults.plan import loads as load_plan
+
+        pushes = load_plan(plan_text, f"{path}#faults").pushes
     truths: dict[int, m.GroundTruth] = {}
     commands: dict[tuple[str, int], m.WheelCommand] = {}
     for msg in iter_messages(path):
@@ -66,7 +76,7 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
             commands.setdefault((cmd.robot, cmd.header.tick), cmd)
     if not truths:
         raise RecordingError(f"{path} holds no ground truth to compare with")
-    return Recorded(scenario, seed, truths, commands)
+    return Recorded(scenario, seed, truths, commands, pushes)
 
 
 def _poses(truth: m.GroundTruth) -> list[tuple[float, float]]:
@@ -78,7 +88,7 @@ def _same(a: m.GroundTruth, b: m.GroundTruth) -> bool:
 
 
 def resimulate(rec: Recorded) -> ResimReport:
-    world = World(rec.scenario, rec.seed)
+    world = World(rec.scenario, rec.seed, rec.pushes)
     last = max(rec.truths)
     first_divergent: int | None = None
     max_err = 0.0
@@ -136,7 +146,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     try:
         rec = read_recording(Path(args.file), args.scenario)
-    except (RecordingError, ScenarioError) as err:
+    except (RecordingError, ConfigError) as err:
         print(f"pushwatch resim: {err}", file=sys.stderr)
         return 2
     report = resimulate(rec)

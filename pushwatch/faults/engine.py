@@ -291,6 +291,8 @@ def compile_rule(rule: Rule, receiver: str, seed: int, control_hz: int) -> Compi
         return FreezeRule(rule, receiver, seed, cut) if cut else None
     if rule.kill is not None:
         return None  # liveliness tells everyone; no message is decided by it
+    if rule.push is not None:
+        return None  # the simulator's world applies it; no message is decided by it
     if rule.partition is not None:
         cut = partition_peers(rule, receiver)
         return PartitionRule(rule, receiver, seed, cut) if cut else None

@@ -7,7 +7,9 @@ what was expected, in the style of :mod:`bus_schemas.scenario`.
 Every ``[[rule]]`` has exactly one action. Message actions (drop, delay, duplicate, reorder,
 partition) are decided on the receiving side by :class:`pushwatch.faults.engine.FaultEngine`;
 process actions (kill, freeze) are a schedule for the launcher
-(:func:`pushwatch.faults.schedule.process_faults`).
+(:func:`pushwatch.faults.schedule.process_faults`); world actions (push: an external push on
+the box, as a scenario's ``[[disturbances.push]]``) are applied by the simulator's world at the
+tick their time has come (:meth:`FaultPlan.pushes`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from typing import Annotated, Literal, get_args
 import msgspec
 from msgspec import Meta
 
+from bus_schemas import scenario_checks
 from bus_schemas.files import ConfigError, ShippedFiles
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, SIMULATOR, WATCHER
+from bus_schemas.scenario import Push, Scenario
 
 RECORDER = "recorder"
 PROCESSES = (SIMULATOR, WATCHER, PUSHER_LEFT, PUSHER_RIGHT, RECORDER)
@@ -44,7 +48,8 @@ Processes = Annotated[list[ProcessName], Meta(min_length=1)]
 _KEY_CHUNK = re.compile(r"^(\*\*|\*|(?:[A-Za-z0-9_.-]|\$\*)+)$")
 MESSAGE_ACTIONS = ("drop", "delay", "duplicate", "reorder", "partition")
 PROCESS_ACTIONS = ("kill", "freeze")
-ACTIONS = MESSAGE_ACTIONS + PROCESS_ACTIONS
+WORLD_ACTIONS = ("push",)
+ACTIONS = MESSAGE_ACTIONS + PROCESS_ACTIONS + WORLD_ACTIONS
 
 
 class Spec(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -136,6 +141,7 @@ class Rule(Spec, frozen=True, kw_only=True):
     partition: Partition | None = None
     kill: Kill | None = None
     freeze: Freeze | None = None
+    push: Push | None = None
 
     @property
     def action(self) -> str:
@@ -145,6 +151,11 @@ class Rule(Spec, frozen=True, kw_only=True):
     @property
     def is_process_fault(self) -> bool:
         return self.kill is not None or self.freeze is not None
+
+    @property
+    def is_world_fault(self) -> bool:
+        """A fault the simulator's world applies itself (a push), not one on messages."""
+        return self.push is not None
 
     @property
     def window(self) -> tuple[float, float]:
@@ -173,7 +184,12 @@ class FaultPlan(Spec, frozen=True, kw_only=True):
 
     @property
     def message_rules(self) -> tuple[Rule, ...]:
-        return tuple(r for r in self.rules if not r.is_process_fault)
+        return tuple(r for r in self.rules if not (r.is_process_fault or r.is_world_fault))
+
+    @property
+    def pushes(self) -> tuple[tuple[str, Push], ...]:
+        """The push rules as (rule name, push), in file order: for ``World(extra_pushes=)``."""
+        return tuple((r.name, r.push) for r in self.rules if r.push is not None)
 
     @property
     def process_rules(self) -> tuple[Rule, ...]:
@@ -253,6 +269,8 @@ def _rule_problem(rule: Rule, at: str) -> Problem | None:
     action = actions[0]
     if action in PROCESS_ACTIONS:
         return _process_rule_problem(rule, at, action)
+    if rule.push is not None:
+        return _push_rule_problem(rule, at)
     if rule.keys is None and action != "partition":
         return f"{at}.keys", f"is required for a {action} rule (e.g. ['agent/watcher/perception'])"
     for j, expr in enumerate(rule.keys or ()):
@@ -271,6 +289,39 @@ def _process_rule_problem(rule: Rule, at: str, action: str) -> Problem | None:
         if getattr(rule, name) is not None:
             return f"{at}.{name}", f"does not apply to a {action} rule (it has {action}.at_s)"
     return None
+
+
+def _push_rule_problem(rule: Rule, at: str) -> Problem | None:
+    """A push acts on the world at its own time (push.at_s): message filters do not apply.
+
+    What relates it to a scenario (a point on the box, the speed it gives) is checked when the
+    simulator loads both (scenario_checks.push_problems)."""
+    for name in ("keys", "senders", "receivers", "scope", "start_s", "end_s"):
+        if getattr(rule, name) is not None:
+            return f"{at}.{name}", "does not apply to a push rule (it has push.at_s)"
+    assert rule.push is not None
+    problem = next(scenario_checks.push_problems(rule.push, f"{at}.push", None), None)
+    if problem is not None:
+        # push_problems names the field itself: "`$.rule[0].push` needs ..."
+        field, _, what = problem.removeprefix("`").partition("` ")
+        return field, what
+    return None
+
+
+def plan_pushes_checked(
+    plan: FaultPlan, scenario: Scenario, source: str | Path
+) -> tuple[tuple[str, Push], ...]:
+    """The plan's pushes, checked against the scenario they are to act in (a point on its box,
+    a speed it can take, a time inside the run); FaultPlanError naming the plan's rule if not."""
+    for i, rule in enumerate(plan.rules):
+        if rule.push is None:
+            continue
+        problem = next(
+            scenario_checks.push_problems(rule.push, f"$.rule[{i}].push", scenario), None
+        )
+        if problem is not None:
+            raise FaultPlanError(f"{source}: {problem} (scenario {scenario.name})")
+    return plan.pushes
 
 
 def _key_problem(expr: str) -> str | None:

@@ -26,6 +26,14 @@ def dumps(plan: FaultPlan, *, comment: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def dumps_tables(data: dict[str, Any], *, comment: str = "") -> str:
+    """Any table of plain values (e.g. ``msgspec.to_builtins`` of a scenario) as TOML: one
+    ``key = value`` line per top-level key, nested tables inline, None fields left out."""
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+    lines += [f"{k} = {_value(v)}" for k, v in data.items() if v is not None]
+    return "\n".join(lines) + "\n"
+
+
 def _value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -37,7 +45,7 @@ def _value(v: Any) -> str:
         return repr(v)
     if isinstance(v, str):
         return json.dumps(v)  # a JSON string is a TOML basic string
-    if isinstance(v, list):
+    if isinstance(v, list | tuple):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     if isinstance(v, dict):
         items = ", ".join(f"{k} = {_value(x)}" for k, x in v.items() if x is not None)

@@ -2,7 +2,8 @@
 
 The world's sensors return the contract's messages already (stamped with the header made here),
 so this module only orders them: per tick one burst of every robot's pose and sensors and the
-clock tick, then the ground truth for the observers; once at the start, the static world.
+clock tick, then the ground truth for the observers (and, in a disturbed world, what the world
+does that nobody commanded, when it changes); once at the start, the static world.
 """
 
 from __future__ import annotations
@@ -14,11 +15,13 @@ from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.scenario import Scenario
 from pushwatch.bus.outbox import Outbox
 from sim.metrics import DeviationTracker
-from sim.world import World
+from sim.world import AppliedPush, World
 
 
 class SimPublisher:
-    def __init__(self, out: Outbox, keys: RunKeys, world: World, scenario: Scenario) -> None:
+    def __init__(
+        self, out: Outbox, keys: RunKeys, world: World, scenario: Scenario, *, disturbed: bool
+    ) -> None:
         self.out = out
         self.keys = keys
         self.world = world
@@ -28,6 +31,11 @@ class SimPublisher:
         # distance, which stays finite when the run ends because the physics diverged.
         self.distance_to_goal_m = world.distance_to_goal_m()
         self.clock_mode: Literal["lockstep", "realtime"] = "lockstep"
+        # A Disturbance message goes out at tick 0 and when what it says changes, only in a
+        # world with disturbances; ``pushes_now`` are those beginning at the tick published.
+        self.disturbed = disturbed
+        self._last_disturbance: tuple[object, ...] | None = None
+        self.pushes_now: list[AppliedPush] = []
         self.sensor_keys = (
             *(keys.pose(robot) for robot in ROBOTS),
             keys.lidar(WATCHER),
@@ -72,6 +80,8 @@ class SimPublisher:
             self._sensors(tick, stamp)
             self._clock(tick, stamp)
         self._truth(tick, stamp)
+        if self.disturbed:
+            self._disturbance(tick, stamp)
 
     def reask(self) -> None:
         """The tick in progress once more, for agents back from a lost link that may have missed
@@ -129,3 +139,43 @@ class SimPublisher:
             ),
         )
         self.distance_to_goal_m = distance
+
+    def _disturbance(self, tick: int, stamp: int) -> None:
+        state = self.world.disturbance()
+        self.pushes_now = state.pushes
+        robots = [
+            m.RobotFloor(
+                name=name,
+                traction_mu=state.traction_mu[name],
+                wheel_scale_l=state.wheel_scales[name][0],
+                wheel_scale_r=state.wheel_scales[name][1],
+            )
+            for name in ROBOTS
+        ]
+        what = (state.box_ground_mu, tuple(robots))
+        if not state.pushes and what == self._last_disturbance:
+            return
+        self._last_disturbance = what
+        key = self.keys.disturbance
+        self.out.put(
+            key,
+            m.Disturbance(
+                header=self.out.header(key, tick, stamp),
+                sim_time_ns=stamp,
+                box_mass_kg=state.box_mass_kg,
+                box_com_x_m=state.box_com_x_m,
+                box_com_y_m=state.box_com_y_m,
+                box_ground_mu=state.box_ground_mu,
+                robots=robots,
+                pushes=[
+                    m.PushRecord(
+                        source=p.source,
+                        impulse_x_ns=p.impulse_x_ns,
+                        impulse_y_ns=p.impulse_y_ns,
+                        duration_s=p.duration_s,
+                        point=m.Point(x_m=p.x_m, y_m=p.y_m),
+                    )
+                    for p in state.pushes
+                ],
+            ),
+        )

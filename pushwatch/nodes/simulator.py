@@ -27,7 +27,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
 from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
-from bus_schemas.scenario import Scenario, load
+from bus_schemas.scenario import Push, Scenario, load
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickInputs
@@ -43,6 +43,7 @@ from pushwatch.nodes.sim_clock import (
     RealtimeClock,
 )
 from pushwatch.nodes.sim_publish import SimPublisher
+from sim.disturbances import SCENARIO_SOURCE
 from sim.world import World
 
 Clock = Literal["lockstep", "realtime"]
@@ -63,6 +64,7 @@ class Options:
     lockstep_deadline_s: float = LOCKSTEP_DEADLINE_S
     process_faults: ProcessTimeline | None = None  # the plan's kill/freeze steps, if any
     unseen_limit_s: float = UNSEEN_LIMIT_S  # no agent in sight this long ends the run
+    pushes: tuple[tuple[str, Push], ...] = ()  # the plan's push rules: (rule name, push)
 
 
 class Simulator:
@@ -70,9 +72,12 @@ class Simulator:
         self.bus = bus
         self.opts = opts
         self.keys = opts.keys
-        self.world = World(opts.scenario, opts.seed)
+        self.world = World(opts.scenario, opts.seed, opts.pushes)
         self.pub = Outbox(bus, SIMULATOR)
-        self.publish = SimPublisher(self.pub, self.keys, self.world, opts.scenario)
+        disturbed = opts.scenario.disturbed or bool(opts.pushes)
+        self.publish = SimPublisher(
+            self.pub, self.keys, self.world, opts.scenario, disturbed=disturbed
+        )
         self.inputs = TickInputs(bus)
         # A command arriving and a liveliness change wake the same waiter (the lockstep clock).
         wake = asyncio.Event()
@@ -157,6 +162,20 @@ class Simulator:
         """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
         self.pub.event(self.keys.faults(SIMULATOR), self.world.tick, self.stamp_ns, kind, detail)
 
+    def report_pushes(self) -> None:
+        """Each push beginning at this tick as an event: a fault plan's on faults/sim like every
+        injected fault, the scenario's own on events/sim."""
+        for push in self.publish.pushes_now:
+            detail = (
+                f"{push.source}: push on the box, impulse ({push.impulse_x_ns:.4g}, "
+                f"{push.impulse_y_ns:.4g}) N·s over {push.duration_s:g} s at "
+                f"({push.x_m:.3f}, {push.y_m:.3f})"
+            )
+            if push.source == SCENARIO_SOURCE:
+                self.event("push", detail)
+            else:
+                self.process_fault_event("fault_push", detail)
+
     def apply_commands(self, tick: int) -> None:
         """Each robot's command that drives this tick (the clock says which), else stop.
 
@@ -222,6 +241,7 @@ class Simulator:
             except codec.EncodeError as err:  # anything else no receiver would accept
                 reason = f"tick {tick} could not be published: {err}"
                 break
+            self.report_pushes()
             if self.world.goal_reached():
                 success, reason = True, "box delivered to the truck"
                 break
@@ -318,11 +338,14 @@ def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) 
     """The simulator's life for these arguments; ConfigError (one line) if they are unusable."""
     scenario = load(args.scenario)
     timeline = None
+    pushes: tuple[tuple[str, Push], ...] = ()
     if args.faults:
         from pushwatch.faults.plan import load as load_plan
+        from pushwatch.faults.plan import plan_pushes_checked
 
         plan = load_plan(args.faults)
         timeline = ProcessTimeline(plan) if plan.process_rules else None
+        pushes = plan_pushes_checked(plan, scenario, args.faults)
     opts = Options(
         scenario=scenario,
         keys=RunKeys(args.run_id),
@@ -332,6 +355,7 @@ def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) 
         wait_for=tuple(args.wait_for),
         process_faults=timeline,
         unseen_limit_s=args.unseen_limit_s,
+        pushes=pushes,
     )
     return lambda: serve(args, opts, opener)
 

@@ -29,6 +29,7 @@ SAMPLES: list[m.Message] = [
     m.WorldDescription(header=H, scenario="paper_static", obstacles=[m.Polygon(vertices=[m.Point(x_m=0.0, y_m=0.0)])], box_width_m=1.6, box_depth_m=0.8, truck_width_m=2.0, truck_depth_m=4.0, robot_radius_m=0.15, goal_distance_m=1.0, phi_max_radps=8.0, control_period_ns=50_000_000),
     m.Event(header=H, kind="collision", source="sim", detail="obstacle contact #1"),
     m.RunSummary(header=H, success=True, reason="ok", scenario="paper_static", sim_time_s=40.0, final_distance_m=0.9, mean_deviation_m=0.003, max_deviation_m=0.01, obstacle_collisions=0, wheel_limit_violations=0, ticks=800, seed=0, clock="lockstep", deterministic=True),
+    m.Disturbance(header=H, sim_time_ns=1, box_mass_kg=12.5, box_com_x_m=0.05, box_com_y_m=-0.1, box_ground_mu=0.3, robots=[m.RobotFloor(name="pusher_l", traction_mu=0.4, wheel_scale_l=0.98, wheel_scale_r=1.01)], pushes=[m.PushRecord(source="scenario", impulse_x_ns=0.0, impulse_y_ns=15.0, duration_s=0.0, point=m.Point(x_m=0.0, y_m=3.0))]),
 ]  # fmt: skip
 
 
@@ -98,6 +99,7 @@ def test_keys_live_under_the_run_prefix_and_map_to_their_types() -> None:
         keys.truth: m.GroundTruth,
         keys.world: m.WorldDescription,
         keys.summary: m.RunSummary,
+        keys.disturbance: m.Disturbance,
         keys.events("sim"): m.Event,
     }
     for key, kind in expected.items():

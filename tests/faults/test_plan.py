@@ -20,6 +20,7 @@ from pushwatch.faults import (
 from tests.faults.helpers import load_file, plan_file
 
 SHIPPED = [
+    "box_shoved",
     "burst_loss",
     "command_loss",
     "dup_reorder",
@@ -153,7 +154,8 @@ def test_dumps_round_trips(tmp_path: Path) -> None:
 
 def test_unknown_names_and_missing_files_are_one_line_errors(tmp_path: Path) -> None:
     with pytest.raises(
-        FaultPlanError, match="unknown fault plan 'nope'; shipped fault plans: burst_loss"
+        FaultPlanError,
+        match="unknown fault plan 'nope'; shipped fault plans: box_shoved, burst_loss",
     ):
         load("nope")
     with pytest.raises(FaultPlanError, match="does not exist"):

@@ -2,7 +2,7 @@
 
 Same scenario + seed + fault plan ⇒ identical recorded payloads on every bus key, whether the
 nodes are five OS processes or five nodes of one process over one Zenoh session (DESIGN.md,
-Placements) — with message faults, a kill and restart, and a freeze too. The derived
+Placements) — with message faults, a kill and restart, a freeze, and disturbances too. The derived
 ``/foxglove/scene`` is not a bus key (the live-view issue's).
 """
 
@@ -45,6 +45,8 @@ def placed_run(
         ("paper_static", 0, "command_loss"),
         ("paper_static", 0, "pusher_restart"),
         ("paper_dynamic", 2, "pusher_freeze"),
+        ("paper_static_rough", 0, "box_shoved"),  # floor regions, and a plan's pushes
+        ("paper_static_slip", 3, None),  # wheel noise drawn per robot and tick
     ],
 )
 def test_composed_and_processes_record_the_same_payloads(
