@@ -296,13 +296,17 @@ def prepare(spec: RunSpec) -> Launch:
     return Launch(spec, run_id, endpoint, recording_path(spec, run_id))
 
 
-def with_fault_plan_checked(spec: RunSpec) -> RunSpec:
-    """The spec with its plan as an absolute path; FaultPlanError if the plan cannot be run."""
+def with_fault_plan_checked(spec: RunSpec, scenario: Scenario | None = None) -> RunSpec:
+    """The spec with its plan as an absolute path; FaultPlanError if the plan cannot be run
+    (in ``scenario``, if given: its push rules must fit the scenario's box and length, as the
+    simulator will check before tick 0)."""
     if spec.faults is None:
         return spec
-    from pushwatch.faults.plan import load, resolve
+    from pushwatch.faults.plan import load, plan_pushes_checked, resolve
 
-    load(spec.faults)
+    plan = load(spec.faults)
+    if scenario is not None:
+        plan_pushes_checked(plan, scenario, spec.faults)
     return msgspec.structs.replace(spec, faults=str(resolve(spec.faults).resolve()))
 
 
@@ -625,7 +629,7 @@ def execute(spec: RunSpec) -> tuple[int, RunReport | None]:
 
     try:
         scenario = load(spec.scenario)
-        spec = with_fault_plan_checked(spec)
+        spec = with_fault_plan_checked(spec, scenario)
     except (ScenarioError, FaultPlanError) as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT, None

@@ -13,7 +13,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load
 from pushwatch.analysis.resim import read_recording, resimulate
-from tests.integration.runs import recorded_payloads, run, spec_for, wait_until_gone
+from tests.integration.runs import pushwatch, recorded_payloads, run, spec_for, wait_until_gone
 
 DISTURBED = [
     "paper_static_rough",
@@ -96,3 +96,15 @@ def test_a_fault_plan_push_reaches_the_world_at_its_tick_and_replays_exactly(
 
     replayed = resimulate(read_recording(recording, None))  # the plan's pushes come along
     assert replayed.identical, replayed
+
+
+def test_a_push_rule_that_does_not_fit_the_scenario_is_refused_before_anything_starts(
+    tmp_path: Path,
+) -> None:
+    plan = tmp_path / "plan.toml"
+    plan.write_text('[[rule]]\nname = "wild"\npush = { at_s = 2.0, impulse_ns = 6.0, y_m = 3.0 }\n')
+    result = pushwatch("run", "paper_static", f"--faults={plan}", "--no-record", "--no-progress")
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"pushwatch run: {plan}: `$.rule[0].push` acts at (0, 3)")
+    assert line.endswith("(scenario paper_static)")
