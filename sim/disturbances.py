@@ -138,6 +138,17 @@ def _contains(region: _Region, x: float, y: float) -> bool:
     return all(ex * (y - ay) - ey * (x - ax) >= 0.0 for ax, ay, ex, ey in region.edges)
 
 
+Candidates = tuple[_Region, ...]
+
+
+def region_among(candidates: Candidates, x_m: float, y_m: float) -> int:
+    """The first (topmost) of ``candidates`` that contains (x, y), or -1 for the plain floor."""
+    for region in candidates:
+        if _contains(region, x_m, y_m):
+            return region.number
+    return -1
+
+
 class FloorMap:
     """The floor's friction by place: which region a point is on, and its coefficients.
 
@@ -156,11 +167,20 @@ class FloorMap:
     def region_at(self, x_m: float, y_m: float, *, ground: bool) -> int:
         """The index of the topmost region at (x, y) that sets the box's (``ground``) or the
         wheels' coefficient, or -1 for the plain floor."""
+        return region_among(self.near(x_m, y_m, 0.0, ground=ground), x_m, y_m)
+
+    def near(self, x_m: float, y_m: float, radius_m: float, *, ground: bool) -> Candidates:
+        """The regions, topmost first, that set the box's (``ground``) or the wheels'
+        coefficient and whose bounds come within ``radius_m`` of (x, y): the only ones a
+        point of a body inside that circle can be on (a broad phase, once per tick)."""
         values = self._ground if ground else self._traction
-        for region in reversed(self._regions):
-            if values[region.number] is not None and _contains(region, x_m, y_m):
-                return region.number
-        return -1
+        return tuple(
+            r
+            for r in reversed(self._regions)
+            if values[r.number] is not None
+            and r.x_min - radius_m <= x_m <= r.x_max + radius_m
+            and r.y_min - radius_m <= y_m <= r.y_max + radius_m
+        )
 
     def ground_mu(self, index: int, plain: float) -> float:
         value = self._ground[index] if index >= 0 else None

@@ -59,11 +59,13 @@ from bus_schemas.messages import (
 from bus_schemas.scenario import InitialPose, ObstacleSpec, Push, RobotParams, Scenario
 from sim.disturbances import (
     BoxDraw,
+    Candidates,
     FloorMap,
     ScheduledPush,
     WheelSlip,
     draw_box,
     push_schedule,
+    region_among,
     support_weights,
 )
 from sim.sensors import SensorNoise, Truth
@@ -352,6 +354,10 @@ class World:
         self._support_share: list[float] = []  # of the box's weight
         self._support_joints: list[object] = []
         self._support_regions: list[int] = []
+        # The floor's broad phase: per tick, the regions each body may touch (see _near_floor).
+        self._box_floor: Candidates = ()
+        self._wheel_floor: list[Candidates] = []
+        self._all_plain = [-1] * (FRICTION_GRID[0] * FRICTION_GRID[1])
 
         self._space = pymunk.Space()
         self._space.gravity = (0.0, 0.0)
@@ -388,7 +394,13 @@ class World:
         )
         self._box_bound_radius_m = math.hypot(scenario.box.width_m, scenario.box.depth_m) / 2.0
         self._box_cp = self._box_body._body
+        self._floor_reach_m = self._floor_margin_m()
+        # The longest lever a push on the box can have about its centre of gravity.
+        self._box_arm_m = self._box_bound_radius_m + math.hypot(
+            self.box_draw.com_x_m, self.box_draw.com_y_m
+        )
         if self._floor:
+            self._near_floor()
             self._update_floor()
 
     # ------------------------------------------------------------------ construction
@@ -573,6 +585,8 @@ class World:
                 drive.drive(drive.phi_l_radps * f_l, drive.phi_r_radps * f_r)
         self._begin_pushes()
         floor = bool(self._floor)
+        if floor:
+            self._near_floor()
         for _ in range(self.substeps):
             if floor:
                 self._update_floor()
@@ -643,34 +657,83 @@ class World:
                 still.append(push._replace(substeps=push.substeps - 1))
         self._active_pushes = still
 
+    def _floor_margin_m(self) -> float:
+        """How much further than its speed at a tick's start a body can get in that tick,
+        pushes aside (``_near_floor`` adds those): the box pushed by a robot at its top speed
+        (with wheel noise), a robot accelerating at the floor's highest traction."""
+        robot = self.scenario.robot
+        period_s = self.control_period_ns / 1e9
+        top_speed = (
+            robot.wheel_radius_m
+            * robot.phi_max_radps
+            * self.scenario.disturbances.wheels.max_factor
+        )
+        highest_mu = max([robot.traction_mu, *(r.traction_mu or 0.0 for r in self.scenario.floor)])
+        accel_gain = 0.5 * highest_mu * GRAVITY_MPS2 * period_s**2
+        return period_s * top_speed + accel_gain + 0.01
+
+    def _near_floor(self) -> None:
+        """The floor's broad phase, once per tick: for the box and each robot, the regions its
+        points can reach within the tick (a circle about it, of its size plus its speed's
+        reach and ``_floor_reach_m``). Usually none: then its points are on the plain floor and
+        the substeps test nothing. Exact: a point outside these regions' bounds is on none."""
+        floor, period_s, reach = self._floor, self.control_period_ns / 1e9, self._floor_reach_m
+        body = self._box_body
+        # The origin's speed (the centre of gravity's, and the turn about it), and what the
+        # forces still acting can add in this tick (an impulse is in the velocity already).
+        speed = abs(body.velocity) + abs(body.angular_velocity) * self._box_bound_radius_m
+        speed += sum(
+            math.hypot(p.force_x_n, p.force_y_n) * p.substeps * self.physics_dt_s
+            for p in self._active_pushes
+        ) * (1.0 / body.mass + self._box_bound_radius_m * self._box_arm_m / body.moment)
+        x, y = body.position
+        radius = self._box_bound_radius_m + speed * period_s + reach
+        self._box_floor = floor.near(x, y, radius, ground=True)
+        wheels = []
+        for drive in self._drives:
+            x, y = drive.body.position
+            radius = drive.axle_m / 2.0 + abs(drive.body.velocity) * period_s + reach
+            wheels.append(floor.near(x, y, radius, ground=False))
+        self._wheel_floor = wheels
+
     def _update_floor(self) -> None:
         """Each support point's and wheel's friction cap from the floor region it is on.
 
         Only a point that changed region is written (most steps none is). The points' world
         positions come from the bodies' origin and angle (the box's centre of gravity may be
-        elsewhere; pymunk's position is the origin).
+        elsewhere; pymunk's position is the origin). Only the regions of the tick's broad
+        phase are tested (``_near_floor``).
         """
         floor = self._floor
-        position = _chipmunk.cpBodyGetPosition(self._box_cp)
-        angle = _chipmunk.cpBodyGetAngle(self._box_cp)
-        px, py, c, s = position.x, position.y, math.cos(angle), math.sin(angle)
         plain_mu = self.box_draw.ground_mu
         regions = self._support_regions
-        for k, (lx, ly) in enumerate(self._support_local):
-            index = floor.region_at(px + c * lx - s * ly, py + s * lx + c * ly, ground=True)
-            if index != regions[k]:
-                regions[k] = index
-                cap = self._friction_cap(floor.ground_mu(index, plain_mu), self._support_share[k])
-                _chipmunk.cpConstraintSetMaxForce(self._support_joints[k], cap)
+        candidates = self._box_floor
+        if candidates or regions != self._all_plain:
+            position = _chipmunk.cpBodyGetPosition(self._box_cp)
+            angle = _chipmunk.cpBodyGetAngle(self._box_cp)
+            px, py, c, s = position.x, position.y, math.cos(angle), math.sin(angle)
+            for k, (lx, ly) in enumerate(self._support_local):
+                index = (
+                    region_among(candidates, px + c * lx - s * ly, py + s * lx + c * ly)
+                    if candidates
+                    else -1
+                )
+                if index != regions[k]:
+                    regions[k] = index
+                    mu = floor.ground_mu(index, plain_mu)
+                    cap = self._friction_cap(mu, self._support_share[k])
+                    _chipmunk.cpConstraintSetMaxForce(self._support_joints[k], cap)
         plain_traction = self.scenario.robot.traction_mu
-        for drive in self._drives:
+        for drive, candidates in zip(self._drives, self._wheel_floor, strict=True):
+            if not candidates and drive.wheel_regions == [-1, -1]:
+                continue
             position = _chipmunk.cpBodyGetPosition(drive._body_cp)
             angle = _chipmunk.cpBodyGetAngle(drive._body_cp)
             half = drive.axle_m / 2.0
             dx, dy = -math.sin(angle) * half, math.cos(angle) * half  # to the left wheel
             for w, side in enumerate((1.0, -1.0)):
                 x, y = position.x + side * dx, position.y + side * dy
-                index = floor.region_at(x, y, ground=False)
+                index = region_among(candidates, x, y) if candidates else -1
                 if index != drive.wheel_regions[w]:
                     drive.wheel_regions[w] = index
                     cap = floor.traction_mu(index, plain_traction) * drive.half_weight_n

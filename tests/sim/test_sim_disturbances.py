@@ -312,6 +312,22 @@ def test_a_disturbed_world_repeats_bit_for_bit_from_its_seed() -> None:
     assert first != drive_script(World(make_scenario(), seed=11), 100)
 
 
+def test_the_floors_broad_phase_matches_testing_every_region_every_step(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """_near_floor skips the regions a body cannot reach within a tick; that must change
+    nothing (the regions here lie on the route, a shove throws the box across them)."""
+    sc = make_scenario(**EVERYTHING)
+    fast = drive_script(World(sc, seed=3), 100)
+    everywhere = FloorMap.near
+
+    def near_all(self: FloorMap, x_m: float, y_m: float, _radius_m: float, *, ground: bool) -> Any:
+        return everywhere(self, x_m, y_m, 1.0e9, ground=ground)
+
+    monkeypatch.setattr(FloorMap, "near", near_all)
+    assert drive_script(World(sc, seed=3), 100) == fast
+
+
 def test_readings_are_unchanged_by_asking_for_the_disturbance() -> None:
     """disturbance() only reads: asking for it every tick changes no reading."""
     sc = make_scenario(**EVERYTHING)
