@@ -48,7 +48,11 @@ class Message(Struct, frozen=True, kw_only=True):
     header: Header
 
 
-class Point(Struct, frozen=True, kw_only=True):
+class Point(Struct, frozen=True, kw_only=True, order=True):
+    """A planar point. Also the strategy's point (agents.strategy.geometry): the perception's
+    obstacle points go from the wire to the strategy as decoded. ``order``: points sort like
+    (x_m, y_m) tuples, by x then y, as the strategy's sorted point sequences need."""
+
     x_m: Metres
     y_m: Metres
 

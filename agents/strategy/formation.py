@@ -131,8 +131,8 @@ class FormationState:
 def measure_shape(left: Pose, right: Pose) -> ShapeEstimate:
     """The pair's shape from one pair of poses."""
     vir = virtual_robot(left, right)
-    q2 = to_local(vir, Point(left.x_m, left.y_m))
-    return _shape(left, right, q2, to_local(vir, Point(right.x_m, right.y_m)))
+    q2 = to_local(vir, Point(x_m=left.x_m, y_m=left.y_m))
+    return _shape(left, right, q2, to_local(vir, Point(x_m=right.x_m, y_m=right.y_m)))
 
 
 def _shape(left: Pose, right: Pose, q2: Point, q3: Point) -> ShapeEstimate:
@@ -187,7 +187,7 @@ def formation_footprint(robot: RobotParams, box: BoxSpec, spacing_m: float) -> F
 def turn_centre(vir: Pose, turn: Turn, radius_m: float) -> Point:
     n = left_normal(vir.theta_rad)
     s = int(turn)
-    return Point(vir.x_m + s * radius_m * n.x_m, vir.y_m + s * radius_m * n.y_m)
+    return Point(x_m=vir.x_m + s * radius_m * n.x_m, y_m=vir.y_m + s * radius_m * n.y_m)
 
 
 def swept_radius_m(radius_m: float, fp: Footprint) -> float:
@@ -324,7 +324,7 @@ def aim_point(
     if speed_mps <= 0.0:
         return destination
     t = min(distance(origin, destination) / speed_mps, LEAD_TIME_MAX_S)
-    return Point(destination.x_m + vx_mps * t, destination.y_m + vy_mps * t)
+    return Point(x_m=destination.x_m + vx_mps * t, y_m=destination.y_m + vy_mps * t)
 
 
 # ---------------------------------------------------------------------- one step
@@ -382,7 +382,7 @@ def _scene(
         destination,
         perception.destination_vx_mps,
         perception.destination_vy_mps,
-        Point(vir.x_m, vir.y_m),
+        Point(x_m=vir.x_m, y_m=vir.y_m),
         cruise,
     )
     points = perception.obstacle_points
@@ -393,8 +393,8 @@ def _scene(
     return _Scene(
         vir=vir,
         frame=frame,
-        q2=frame.local(Point(left.x_m, left.y_m)),
-        q3=frame.local(Point(right.x_m, right.y_m)),
+        q2=frame.local(Point(x_m=left.x_m, y_m=left.y_m)),
+        q3=frame.local(Point(x_m=right.x_m, y_m=right.y_m)),
         destination=destination,
         dest_dist_m=distance(vir, destination),
         aim_vir=frame.local(aim),
@@ -426,7 +426,7 @@ def _start_avoidance(scene: _Scene) -> Avoidance | None:
     _, anchor, cluster = best
     ahead = [q for q in (scene.local(p) for p in cluster) if q.x_m > 0.0]
     y_mid = (min(q.y_m for q in ahead) + max(q.y_m for q in ahead)) / 2.0
-    representative = Point(scene.local(anchor).x_m, y_mid)
+    representative = Point(x_m=scene.local(anchor).x_m, y_m=y_mid)
     turn = eq11_turn(representative, scene.q2, scene.q3)
     avoidance = Avoidance(turn, anchor, frozenset(cluster))
     margin = scene.params.sweep_margin_m
@@ -448,7 +448,9 @@ def _may_fire(scene: _Scene) -> list[Point]:
     """
     half = scene.lookahead_m / 2.0
     lateral = scene.box.width_m / 2.0 + scene.params.eta_margin_m
-    centre = Point(scene.vir.x_m + half * scene.frame.cos, scene.vir.y_m + half * scene.frame.sin)
+    centre = Point(
+        x_m=scene.vir.x_m + half * scene.frame.cos, y_m=scene.vir.y_m + half * scene.frame.sin
+    )
     return near(scene.index.unhandled, centre, math.hypot(half, lateral))
 
 
@@ -499,7 +501,7 @@ def _refresh(scene: _Scene, avoidance: Avoidance) -> Avoidance:
 
 def _track_event(scene: _Scene, mode: Mode) -> Event:
     """Eq. (15) with hysteresis and the destination-behind rule."""
-    x, y = scene.aim_vir
+    x, y = scene.aim_vir.x_m, scene.aim_vir.y_m
     delta = scene.params.delta_m
     turn: Turn | None
     if x < 0.0:
@@ -533,7 +535,9 @@ def _observe(
 ) -> tuple[Event, Avoidance | None, frozenset[Point]]:
     """Reduce the inputs to one event (priority: arrival, then the mode's own events)."""
     handled = state.handled
-    box_centre = to_world(scene.vir, Point(scene.fp.x_front_m - scene.box.depth_m / 2.0, 0.0))
+    box_centre = to_world(
+        scene.vir, Point(x_m=scene.fp.x_front_m - scene.box.depth_m / 2.0, y_m=0.0)
+    )
     to_goal = distance(box_centre, scene.destination)
     if state.mode is Mode.DONE:
         departed = to_goal > DONE_DISTANCE_M + DONE_HYSTERESIS_M

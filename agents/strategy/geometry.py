@@ -32,7 +32,7 @@ def to_local(frame: Pose, p: Point) -> Point:
     """World point -> coordinates in ``frame`` (x ahead, y left)."""
     dx, dy = p.x_m - frame.x_m, p.y_m - frame.y_m
     c, s = math.cos(frame.theta_rad), math.sin(frame.theta_rad)
-    return Point(c * dx + s * dy, -s * dx + c * dy)
+    return Point(x_m=c * dx + s * dy, y_m=-s * dx + c * dy)
 
 
 class Frame(NamedTuple):
@@ -51,13 +51,13 @@ class Frame(NamedTuple):
     def local(self, p: Point) -> Point:
         dx, dy = p.x_m - self.x_m, p.y_m - self.y_m
         c, s = self.cos, self.sin
-        return Point(c * dx + s * dy, -s * dx + c * dy)
+        return Point(x_m=c * dx + s * dy, y_m=-s * dx + c * dy)
 
 
 def to_world(frame: Pose, p: Point) -> Point:
     """Coordinates in ``frame`` -> world point."""
     c, s = math.cos(frame.theta_rad), math.sin(frame.theta_rad)
-    return Point(frame.x_m + c * p.x_m - s * p.y_m, frame.y_m + s * p.x_m + c * p.y_m)
+    return Point(x_m=frame.x_m + c * p.x_m - s * p.y_m, y_m=frame.y_m + s * p.x_m + c * p.y_m)
 
 
 def circular_mean(a_rad: float, b_rad: float) -> float:
@@ -87,4 +87,4 @@ def virtual_robot(left: Pose, right: Pose) -> Pose:
 
 def left_normal(theta_rad: float) -> Point:
     """Unit vector 90° counter-clockwise of a heading."""
-    return Point(-math.sin(theta_rad), math.cos(theta_rad))
+    return Point(x_m=-math.sin(theta_rad), y_m=math.cos(theta_rad))

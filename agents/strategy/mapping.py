@@ -80,7 +80,7 @@ def cell_of(p: Point, resolution_m: float) -> tuple[int, int]:
 
 
 def cell_centre(cell: tuple[int, int], resolution_m: float) -> Point:
-    return Point((cell[0] + 0.5) * resolution_m, (cell[1] + 0.5) * resolution_m)
+    return Point(x_m=(cell[0] + 0.5) * resolution_m, y_m=(cell[1] + 0.5) * resolution_m)
 
 
 def scan_hits(pose: Pose, scan: LidarScan) -> tuple[Point, ...]:
@@ -91,7 +91,9 @@ def scan_hits(pose: Pose, scan: LidarScan) -> tuple[Point, ...]:
             continue
         angle = pose.theta_rad + scan.angle_min_rad + k * scan.angle_increment_rad
         hits.append(
-            Point(pose.x_m + range_m * math.cos(angle), pose.y_m + range_m * math.sin(angle))
+            Point(
+                x_m=pose.x_m + range_m * math.cos(angle), y_m=pose.y_m + range_m * math.sin(angle)
+            )
         )
     return tuple(hits)
 
@@ -120,8 +122,8 @@ def sighting_to_world(pose: Pose, sighting: TargetSighting) -> Point:
     """Where a (visible) sighting puts the destination in the world frame."""
     angle = pose.theta_rad + sighting.bearing_rad
     return Point(
-        pose.x_m + sighting.range_m * math.cos(angle),
-        pose.y_m + sighting.range_m * math.sin(angle),
+        x_m=pose.x_m + sighting.range_m * math.cos(angle),
+        y_m=pose.y_m + sighting.range_m * math.sin(angle),
     )
 
 
@@ -157,15 +159,15 @@ def update_destination(
     if elapsed_s > 0.0:
         vx += beta * rx / elapsed_s
         vy += beta * ry / elapsed_s
-    return DestinationEstimate(Point(px + alpha * rx, py + alpha * ry), vx, vy, tick)
+    return DestinationEstimate(Point(x_m=px + alpha * rx, y_m=py + alpha * ry), vx, vy, tick)
 
 
 def predict_destination(estimate: DestinationEstimate, tick: int, dt_s: float) -> Point:
     """The estimate carried forward at its velocity to ``tick`` (while the truck is unseen)."""
     elapsed_s = max(tick - estimate.tick, 0) * dt_s
     return Point(
-        estimate.position.x_m + estimate.vx_mps * elapsed_s,
-        estimate.position.y_m + estimate.vy_mps * elapsed_s,
+        x_m=estimate.position.x_m + estimate.vx_mps * elapsed_s,
+        y_m=estimate.position.y_m + estimate.vy_mps * elapsed_s,
     )
 
 

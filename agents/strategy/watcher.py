@@ -146,7 +146,7 @@ def eq12_watcher(
     if not blocking:
         return None
     nearest = min(blocking, key=lambda p: (math.hypot(p.x_m, p.y_m), p.x_m, p.y_m))
-    return eq11_turn(nearest, Point(0.0, axle_m / 2.0), Point(0.0, -axle_m / 2.0))
+    return eq11_turn(nearest, Point(x_m=0.0, y_m=axle_m / 2.0), Point(x_m=0.0, y_m=-axle_m / 2.0))
 
 
 def _corridor_blocked(
@@ -162,7 +162,7 @@ def _corridor_blocked(
 
 
 def _pivot_clear(points_local: tuple[Point, ...], turn: Turn, robot: RobotParams) -> bool:
-    wheel = Point(0.0, int(turn) * robot.axle_m / 2.0)
+    wheel = Point(x_m=0.0, y_m=int(turn) * robot.axle_m / 2.0)
     reach = robot.axle_m / 2.0 + robot.radius_m + WATCHER_PIVOT_MARGIN_M
     return all(distance(p, wheel) > reach for p in points_local)
 
@@ -181,7 +181,8 @@ def _event(
         # than wait for it to drive out from behind the obstacle.
         event = _obstacle_layer(memory, pose, None, WATCHER_LOOKAHEAD_M, robot, sensors)
         return WatcherEvent.NO_DESTINATION if event is WatcherEvent.DEST_AHEAD else event
-    x, y = to_local(pose, destination)
+    local = to_local(pose, destination)
+    x, y = local.x_m, local.y_m
     dist = math.hypot(x, y)
     standoff = max(params.watcher_standoff_m, params.delta_p_m)
     if memory.mode is WatcherMode.ARRIVED:

@@ -277,7 +277,7 @@ class Pusher:
         )
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
-        destination = core.Point(p.destination.x_m, p.destination.y_m)
+        destination = core.Point(x_m=p.destination.x_m, y_m=p.destination.y_m)
         return core.PerceptionView(
             destination=destination if p.destination_valid else None,
             destination_vx_mps=p.destination_vx_mps,
@@ -330,7 +330,7 @@ class SharedPoints:
 
     def of(self, source: list[m.Point]) -> tuple[core.Point, ...]:
         if source is not self._source and not (self._reusable and source == self._source):
-            self._points = tuple([core.Point(q.x_m, q.y_m) for q in source])
+            self._points = tuple([core.Point(x_m=q.x_m, y_m=q.y_m) for q in source])
             self._reusable = all(p.x_m != 0.0 and p.y_m != 0.0 for p in self._points)
         self._source = source
         return self._points

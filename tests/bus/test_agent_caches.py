@@ -22,11 +22,11 @@ def decoded(points: list[tuple[float, float]]) -> list[m.Point]:
 
 
 def converted(source: list[m.Point]) -> tuple[core.Point, ...]:
-    return tuple(core.Point(q.x_m, q.y_m) for q in source)
+    return tuple(core.Point(x_m=q.x_m, y_m=q.y_m) for q in source)
 
 
 def signs(points: tuple[core.Point, ...]) -> list[float]:
-    return [math.copysign(1.0, v) for p in points for v in p]
+    return [math.copysign(1.0, v) for p in points for v in (p.x_m, p.y_m)]
 
 
 def test_shared_points_reuses_the_tuple_while_the_points_are_equal() -> None:
@@ -35,7 +35,10 @@ def test_shared_points_reuses_the_tuple_while_the_points_are_equal() -> None:
     again = cache.of(decoded([(1.0, 2.0), (3.5, -1.25)]))
     assert again is first and first == converted(decoded([(1.0, 2.0), (3.5, -1.25)]))
     changed = cache.of(decoded([(1.0, 2.0), (3.5, -1.0)]))
-    assert changed is not first and changed == (core.Point(1.0, 2.0), core.Point(3.5, -1.0))
+    assert changed is not first and changed == (
+        core.Point(x_m=1.0, y_m=2.0),
+        core.Point(x_m=3.5, y_m=-1.0),
+    )
     assert cache.of(decoded([])) == ()
 
 
@@ -59,10 +62,10 @@ class NoBus:
 
 def test_watcher_shares_the_map_points_as_built_once_per_map() -> None:
     watcher = Watcher(NoBus(), RunKeys("test"), load_agent_view("paper_static"))  # type: ignore[arg-type]
-    points = (core.Point(1.025, 0.025), core.Point(1.075, -0.025))
+    points = (core.Point(x_m=1.025, y_m=0.025), core.Point(x_m=1.075, y_m=-0.025))
     shared: Any = watcher._shared_points(points)
     assert shared == [m.Point(x_m=1.025, y_m=0.025), m.Point(x_m=1.075, y_m=-0.025)]
     assert watcher._shared_points(points) is shared  # the same map value: the same list
-    other = (core.Point(1.025, 0.025),)
+    other = (core.Point(x_m=1.025, y_m=0.025),)
     assert watcher._shared_points(other) == [m.Point(x_m=1.025, y_m=0.025)]
     assert watcher._shared_points(()) == []

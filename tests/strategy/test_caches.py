@@ -60,8 +60,9 @@ def same_bits(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
 def test_frame_local_is_to_local_bit_for_bit(
     x: float, y: float, theta: float, px: float, py: float
 ) -> None:
-    pose, p = mk_pose(x, y, theta), Point(px, py)
-    assert same_bits(Frame.of(pose).local(p), to_local(pose, p))
+    pose, p = mk_pose(x, y, theta), Point(x_m=px, y_m=py)
+    a, b = Frame.of(pose).local(p), to_local(pose, p)
+    assert same_bits((a.x_m, a.y_m), (b.x_m, b.y_m))
 
 
 # ---------------------------------------------------------------------- the map
@@ -172,7 +173,10 @@ def test_clusters_equal_the_reference_on_random_point_sets() -> None:
         n = rng.choice([0, 1, 7, 40, 200, 900])
         spread = rng.choice([1.0, 5.0, 30.0])
         points = tuple(
-            Point(round(rng.uniform(-spread, spread), 2), round(rng.uniform(-spread, spread), 2))
+            Point(
+                x_m=round(rng.uniform(-spread, spread), 2),
+                y_m=round(rng.uniform(-spread, spread), 2),
+            )
             for _ in range(n)
         )
         link = rng.choice([0.0, 0.3, 1.0, 2.0, 2.6])
@@ -187,7 +191,9 @@ def test_clusters_equal_the_reference_on_random_point_sets() -> None:
 
 def random_points(rng: random.Random, n: int, spread: float) -> tuple[Point, ...]:
     return tuple(
-        Point(round(rng.uniform(-spread, spread), 3), round(rng.uniform(-spread, spread), 3))
+        Point(
+            x_m=round(rng.uniform(-spread, spread), 3), y_m=round(rng.uniform(-spread, spread), 3)
+        )
         for _ in range(n)
     )
 
@@ -196,7 +202,7 @@ def test_near_keeps_every_point_of_the_annulus_in_order() -> None:
     rng = random.Random(2)
     for _ in range(400):
         points = tuple(sorted(random_points(rng, rng.choice([0, 5, 60]), 6.0)))
-        centre = Point(rng.uniform(-6, 6), rng.uniform(-6, 6))
+        centre = Point(x_m=rng.uniform(-6, 6), y_m=rng.uniform(-6, 6))
         outer, inner = rng.uniform(0.0, 5.0), rng.choice([0.0, rng.uniform(0.0, 3.0)])
         found = near(points, centre, outer, inner)
         exact = [p for p in points if inner <= distance(p, centre) <= outer]
@@ -252,7 +258,7 @@ def test_every_point_that_fires_is_a_may_fire_candidate() -> None:
 
 
 def _scene_of(state: FormationState, left: Pose, right: Pose, points: tuple[Point, ...]) -> _Scene:
-    perception = view(Point(30.0, 0.0), *points)
+    perception = view(Point(x_m=30.0, y_m=0.0), *points)
     assert perception.destination is not None
     return _scene(state, left, right, perception, perception.destination, PARAMS, ROBOT, BOX)
 
@@ -265,7 +271,7 @@ def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[Fo
     for k, points in enumerate(points_by_tick):
         left, right = pushers_at(0.05 * k, 0.002 * k, 0.001 * k)
         state = formation_step(
-            state, left, right, view(Point(25.0, 0.5), *points), PARAMS, ROBOT, BOX
+            state, left, right, view(Point(x_m=25.0, y_m=0.5), *points), PARAMS, ROBOT, BOX
         )
         states.append(state)
         if not keep_index:
@@ -275,7 +281,7 @@ def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[Fo
 
 def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
     rng = random.Random(8)
-    wall = [Point(6.0 + 0.05 * i, -1.0 + 0.05 * j) for i in range(4) for j in range(40)]
+    wall = [Point(x_m=6.0 + 0.05 * i, y_m=-1.0 + 0.05 * j) for i in range(4) for j in range(40)]
     seen: tuple[Point, ...] = ()
     points_by_tick = []
     for _ in range(240):
@@ -289,17 +295,19 @@ def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
 
 
 def test_the_index_is_reused_while_the_points_are_the_same_object() -> None:
-    points = (Point(5.0, 0.1), Point(5.0, 0.2))
+    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.2))
     left, right = pushers_at(0.0, 0.0)
     state = initial_formation_state(left, right)
-    perception = view(Point(20.0, 0.0), *points)
+    perception = view(Point(x_m=20.0, y_m=0.0), *points)
     state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)  # STOP -> resume
     state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
     first = state.index
     assert isinstance(first, PointIndex)
     state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
     assert state.index is first
-    state = formation_step(state, left, right, view(Point(20.0, 0.0), *points), PARAMS, ROBOT, BOX)
+    state = formation_step(
+        state, left, right, view(Point(x_m=20.0, y_m=0.0), *points), PARAMS, ROBOT, BOX
+    )
     assert state.index is not first  # an equal tuple but another object: indexed afresh
 
 

@@ -43,7 +43,7 @@ from tests.strategy.readings import mk_pose
 RHO_MAX = math.hypot(0.95, 3.8)
 DUE = RHO_MAX + 0.25
 FP = formation_footprint(ROBOT, BOX, SPACING)
-FAR = Point(30.0, 0.0)  # a destination far ahead
+FAR = Point(x_m=30.0, y_m=0.0)  # a destination far ahead
 
 
 def state(mode: Mode, **kw: object) -> FormationState:
@@ -68,40 +68,49 @@ def test_eq10_eta_uses_box_half_width() -> None:
     0.8 m half-wide: a point 0.7 m off the centre line would hit the box yet pass the printed
     test. The η used subtracts W/2 + margin = 1.0 m."""
     left, right = pushers_at(0.0, 0.0)
-    p = Point(3.0, 0.7)
+    p = Point(x_m=3.0, y_m=0.7)
     printed = eq10_eta_paper(math.hypot(3.0, 0.7), math.atan2(0.7, 3.0), left, right)
     assert printed == pytest.approx(0.1)  # > 0: 'not in the way'
     assert eq10_eta(p, BOX.width_m, PARAMS.eta_margin_m) == pytest.approx(-0.3)  # in the way
-    assert eq10_eta(Point(3.0, -1.05), BOX.width_m, 0.2) == pytest.approx(0.05)  # clear
+    assert eq10_eta(Point(x_m=3.0, y_m=-1.05), BOX.width_m, 0.2) == pytest.approx(0.05)  # clear
 
 
 def test_eq10_detection_needs_ahead_nearer_than_destination_and_within_lookahead() -> None:
     s = state(Mode.TRACK_FORWARD)
-    assert step(s, (0, 0, 0), view(FAR, Point(4.0, 0.5))).mode is Mode.AVOID_APPROACH
-    assert step(s, (0, 0, 0), view(FAR, Point(4.0, 1.05))).mode is Mode.TRACK_FORWARD  # η > 0
-    assert step(s, (0, 0, 0), view(FAR, Point(-0.5, 0.0))).mode is Mode.TRACK_FORWARD  # behind
-    assert step(s, (0, 0, 0), view(FAR, Point(4.3, 0.0))).mode is Mode.TRACK_FORWARD  # > 4.167
+    assert step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=0.5))).mode is Mode.AVOID_APPROACH
+    assert (
+        step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=1.05))).mode is Mode.TRACK_FORWARD
+    )  # η > 0
+    assert (
+        step(s, (0, 0, 0), view(FAR, Point(x_m=-0.5, y_m=0.0))).mode is Mode.TRACK_FORWARD
+    )  # behind
+    assert (
+        step(s, (0, 0, 0), view(FAR, Point(x_m=4.3, y_m=0.0))).mode is Mode.TRACK_FORWARD
+    )  # > 4.167
     # Beyond the destination (3.5 m away) it does not matter.
-    assert step(s, (0, 0, 0), view(Point(3.5, 0.0), Point(4.0, 0.0))).mode is Mode.TRACK_FORWARD
+    assert (
+        step(s, (0, 0, 0), view(Point(x_m=3.5, y_m=0.0), Point(x_m=4.0, y_m=0.0))).mode
+        is Mode.TRACK_FORWARD
+    )
 
 
 # ---------------------------------------------------------------------- Eq. (11)
 
 
 def test_eq11_turns_away_from_the_point() -> None:
-    q2, q3 = Point(0.0, 0.6), Point(0.0, -0.6)
-    assert eq11_turn(Point(3.0, 0.2), q2, q3) is Turn.RIGHT  # left of centre
-    assert eq11_turn(Point(3.0, -0.2), q2, q3) is Turn.LEFT
-    assert eq11_turn(Point(3.0, 0.0), q2, q3) is Turn.RIGHT  # the '≤'
-    assert eq11_turn(Point(3.0, 2.0), q2, q3) is Turn.RIGHT  # outside the span: still away
-    assert eq11_turn(Point(3.0, -2.0), q2, q3) is Turn.LEFT
+    q2, q3 = Point(x_m=0.0, y_m=0.6), Point(x_m=0.0, y_m=-0.6)
+    assert eq11_turn(Point(x_m=3.0, y_m=0.2), q2, q3) is Turn.RIGHT  # left of centre
+    assert eq11_turn(Point(x_m=3.0, y_m=-0.2), q2, q3) is Turn.LEFT
+    assert eq11_turn(Point(x_m=3.0, y_m=0.0), q2, q3) is Turn.RIGHT  # the '≤'
+    assert eq11_turn(Point(x_m=3.0, y_m=2.0), q2, q3) is Turn.RIGHT  # outside the span: still away
+    assert eq11_turn(Point(x_m=3.0, y_m=-2.0), q2, q3) is Turn.LEFT
 
 
 def test_eq11_slopes_in_the_virtual_frame_not_the_world_frame() -> None:
     """Ambiguity: Eq. (11)'s slopes as printed are world-frame. Heading +y, an obstacle ahead
     and to the left: world-frame slopes say TurnL (into it); the virtual frame says TurnR."""
     left, right = pushers_at(0.0, 0.0, math.pi / 2)  # left pusher at (-0.6, 0)
-    obstacle = Point(-0.5, 3.0)  # local (3.0, 0.5): ahead, left of centre
+    obstacle = Point(x_m=-0.5, y_m=3.0)  # local (3.0, 0.5): ahead, left of centre
     k2 = (obstacle.y_m - left.y_m) / (obstacle.x_m - left.x_m)  # 3/0.1 = 30
     k3 = (obstacle.y_m - right.y_m) / (obstacle.x_m - right.x_m)  # 3/(-1.1) = -2.73
     world = Turn.RIGHT if abs(k2) <= k3 else Turn.LEFT
@@ -110,28 +119,31 @@ def test_eq11_slopes_in_the_virtual_frame_not_the_world_frame() -> None:
     vir = mk_pose(0.0, 0.0, math.pi / 2)
     local = eq11_turn(
         to_local(vir, obstacle),
-        to_local(vir, Point(left.x_m, left.y_m)),
-        to_local(vir, Point(right.x_m, right.y_m)),
+        to_local(vir, Point(x_m=left.x_m, y_m=left.y_m)),
+        to_local(vir, Point(x_m=right.x_m, y_m=right.y_m)),
     )
     assert local is Turn.RIGHT
-    s = step(state(Mode.TRACK_FORWARD), (0, 0, math.pi / 2), view(Point(0, 30), obstacle))
+    s = step(state(Mode.TRACK_FORWARD), (0, 0, math.pi / 2), view(Point(x_m=0, y_m=30), obstacle))
     assert s.avoidance is not None and s.avoidance.turn is Turn.RIGHT
 
 
 def test_eq11_for_a_wall_takes_the_near_end() -> None:
     """A wall from y = 0.45 to 4.45 (the wall scenario): only its lower end is in the corridor,
     the short way round is right; mirrored, left."""
-    wall = [Point(7.0, 0.45 + 0.1 * k) for k in range(41)]
+    wall = [Point(x_m=7.0, y_m=0.45 + 0.1 * k) for k in range(41)]
     s = step(state(Mode.TRACK_FORWARD), (2.9, 0, 0), view(FAR, *wall))
     assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
     assert s.avoidance.turn is Turn.RIGHT
-    mirrored = [Point(p.x_m, -p.y_m) for p in wall]
+    mirrored = [Point(x_m=p.x_m, y_m=-p.y_m) for p in wall]
     s = step(state(Mode.TRACK_FORWARD), (2.9, 0, 0), view(FAR, *mirrored))
     assert s.avoidance is not None and s.avoidance.turn is Turn.LEFT
 
 
 def test_the_nearest_of_several_obstacles_is_avoided_first() -> None:
-    a, b = Point(1.2, 0.5), Point(4.1, -0.5)  # 3.06 m apart: two clusters, both in the way
+    a, b = (
+        Point(x_m=1.2, y_m=0.5),
+        Point(x_m=4.1, y_m=-0.5),
+    )  # 3.06 m apart: two clusters, both in the way
     s = step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(FAR, a, b))
     assert s.avoidance is not None
     assert s.avoidance.anchor == a and s.avoidance.cluster == {a}
@@ -146,7 +158,7 @@ def test_turn_starts_when_a_point_comes_within_rho_max_plus_margin_of_the_centre
     assert swept_radius_m(3.0, FP) == pytest.approx(RHO_MAX)
     x_due = 4.0 - math.sqrt(DUE**2 - 3.5**2)
     assert x_due == pytest.approx(1.739, abs=1e-3)
-    p = Point(4.0, 0.5)
+    p = Point(x_m=4.0, y_m=0.5)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = state(Mode.AVOID_APPROACH, avoidance=av)
     assert step(s, (x_due - 0.01, 0, 0), view(FAR, p)).mode is Mode.AVOID_APPROACH
@@ -157,7 +169,7 @@ def test_turn_starts_when_a_point_comes_within_rho_max_plus_margin_of_the_centre
 
 
 def test_turn_start_left_for_a_point_right_of_centre() -> None:
-    p = Point(4.0, -0.5)
+    p = Point(x_m=4.0, y_m=-0.5)
     s = step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(FAR, p))
     assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
     assert s.avoidance.turn is Turn.LEFT
@@ -165,11 +177,11 @@ def test_turn_start_left_for_a_point_right_of_centre() -> None:
 
 
 def test_obstacle_seen_late_starts_the_turn_at_once() -> None:
-    p = Point(2.5, 0.5)  # from (0.5, 0): hypot(2.0, 3.5) = 4.03 from the centre, < 4.167
+    p = Point(x_m=2.5, y_m=0.5)  # from (0.5, 0): hypot(2.0, 3.5) = 4.03 from the centre, < 4.167
     assert math.hypot(2.0, 3.5) < DUE
     s = step(state(Mode.TRACK_FORWARD), (0.5, 0, 0), view(FAR, p))
     assert s.mode is Mode.AVOID_TURN_R
-    s = step(state(Mode.TRACK_FORWARD), (0.5, 0, 0), view(FAR, Point(2.5, -0.5)))
+    s = step(state(Mode.TRACK_FORWARD), (0.5, 0, 0), view(FAR, Point(x_m=2.5, y_m=-0.5)))
     assert s.mode is Mode.AVOID_TURN_L
 
 
@@ -197,7 +209,7 @@ def _brute_force_clear_angle(p: Point, turn: Turn, margin: float) -> float:
 def test_turn_clear_angle_matches_brute_force_rotation(
     x: float, y: float, turn: Turn, margin: float
 ) -> None:
-    p = Point(x, y)
+    p = Point(x_m=x, y_m=y)
     analytic = turn_clear_angle((p,), turn, 3.0, FP, margin)
     brute = _brute_force_clear_angle(p, turn, margin)
     if math.isinf(analytic) or math.isinf(brute):
@@ -209,24 +221,24 @@ def test_turn_clear_angle_matches_brute_force_rotation(
 def test_needed_turn_angle_by_hand() -> None:
     # TurnR about (0, -3), point (2.89, 0): at 46.07° about the centre, abeam at 90°.
     expected = math.pi / 2 - math.atan2(3.0, 2.89)
-    assert needed_turn_angle(Point(2.89, 0.0), Turn.RIGHT, 3.0) == pytest.approx(expected)
-    assert needed_turn_angle(Point(2.89, 0.0), Turn.LEFT, 3.0) == pytest.approx(expected)
-    assert needed_turn_angle(Point(-1.0, 0.5), Turn.RIGHT, 3.0) == 0.0  # already abeam
+    assert needed_turn_angle(Point(x_m=2.89, y_m=0.0), Turn.RIGHT, 3.0) == pytest.approx(expected)
+    assert needed_turn_angle(Point(x_m=2.89, y_m=0.0), Turn.LEFT, 3.0) == pytest.approx(expected)
+    assert needed_turn_angle(Point(x_m=-1.0, y_m=0.5), Turn.RIGHT, 3.0) == 0.0  # already abeam
 
 
 # ---------------------------------------------------------------------- Eq. (14) and the pass
 
 
 def test_eq14_turn_ends_when_the_point_is_abeam_and_the_corridor_is_clear() -> None:
-    assert eq14_turn_end(Point(0.0, 1.2)) and eq14_turn_end(Point(-0.1, 1.2))
-    assert not eq14_turn_end(Point(0.01, 1.2))
-    p = Point(4.0, 0.5)
+    assert eq14_turn_end(Point(x_m=0.0, y_m=1.2)) and eq14_turn_end(Point(x_m=-0.1, y_m=1.2))
+    assert not eq14_turn_end(Point(x_m=0.01, y_m=1.2))
+    p = Point(x_m=4.0, y_m=0.5)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = state(Mode.AVOID_TURN_R, avoidance=av)
     assert step(s, (3.5, -0.7, 0), view(FAR, p)).mode is Mode.AVOID_TURN_R  # local (0.5, 1.2)
     assert step(s, (4.0, -0.7, 0), view(FAR, p)).mode is Mode.AVOID_PASS  # local (0, 1.2)
     # Abeam, but another point of the same obstacle still in the corridor: keep turning.
-    q = Point(5.0, 0.0)  # local (1.0, 0.7)
+    q = Point(x_m=5.0, y_m=0.0)  # local (1.0, 0.7)
     av2 = Avoidance(Turn.RIGHT, p, frozenset({p, q}))
     s2 = state(Mode.AVOID_TURN_R, avoidance=av2)
     assert step(s2, (4.0, -0.7, 0), view(FAR, p, q)).mode is Mode.AVOID_TURN_R
@@ -235,7 +247,7 @@ def test_eq14_turn_ends_when_the_point_is_abeam_and_the_corridor_is_clear() -> N
 def test_pass_ends_when_the_whole_cluster_is_behind_by_the_margin_and_marks_it_handled() -> None:
     """Ambiguity: the paper's '…or the virtual robot passes the first point' would end at once;
     the pass lasts until every point is 0.3 m behind the pusher line."""
-    p, q = Point(4.0, 0.5), Point(4.6, 0.9)
+    p, q = Point(x_m=4.0, y_m=0.5), Point(x_m=4.6, y_m=0.9)
     av = Avoidance(Turn.RIGHT, p, frozenset({p, q}))
     s = state(Mode.AVOID_PASS, avoidance=av)
     assert step(s, (4.35, -0.7, 0), view(FAR, p, q)).mode is Mode.AVOID_PASS  # q: x = +0.25
@@ -246,7 +258,7 @@ def test_pass_ends_when_the_whole_cluster_is_behind_by_the_margin_and_marks_it_h
 
 def test_turn_end_and_pass_are_mirror_images_for_turn_left() -> None:
     """No 'first pusher' asymmetry: the TurnL case is the TurnR case mirrored in y."""
-    p, q = Point(4.0, -0.5), Point(4.6, -0.9)
+    p, q = Point(x_m=4.0, y_m=-0.5), Point(x_m=4.6, y_m=-0.9)
     av = Avoidance(Turn.LEFT, p, frozenset({p, q}))
     turning = state(Mode.AVOID_TURN_L, avoidance=av)
     assert step(turning, (3.5, 0.7, 0), view(FAR, p, q)).mode is Mode.AVOID_TURN_L
@@ -257,7 +269,7 @@ def test_turn_end_and_pass_are_mirror_images_for_turn_left() -> None:
 
 
 def test_handled_points_do_not_fire_again() -> None:
-    p = Point(4.0, 0.0)
+    p = Point(x_m=4.0, y_m=0.0)
     fresh = state(Mode.TRACK_FORWARD)
     handled = state(Mode.TRACK_FORWARD, handled=frozenset({p}))
     assert step(fresh, (0, 0, 0), view(FAR, p)).mode is Mode.AVOID_APPROACH
@@ -265,14 +277,16 @@ def test_handled_points_do_not_fire_again() -> None:
 
 
 def test_a_new_obstacle_during_the_pass_starts_a_new_avoidance() -> None:
-    p, new = Point(4.0, 0.5), Point(8.0, -0.6)
+    p, new = Point(x_m=4.0, y_m=0.5), Point(x_m=8.0, y_m=-0.6)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = step(state(Mode.AVOID_PASS, avoidance=av), (4.2, -0.7, 0), view(FAR, p, new))
     assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
     assert s.avoidance.anchor == new and s.avoidance.turn is Turn.RIGHT  # local y = +0.1
     s = step(state(Mode.AVOID_PASS, avoidance=av), (5.5, -0.7, 0), view(FAR, p, new))
     assert s.mode is Mode.AVOID_TURN_R  # hypot(2.5, 3) < 4.167: due at once
-    s = step(state(Mode.AVOID_PASS, avoidance=av), (5.5, -0.7, 0), view(FAR, p, Point(8.0, -0.9)))
+    s = step(
+        state(Mode.AVOID_PASS, avoidance=av), (5.5, -0.7, 0), view(FAR, p, Point(x_m=8.0, y_m=-0.9))
+    )
     assert s.mode is Mode.AVOID_TURN_L  # right of centre: left, due at once
 
 
@@ -307,16 +321,16 @@ def test_eq15_bands() -> None:
     ],
 )
 def test_eq15_tracking_transitions(mode: Mode, dest: tuple[float, float], expected: Mode) -> None:
-    assert step(state(mode), (0, 0, 0), view(Point(*dest))).mode is expected
+    assert step(state(mode), (0, 0, 0), view(Point(x_m=dest[0], y_m=dest[1]))).mode is expected
 
 
 def test_tracking_turn_waits_while_its_sweep_would_touch_a_point() -> None:
     """A point left-front, outside the corridor (|y| = 1.07 > 1.0), but 26° into the left turn's
     sweep (margin 0.25); the destination at 45° left needs more: go straight for now."""
-    p = Point(2.298, 1.072)
+    p = Point(x_m=2.298, y_m=1.072)
     clear = turn_clear_angle((p,), Turn.LEFT, 3.0, FP, 0.25)
     assert math.degrees(clear) == pytest.approx(26.4, abs=0.5)
-    dest = Point(10.0, 10.0)
+    dest = Point(x_m=10.0, y_m=10.0)
     assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(dest, p)).mode is Mode.TRACK_FORWARD
     assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(dest)).mode is Mode.TRACK_TURN_L
 
@@ -325,9 +339,9 @@ def test_moving_destination_is_led() -> None:
     """Ambiguity: track the truck where it will be (the watcher estimates its velocity). Truck
     10 m dead ahead moving +y at 0.1 m/s: 25 s at 0.4 m/s ⇒ aim 2.5 m to the left ⇒ TurnL, where
     the current position alone says Forward."""
-    moving = PerceptionView(Point(10.0, 0.0), 0.0, 0.1, ())
+    moving = PerceptionView(Point(x_m=10.0, y_m=0.0), 0.0, 0.1, ())
     assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), moving).mode is Mode.TRACK_TURN_L
-    assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(Point(10.0, 0.0))).mode is (
+    assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(Point(x_m=10.0, y_m=0.0))).mode is (
         Mode.TRACK_FORWARD
     )
 
@@ -344,7 +358,7 @@ def test_starts_stopped_then_resumes_tracking() -> None:
 
 
 def test_halt_keeps_the_avoidance_and_resume_returns_to_it() -> None:
-    p = Point(4.0, 0.5)
+    p = Point(x_m=4.0, y_m=0.5)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = state(Mode.AVOID_TURN_R, avoidance=av)
     for halted in (
@@ -362,11 +376,11 @@ def test_halt_keeps_the_avoidance_and_resume_returns_to_it() -> None:
 
 def test_arrival_and_departure() -> None:
     # The box centre is estimated 0.55 m ahead of the virtual robot.
-    near = Point(0.55 + 0.45, 0.0)
+    near = Point(x_m=0.55 + 0.45, y_m=0.0)
     assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(near)).mode is Mode.DONE
     assert step(state(Mode.AVOID_PASS), (0, 0, 0), view(near)).mode is Mode.DONE
-    assert step(state(Mode.DONE), (0, 0, 0), view(Point(0.55 + 0.75, 0))).mode is Mode.DONE
-    assert step(state(Mode.DONE), (0, 0, 0), view(Point(0.55 + 0.85, 0))).mode is (
+    assert step(state(Mode.DONE), (0, 0, 0), view(Point(x_m=0.55 + 0.75, y_m=0))).mode is Mode.DONE
+    assert step(state(Mode.DONE), (0, 0, 0), view(Point(x_m=0.55 + 0.85, y_m=0))).mode is (
         Mode.TRACK_FORWARD
     )
 
@@ -385,7 +399,9 @@ def _drive(points: tuple[Point, ...]) -> list[FormationState]:
 
 
 def test_same_inputs_same_states_whatever_the_point_order() -> None:
-    obstacle = tuple(Point(5.0 + 0.05 * i, 0.3 + 0.05 * j) for i in range(8) for j in range(8))
+    obstacle = tuple(
+        Point(x_m=5.0 + 0.05 * i, y_m=0.3 + 0.05 * j) for i in range(8) for j in range(8)
+    )
     shuffled = list(obstacle)
     random.Random(3).shuffle(shuffled)
     first, second, third = _drive(obstacle), _drive(obstacle), _drive(tuple(shuffled))
@@ -405,7 +421,9 @@ def test_same_inputs_same_states_whatever_the_point_order() -> None:
 def test_formation_step_is_a_function_of_its_inputs(
     raw: list[tuple[float, float]], x: float, y: float, th: float, mode: Mode
 ) -> None:
-    perception = PerceptionView(Point(8.0, 3.0), 0.02, 0.0, tuple(sorted(Point(*p) for p in raw)))
+    perception = PerceptionView(
+        Point(x_m=8.0, y_m=3.0), 0.02, 0.0, tuple(sorted(Point(x_m=x, y_m=y) for x, y in raw))
+    )
     s = state(mode)
     a = step(s, (x, y, th), perception)
     b = step(s, (x, y, th), perception)
@@ -417,7 +435,7 @@ def test_turn_model_changes_the_turn_start_geometry() -> None:
     """The rigid pivot's centre is the inner wheel, 0.75 m off: ρ_max = √(0.95² + 1.55²) = 1.82,
     due within 2.07 m of it, so the turn starts much later than with R = 3 (4.167 m)."""
     pivot = msgspec.structs.replace(PARAMS, turn_model="rigid_pivot")
-    p = Point(4.0, 0.5)
+    p = Point(x_m=4.0, y_m=0.5)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = state(Mode.AVOID_APPROACH, avoidance=av)
     left, right = pushers_at(2.5, 0.0)  # centre (2.5, -0.75): hypot(1.5, 1.25) = 1.95 < 2.07

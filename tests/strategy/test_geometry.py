@@ -31,8 +31,8 @@ def test_wrap_angle_range_and_identity() -> None:
 def test_to_local_by_hand() -> None:
     # A robot at (1, 2) heading +y: a point 3 m further along +y is 3 m ahead, one at +x is right.
     frame = mk_pose(1.0, 2.0, math.pi / 2)
-    ahead = to_local(frame, Point(1.0, 5.0))
-    right = to_local(frame, Point(2.0, 2.0))
+    ahead = to_local(frame, Point(x_m=1.0, y_m=5.0))
+    right = to_local(frame, Point(x_m=2.0, y_m=2.0))
     assert math.isclose(ahead.x_m, 3.0) and abs(ahead.y_m) < 1e-12
     assert abs(right.x_m) < 1e-12 and math.isclose(right.y_m, -1.0)
 
@@ -40,7 +40,7 @@ def test_to_local_by_hand() -> None:
 @given(coords, coords, angles, coords, coords)
 def test_local_world_round_trip(x: float, y: float, th: float, px: float, py: float) -> None:
     frame = mk_pose(x, y, th)
-    back = to_world(frame, to_local(frame, Point(px, py)))
+    back = to_world(frame, to_local(frame, Point(x_m=px, y_m=py)))
     assert math.isclose(back.x_m, px, abs_tol=1e-8) and math.isclose(back.y_m, py, abs_tol=1e-8)
 
 

@@ -25,14 +25,18 @@ from tests.strategy.readings import mk_pose, mk_scan, mk_sighting
 RES = 0.05
 
 
+def xy(p: Point) -> tuple[float, float]:
+    return (p.x_m, p.y_m)
+
+
 def test_scan_hits_in_world_frame() -> None:
     # Robot at (1, 2) heading +y; 4 rays from -π (behind) CCW by π/2: behind, right, ahead, left.
     pose = mk_pose(1.0, 2.0, math.pi / 2)
     scan = mk_scan(-math.pi, math.pi / 2, 5.0, (1.0, 5.0, 2.0, 7.0))
     hits = scan_hits(pose, scan)
     assert len(hits) == 2  # 5.0 = range_max and 7.0 > range_max: no return
-    assert hits[0] == pytest.approx(Point(1.0, 1.0))  # 1 m behind
-    assert hits[1] == pytest.approx(Point(1.0, 4.0))  # 2 m ahead
+    assert xy(hits[0]) == pytest.approx((1.0, 1.0))  # 1 m behind
+    assert xy(hits[1]) == pytest.approx((1.0, 4.0))  # 2 m ahead
 
 
 def test_map_snaps_to_cell_centres_and_is_immutable() -> None:
@@ -43,7 +47,7 @@ def test_map_snaps_to_cell_centres_and_is_immutable() -> None:
     assert before.cells == frozenset()  # the old value is untouched
     assert after.cells == {(20, 0)}
     (only,) = map_points(after)
-    assert only == pytest.approx(Point(1.025, 0.025))
+    assert xy(only) == pytest.approx((1.025, 0.025))
     assert update_map(after, pose, scan) is after  # nothing new: the same value
 
 
@@ -67,14 +71,16 @@ def test_map_points_sorted_and_independent_of_scan_order() -> None:
 def test_sighting_to_world() -> None:
     # Watcher at (0, 0) heading +y sees the truck 10 m away, 90° to its right: at (10, 0).
     p = sighting_to_world(mk_pose(0.0, 0.0, math.pi / 2), mk_sighting(True, 10.0, -math.pi / 2))
-    assert p == pytest.approx(Point(10.0, 0.0))
+    assert xy(p) == pytest.approx((10.0, 0.0))
 
 
 def test_destination_velocity_converges_to_a_moving_truck() -> None:
     dt = 0.05
     estimate = None
     for tick in range(2000):
-        estimate = update_destination(estimate, Point(5.0 + 0.1 * tick * dt, 15.0), tick, dt)
+        estimate = update_destination(
+            estimate, Point(x_m=5.0 + 0.1 * tick * dt, y_m=15.0), tick, dt
+        )
     assert estimate is not None
     assert estimate.vx_mps == pytest.approx(0.1, abs=1e-3)
     assert estimate.vy_mps == pytest.approx(0.0, abs=1e-6)
@@ -88,7 +94,7 @@ def test_destination_velocity_of_a_static_truck_stays_small_under_noise() -> Non
     rng = random.Random(1)
     estimate = None
     for tick in range(1000):
-        measured = Point(5.0 + rng.gauss(0.0, 0.13), 15.0 + rng.gauss(0.0, 0.13))
+        measured = Point(x_m=5.0 + rng.gauss(0.0, 0.13), y_m=15.0 + rng.gauss(0.0, 0.13))
         estimate = update_destination(estimate, measured, tick, 0.05)
     assert estimate is not None
     assert math.hypot(estimate.vx_mps, estimate.vy_mps) < 0.02
@@ -96,24 +102,26 @@ def test_destination_velocity_of_a_static_truck_stays_small_under_noise() -> Non
 
 
 def test_first_sighting_starts_at_rest() -> None:
-    e = update_destination(None, Point(1.0, 2.0), 7, 0.05)
-    assert (e.position, e.vx_mps, e.vy_mps, e.tick) == (Point(1.0, 2.0), 0.0, 0.0, 7)
+    e = update_destination(None, Point(x_m=1.0, y_m=2.0), 7, 0.05)
+    assert (e.position, e.vx_mps, e.vy_mps, e.tick) == (Point(x_m=1.0, y_m=2.0), 0.0, 0.0, 7)
 
 
 # ---------------------------------------------------------------------- clusters
 
 
 def test_clusters_split_far_and_join_near_obstacles() -> None:
-    square_a = tuple(Point(5.0 + 0.05 * i, 0.5) for i in range(16))
-    square_b = tuple(Point(13.0 + 0.05 * i, -0.5) for i in range(16))  # 8 m on
-    near = (Point(6.5, 0.5),)  # 0.75 m from square_a's end: the box cannot pass between
+    square_a = tuple(Point(x_m=5.0 + 0.05 * i, y_m=0.5) for i in range(16))
+    square_b = tuple(Point(x_m=13.0 + 0.05 * i, y_m=-0.5) for i in range(16))  # 8 m on
+    near = (Point(x_m=6.5, y_m=0.5),)  # 0.75 m from square_a's end: the box cannot pass between
     clusters = cluster_points(square_a + square_b + near, link_m=2.0)
     assert len(clusters) == 2
     assert set(clusters[0]) == set(square_a + near) and set(clusters[1]) == set(square_b)
 
 
 def test_a_wall_seen_as_sparse_hits_is_one_cluster() -> None:
-    wall = tuple(Point(7.0, 0.45 + 0.4 * k) for k in range(11))  # hits 0.4 m apart, 4 m long
+    wall = tuple(
+        Point(x_m=7.0, y_m=0.45 + 0.4 * k) for k in range(11)
+    )  # hits 0.4 m apart, 4 m long
     assert len(cluster_points(wall, link_m=2.0)) == 1
 
 
@@ -121,7 +129,7 @@ def test_a_wall_seen_as_sparse_hits_is_one_cluster() -> None:
 def test_clusters_are_deterministic_and_order_free(
     raw: list[tuple[float, float]], rnd: random.Random
 ) -> None:
-    pts = [Point(x, y) for x, y in raw]
+    pts = [Point(x_m=x, y_m=y) for x, y in raw]
     shuffled = pts[:]
     rnd.shuffle(shuffled)
     a = cluster_points(tuple(pts), 2.0)
@@ -138,4 +146,4 @@ def test_clusters_are_deterministic_and_order_free(
     for i, c in enumerate(a):
         for j, d in enumerate(a):
             if i < j:
-                assert min(math.dist(p, q) for p in c for q in d) > 2.0
+                assert min(math.dist((p.x_m, p.y_m), (q.x_m, q.y_m)) for p in c for q in d) > 2.0

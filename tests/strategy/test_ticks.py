@@ -29,7 +29,7 @@ CONFIG = PusherConfig(
     side="left", start_left=LEFT, start_right=RIGHT, params=PARAMS, robot=ROBOT, box=BOX
 )
 STOP = WheelSpeeds(0.0, 0.0)
-AHEAD = view(Point(0.0, 15.0))  # the truck straight ahead, nothing in the way
+AHEAD = view(Point(x_m=0.0, y_m=15.0))  # the truck straight ahead, nothing in the way
 
 
 def box_ahead() -> BoxSensing:

@@ -62,7 +62,7 @@ def test_eq07_heading_adjustment_converges_then_eq09_arrives() -> None:
     """Drive the watcher kinematically (Eq. (1), 20 Hz) towards (10, 5) from heading +x: it turns
     until |y_1,D| is inside the band with x_1,D ≥ δ_P (Eq. (7)), then goes Forward, and ends
     within the standoff (Eq. (9) with the standoff radius)."""
-    dest = Point(10.0, 5.0)
+    dest = Point(x_m=10.0, y_m=5.0)
     m = memory(dest)
     x = y = th = 0.0
     modes = []
@@ -117,7 +117,7 @@ def test_watcher_tracking(
     wheels: tuple[float, float],
     mode_after: WatcherMode,
 ) -> None:
-    w, mode = act(memory(Point(*dest), mode=mode_before))
+    w, mode = act(memory(Point(x_m=dest[0], y_m=dest[1]), mode=mode_before))
     assert tuple(w) == wheels and mode is mode_after
 
 
@@ -125,40 +125,47 @@ def test_no_destination_searches_forward_avoiding_obstacles() -> None:
     """Ambiguity: the truck can be hidden at the start (paper_dynamic): go and look."""
     w, mode = act(memory(None))
     assert w == WheelSpeeds(8.0, 8.0) and mode is WatcherMode.SEARCH
-    w, mode = act(memory(None, Point(0.6, -0.05)))
+    w, mode = act(memory(None, Point(x_m=0.6, y_m=-0.05)))
     assert w == WheelSpeeds(0.0, 8.0) and mode is WatcherMode.AVOID_TURN_L
 
 
 def test_eq12_in_the_watchers_own_frame() -> None:
-    assert eq12_watcher((Point(0.5, 0.1),), 0.35, 1.0, AXLE) is Turn.RIGHT
-    assert eq12_watcher((Point(0.5, -0.1),), 0.35, 1.0, AXLE) is Turn.LEFT
-    assert eq12_watcher((Point(0.5, 0.5),), 0.35, 1.0, AXLE) is None  # |y| > clearance
-    assert eq12_watcher((Point(1.5, 0.0),), 0.35, 1.0, AXLE) is None  # beyond the look-ahead
-    assert eq12_watcher((Point(-0.5, 0.0),), 0.35, 1.0, AXLE) is None  # behind
+    assert eq12_watcher((Point(x_m=0.5, y_m=0.1),), 0.35, 1.0, AXLE) is Turn.RIGHT
+    assert eq12_watcher((Point(x_m=0.5, y_m=-0.1),), 0.35, 1.0, AXLE) is Turn.LEFT
+    assert eq12_watcher((Point(x_m=0.5, y_m=0.5),), 0.35, 1.0, AXLE) is None  # |y| > clearance
+    assert (
+        eq12_watcher((Point(x_m=1.5, y_m=0.0),), 0.35, 1.0, AXLE) is None
+    )  # beyond the look-ahead
+    assert eq12_watcher((Point(x_m=-0.5, y_m=0.0),), 0.35, 1.0, AXLE) is None  # behind
     # The nearest blocking point decides.
-    assert eq12_watcher((Point(0.8, 0.2), Point(0.4, -0.2)), 0.35, 1.0, AXLE) is Turn.LEFT
+    assert (
+        eq12_watcher((Point(x_m=0.8, y_m=0.2), Point(x_m=0.4, y_m=-0.2)), 0.35, 1.0, AXLE)
+        is Turn.LEFT
+    )
 
 
 def test_watcher_turns_away_from_an_obstacle_in_its_path_and_keeps_the_side() -> None:
-    w, mode = act(memory(Point(10.0, 0.0), Point(0.6, 0.05)))
+    w, mode = act(memory(Point(x_m=10.0, y_m=0.0), Point(x_m=0.6, y_m=0.05)))
     assert tuple(w) == (8.0, 0.0) and mode is WatcherMode.AVOID_TURN_R
-    w, mode = act(memory(Point(10.0, 0.0), Point(0.6, 0.05), mode=WatcherMode.AVOID_TURN_L))
+    w, mode = act(
+        memory(Point(x_m=10.0, y_m=0.0), Point(x_m=0.6, y_m=0.05), mode=WatcherMode.AVOID_TURN_L)
+    )
     assert tuple(w) == (0.0, 8.0) and mode is WatcherMode.AVOID_TURN_L
 
 
 def test_watcher_follows_the_obstacle_while_the_way_to_the_destination_is_blocked() -> None:
     # Destination 45° left; an obstacle point on that line 0.7 m away, not in the way ahead.
-    w, mode = act(memory(Point(3.0, 3.0), Point(0.5, 0.5)))
+    w, mode = act(memory(Point(x_m=3.0, y_m=3.0), Point(x_m=0.5, y_m=0.5)))
     assert tuple(w) == (8.0, 8.0) and mode is WatcherMode.AVOID_FORWARD
     # Without it the watcher turns left.
-    w, mode = act(memory(Point(3.0, 3.0)))
+    w, mode = act(memory(Point(x_m=3.0, y_m=3.0)))
     assert mode is WatcherMode.TURN_L
 
 
 def test_watcher_does_not_pivot_into_a_point_beside_it() -> None:
     # A point 0.32 m from the left wheel (pivot disc radius d/2 + r + 0.05 = 0.35), behind the
     # destination's corridor: turning left would sweep it; go straight instead.
-    _w, mode = act(memory(Point(3.0, 3.0), Point(-0.3, 0.25)))
+    _w, mode = act(memory(Point(x_m=3.0, y_m=3.0), Point(x_m=-0.3, y_m=0.25)))
     assert mode is WatcherMode.AVOID_FORWARD
 
 
@@ -168,12 +175,12 @@ def test_perceive_maps_and_tracks_the_destination() -> None:
     scan = mk_scan(-math.pi, math.pi / 2, 5.0, (5.0, 5.0, 2.0, 5.0))  # one hit 2 m ahead
     m1 = watcher_perceive(m0, ORIGIN, scan, mk_sighting(True, 10.0, 0.0), 0, 0.05, PARAMS)
     view1 = watcher_perception(m1)
-    assert view1.destination == Point(10.0, 0.0)
+    assert view1.destination == Point(x_m=10.0, y_m=0.0)
     (hit,) = view1.obstacle_points
-    assert hit == pytest.approx(Point(2.025, 0.025))
+    assert hit == pytest.approx(Point(x_m=2.025, y_m=0.025))
     # Not visible: the estimate is kept (carried forward at its velocity, here 0).
     m2 = watcher_perceive(m1, ORIGIN, scan, mk_sighting(False, 0.0, 0.0), 1, 0.05, PARAMS)
-    assert watcher_perception(m2).destination == Point(10.0, 0.0)
+    assert watcher_perception(m2).destination == Point(x_m=10.0, y_m=0.0)
     assert m0.obstacle_map == empty_map(PARAMS.map_resolution_m)  # values are never mutated
 
 
@@ -188,7 +195,7 @@ def test_perceive_maps_and_tracks_the_destination() -> None:
 def test_eq05_watcher_wheels_in_bounds_and_deterministic(
     dx: float, dy: float, th: float, pts: list[tuple[float, float]], mode: WatcherMode
 ) -> None:
-    m = memory(Point(dx, dy), *(Point(x, y) for x, y in pts), mode=mode)
+    m = memory(Point(x_m=dx, y_m=dy), *(Point(x_m=x, y_m=y) for x, y in pts), mode=mode)
     pose = mk_pose(0.0, 0.0, th)
     a, b = (
         watcher_step(m, pose, PARAMS, ROBOT, SENSORS),
