@@ -6,7 +6,7 @@ decision for one tick is one function, ``watcher_tick`` and ``pusher_tick``, fai
 included: the process shells (pushwatch/nodes) only gather inputs and publish outputs, and the
 one-process harness calls the same two functions. Modules:
 
-* ``geometry``  — Point, Pose (the contract's Pose2), frame transforms, the virtual robot;
+* ``geometry``  — Point, Pose (the contract's Point and Pose2), frame transforms, the virtual robot;
 * ``wheels``    — Eq. (5), the turning laws (Eq. (13) as printed, rigid pivot, common centre),
   Eq. (16);
 * ``mapping``   — the watcher's obstacle map and destination estimate; the shared PerceptionView;

@@ -10,18 +10,14 @@ import math
 from typing import NamedTuple
 
 from bus_schemas.geometry import wrap_angle
+from bus_schemas.messages import Point as Point  # re-exported: the strategy's point
 from bus_schemas.messages import Pose2
 
 # A planar pose in the world frame, theta the heading: the contract's own type, so the poses the
-# simulator measures reach the strategy as they arrive, with no copy in between.
+# simulator measures reach the strategy as they arrive, with no copy in between. Point (a point in
+# some frame: the function using it says which) is the contract's too, for the same reason: the
+# watcher's map points go on the bus and reach the pushers' strategy as decoded.
 Pose = Pose2
-
-
-class Point(NamedTuple):
-    """A point in some frame (the function using it says which)."""
-
-    x_m: float
-    y_m: float
 
 
 def distance(a: Point | Pose, b: Point | Pose) -> float:

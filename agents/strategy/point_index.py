@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
-from operator import itemgetter
+from operator import attrgetter
 
 from agents.strategy.clusters import Cluster, cluster_points
 from agents.strategy.geometry import Point, Pose
@@ -24,7 +24,7 @@ from agents.strategy.geometry import Point, Pose
 # exact tests it stands in front of is ~1e-16 relative, so no point that passes them is lost.
 BOUND_MARGIN = 1e-9
 
-_x_of = itemgetter(0)
+_x_of = attrgetter("x_m")
 
 
 def near(
