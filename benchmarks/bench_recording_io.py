@@ -156,7 +156,7 @@ def typical_run_rate() -> float:
             destination=point,
             destination_vx_mps=0.0,
             destination_vy_mps=0.0,
-            obstacle_points=[point] * 40,
+            obstacle_points=(point,) * 40,
             map_resolution_m=0.05,
         ),
         m.GroundTruth(

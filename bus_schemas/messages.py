@@ -119,7 +119,8 @@ class Perception(Message, frozen=True, kw_only=True):
     destination: Point
     destination_vx_mps: Speed
     destination_vy_mps: Speed
-    obstacle_points: Annotated[list[Point], Meta(max_length=MAX_POINTS)]
+    # A tuple (on the wire an array, as a list is): decoded, it is what the strategy takes.
+    obstacle_points: Annotated[tuple[Point, ...], Meta(max_length=MAX_POINTS)]
     map_resolution_m: Range
 
 

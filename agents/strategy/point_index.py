@@ -3,8 +3,16 @@
 The watcher's map changes on a fraction of ticks, yet every tick the formation clusters the
 points and asks which of them are near the formation. :class:`PointIndex` holds the sorted
 points, the unhandled ones, and (computed on first use) their clusters; the formation keeps it
-in its state and reuses it while the perception's point tuple and the handled set are the same
-objects. Everything in it is a function of those inputs, so reusing it changes no result.
+in its state and reuses it while the perception's points and the handled set are the same.
+Everything in it is a function of those inputs, so reusing it changes no result.
+
+"The same points" is a value, not an object: over the bus every perception is decoded into a
+new tuple (the one-process harness hands over the watcher's own, and the test is then one
+``is``). Equal points are reused only when that is exact: equal floats are the same bits except
+0.0 and -0.0, which can give different results (atan2), so points with a zero coordinate are
+reused only as the very same tuple. NaN never equals itself, so it is never reused by value
+(nor can it pass the decoder's validation). The handled set is the formation state's own,
+carried from step to step: it is compared by identity.
 
 :func:`near` (used by the watcher too, on its x-sorted map) returns a *superset* of the points
 within a distance: it lets a caller skip points that cannot pass its own (exact) test, without
@@ -53,16 +61,20 @@ def near(
 class PointIndex:
     """One perception's points, prepared for the formation (see the module docstring)."""
 
-    points: tuple[Point, ...]  # the perception's points as given: the key, by identity
+    points: tuple[Point, ...]  # the perception's points as given: the key, by value
     handled: frozenset[Point]  # the key's other half, by identity
     link_m: float  # the clustering link distance
     by_x: tuple[Point, ...]  # every point, sorted (by x, then y); duplicates kept
     unhandled: tuple[Point, ...]  # the points not handled, sorted, without duplicates
+    equal_is_same: bool  # no coordinate of ``points`` is zero: an equal tuple has the same bits
     _clusters: tuple[Cluster, ...] | None = field(default=None, repr=False, compare=False)
 
     def serves(self, points: tuple[Point, ...], handled: frozenset[Point], link_m: float) -> bool:
-        """Whether this index was made from these very inputs."""
-        return self.points is points and self.handled is handled and self.link_m == link_m
+        """Whether this index was made from these inputs (see the module docstring)."""
+        if handled is not self.handled or link_m != self.link_m:
+            return False
+        # Tuples compare element by element in C, and so do Structs: a few µs per hundred points.
+        return points is self.points or (self.equal_is_same and points == self.points)
 
     def clusters(self) -> tuple[Cluster, ...]:
         """cluster_points of the unhandled points, computed on first use (most ticks need none:
@@ -81,4 +93,5 @@ def index_points(points: tuple[Point, ...], handled: frozenset[Point], link_m: f
         link_m=link_m,
         by_x=tuple(sorted(points)),
         unhandled=tuple(sorted(set(unhandled))),
+        equal_is_same=all(p.x_m != 0.0 and p.y_m != 0.0 for p in points),
     )

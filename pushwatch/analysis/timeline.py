@@ -278,7 +278,7 @@ def _perception(items: Iterable[m.Perception]) -> PerceptionSeries | None:
         return None
     rows = [by_tick[k] for k in sorted(by_tick)]
     points: list[FloatArray] = []
-    previous: list[m.Point] | None = None
+    previous: tuple[m.Point, ...] | None = None
     for row in rows:
         if previous is not None and row.obstacle_points == previous:
             points.append(points[-1])

@@ -84,7 +84,6 @@ class Pusher:
         self.command_key = self.keys.command(self.name)
         self.state_key = self.keys.state(self.name)
         self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
-        self.shared_points = SharedPoints()
 
     # ---- wiring
     def wire(self) -> None:
@@ -277,12 +276,13 @@ class Pusher:
         )
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
-        destination = core.Point(x_m=p.destination.x_m, y_m=p.destination.y_m)
+        # The message's own points, as decoded: the strategy's Point is the contract's, and its
+        # index is reused while they equal the last ones (agents/strategy/point_index.py).
         return core.PerceptionView(
-            destination=destination if p.destination_valid else None,
+            destination=p.destination if p.destination_valid else None,
             destination_vx_mps=p.destination_vx_mps,
             destination_vy_mps=p.destination_vy_mps,
-            obstacle_points=self.shared_points.of(p.obstacle_points),
+            obstacle_points=p.obstacle_points,
         )
 
     def step(self, tick: int) -> None:
@@ -310,30 +310,6 @@ class Pusher:
 def _start_pose(view: AgentView, robot: str) -> core.Pose:
     start = getattr(view.robots, robot)
     return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
-
-
-class SharedPoints:
-    """The perception's obstacle points as core Points, rebuilt only when they changed.
-
-    The watcher's map changes on a fraction of ticks, but every tick brings a new message:
-    comparing its point list with the last one (msgspec compares in C) is several times
-    cheaper than building a few hundred Points, and handing out the same tuple lets the
-    strategy's caches recognise the same points by identity. Reuse is exact: equal floats
-    are the same bits except 0.0 and -0.0, so a tuple holding a zero is never reused (NaN
-    cannot pass the decoder's validation).
-    """
-
-    def __init__(self) -> None:
-        self._source: list[m.Point] | None = None
-        self._points: tuple[core.Point, ...] = ()
-        self._reusable = False
-
-    def of(self, source: list[m.Point]) -> tuple[core.Point, ...]:
-        if source is not self._source and not (self._reusable and source == self._source):
-            self._points = tuple([core.Point(x_m=q.x_m, y_m=q.y_m) for q in source])
-            self._reusable = all(p.x_m != 0.0 and p.y_m != 0.0 for p in self._points)
-        self._source = source
-        return self._points
 
 
 async def serve(

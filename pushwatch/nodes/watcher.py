@@ -38,6 +38,9 @@ __all__ = ["add_arguments", "main"]
 
 M = TypeVar("M", bound=m.Message)
 
+# The destination sent while destination_valid is false (the field is not optional).
+NO_DESTINATION = m.Point(x_m=0.0, y_m=0.0)
+
 
 @dataclass
 class Watcher:
@@ -63,15 +66,13 @@ class Watcher:
         self.next_tick = self.first_tick or 0
         self.members = Membership()
         self.step_ready = OneAtATime(self._step_ready)
-        # Per-tick constants, made once: the keys, and the shared map points as message
-        # structs for the map value they were made from (the map changes on few ticks).
+        # Per-tick constants, made once: the keys.
         self.command_key = self.keys.command(WATCHER)
         self.state_key = self.keys.state(WATCHER)
         self.perception_key = self.keys.perception
         # What it says each tick, in the order it says it (the command last): sent again as it
         # was when the simulator asks for a tick again (see _on_clock).
         self.answer_keys = (self.perception_key, self.state_key, self.command_key)
-        self._shared: tuple[tuple[core.Point, ...], list[m.Point]] = ((), [])
 
     def wire(self) -> None:
         k, i = self.keys, self.inbound
@@ -186,25 +187,13 @@ class Watcher:
             m.Perception(
                 header=self.out.header(key, tick, stamp),
                 destination_valid=dest is not None,
-                destination=m.Point(x_m=dest.x_m, y_m=dest.y_m)
-                if dest
-                else m.Point(x_m=0.0, y_m=0.0),
+                destination=NO_DESTINATION if dest is None else dest,
                 destination_vx_mps=view.destination_vx_mps,
                 destination_vy_mps=view.destination_vy_mps,
-                obstacle_points=self._shared_points(view.obstacle_points),
+                obstacle_points=view.obstacle_points,  # the map's own tuple, as it is
                 map_resolution_m=self.view.strategy.map_resolution_m,
             ),
         )
-
-    def _shared_points(self, points: tuple[core.Point, ...]) -> list[m.Point]:
-        """The map points as message structs, rebuilt only when the map value changed.
-
-        watcher_perception hands out the map's own tuple, so "same tuple" means "same map";
-        the list is only read (encoded), never changed.
-        """
-        if points is not self._shared[0]:
-            self._shared = (points, [m.Point(x_m=p.x_m, y_m=p.y_m) for p in points])
-        return self._shared[1]
 
 
 async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOpener) -> None:

@@ -227,7 +227,7 @@ def run_messages(rec: _Recording, opts: Options) -> None:
             destination=m.Point(x_m=opts.truck_x_m, y_m=0.0),
             destination_vx_mps=0.0,
             destination_vy_mps=0.0,
-            obstacle_points=points,
+            obstacle_points=tuple(points),
             map_resolution_m=0.05,
         )
         rec.send(key, perception, tick)

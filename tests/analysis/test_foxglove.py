@@ -51,7 +51,7 @@ def sample_scene() -> dict[str, object]:
         destination=m.Point(x_m=5.75, y_m=0.0),
         destination_vx_mps=0.0,
         destination_vy_mps=0.0,
-        obstacle_points=[m.Point(x_m=2.025, y_m=2.025), m.Point(x_m=2.075, y_m=2.025)],
+        obstacle_points=(m.Point(x_m=2.025, y_m=2.025), m.Point(x_m=2.075, y_m=2.025)),
         map_resolution_m=0.05,
     )
     return scene_update(world, truth, perception)

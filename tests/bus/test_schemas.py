@@ -22,7 +22,7 @@ SAMPLES: list[m.Message] = [
     m.LidarScan(header=H, robot="watcher", angle_min_rad=-3.1, angle_increment_rad=0.087, range_max_m=5.0, ranges_m=[1.0, 5.0]),
     m.TargetSighting(header=H, robot="watcher", visible=True, range_m=12.0, bearing_rad=0.3),
     m.BoxSensing(header=H, robot="pusher_l", angle_min_rad=-0.5, angle_increment_rad=0.25, range_max_m=1.0, ranges_m=[0.0, 0.01], in_contact=True),
-    m.Perception(header=H, destination_valid=True, destination=m.Point(x_m=5.0, y_m=15.0), destination_vx_mps=0.1, destination_vy_mps=0.0, obstacle_points=[m.Point(x_m=1.2, y_m=4.6)], map_resolution_m=0.05),
+    m.Perception(header=H, destination_valid=True, destination=m.Point(x_m=5.0, y_m=15.0), destination_vx_mps=0.1, destination_vy_mps=0.0, obstacle_points=(m.Point(x_m=1.2, y_m=4.6),), map_resolution_m=0.05),
     m.WheelCommand(header=H, robot="pusher_r", phi_l_radps=8.0, phi_r_radps=0.0),
     m.AgentState(header=H, robot="pusher_r", pose=P, pose_tick=7, mode="track_forward", perception_tick=6),
     m.GroundTruth(header=H, sim_time_ns=1, box=P, truck=P, robots=[m.RobotTruth(name="watcher", pose=P, box_contact=False)], deviation_m=0.001, distance_to_goal_m=3.0),

@@ -78,7 +78,7 @@ def valid_value(t: mi.Type, rng: random.Random) -> Json:
         return _valid_str(t, rng)
     if isinstance(t, mi.LiteralType):
         return rng.choice(t.values)
-    if isinstance(t, mi.ListType):
+    if isinstance(t, mi.ListType | mi.VarTupleType):  # both a JSON array
         cap = t.max_length if t.max_length is not None else 64
         low = t.min_length or 0
         n = cap if rng.random() < 0.002 else rng.randint(low, min(cap, low + 6))
@@ -151,9 +151,10 @@ def violations(value: Any, t: mi.Type, path: str = "$") -> Iterator[str]:
     elif isinstance(t, mi.LiteralType):
         if value not in t.values:
             yield f"{path}: {value!r} not in {t.values}"
-    elif isinstance(t, mi.ListType):
-        if not isinstance(value, list):
-            yield f"{path}: not a list"
+    elif isinstance(t, mi.ListType | mi.VarTupleType):
+        kind = list if isinstance(t, mi.ListType) else tuple
+        if not isinstance(value, kind):
+            yield f"{path}: not a {kind.__name__}"
             return
         if t.max_length is not None and len(value) > t.max_length:
             yield f"{path}: {len(value)} items, more than {t.max_length}"

@@ -11,7 +11,9 @@ import math
 import random
 from dataclasses import replace
 from functools import lru_cache
+from itertools import pairwise
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -30,6 +32,7 @@ from agents.strategy.formation import (
 from agents.strategy.geometry import Frame, Point, Pose, distance, to_local
 from agents.strategy.mapping import (
     ObstacleMap,
+    PerceptionView,
     cell_centre,
     empty_map,
     map_points,
@@ -279,9 +282,10 @@ def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[Fo
     return states
 
 
-def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
+@pytest.mark.parametrize("y0", [-1.0, -1.01])  # the wall has points with y = 0.0, or none
+def test_formation_steps_are_the_same_with_and_without_the_index(y0: float) -> None:
     rng = random.Random(8)
-    wall = [Point(x_m=6.0 + 0.05 * i, y_m=-1.0 + 0.05 * j) for i in range(4) for j in range(40)]
+    wall = [Point(x_m=6.0 + 0.05 * i, y_m=y0 + 0.05 * j) for i in range(4) for j in range(40)]
     seen: tuple[Point, ...] = ()
     points_by_tick = []
     for _ in range(240):
@@ -289,26 +293,65 @@ def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
             seen = tuple(sorted(set(seen) | set(rng.sample(wall, 12))))
         points_by_tick.append(seen)
     with_index, without = _drive(True, points_by_tick), _drive(False, points_by_tick)
-    assert with_index == without
+    # As over the bus: every tick's points are new objects (view() sorts them into a new tuple).
+    decoded = _drive(True, [copies(points) for points in points_by_tick])
+    assert with_index == without == decoded
     assert [s.shape for s in with_index] == [s.shape for s in without]
     assert len({s.mode for s in with_index}) > 2  # it did avoid something
+    reused = sum(a.index is b.index for a, b in pairwise(decoded))
+    if y0 == -1.01:  # no zero: equal points are reused, and most ticks keep their index
+        assert reused > 100
 
 
-def test_the_index_is_reused_while_the_points_are_the_same_object() -> None:
-    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.2))
+def copies(points: tuple[Point, ...]) -> tuple[Point, ...]:
+    """Equal points in new objects, as every perception decoded from the bus brings them."""
+    return tuple(Point(x_m=p.x_m, y_m=p.y_m) for p in points)
+
+
+def stepped(state: FormationState, points: tuple[Point, ...]) -> FormationState:
     left, right = pushers_at(0.0, 0.0)
-    state = initial_formation_state(left, right)
-    perception = view(Point(x_m=20.0, y_m=0.0), *points)
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)  # STOP -> resume
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
+    perception = PerceptionView(Point(x_m=20.0, y_m=0.0), 0.0, 0.0, points)
+    return formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
+
+
+def test_the_index_is_reused_while_the_points_are_equal() -> None:
+    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.2))
+    state = stepped(initial_formation_state(*pushers_at(0.0, 0.0)), points)  # STOP -> resume
+    state = stepped(state, points)
     first = state.index
     assert isinstance(first, PointIndex)
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
-    assert state.index is first
-    state = formation_step(
-        state, left, right, view(Point(x_m=20.0, y_m=0.0), *points), PARAMS, ROBOT, BOX
-    )
-    assert state.index is not first  # an equal tuple but another object: indexed afresh
+    assert stepped(state, points).index is first  # the same tuple
+    state = stepped(state, copies(points))
+    assert state.index is first  # an equal tuple, decoded anew: the same index
+    moved = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.25))
+    state = stepped(state, moved)
+    assert state.index is not first and state.index is not None
+    assert state.index.points is moved and state.index.by_x == moved
+
+
+def test_the_index_is_never_reused_across_signed_zeros() -> None:
+    positive = (Point(x_m=5.0, y_m=0.0), Point(x_m=5.0, y_m=0.2))
+    negative = (Point(x_m=5.0, y_m=-0.0), Point(x_m=5.0, y_m=0.2))  # == positive, other bits
+    state = stepped(initial_formation_state(*pushers_at(0.0, 0.0)), positive)
+    state = stepped(state, positive)
+    first = state.index
+    assert first is not None and positive == negative
+    state = stepped(state, negative)
+    assert state.index is not first and state.index is not None
+    assert [math.copysign(1.0, p.y_m) for p in state.index.by_x] == [-1.0, 1.0]
+    assert stepped(state, copies(negative)).index is not state.index  # a zero: by identity only
+    nothing: frozenset[Point] = frozenset()
+    index = index_points(negative, nothing, 2.0)
+    assert index.serves(negative, nothing, 2.0) and not index.serves(positive, nothing, 2.0)
+
+
+def test_the_index_is_rebuilt_when_the_handled_set_or_the_link_changes() -> None:
+    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=6.0, y_m=0.2))
+    handled = frozenset(points[:1])
+    index = index_points(points, handled, 2.0)
+    assert index.serves(copies(points), handled, 2.0)
+    assert not index.serves(copies(points), frozenset(copies(points[:1])), 2.0)  # by identity
+    assert not index.serves(copies(points), handled, 2.5)
 
 
 @settings(max_examples=50)
