@@ -3,8 +3,8 @@
 A lockstep run of the scenario is recorded once (``pushwatch run --record``); then each agent
 node (pushwatch/nodes) is rebuilt on a bus that only hands it, in log order, the recorded
 payloads of the keys it subscribes to, and what it publishes is dropped. So the figure is the
-agent's whole work per tick, zenoh apart: decoding (with validation), the shell's conversions
-and caches, the strategy's tick function, encoding what it says. Beside it, in the same run,
+agent's whole work per tick, zenoh apart: decoding (with validation), the shell's buffers
+and readiness, the strategy's tick function, encoding what it says. Beside it, in the same run,
 the strategy alone: the same tick function called on the very inputs the node gave it, one
 after the other with the memory carried on, which is what the one-process harness pays.
 

@@ -73,7 +73,7 @@ class PointIndex:
         """Whether this index was made from these inputs (see the module docstring)."""
         if handled is not self.handled or link_m != self.link_m:
             return False
-        # Tuples compare element by element in C, and so do Structs: a few µs per hundred points.
+        # Tuples compare element by element in C, and so do Structs: about 0.1 µs a point.
         return points is self.points or (self.equal_is_same and points == self.points)
 
     def clusters(self) -> tuple[Cluster, ...]:
