@@ -16,7 +16,9 @@ from bus_schemas.messages import Pose2
 # A planar pose in the world frame, theta the heading: the contract's own type, so the poses the
 # simulator measures reach the strategy as they arrive, with no copy in between. Point (a point in
 # some frame: the function using it says which) is the contract's too, for the same reason: the
-# watcher's map points go on the bus and reach the pushers' strategy as decoded.
+# watcher's map points go on the bus and reach the pushers' strategy as decoded. A Point's hash
+# depends on its type's address, so it differs from process to process: no result may depend on
+# the order in which a set of Points iterates (membership, any(), or sort it first).
 Pose = Pose2
 
 
