@@ -48,7 +48,11 @@ class Message(Struct, frozen=True, kw_only=True):
     header: Header
 
 
-class Point(Struct, frozen=True, kw_only=True):
+class Point(Struct, frozen=True, kw_only=True, order=True):
+    """A planar point. Also the strategy's point (agents.strategy.geometry): the perception's
+    obstacle points go from the wire to the strategy as decoded. ``order``: points sort like
+    (x_m, y_m) tuples, by x then y, as the strategy's sorted point sequences need."""
+
     x_m: Metres
     y_m: Metres
 
@@ -115,7 +119,8 @@ class Perception(Message, frozen=True, kw_only=True):
     destination: Point
     destination_vx_mps: Speed
     destination_vy_mps: Speed
-    obstacle_points: Annotated[list[Point], Meta(max_length=MAX_POINTS)]
+    # A tuple (on the wire an array, as a list is): decoded, it is what the strategy takes.
+    obstacle_points: Annotated[tuple[Point, ...], Meta(max_length=MAX_POINTS)]
     map_resolution_m: Range
 
 

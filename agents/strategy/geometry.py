@@ -10,18 +10,16 @@ import math
 from typing import NamedTuple
 
 from bus_schemas.geometry import wrap_angle
+from bus_schemas.messages import Point as Point  # re-exported: the strategy's point
 from bus_schemas.messages import Pose2
 
 # A planar pose in the world frame, theta the heading: the contract's own type, so the poses the
-# simulator measures reach the strategy as they arrive, with no copy in between.
+# simulator measures reach the strategy as they arrive, with no copy in between. Point (a point in
+# some frame: the function using it says which) is the contract's too, for the same reason: the
+# watcher's map points go on the bus and reach the pushers' strategy as decoded. A Point's hash
+# depends on its type's address, so it differs from process to process: no result may depend on
+# the order in which a set of Points iterates (membership, any(), or sort it first).
 Pose = Pose2
-
-
-class Point(NamedTuple):
-    """A point in some frame (the function using it says which)."""
-
-    x_m: float
-    y_m: float
 
 
 def distance(a: Point | Pose, b: Point | Pose) -> float:
@@ -32,7 +30,7 @@ def to_local(frame: Pose, p: Point) -> Point:
     """World point -> coordinates in ``frame`` (x ahead, y left)."""
     dx, dy = p.x_m - frame.x_m, p.y_m - frame.y_m
     c, s = math.cos(frame.theta_rad), math.sin(frame.theta_rad)
-    return Point(c * dx + s * dy, -s * dx + c * dy)
+    return Point(x_m=c * dx + s * dy, y_m=-s * dx + c * dy)
 
 
 class Frame(NamedTuple):
@@ -51,13 +49,13 @@ class Frame(NamedTuple):
     def local(self, p: Point) -> Point:
         dx, dy = p.x_m - self.x_m, p.y_m - self.y_m
         c, s = self.cos, self.sin
-        return Point(c * dx + s * dy, -s * dx + c * dy)
+        return Point(x_m=c * dx + s * dy, y_m=-s * dx + c * dy)
 
 
 def to_world(frame: Pose, p: Point) -> Point:
     """Coordinates in ``frame`` -> world point."""
     c, s = math.cos(frame.theta_rad), math.sin(frame.theta_rad)
-    return Point(frame.x_m + c * p.x_m - s * p.y_m, frame.y_m + s * p.x_m + c * p.y_m)
+    return Point(x_m=frame.x_m + c * p.x_m - s * p.y_m, y_m=frame.y_m + s * p.x_m + c * p.y_m)
 
 
 def circular_mean(a_rad: float, b_rad: float) -> float:
@@ -87,4 +85,4 @@ def virtual_robot(left: Pose, right: Pose) -> Pose:
 
 def left_normal(theta_rad: float) -> Point:
     """Unit vector 90° counter-clockwise of a heading."""
-    return Point(-math.sin(theta_rad), math.cos(theta_rad))
+    return Point(x_m=-math.sin(theta_rad), y_m=math.cos(theta_rad))

@@ -11,7 +11,9 @@ import math
 import random
 from dataclasses import replace
 from functools import lru_cache
+from itertools import pairwise
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -30,6 +32,7 @@ from agents.strategy.formation import (
 from agents.strategy.geometry import Frame, Point, Pose, distance, to_local
 from agents.strategy.mapping import (
     ObstacleMap,
+    PerceptionView,
     cell_centre,
     empty_map,
     map_points,
@@ -60,8 +63,9 @@ def same_bits(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
 def test_frame_local_is_to_local_bit_for_bit(
     x: float, y: float, theta: float, px: float, py: float
 ) -> None:
-    pose, p = mk_pose(x, y, theta), Point(px, py)
-    assert same_bits(Frame.of(pose).local(p), to_local(pose, p))
+    pose, p = mk_pose(x, y, theta), Point(x_m=px, y_m=py)
+    a, b = Frame.of(pose).local(p), to_local(pose, p)
+    assert same_bits((a.x_m, a.y_m), (b.x_m, b.y_m))
 
 
 # ---------------------------------------------------------------------- the map
@@ -172,7 +176,10 @@ def test_clusters_equal_the_reference_on_random_point_sets() -> None:
         n = rng.choice([0, 1, 7, 40, 200, 900])
         spread = rng.choice([1.0, 5.0, 30.0])
         points = tuple(
-            Point(round(rng.uniform(-spread, spread), 2), round(rng.uniform(-spread, spread), 2))
+            Point(
+                x_m=round(rng.uniform(-spread, spread), 2),
+                y_m=round(rng.uniform(-spread, spread), 2),
+            )
             for _ in range(n)
         )
         link = rng.choice([0.0, 0.3, 1.0, 2.0, 2.6])
@@ -187,7 +194,9 @@ def test_clusters_equal_the_reference_on_random_point_sets() -> None:
 
 def random_points(rng: random.Random, n: int, spread: float) -> tuple[Point, ...]:
     return tuple(
-        Point(round(rng.uniform(-spread, spread), 3), round(rng.uniform(-spread, spread), 3))
+        Point(
+            x_m=round(rng.uniform(-spread, spread), 3), y_m=round(rng.uniform(-spread, spread), 3)
+        )
         for _ in range(n)
     )
 
@@ -196,7 +205,7 @@ def test_near_keeps_every_point_of_the_annulus_in_order() -> None:
     rng = random.Random(2)
     for _ in range(400):
         points = tuple(sorted(random_points(rng, rng.choice([0, 5, 60]), 6.0)))
-        centre = Point(rng.uniform(-6, 6), rng.uniform(-6, 6))
+        centre = Point(x_m=rng.uniform(-6, 6), y_m=rng.uniform(-6, 6))
         outer, inner = rng.uniform(0.0, 5.0), rng.choice([0.0, rng.uniform(0.0, 3.0)])
         found = near(points, centre, outer, inner)
         exact = [p for p in points if inner <= distance(p, centre) <= outer]
@@ -252,7 +261,7 @@ def test_every_point_that_fires_is_a_may_fire_candidate() -> None:
 
 
 def _scene_of(state: FormationState, left: Pose, right: Pose, points: tuple[Point, ...]) -> _Scene:
-    perception = view(Point(30.0, 0.0), *points)
+    perception = view(Point(x_m=30.0, y_m=0.0), *points)
     assert perception.destination is not None
     return _scene(state, left, right, perception, perception.destination, PARAMS, ROBOT, BOX)
 
@@ -265,7 +274,7 @@ def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[Fo
     for k, points in enumerate(points_by_tick):
         left, right = pushers_at(0.05 * k, 0.002 * k, 0.001 * k)
         state = formation_step(
-            state, left, right, view(Point(25.0, 0.5), *points), PARAMS, ROBOT, BOX
+            state, left, right, view(Point(x_m=25.0, y_m=0.5), *points), PARAMS, ROBOT, BOX
         )
         states.append(state)
         if not keep_index:
@@ -273,9 +282,10 @@ def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[Fo
     return states
 
 
-def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
+@pytest.mark.parametrize("y0", [-1.0, -1.01])  # the wall has points with y = 0.0, or none
+def test_formation_steps_are_the_same_with_and_without_the_index(y0: float) -> None:
     rng = random.Random(8)
-    wall = [Point(6.0 + 0.05 * i, -1.0 + 0.05 * j) for i in range(4) for j in range(40)]
+    wall = [Point(x_m=6.0 + 0.05 * i, y_m=y0 + 0.05 * j) for i in range(4) for j in range(40)]
     seen: tuple[Point, ...] = ()
     points_by_tick = []
     for _ in range(240):
@@ -283,24 +293,65 @@ def test_formation_steps_are_the_same_with_and_without_the_index() -> None:
             seen = tuple(sorted(set(seen) | set(rng.sample(wall, 12))))
         points_by_tick.append(seen)
     with_index, without = _drive(True, points_by_tick), _drive(False, points_by_tick)
-    assert with_index == without
+    # As over the bus: every tick's points are new objects (view() sorts them into a new tuple).
+    decoded = _drive(True, [copies(points) for points in points_by_tick])
+    assert with_index == without == decoded
     assert [s.shape for s in with_index] == [s.shape for s in without]
     assert len({s.mode for s in with_index}) > 2  # it did avoid something
+    reused = sum(a.index is b.index for a, b in pairwise(decoded))
+    if y0 == -1.01:  # no zero: equal points are reused, and most ticks keep their index
+        assert reused > 100
 
 
-def test_the_index_is_reused_while_the_points_are_the_same_object() -> None:
-    points = (Point(5.0, 0.1), Point(5.0, 0.2))
+def copies(points: tuple[Point, ...]) -> tuple[Point, ...]:
+    """Equal points in new objects, as every perception decoded from the bus brings them."""
+    return tuple(Point(x_m=p.x_m, y_m=p.y_m) for p in points)
+
+
+def stepped(state: FormationState, points: tuple[Point, ...]) -> FormationState:
     left, right = pushers_at(0.0, 0.0)
-    state = initial_formation_state(left, right)
-    perception = view(Point(20.0, 0.0), *points)
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)  # STOP -> resume
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
+    perception = PerceptionView(Point(x_m=20.0, y_m=0.0), 0.0, 0.0, points)
+    return formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
+
+
+def test_the_index_is_reused_while_the_points_are_equal() -> None:
+    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.2))
+    state = stepped(initial_formation_state(*pushers_at(0.0, 0.0)), points)  # STOP -> resume
+    state = stepped(state, points)
     first = state.index
     assert isinstance(first, PointIndex)
-    state = formation_step(state, left, right, perception, PARAMS, ROBOT, BOX)
-    assert state.index is first
-    state = formation_step(state, left, right, view(Point(20.0, 0.0), *points), PARAMS, ROBOT, BOX)
-    assert state.index is not first  # an equal tuple but another object: indexed afresh
+    assert stepped(state, points).index is first  # the same tuple
+    state = stepped(state, copies(points))
+    assert state.index is first  # an equal tuple, decoded anew: the same index
+    moved = (Point(x_m=5.0, y_m=0.1), Point(x_m=5.0, y_m=0.25))
+    state = stepped(state, moved)
+    assert state.index is not first and state.index is not None
+    assert state.index.points is moved and state.index.by_x == moved
+
+
+def test_the_index_is_never_reused_across_signed_zeros() -> None:
+    positive = (Point(x_m=5.0, y_m=0.0), Point(x_m=5.0, y_m=0.2))
+    negative = (Point(x_m=5.0, y_m=-0.0), Point(x_m=5.0, y_m=0.2))  # == positive, other bits
+    state = stepped(initial_formation_state(*pushers_at(0.0, 0.0)), positive)
+    state = stepped(state, positive)
+    first = state.index
+    assert first is not None and positive == negative
+    state = stepped(state, negative)
+    assert state.index is not first and state.index is not None
+    assert [math.copysign(1.0, p.y_m) for p in state.index.by_x] == [-1.0, 1.0]
+    assert stepped(state, copies(negative)).index is not state.index  # a zero: by identity only
+    nothing: frozenset[Point] = frozenset()
+    index = index_points(negative, nothing, 2.0)
+    assert index.serves(negative, nothing, 2.0) and not index.serves(positive, nothing, 2.0)
+
+
+def test_the_index_is_rebuilt_when_the_handled_set_or_the_link_changes() -> None:
+    points = (Point(x_m=5.0, y_m=0.1), Point(x_m=6.0, y_m=0.2))
+    handled = frozenset(points[:1])
+    index = index_points(points, handled, 2.0)
+    assert index.serves(copies(points), handled, 2.0)
+    assert not index.serves(copies(points), frozenset(copies(points[:1])), 2.0)  # by identity
+    assert not index.serves(copies(points), handled, 2.5)
 
 
 @settings(max_examples=50)
