@@ -185,7 +185,7 @@ def _perception(header: m.Header, points: list[tuple[float, float]]) -> m.Percep
         destination=m.Point(x_m=5.75, y_m=0.0),
         destination_vx_mps=0.0,
         destination_vy_mps=0.0,
-        obstacle_points=[m.Point(x_m=x, y_m=y) for x, y in points],
+        obstacle_points=tuple(m.Point(x_m=x, y_m=y) for x, y in points),
         map_resolution_m=0.05,
     )
 

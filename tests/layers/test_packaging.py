@@ -9,6 +9,7 @@ file of deploy/, byte for byte, and the wheel must carry the LICENSE.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -43,9 +44,17 @@ def test_in_a_checkout_the_assets_are_the_deploy_folder() -> None:
 
 
 def test_a_wheel_carries_the_licence_and_deploy_init_gives_every_asset(tmp_path: Path) -> None:
+    source = tmp_path / "source"  # setuptools leaves build/ beside the sources: not in ours
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        (source / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, source / name)
+    for folder in ("agents", "bus_schemas", "sim", "pushwatch", "deploy"):
+        shutil.copytree(
+            REPO / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__")
+        )
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(tmp_path), "."],
-        cwd=REPO, check=True, capture_output=True, timeout=600,
+        cwd=source, check=True, capture_output=True, timeout=600,
     )  # fmt: skip
     (wheel,) = tmp_path.glob("pushwatch-*.whl")
     with zipfile.ZipFile(wheel) as archive:
