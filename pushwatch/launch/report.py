@@ -77,6 +77,11 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     recording_error: str | None = None
     # Every process that ended unplanned, in order, and whether it was started again.
     unplanned_exits: list[UnplannedExit] = msgspec.field(default_factory=list)
+    # The simulator's safety figures beside the collisions (sim/metrics.py): the box's smallest
+    # gap to any obstacle over the run (None without obstacles or without a verdict), and the
+    # longest distance a pusher drove while away from the box.
+    min_clearance_m: float | None = None
+    max_drive_without_box_m: float | None = None
 
 
 _encoder = msgspec.json.Encoder()
