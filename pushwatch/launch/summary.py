@@ -88,9 +88,10 @@ def _safety(r: RunReport) -> str:
         _count(r.obstacle_collisions, "obstacle collision"),
         _count(r.wheel_limit_violations, "wheel-limit violation"),
     ]
-    clearance = getattr(r, "min_clearance_m", None)
-    if isinstance(clearance, float):
-        parts.append(f"closest to an obstacle {clearance * 100:.1f} cm")
+    if r.min_clearance_m is not None:
+        parts.append(f"box at least {r.min_clearance_m * 100:.1f} cm from any obstacle")
+    if r.max_drive_without_box_m:
+        parts.append(f"a pusher drove {r.max_drive_without_box_m:.2f} m without the box")
     return ", ".join(parts)
 
 

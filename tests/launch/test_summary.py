@@ -20,6 +20,7 @@ def report(**fields: object) -> RunReport:
         real_time_factor=91.2, stepping_s=0.49, startup_s=0.40,
         cpu_s={"sim": 0.8, "watcher": 0.3}, peak_rss_mb={"sim": 88.0, "watcher": 71.0},
         rejected_messages={"sim": 0, "watcher": 2}, recording="runs/x.mcap",
+        min_clearance_m=0.234, max_drive_without_box_m=0.0,
     )  # fmt: skip
     base.update(fields)
     return RunReport(**base)  # type: ignore[arg-type]
@@ -39,7 +40,8 @@ def test_a_delivered_run_reads_as_grouped_facts_in_human_units() -> None:
     assert labels == ["outcome", "formation", "safety", "speed", "recording", "process"]
     assert "mean 0.9 mm, max 3.7 mm" in text
     assert "45.0 s simulated in 450 ticks, 0.98 m from the truck, repeatable" in text
-    assert "0 obstacle collisions, 0 wheel-limit violations" in text
+    assert "0 obstacle collisions, 0 wheel-limit violations, box at least 23.4 cm" in text
+    assert "without the box" not in text
     assert "1.05 s wall (start-up 0.40 s, stepping 0.49 s), 91× real time" in text
     assert re.search(r"watcher\s+0\.30\s+71\s+2", text)
     assert "_m " not in text and "mean_deviation" not in text  # no JSON keys
