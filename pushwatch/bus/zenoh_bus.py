@@ -57,6 +57,18 @@ class BusConfig:
 RECONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 200, "period_increase_factor": 2}
 
 
+# Zenoh's shared memory, off. By default (1.10: `transport/shared_memory`, enabled, "lazy",
+# `transport_optimization` for messages >= 3072 bytes) the first put of 3 KB or more makes the
+# publishing process create a 16 MiB pool in /dev/shm, and every process on the host that
+# receives from it maps it whole, plus a 1.25 MiB segment of Zenoh's own: measured, +19 MB of
+# RSS in every process of a run at the moment the watcher's perception first grew past 3 KB
+# (+35 MB in the two routers, which map two pools), and a few MB of private memory besides.
+# Our messages are a few KB (the largest, the perception, ~3 KB): a copy over loopback costs
+# nothing worth 16 MiB a publisher. `benchmarks/bench_soak.py` shows the jump with it on.
+# A config file decides for itself (Zenoh's default is on).
+SHARED_MEMORY = False
+
+
 def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
     settings: dict[str, object] = {}
     if cfg.config_file:
@@ -70,6 +82,7 @@ def _zenoh_config(cfg: BusConfig) -> zenoh.Config:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(cfg.mode))
         settings["connect/retry"] = RECONNECT_RETRY
+        settings["transport/shared_memory/enabled"] = SHARED_MEMORY
     settings["scouting/multicast/enabled"] = cfg.multicast_scouting
     if cfg.mode == "router" and not cfg.multicast_scouting:
         # A router waits scouting/delay (500 ms by default) for scouting before open returns;

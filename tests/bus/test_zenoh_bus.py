@@ -211,3 +211,48 @@ def test_nodes_sharing_a_session_talk_and_a_closed_one_is_as_silent_as_a_killed_
     assert heard_by_a == [b"before"]
     assert heard_by_b == [b"before", b"after"]  # a bus hears its own session's puts too
     assert [alive for _, alive in seen] == [True, False]
+
+
+# Two clients of a router, in a fresh interpreter (Zenoh's shared-memory state is per process):
+# 4 KB puts, past Zenoh's 3 KB threshold for moving a message into shared memory. It prints how
+# many arrived and the /dev/shm segments the process has mapped.
+_LARGE_PUTS = """
+import asyncio, sys
+from pushwatch.bus.zenoh_bus import BusConfig, open_bus, open_router
+endpoint, key = sys.argv[1], sys.argv[2]
+async def main():
+    loop = asyncio.get_running_loop()
+    got = []
+    with open_router([endpoint]):
+        cfg = BusConfig(connect=(endpoint,))
+        with open_bus(cfg, loop) as a, open_bus(cfg, loop) as b:
+            b.subscribe(key, lambda _k, p: got.append(p))
+            await asyncio.sleep(0.3)
+            for _ in range(5):
+                a.put(key, b"x" * 4096)
+                await asyncio.sleep(0.05)
+            for _ in range(100):
+                if len(got) == 5:
+                    break
+                await asyncio.sleep(0.02)
+            with open("/proc/self/maps") as maps:
+                shm = {line.split()[-1] for line in maps if line.rstrip().endswith(".zenoh")}
+            print(len(got), sorted(shm))
+asyncio.run(main())
+"""
+
+
+def test_large_messages_do_not_map_zenoh_shared_memory(endpoint: str, run_id: str) -> None:
+    """With Zenoh's default, the first put of 3 KB or more makes a 16 MiB pool in /dev/shm that
+    every receiving process on the host maps (+19 MB of RSS each, bench_soak). Ours is off."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _LARGE_PUTS, endpoint, f"pushwatch/{run_id}/big"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    assert out.stdout.split() == ["5", "[]"]
