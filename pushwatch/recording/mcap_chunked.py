@@ -98,8 +98,14 @@ class _Slot:
 
 
 def _record_bytes(record: Any) -> bytes:
+    return _records_bytes([record])
+
+
+def _records_bytes(records: Sequence[Any]) -> bytes:
+    """The records, encoded one after the other (as a file holds them)."""
     builder = RecordBuilder()
-    record.write(builder)
+    for record in records:
+        record.write(builder)
     data: bytes = builder.end()  # type: ignore[no-untyped-call]
     return data
 
@@ -120,7 +126,12 @@ class _ChunkedWriter:
         self._slots: list[_Slot] = []
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
+        # The summary's chunk indexes, encoded as each chunk closes: the file needs one per
+        # chunk for its whole life (two a second when recording a run), and as ChunkIndex
+        # objects, each with a dict of per-channel offsets, they held ~1.3 KB a chunk (+0.17
+        # MB/min of Python heap in a realtime run, benchmarks/bench_soak.py); encoded, ~0.3 KB.
+        self._chunk_index_records = bytearray()
+        self._chunk_count = 0
         self._metadata_indexes: list[MetadataIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._channel_counts: dict[int, int] = {}
@@ -257,7 +268,7 @@ class _ChunkedWriter:
             self._message_count += count
             slot.index = array("Q")
         index_bytes = b"".join(index_parts)
-        self._chunk_indexes.append(
+        self._chunk_index_records += _record_bytes(
             ChunkIndex(
                 message_start_time=start_ns,
                 message_end_time=end_ns,
@@ -270,7 +281,8 @@ class _ChunkedWriter:
                 uncompressed_size=chunk.uncompressed_size,
             )
         )
-        first_chunk = len(self._chunk_indexes) == 1
+        self._chunk_count += 1
+        first_chunk = self._chunk_count == 1
         self._start_ns = start_ns if first_chunk else min(self._start_ns, start_ns)
         self._end_ns = max(self._end_ns, end_ns)
         self._buf = bytearray()
@@ -319,39 +331,37 @@ class _ChunkedWriter:
             attachment_count=len(self._attachment_indexes),
             channel_count=len(self._channels),
             channel_message_counts=dict(self._channel_counts),
-            chunk_count=len(self._chunk_indexes),
+            chunk_count=self._chunk_count,
             message_count=self._message_count,
             metadata_count=len(self._metadata_indexes),
             message_start_time=self._start_ns,
             message_end_time=self._end_ns,
             schema_count=len(self._schemas),
         )
-        groups: list[tuple[Opcode, Sequence[Any]]] = [
-            (Opcode.SCHEMA, self._schemas),
-            (Opcode.CHANNEL, self._channels),
-            (Opcode.STATISTICS, [statistics]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        groups: list[tuple[Opcode, bytes]] = [
+            (Opcode.SCHEMA, _records_bytes(self._schemas)),
+            (Opcode.CHANNEL, _records_bytes(self._channels)),
+            (Opcode.STATISTICS, _record_bytes(statistics)),
+            (Opcode.CHUNK_INDEX, bytes(self._chunk_index_records)),
+            (Opcode.ATTACHMENT_INDEX, _records_bytes(self._attachment_indexes)),
+            (Opcode.METADATA_INDEX, _records_bytes(self._metadata_indexes)),
         ]
-        builder = RecordBuilder()
+        parts: list[bytes] = []
         offsets: list[SummaryOffset] = []
-        for opcode, records in groups:
-            group_start = builder.count
-            for record in records:
-                record.write(builder)
+        length = 0
+        for opcode, group in groups:
             offsets.append(
                 SummaryOffset(
                     group_opcode=opcode,
-                    group_start=summary_start + group_start,
-                    group_length=builder.count - group_start,
+                    group_start=summary_start + length,
+                    group_length=len(group),
                 )
             )
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            offset.write(builder)
-        data: bytes = builder.end()  # type: ignore[no-untyped-call]
-        return data, summary_offset_start
+            parts.append(group)
+            length += len(group)
+        summary_offset_start = summary_start + length
+        parts.append(_records_bytes(offsets))
+        return b"".join(parts), summary_offset_start
 
     @property
     def message_count(self) -> int:
