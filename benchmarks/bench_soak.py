@@ -23,8 +23,9 @@ largest rise between two samples, and when. Options for finding out *what* grows
   ([heap], an anonymous glibc arena, a /dev/shm segment, a library);
 * ``--explain-jumps MB``: the same, between two samples, for every rise of at least MB;
 * ``--tracemalloc``: every Python process traces its heap (benchmarks/soak_trace) and the
-  Python lines whose allocations grew most from warm-up to the end are printed; RSS growth
-  beyond the traced growth is native.
+  Python lines whose allocations grew most from warm-up to the end are printed. Tracing
+  allocates for every block, on the allocating thread (Zenoh's too), so RSS figures of a traced
+  run are inflated: take the slopes from a run without it.
 
 Not part of CI: it takes as long as it is told to.
 
