@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 import msgspec
 
 from bus_schemas import messages as m
+from bus_schemas.keys import relative_key
 
 T = TypeVar("T", bound=m.Struct)
 
@@ -130,7 +131,17 @@ def type_for_key(key: str) -> type[m.Message] | None:
     chunks = key.split("/")
     if len(chunks) < 3 or chunks[0] != "pushwatch":
         return None
-    rest = tuple(chunks[2:])
+    return _type_for_chunks(tuple(chunks[2:]))
+
+
+def type_for_topic(topic: str) -> type[m.Message] | None:
+    """The message type of a recorded topic, in either form (``/sim/clock`` or an older file's
+    ``pushwatch/<run>/sim/clock``, see :func:`bus_schemas.keys.relative_key`), or None."""
+    rel = relative_key(topic)
+    return None if rel is None else _type_for_chunks(tuple(rel.split("/")))
+
+
+def _type_for_chunks(rest: tuple[str, ...]) -> type[m.Message] | None:
     for pattern, kind in _BY_SUFFIX.items():
         if len(pattern) == len(rest) and all(
             p in ("*", c) for p, c in zip(pattern, rest, strict=True)

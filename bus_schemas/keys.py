@@ -109,6 +109,57 @@ class RunKeys:
         return f"{self.prefix}/**"
 
 
+# --- topics: a run's keys as recordings and the live view name them
+# A recording or a Foxglove view names a bus key by the key relative to its run's prefix, with
+# a leading slash as ROS and Foxglove topics have: ``pushwatch/<run-id>/sim/clock`` is
+# ``/sim/clock``. So one layout fits every run; the run id is in the recording's metadata.
+# Files written before (topic = the whole key) are told apart by their form: they do not begin
+# with a slash. Topics under ``/foxglove/`` are derived channels (the 3D scene), never bus keys,
+# so ``foxglove`` is not a first chunk any key under a run prefix may use.
+DERIVED_ROOT = "foxglove"
+
+
+def topic_of(key: str) -> str:
+    """The run-independent topic of a bus key: ``pushwatch/r1/agent/pusher_l/cmd`` →
+    ``/agent/pusher_l/cmd``. Anything else (a derived channel's topic, a foreign key) is its
+    own topic."""
+    chunks = key.split("/", 2)
+    if len(chunks) == 3 and chunks[0] == ROOT and chunks[1] and chunks[2]:
+        return "/" + chunks[2]
+    return key
+
+
+def relative_key(topic: str) -> str | None:
+    """The key relative to the run's prefix that a recorded topic stands for, in either form
+    (``/sim/clock`` or, in older files, ``pushwatch/<run-id>/sim/clock``): ``sim/clock``. None
+    for a derived channel (``/foxglove/…``) or a topic that is no bus key."""
+    if topic.startswith("/"):
+        rest = topic[1:]
+        if not rest or rest.split("/", 1)[0] == DERIVED_ROOT:
+            return None
+        return rest
+    chunks = topic.split("/", 2)
+    if len(chunks) == 3 and chunks[0] == ROOT and chunks[1] and chunks[2]:
+        return chunks[2]
+    return None
+
+
+def run_id_in_topic(topic: str) -> str | None:
+    """The run id an older file's topic carries (``pushwatch/<run-id>/…``); None for a
+    run-independent topic."""
+    chunks = topic.split("/", 2)
+    if len(chunks) == 3 and chunks[0] == ROOT and chunks[1] and chunks[2]:
+        return chunks[1]
+    return None
+
+
+def key_of(topic: str, run_id: str) -> str | None:
+    """The bus key of a recorded topic (either form) under run ``run_id``:
+    ``key_of("/sim/clock", "r2") == "pushwatch/r2/sim/clock"``. None for a derived channel."""
+    rel = relative_key(topic)
+    return None if rel is None else f"{ROOT}/{check_chunk(run_id)}/{rel}"
+
+
 def sender_of(key_rel: str) -> str | None:
     """Who publishes on a key (relative to the run's prefix), or None for a key of anyone.
 

@@ -2,7 +2,8 @@
 
 Writes into ``out_dir`` (default ``<recording stem>_analysis/`` beside the file): the four
 figures, ``run.gif`` (unless ``animate`` is false), ``analysis.json`` (the figures as printed
-with ``--json``) and ``foxglove-layout.json`` (a Foxglove layout with this run's topics).
+with ``--json``) and ``foxglove-layout.json`` (the Foxglove layout for this run's robots: for
+the shipped robots the same for every run, ``deploy/foxglove/pushwatch-layout.json``).
 
 Exit codes: 0 the recording says the run succeeded (its RunSummary, else the recomputed
 verdict), 1 it failed, 2 the input cannot be read or the output cannot be written (one line on
@@ -69,9 +70,7 @@ def _write_outputs(
     figures = write_figures(timeline, metrics, directory)
     figures_s = time.perf_counter() - started
     layout = directory / LAYOUT_NAME
-    layout.write_text(
-        json.dumps(foxglove_layout(timeline.run_id, robots=timeline.robots), indent=2)
-    )
+    layout.write_text(json.dumps(foxglove_layout(robots=timeline.robots), indent=2))
     out: dict[str, Any] = {
         "out_dir": str(directory),
         "figures": [str(p) for p in figures],

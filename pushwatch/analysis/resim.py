@@ -24,6 +24,7 @@ from bus_schemas.keys import ROBOTS
 from bus_schemas.scenario import Scenario, ScenarioError, load, loads
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
+from pushwatch.recording.topics import read_run_topics
 from sim.world import World
 
 
@@ -56,8 +57,9 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
     seed = int(meta.get("run", {}).get("seed", "0"))
     truths: dict[int, m.GroundTruth] = {}
     commands: dict[tuple[str, int], m.WheelCommand] = {}
-    for msg in iter_messages(path):
-        kind = codec.type_for_key(msg.topic)
+    run = read_run_topics(path)  # the run's bus channels, in either topic form
+    for msg in iter_messages(path, keys=list(run.keys)):
+        kind = codec.type_for_topic(msg.topic)
         if kind is m.GroundTruth:
             truth = codec.decode(m.GroundTruth, msg.payload)
             truths[truth.header.tick] = truth

@@ -30,6 +30,7 @@ from pushwatch.recording.mcap_reader import (
     read_channels,
     read_metadata,
 )
+from pushwatch.recording.topics import RunTopics, run_topics
 
 __all__ = [
     "AnalysisError",
@@ -180,20 +181,12 @@ class Timeline:
 # ------------------------------------------------------------------------------------ loading
 
 
-def _run_prefix(topics: Sequence[str], metadata: dict[str, dict[str, str]]) -> str:
-    """``pushwatch/<run-id>`` of the (single) run in the file."""
-    prefixes = sorted(
-        {"/".join(t.split("/")[:2]) for t in topics if codec.type_for_key(t) is not None}
-    )
-    wanted = metadata.get("run", {}).get("run_id")
-    if wanted is not None and f"pushwatch/{wanted}" in prefixes:
-        return f"pushwatch/{wanted}"
-    if not prefixes:
+def _run_topics(topics: Sequence[str], metadata: dict[str, dict[str, str]]) -> RunTopics:
+    """The (single) run in the file and its bus topics, in either topic form."""
+    found = run_topics(metadata, topics)
+    if not any(codec.type_for_topic(t) is not None for t in found.keys):
         raise AnalysisError("no pushwatch bus channels in the recording")
-    if len(prefixes) > 1:
-        runs = ", ".join(p.split("/", 1)[1] for p in prefixes)
-        raise AnalysisError(f"the recording holds several runs ({runs}); cannot tell which")
-    return prefixes[0]
+    return found
 
 
 class _Decoder:
@@ -313,13 +306,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     try:
         metadata = read_metadata(name)
         channels = read_channels(name)
-        topics = [c.topic for c in channels]
-        prefix = _run_prefix(topics, metadata)
-        wanted = [
-            t
-            for t in topics
-            if t.startswith(prefix + "/") and codec.type_for_key(t) in _WANTED_TYPES
-        ]
+        run = _run_topics([c.topic for c in channels], metadata)
+        wanted = [t for t in run.keys if codec.type_for_topic(t) in _WANTED_TYPES]
         decoder = _Decoder()
         truths: list[m.GroundTruth] = []
         cmds: dict[str, list[m.WheelCommand]] = defaultdict(list)
@@ -331,7 +319,7 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         clock: str | None = None
         period_ns = 0
         for msg in iter_messages(name, keys=wanted):
-            kind = codec.type_for_key(msg.topic)
+            kind = codec.type_for_topic(msg.topic)
             if kind is m.GroundTruth:
                 if (t := decoder.decode(m.GroundTruth, msg)) is not None:
                     truths.append(t)
@@ -380,7 +368,7 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     events.sort(key=lambda e: (e.stamp_ns, e.tick))
     return Timeline(
         path=name,
-        run_id=prefix.split("/", 1)[1],
+        run_id=run.run_id or "",
         metadata=metadata,
         world=world,
         truth=truth,

@@ -1,7 +1,10 @@
 """The recorder process: every message under the run's prefix, as received, into one MCAP file.
 
-``log_time`` is the receive time (wall clock, ns), ``publish_time`` the sender's header stamp
-(simulation time). Payloads are written byte for byte. Bursts are written on the bulk
+Topics are the keys relative to the run's prefix (``/sim/clock``: one Foxglove layout fits
+every run; the run id is in the metadata). ``log_time`` is on the simulation clock, laid on the
+wall clock at the run's start, so that a lockstep run plays at 1× simulated time; ``publish_time``
+is the wall time the recorder received the message (:mod:`pushwatch.recording.log_time` says
+how and why). Payloads are written byte for byte. Bursts are written on the bulk
 subscription's own thread, as soon as they are taken from Zenoh (no hop to the event loop);
 the writer is not thread-safe, so every use of it holds :attr:`Recorder.lock`.
 
@@ -44,11 +47,12 @@ import msgspec
 
 from bus_schemas.files import ConfigError
 from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW, RunKeys
-from bus_schemas.messages import Count
+from bus_schemas.messages import ClockTick, Count
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.recording.destination import DestinationError, check_destination
+from pushwatch.recording.log_time import TIME_METADATA, SimLogClock
 from pushwatch.recording.mcap_writer import RecordingWriter, WriterBroken
 from pushwatch.viz.scene import SceneStream, scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
@@ -92,14 +96,15 @@ class _Stamped(msgspec.Struct):
 
 _DECODE_STAMP = msgspec.json.Decoder(_Stamped).decode
 _DecodeError = msgspec.DecodeError
+_DECODE_CLOCK = msgspec.json.Decoder(ClockTick).decode
 
 
-def publish_time_ns(payload: bytes) -> int:
-    """The sender's stamp, or 0 for a payload that is not one of ours (still recorded as is)."""
+def header_stamp_ns(payload: bytes) -> int | None:
+    """The sender's stamp, or None for a payload that is not one of ours (still recorded)."""
     try:
         return _DECODE_STAMP(payload).header.stamp_ns
     except _DecodeError:
-        return 0
+        return None
 
 
 def software_metadata() -> dict[str, str]:
@@ -139,6 +144,13 @@ class Recorder:
     # The error that stopped the recording (a write the file refused), and its event.
     failure: BaseException | None = None
     failed: asyncio.Event = field(default_factory=asyncio.Event)
+    # Log time on the simulation clock. Its metadata record goes out as soon as its origin is
+    # known (so a killed recorder's file has it too), again if a clock tick tells the run's
+    # clock mode only later (a later record of the same name wins).
+    clock_key: str | None = None
+    clock_mode: str = ""  # "lockstep" / "realtime", from the run's metadata or a clock tick
+    log_clock: SimLogClock = field(default_factory=SimLogClock)
+    time_written: bool = False
 
     def on_batch(self, batch: list[tuple[str, bytes]]) -> None:
         """Record a burst as received now (any thread). The hot path: the stamp is decoded
@@ -152,22 +164,41 @@ class Recorder:
                     self._fail(err)
 
     def _write_batch(self, batch: list[tuple[str, bytes]]) -> None:
-        now = time.time_ns()
+        wall = time.time_ns()
         write = self.writer.write
         decode, decode_error = _DECODE_STAMP, _DecodeError
+        log_time = self.log_clock.log_time
         special = self._special_keys()
         for key, payload in batch:
             try:
-                stamp = decode(payload).header.stamp_ns
+                stamp: int | None = decode(payload).header.stamp_ns
             except decode_error:
-                stamp = 0
-            write(key, payload, log_time_ns=now, publish_time_ns=stamp)
+                stamp = None
+            now = log_time(stamp, wall)
+            write(key, payload, log_time_ns=now, publish_time_ns=wall)
             if key in special:
                 if self.scene is not None:
-                    self.write_scene(key, payload, now)
+                    self.write_scene(key, payload, now, wall)
                 if key == self.summary_key:
                     self._notify(self.summary_seen)
+                elif key == self.clock_key:
+                    self._learn_clock_mode(payload)
         self.received += len(batch)
+        if not self.time_written and self.log_clock.origin_ns is not None:
+            self._write_time()
+
+    def _learn_clock_mode(self, clock_tick: bytes) -> None:
+        try:
+            self.clock_mode = _DECODE_CLOCK(clock_tick).clock
+        except _DecodeError:
+            return  # not a clock tick after all: wait for one
+        if self.time_written:
+            self._write_time()
+
+    def _write_time(self) -> None:
+        """The log time's metadata record: its clock, its origin, the run's clock mode."""
+        self.writer.add_metadata(TIME_METADATA, self.log_clock.metadata(self.clock_mode))
+        self.time_written = True
 
     def _fail(self, err: BaseException) -> None:
         """Under the lock: nothing more is written (the writer refuses it anyway), and the loop
@@ -184,13 +215,17 @@ class Recorder:
             self.loop.call_soon_threadsafe(event.set)
 
     def _special_keys(self) -> frozenset[str]:
-        if self.scene is None:
-            return frozenset((self.summary_key,))
-        return self.scene.keys | {self.summary_key}
+        keys = {self.summary_key}
+        if self.clock_key is not None and not self.clock_mode:
+            keys.add(self.clock_key)
+        if self.scene is not None:
+            keys |= self.scene.keys
+        return frozenset(keys)
 
     # --- derived channel: /foxglove/scene (pushwatch/viz/scene.py), after GroundTruth
-    def write_scene(self, key: str, payload: bytes, now_ns: int) -> None:
-        """Write the SceneUpdates that ``key``/``payload`` completes, if any (same log time).
+    def write_scene(self, key: str, payload: bytes, now_ns: int, wall_ns: int) -> None:
+        """Write the SceneUpdates that ``key``/``payload`` completes, if any (same log time
+        ``now_ns`` and receive time ``wall_ns`` as the message that completed them).
 
         The view must never cost the recording: if building it fails, it is switched off. A
         write that fails is the recording's failure, not the view's: it is raised.
@@ -212,16 +247,22 @@ class Recorder:
             return
         for scene in scenes:
             self.writer.write(
-                scene_topic, scene.payload, log_time_ns=now_ns, publish_time_ns=scene.stamp_ns
+                scene_topic, scene.payload, log_time_ns=now_ns, publish_time_ns=wall_ns
             )
 
     async def close_idle_chunks(self) -> None:
+        """Every :data:`CHUNK_TIMER_S` of wall time, write out a chunk that was already open at
+        the last look: what a SIGKILL can cost stays under 2 × CHUNK_TIMER_S of wall time (or a
+        full chunk), however fast log time runs (a lockstep run's simulation clock at RTF 50
+        spans a chunk's second of log time in 20 ms; a slowed realtime one may take longer)."""
+        seen: int | None = None
         while True:
             await asyncio.sleep(CHUNK_TIMER_S)
             with self.lock:
                 if not self.closed:
                     try:
-                        self.writer.close_chunk_if_older(time.time_ns())
+                        self.writer.close_chunk_if_open(seen)
+                        seen = self.writer.open_chunk
                     except Exception as err:
                         self._fail(err)
 
@@ -348,6 +389,12 @@ def run_metadata(args: argparse.Namespace) -> dict[str, dict[str, str]]:
     return meta
 
 
+def _meta_value(args: argparse.Namespace, name: str) -> str:
+    """The value of ``--meta NAME=VALUE`` (the last one given), or ""."""
+    values = [v for n, _, v in (item.partition("=") for item in args.meta or []) if n == name]
+    return values[-1] if values else ""
+
+
 def _read_scenario(name_or_path: str) -> str:
     from bus_schemas.scenario import ScenarioError, resolve
 
@@ -396,7 +443,14 @@ async def serve(
             result.line = f"{path}: recording failed before it started: {why}"
             await _say_failed(bus, keys, why)
             return
-        recorder = Recorder(writer, keys.summary, scene=SceneStream(keys), loop=loop)
+        recorder = Recorder(
+            writer,
+            keys.summary,
+            scene=SceneStream(keys),
+            loop=loop,
+            clock_key=keys.clock,
+            clock_mode=_meta_value(args, "clock"),
+        )
         ending = Ending()
         failure: BaseException | None = None
         try:

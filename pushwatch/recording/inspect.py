@@ -3,6 +3,8 @@
 Loss is judged from the publishers' own numbering (each message's ``header.seq``, see
 :mod:`pushwatch.recording.seqcheck`), not from timing, so a slow channel is not a lossy one.
 Only the header of each payload is decoded, with a small Struct that skips every other field.
+Times and rates are in log time: simulated seconds in the files the recorder writes now
+(:mod:`pushwatch.recording.log_time`), the wall clock in older ones; the report says which.
 """
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pushwatch.recording.mcap_reader import is_indexed, iter_messages
+from pushwatch.recording.log_time import LOG_TIME_SIMULATION, TIME_METADATA, log_time_kind
+from pushwatch.recording.mcap_format import RecordingError
+from pushwatch.recording.mcap_reader import is_indexed, iter_messages, read_metadata
 from pushwatch.recording.seqcheck import Gap, SeqTracker
+from pushwatch.recording.topics import run_topics
 from pushwatch.terminal import human_console
 
 __all__ = [
@@ -51,7 +56,7 @@ class ChannelInfo(msgspec.Struct, frozen=True):
     schema: str | None  # None on a schemaless channel
     count: int
     bytes: int  # payload bytes
-    rate_hz: float  # messages per second of log time between the first and the last
+    rate_hz: float  # messages per second of log time (simulated s) between the first and last
     first_log_time_ns: int
     last_log_time_ns: int
     senders: list[str]
@@ -82,6 +87,9 @@ class RecordingReport(msgspec.Struct, frozen=True):
     indexed: bool  # False: unfinished file, read up to its last complete chunk
     channels: list[ChannelInfo]
     totals: Totals
+    run_id: str | None = None  # the run the file holds (metadata, or older files' topics)
+    log_time: str = "receive"  # "simulation" (see pushwatch.recording.log_time) or "receive"
+    clock: str = ""  # the run's clock ("lockstep", "realtime"), when the file says
 
 
 class _Tally:
@@ -165,8 +173,20 @@ def totals(channels: list[ChannelInfo]) -> Totals:
 
 def recording_report(path: str | os.PathLike[str]) -> RecordingReport:
     channels = channel_report(path)
+    metadata = read_metadata(path)
+    try:
+        run_id = run_topics(metadata, (c.topic for c in channels)).run_id
+    except RecordingError:  # an older file with several runs: the rows name them
+        run_id = None
+    clock = metadata.get(TIME_METADATA, {}).get("clock") or metadata.get("run", {}).get("clock")
     return RecordingReport(
-        path=os.fspath(path), indexed=is_indexed(path), channels=channels, totals=totals(channels)
+        path=os.fspath(path),
+        indexed=is_indexed(path),
+        channels=channels,
+        totals=totals(channels),
+        run_id=run_id,
+        log_time=log_time_kind(metadata),
+        clock=clock or "",
     )
 
 
@@ -193,7 +213,9 @@ def _common_prefix(topics: list[str]) -> str:
             break
         common.append(chunks[0])
     common = common[: min(len(chunks) for chunks in split) - 1]
-    return "/".join(common) + "/" if common else ""
+    if not any(common):  # run-independent topics share only their leading "/": keep it
+        return ""
+    return "/".join(common) + "/"
 
 
 def _gaps_text(info: ChannelInfo) -> str:
@@ -220,7 +242,13 @@ def build_table(report: RecordingReport) -> Table:
     t = report.totals
     start = t.first_log_time_ns or 0
     title = f"{report.path}" + (f" — {prefix}…" if prefix else "")
-    caption = f"{t.messages} messages on {t.channels} channels over {t.duration_s:.3f} s"
+    if report.run_id is not None and not prefix:
+        title += f" — run {report.run_id}"
+    simulated = report.log_time == LOG_TIME_SIMULATION
+    over = "of simulation time" if simulated else "of wall-clock time"
+    caption = f"{t.messages} messages on {t.channels} channels over {t.duration_s:.3f} s {over}"
+    if report.clock:
+        caption += f" ({report.clock})"
     if t.first_log_time_ns is not None:
         caption += f", from {_stamp(t.first_log_time_ns)}"
     if not report.indexed:

@@ -13,9 +13,11 @@ serialised by the library's own record classes, and all parsing uses them too.
 Crash safety: schema, channel and metadata records are written outside chunks and flushed as
 soon as they are known; each chunk is flushed to the OS the moment it is complete. A chunk closes
 when it reaches ``chunk_size`` bytes or when it holds ``max_chunk_duration_ns`` of log time,
-whichever comes first, so after SIGKILL of the writer at most about one second of messages (the
-open chunk, still in memory) is missing. :func:`~pushwatch.recording.mcap_recover.recover`
-rebuilds a fully indexed file from what is on disk. Neither SIGKILL nor a crash of Python loses
+whichever comes first, or when its writer's idle timer finds it still open (``open_chunk``,
+``close_chunk_if_open``: on the wall clock, whatever the log time is), so after SIGKILL of the
+writer at most about one second of messages (the open chunk, still in memory) is missing.
+:func:`~pushwatch.recording.mcap_recover.recover` rebuilds a fully indexed file from what is on
+disk. Neither SIGKILL nor a crash of Python loses
 data that the OS already has; surviving a power cut as well would need an fsync per chunk, which
 this module does not do.
 
@@ -283,9 +285,15 @@ class _ChunkedWriter:
         self.close_chunk()
         self._flush()
 
-    def close_chunk_if_older(self, now_ns: int) -> bool:
-        """Close the open chunk if it has been open past its deadline (for an idle timer)."""
-        if self._buf and self._deadline_ns != _UNARMED and now_ns >= self._deadline_ns:
+    @property
+    def open_chunk(self) -> int | None:
+        """The number of the chunk being filled (another for every chunk), or None when no
+        message waits: what an idle timer compares between two looks."""
+        return len(self._chunk_indexes) if self._buf else None
+
+    def close_chunk_if_open(self, chunk: int) -> bool:
+        """Close the open chunk if it is still ``chunk`` (an earlier :attr:`open_chunk`)."""
+        if self._buf and chunk == len(self._chunk_indexes):
             self.flush()
             return True
         return False

@@ -1,9 +1,13 @@
 """`pushwatch replay`: republish a recording onto Zenoh, byte for byte, with its original timing.
 
 Messages go out in log-time order, paced so that their spacing is the recorded spacing divided
-by ``--rate``. Keys are moved to another run id by default (``<run-id>-replay``), so a replay
-never collides with a live run; ``--keep-keys`` publishes under the recorded keys instead.
-Derived channels that never were on the bus (e.g. ``/foxglove/scene``) are not published.
+by ``--rate``: log time is simulation time (:mod:`pushwatch.recording.log_time`), so ``--rate 1``
+replays a lockstep run at 1× simulated time (files written before, whose log time is the wall
+clock, replay at the speed they were recorded). Each topic is mapped back to its bus key
+(``/sim/clock`` → ``pushwatch/<run-id>/sim/clock``, older files' whole-key topics alike), under
+another run id by default (``<run-id>-replay``), so a replay never collides with a live run;
+``--keep-keys`` publishes under the recorded run's keys instead. Derived channels that never
+were on the bus (e.g. ``/foxglove/scene``) are not published.
 
 A recording is read through once before anything is published (every chunk the selection needs
 is decompressed and checked): a corrupt or cut one is one line and exit 2, with nothing sent
@@ -27,6 +31,7 @@ from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import RecordedMessage, iter_messages
+from pushwatch.recording.topics import read_run_topics
 
 SLEEP_THRESHOLD_S = 0.001  # shorter waits are not worth a loop turn: publish right away
 
@@ -39,36 +44,23 @@ class Selection:
     end_s: float | None
 
 
-def run_id_of(topic: str) -> str | None:
-    parts = topic.split("/")
-    return parts[1] if len(parts) > 2 and parts[0] == ROOT else None
-
-
 def first_log_time_ns(path: Path) -> int | None:
     for msg in iter_messages(path):
         return msg.log_time_ns
     return None
 
 
-def selected(sel: Selection, origin_ns: int) -> Iterator[RecordedMessage]:
-    """The recorded bus messages in the window, in log-time order."""
+def selected(sel: Selection, origin_ns: int) -> Iterator[tuple[RecordedMessage, str]]:
+    """The recorded bus messages in the window, in log-time order, each with its key relative
+    to the run's prefix (derived channels, which never were on the bus, are left out)."""
     start = None if sel.start_s is None else origin_ns + int(sel.start_s * 1e9)
     end = None if sel.end_s is None else origin_ns + int(sel.end_s * 1e9)
-    for msg in iter_messages(sel.path, start_ns=start, end_ns=end):
-        run = run_id_of(msg.topic)
-        if run is None:
-            continue  # a derived channel: it never was on the bus
-        relative = msg.topic.split("/", 2)[2]
+    keys = read_run_topics(sel.path).keys
+    for msg in iter_messages(sel.path, keys=list(keys), start_ns=start, end_ns=end):
+        relative = keys[msg.topic]
         if sel.keys and not any(matches(expr, relative) for expr in sel.keys):
             continue
-        yield msg
-
-
-def retarget(topic: str, run_id: str | None) -> str:
-    if run_id is None:
-        return topic
-    _, _, rest = topic.split("/", 2)
-    return f"{ROOT}/{run_id}/{rest}"
+        yield msg, relative
 
 
 def check_selection(sel: Selection, origin_ns: int) -> int:
@@ -77,42 +69,40 @@ def check_selection(sel: Selection, origin_ns: int) -> int:
     return sum(1 for _ in selected(sel, origin_ns))
 
 
-async def replay_once(
-    bus: Bus, sel: Selection, origin_ns: int, rate: float, run_id: str | None
-) -> int:
+async def replay_once(bus: Bus, sel: Selection, origin_ns: int, rate: float, run_id: str) -> int:
+    """Publish the selection once under ``pushwatch/<run_id>/``; how many messages went out."""
     count = 0
     started = time.monotonic()
     first: int | None = None
+    prefix = f"{ROOT}/{run_id}/"
     try:
-        for msg in selected(sel, origin_ns):
+        for msg, relative in selected(sel, origin_ns):
             if first is None:
                 first = msg.log_time_ns
             due = started + (msg.log_time_ns - first) / 1e9 / rate
             wait = due - time.monotonic()
             if wait > SLEEP_THRESHOLD_S:
                 await asyncio.sleep(wait)
-            bus.put(retarget(msg.topic, run_id), msg.payload)
+            bus.put(prefix + relative, msg.payload)
             count += 1
     except RecordingError as err:  # checked before, so the file changed since
         raise process.Failed(f"replay stopped after {count} messages: {err}") from None
     return count
 
 
-async def serve(
-    args: argparse.Namespace, sel: Selection, origin_ns: int, run_id: str | None
-) -> None:
+async def serve(args: argparse.Namespace, sel: Selection, origin_ns: int, run_id: str) -> None:
     loop = asyncio.get_running_loop()
     with open_bus(process.bus_config(args), loop) as bus:
         await publish(bus, args, sel, origin_ns, run_id)
 
 
 async def publish(
-    bus: Bus, args: argparse.Namespace, sel: Selection, origin_ns: int, run_id: str | None
+    bus: Bus, args: argparse.Namespace, sel: Selection, origin_ns: int, run_id: str
 ) -> None:
     """The replay on ``bus``: once the ``--wait-for`` processes are there, or after
     ``--settle``; again and again with ``--loop``."""
     if args.wait_for:
-        await wait_for(bus, target_prefix(sel, run_id), args.wait_for)
+        await wait_for(bus, f"{ROOT}/{run_id}", args.wait_for)
     else:
         await asyncio.sleep(args.settle)  # let subscribers' declarations reach us first
     while True:
@@ -121,15 +111,6 @@ async def publish(
         if not args.loop or count == 0:
             break
     await asyncio.sleep(0.2)  # let the last messages leave before the session closes
-
-
-def target_prefix(sel: Selection, run_id: str | None) -> str:
-    """``pushwatch/<run-id>``: where the replay publishes."""
-    return f"{ROOT}/{run_id or recorded_run_id(sel.path) or 'run'}"
-
-
-def recorded_run_id(path: Path) -> str | None:
-    return next((r for m in iter_messages(path) if (r := run_id_of(m.topic))), None)
 
 
 async def wait_for(bus: Bus, prefix: str, names: list[str]) -> None:
@@ -171,7 +152,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     target.add_argument(
         "--run-id", help="publish under pushwatch/<run-id>/ (default <recorded>-replay)"
     )
-    target.add_argument("--keep-keys", action="store_true", help="publish under the recorded keys")
+    target.add_argument(
+        "--keep-keys", action="store_true", help="publish under the recorded run's keys"
+    )
     parser.add_argument(
         "--wait-for", action="append", default=[], type=_chunk, metavar="PROCESS",
         help="publish once PROCESS holds its liveliness token under the replay's prefix "
@@ -208,16 +191,16 @@ def _chunk(text: str) -> str:
 
 @dataclass(frozen=True)
 class Plan:
-    """A replay ready to go: what to publish, from when, under which run id (None: as
-    recorded)."""
+    """A replay ready to go: what to publish, from when, under which run id."""
 
     sel: Selection
     origin_ns: int
-    run_id: str | None
+    run_id: str
 
     @property
     def prefix(self) -> str:
-        return target_prefix(self.sel, self.run_id)
+        """``pushwatch/<run-id>``: where the replay publishes."""
+        return f"{ROOT}/{self.run_id}"
 
 
 def plan(args: argparse.Namespace) -> Plan | str:
@@ -230,17 +213,19 @@ def plan(args: argparse.Namespace) -> Plan | str:
         origin = first_log_time_ns(path)
         if origin is None:
             return f"{path} holds no messages"
-        recorded_run = recorded_run_id(path)
+        recorded_run = read_run_topics(path).run_id
         sel = Selection(path, tuple(args.keys), args.start, args.end)
         check_selection(sel, origin)
     except RecordingError as err:
         return f"{err}; nothing was published"
-    run_id: str | None = None
-    if not args.keep_keys:
-        try:
-            run_id = check_chunk(args.run_id or f"{recorded_run or 'run'}-replay")
-        except ValueError as err:
-            return str(err)
+    if args.keep_keys:
+        if recorded_run is None:
+            return f"{path} does not say which run it holds; give --run-id instead of --keep-keys"
+        return Plan(sel, origin, recorded_run)
+    try:
+        run_id = check_chunk(args.run_id or f"{recorded_run or 'run'}-replay")
+    except ValueError as err:
+        return str(err)
     return Plan(sel, origin, run_id)
 
 

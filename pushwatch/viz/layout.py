@@ -1,12 +1,14 @@
-"""A Foxglove layout for one run: the shipped panels, filled in with this run's topics. Pure.
+"""The Foxglove layout of pushwatch runs: the shipped panels, filled in per robot. Pure.
 
 The panels (a 3D view of ``/foxglove/scene`` in frame ``world`` with a 1 m grid, a plot of the
 deviation and the box–truck distance, a plot of the wheel speed commands, the robots' modes as
 state transitions, the simulator's events as raw messages) and how they are arranged are package
 data, ``pushwatch/viz/data/layout_template.json``, read once. Its topic slots are empty (the
-plots' and the state transitions' ``paths``, the events panel's ``topicPath``): bus topics carry
-the run id (``pushwatch/<run-id>/…``), so :func:`foxglove_layout` fills them per run, and per
-robot. ``/foxglove/scene`` is the same in every recording, so the template names it.
+plots' and the state transitions' ``paths``, the events panel's ``topicPath``):
+:func:`foxglove_layout` fills them, one series per robot. Topics are run-independent
+(``/truth/state``, ``/agent/<robot>/cmd``: :func:`bus_schemas.keys.topic_of`), so the layout
+fits every recording and live view of runs with those robots; the shipped
+``deploy/foxglove/pushwatch-layout.json`` is the one for the default robots.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from collections.abc import Sequence
 from functools import cache
 from typing import Any
 
-from bus_schemas.keys import ROBOTS, RunKeys
+from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys, topic_of
 from pushwatch.viz.package_data import load_json
 
 __all__ = ["LAYOUT_TEMPLATE_FILE", "foxglove_layout", "layout_template", "message_path"]
@@ -44,16 +46,21 @@ def layout_template() -> Json:
     return load_json(LAYOUT_TEMPLATE_FILE)
 
 
-def foxglove_layout(run_id: str, *, robots: Sequence[str] = ROBOTS) -> Json:
-    """A Foxglove layout for one run: 3D scene, deviation and wheel plots, modes, events.
+# The layout names topics, never a run: any run id gives the same ones.
+_ANY_RUN = RunKeys("run")
+
+
+def foxglove_layout(*, robots: Sequence[str] = ROBOTS) -> Json:
+    """The Foxglove layout for runs of ``robots``: 3D scene, deviation and wheel plots, modes,
+    events. The same for every run (its topics carry no run id).
 
     A new object each call (a deep copy of the template, slots filled, key order kept).
     """
-    keys = RunKeys(run_id)
+    keys = _ANY_RUN
 
-    def series(topic: str, field: str, label: str) -> Json:
+    def series(key: str, field: str, label: str) -> Json:
         return {
-            "value": message_path(topic, field),
+            "value": message_path(topic_of(key), field),
             "enabled": True,
             "timestampMethod": "receiveTime",
             "label": label,
@@ -72,11 +79,11 @@ def foxglove_layout(run_id: str, *, robots: Sequence[str] = ROBOTS) -> Json:
     ]
     panels["StateTransitions!modes"]["paths"] = [
         {
-            "value": message_path(keys.state(robot), "mode"),
+            "value": message_path(topic_of(keys.state(robot)), "mode"),
             "timestampMethod": "receiveTime",
             "label": robot,
         }
         for robot in robots
     ]
-    panels["RawMessages!events"]["topicPath"] = message_path(keys.events("sim"))
+    panels["RawMessages!events"]["topicPath"] = message_path(topic_of(keys.events(SIMULATOR)))
     return layout

@@ -2,14 +2,16 @@
 
 :class:`LiveView` gets every message of the run (``on_batch``, with the wall time it arrived)
 and logs it unchanged to a :class:`Sink` (the Foxglove WebSocket server of
-:mod:`pushwatch.viz.foxglove_ws`, or a test's), on one channel per key, advertised with the
-JSON Schema of its type when its first message comes (the same name and bytes a recording's
-channel carries: :func:`bus_schemas.codec.key_schema`). ``/foxglove/scene`` is advertised from
-the start, with Foxglove's SceneUpdate schema, and built from the bus as the recorder builds it
-(:class:`~pushwatch.viz.scene.SceneStream`) — but only while a client is subscribed to it, and
-at most :data:`SCENE_MAX_HZ` times per wall-clock second: a lockstep run makes hundreds of
-ticks a second, a screen shows a few dozen frames. The last ground truth is shown when the run
-ends.
+:mod:`pushwatch.viz.foxglove_ws`, or a test's), on one channel per key, advertised when its
+first message comes under the topic a recording gives that key (``/sim/clock``, the key
+relative to the run's prefix: :func:`bus_schemas.keys.topic_of`, so one layout fits live runs
+and recordings of any run) with the JSON Schema of its type (the same name and bytes a
+recording's channel carries: :func:`bus_schemas.codec.key_schema`). ``/foxglove/scene`` is
+advertised from the start, with Foxglove's SceneUpdate schema, and built from the bus as the
+recorder builds it (:class:`~pushwatch.viz.scene.SceneStream`) — but only while a client is
+subscribed to it, and at most :data:`SCENE_MAX_HZ` times per wall-clock second: a lockstep run
+makes hundreds of ticks a second, a screen shows a few dozen frames. The last ground truth is
+shown when the run ends.
 
 Latching: a client that subscribes to a channel gets its latest message right away (the scene:
 built from the latest ground truth), so one that opens late still sees the world description,
@@ -27,7 +29,7 @@ from collections.abc import Sequence
 from typing import Protocol
 
 from bus_schemas import codec
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import RunKeys, topic_of
 from pushwatch.viz.scene import SceneStream, scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
@@ -57,7 +59,8 @@ class LiveView:
         self._next_scene_ns = 0  # wall clock: no scene before this
         self._truth: bytes | None = None  # the newest ground truth
         self._truth_shown = True  # ... is in the latest scene
-        self._channels: dict[str, int] = {}  # topic -> channel id
+        self._channels: dict[str, int] = {}  # key (or the scene's topic) -> channel id
+        self._topics: list[str] = []  # as advertised
         self._latest: dict[int, bytes] = {}  # channel id -> its newest message
         self._subscribers: dict[int, set[int]] = {}  # channel id -> client ids
         self._clients: dict[int, set[int]] = {}  # client id -> channel ids
@@ -65,13 +68,15 @@ class LiveView:
             scene_topic, schema_name=SCENE_SCHEMA_NAME, schema=scene_schema_bytes()
         )
         self._channels[scene_topic] = self.scene_channel
+        self._topics.append(scene_topic)
         self.messages = 0  # bus messages logged
         self.scenes = 0  # scenes built and logged
         self.summary_seen = False
 
     @property
     def topics(self) -> list[str]:
-        return list(self._channels)
+        """The topics advertised so far, in order."""
+        return list(self._topics)
 
     def on_batch(self, batch: Sequence[tuple[str, bytes]], now_ns: int) -> None:
         """Log a burst of bus messages as they arrived at ``now_ns`` (wall clock)."""
@@ -118,8 +123,10 @@ class LiveView:
     def _open(self, key: str) -> int:
         schema = codec.key_schema(key)
         name, data = schema if schema is not None else ("", b"")
-        channel = self._sink.add_channel(key, schema_name=name, schema=data)
+        topic = topic_of(key)
+        channel = self._sink.add_channel(topic, schema_name=name, schema=data)
         self._channels[key] = channel
+        self._topics.append(topic)
         return channel
 
     def _scene_input(self, key: str, payload: bytes, now_ns: int) -> None:

@@ -17,8 +17,10 @@ from PIL import Image
 from pushwatch.analysis.command import analyze_command
 from pushwatch.analysis.metrics import RUN_KEYS, differences
 from tests.integration.runs import pushwatch, run, spec_for, wait_until_gone
+from tests.recording.samples import rewrite_old_style
 
 MAX_GIF_BYTES = 5_000_000
+SHIPPED_LAYOUT = Path(__file__).resolve().parents[2] / "deploy/foxglove/pushwatch-layout.json"
 
 
 def _last_json(text: str) -> dict[str, Any]:
@@ -66,5 +68,15 @@ def test_analysis_of_a_real_run_agrees_with_the_run(
     with Image.open(gif) as image:
         assert getattr(image, "n_frames", 1) > 100
     layout = json.loads((out_dir / "foxglove-layout.json").read_text())
-    topics = json.dumps(layout)
-    assert f"pushwatch/{run_id}/truth/state.deviation_m" in topics
+    assert layout == json.loads(SHIPPED_LAYOUT.read_text())  # one layout for every run
+    assert "/truth/state.deviation_m" in json.dumps(layout) and run_id not in json.dumps(layout)
+
+    # The same run as the recorder wrote it before (whole-key topics, wall-clock log time)
+    # analyses the same.
+    old = tmp_path / "old.mcap"
+    rewrite_old_style(recording, old)
+    code = analyze_command(str(old), out_dir=str(tmp_path / "old"), as_json=True, animate=False)
+    again = _last_json(capsys.readouterr().out)
+    assert code == 0
+    assert differences(again, summary, RUN_KEYS) == {}, again["differences"]
+    assert again["run_id"] == run_id and again["ticks"] == summary["ticks"]

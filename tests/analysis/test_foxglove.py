@@ -15,9 +15,10 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import RunKeys, topic_of
 from pushwatch.recording.mcap_reader import iter_messages, read_channels
 from pushwatch.recording.mcap_writer import RecordingWriter
+from pushwatch.recording.topics import read_run_topics
 from pushwatch.viz.layout import (
     LAYOUT_TEMPLATE_FILE,
     foxglove_layout,
@@ -254,7 +255,12 @@ def test_the_recorder_writes_the_scene_after_ground_truth(tmp_path: Path) -> Non
     path = tmp_path / "recorded.mcap"
     with path.open("wb") as stream, RecordingWriter(stream, metadata={}) as writer:
         recorder = Recorder(writer, keys.summary, scene=SceneStream(keys))
-        batch = [(msg.topic, msg.payload) for msg in iter_messages(source)]
+        run = read_run_topics(source)  # the bus as it was: topics back to keys
+        batch = [
+            (key, msg.payload)
+            for msg in iter_messages(source)
+            if (key := run.key(msg.topic)) is not None
+        ]
         for i in range(0, len(batch), 7):
             recorder.on_batch(batch[i : i + 7])
     assert recorder.summary_seen.is_set()
@@ -262,7 +268,7 @@ def test_the_recorder_writes_the_scene_after_ground_truth(tmp_path: Path) -> Non
     assert len(scenes) == 21
     topics = [msg.topic for msg in iter_messages(path)]
     first_scene = topics.index(scene_topic)
-    assert topics[first_scene - 1] == keys.truth  # written with the truth that completes it
+    assert topics[first_scene - 1] == topic_of(keys.truth)  # with the truth that completes it
 
 
 def test_recorder_survives_a_broken_view(
@@ -284,19 +290,17 @@ def test_recorder_survives_a_broken_view(
     assert "no Foxglove scene" in capsys.readouterr().err
 
 
-def test_layout_names_this_runs_topics() -> None:
-    layout = foxglove_layout("run-1")
+def test_the_layout_names_run_independent_topics() -> None:
+    layout = foxglove_layout()
     panels = layout["configById"]
     assert panels["3D!pushwatch"]["topics"] == {"/foxglove/scene": {"visible": True}}
     values = [p["value"] for p in panels["Plot!deviation"]["paths"]]
-    assert values == [
-        "pushwatch/run-1/truth/state.deviation_m",
-        "pushwatch/run-1/truth/state.distance_to_goal_m",
-    ]
+    assert values == ["/truth/state.deviation_m", "/truth/state.distance_to_goal_m"]
     assert len(panels["Plot!wheels"]["paths"]) == 6
     modes = [p["value"] for p in panels["StateTransitions!modes"]["paths"]]
-    assert modes[0] == "pushwatch/run-1/agent/watcher/state.mode"
-    assert panels["RawMessages!events"]["topicPath"] == "pushwatch/run-1/events/sim"
+    assert modes[0] == "/agent/watcher/state.mode"
+    assert panels["RawMessages!events"]["topicPath"] == "/events/sim"
+    assert "pushwatch/" not in json.dumps(layout)  # no run prefix, so no run id
     referenced = {layout["layout"]["first"], *_leaves(layout["layout"]["second"])}
     assert referenced == set(panels)
 
@@ -309,15 +313,17 @@ def _leaves(node: object) -> list[str]:
 
 
 def test_topics_with_other_characters_are_quoted() -> None:
-    assert message_path("pushwatch/a.b/truth/state", "deviation_m") == (
-        '"pushwatch/a.b/truth/state".deviation_m'
-    )
+    assert message_path("/agent/a.b/state", "mode") == '"/agent/a.b/state".mode'
+    assert foxglove_layout(robots=("a.b",))["configById"]["StateTransitions!modes"]["paths"][0][
+        "value"
+    ] == '"/agent/a.b/state".mode'  # fmt: skip
     assert message_path("/foxglove/scene") == "/foxglove/scene"
 
 
 def test_the_shipped_layout_is_the_template() -> None:
     shipped = json.loads((REPO / "deploy/foxglove/pushwatch-layout.json").read_text())
-    assert shipped == json.loads(json.dumps(foxglove_layout("RUN_ID")))
+    assert shipped == json.loads(json.dumps(foxglove_layout()))
+    assert "RUN_ID" not in json.dumps(shipped)  # nothing to fill in: it fits every run
 
 
 def test_schema_bytes_are_stable() -> None:
@@ -367,14 +373,14 @@ def test_the_layout_template_is_package_data_with_the_panels_the_code_fills() ->
 
 
 def test_each_layout_is_a_new_object() -> None:
-    first = foxglove_layout("run-1")
+    first = foxglove_layout()
     first["configById"]["3D!pushwatch"]["topics"].clear()
     first["configById"]["Plot!wheels"]["paths"].append({"value": "x"})
-    assert foxglove_layout("run-1") == json.loads(json.dumps(foxglove_layout("run-1")))
-    assert foxglove_layout("run-1")["configById"]["3D!pushwatch"]["topics"] == {
+    assert foxglove_layout() == json.loads(json.dumps(foxglove_layout()))
+    assert foxglove_layout()["configById"]["3D!pushwatch"]["topics"] == {
         scene_topic: {"visible": True}
     }
-    assert len(foxglove_layout("run-1")["configById"]["Plot!wheels"]["paths"]) == 6
+    assert len(foxglove_layout()["configById"]["Plot!wheels"]["paths"]) == 6
     assert layout_template()["configById"]["Plot!wheels"]["paths"] == []
 
 

@@ -19,6 +19,7 @@ import msgspec
 
 from pushwatch.launch.report import RunReport, last_report
 from pushwatch.launch.spec import RunSpec, to_argv
+from pushwatch.recording.mcap_reader import RecordedMessage
 
 RUN_TIMEOUT_S = 240
 
@@ -132,15 +133,27 @@ def cmdline(pid: int) -> list[str]:
 
 
 def recorded_payloads(path: Path, run_id: str) -> dict[str, list[bytes]]:
-    """Every bus key's payloads in a recording (relative to the run's prefix), as published."""
+    """Every bus key's payloads in a recording of run ``run_id`` (keys relative to the run's
+    prefix), as published; nothing if the file holds another run. Files of either topic form
+    (``/sim/clock``, or older files' ``pushwatch/<run-id>/sim/clock``)."""
     from pushwatch.recording.mcap_reader import iter_messages
+    from pushwatch.recording.topics import read_run_topics
 
-    prefix = f"pushwatch/{run_id}/"
+    keys = read_run_topics(path, run_id).keys
     payloads: dict[str, list[bytes]] = {}
-    for msg in iter_messages(path):
-        if msg.topic.startswith(prefix):
-            payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
+    for msg in iter_messages(path, keys=list(keys)):
+        payloads.setdefault(keys[msg.topic], []).append(msg.payload)
     return payloads
+
+
+def recorded_messages(path: Path, run_id: str) -> list[tuple[str, RecordedMessage]]:
+    """Every bus message of run ``run_id`` in a recording, in log-time order, with its key
+    relative to the run's prefix (files of either topic form)."""
+    from pushwatch.recording.mcap_reader import iter_messages
+    from pushwatch.recording.topics import read_run_topics
+
+    keys = read_run_topics(path, run_id).keys
+    return [(keys[msg.topic], msg) for msg in iter_messages(path, keys=list(keys))]
 
 
 def recorded_scenes(path: Path) -> list[bytes]:

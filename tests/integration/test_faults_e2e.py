@@ -9,8 +9,15 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from pushwatch.recording import iter_messages
-from tests.integration.runs import RunResult, figures, run, spec_for, wait_until_gone
+from tests.integration.runs import (
+    RunResult,
+    figures,
+    recorded_messages,
+    recorded_payloads,
+    run,
+    spec_for,
+    wait_until_gone,
+)
 
 VOLATILE = {
     "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
@@ -45,9 +52,10 @@ def test_named_fault_case_delivers_the_box_safely(
     assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
     assert summary.deterministic is True  # no lockstep deadline: faults never stall it
     faults = [
-        codec.decode(m.Event, msg.payload)
-        for msg in iter_messages(recording)
-        if f"/{run_id}/faults/" in msg.topic
+        codec.decode(m.Event, payload)
+        for key, payloads in recorded_payloads(recording, run_id).items()
+        if key.startswith("faults/")
+        for payload in payloads
     ]
     assert faults, "every injected fault is published as an event"
     assert all(f.kind.startswith("fault_") for f in faults)
@@ -67,12 +75,7 @@ def test_same_seed_and_plan_give_the_same_run_and_the_same_payloads(
             recording_path=str(path),
         )  # fmt: skip
         assert result.returncode == 0, result.stderr[-3000:]
-        prefix = f"pushwatch/{rid}/"
-        payloads: dict[str, list[bytes]] = {}
-        for msg in iter_messages(path):
-            if msg.topic.startswith(prefix):
-                payloads.setdefault(msg.topic.removeprefix(prefix), []).append(msg.payload)
-        runs.append((figures(result.summary, VOLATILE), payloads))
+        runs.append((figures(result.summary, VOLATILE), recorded_payloads(path, rid)))
     assert runs[0][0] == runs[1][0]
     assert runs[0][1] == runs[1][1]
 
@@ -93,12 +96,10 @@ def test_beyond_the_levels_the_team_stops_safely_instead_of_running_off(
     summary = result.summary
     assert summary.success is False and summary.reason == "time limit reached"
     assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
-    prefix = f"pushwatch/{run_id}/"
     seen: dict[str, set[int]] = {"pusher_l": set(), "pusher_r": set()}
     moving: dict[str, list[int]] = {"pusher_l": [], "pusher_r": []}
     lost_box: set[str] = set()
-    for msg in iter_messages(recording):
-        topic = msg.topic.removeprefix(prefix)
+    for topic, msg in recorded_messages(recording, run_id):
         if topic.startswith("sim/pusher") and topic.endswith("/box"):
             box = codec.decode(m.BoxSensing, msg.payload)
             if any(0.0 <= r < box.range_max_m for r in box.ranges_m):

@@ -15,18 +15,15 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from pushwatch.recording.mcap_reader import iter_messages
 from sim.world import World
 from tests.harness.closed_loop import run as harness_run
-from tests.integration.runs import run, spec_for, wait_until_gone
+from tests.integration.runs import recorded_payloads, run, spec_for, wait_until_gone
 
 
 def truth_states(path: Path, run_id: str) -> list[m.GroundTruth]:
-    topic = f"pushwatch/{run_id}/truth/state"
     found = [
-        codec.decode(m.GroundTruth, msg.payload)
-        for msg in iter_messages(path)
-        if msg.topic == topic
+        codec.decode(m.GroundTruth, payload)
+        for payload in recorded_payloads(path, run_id).get("truth/state", [])
     ]
     return sorted(found, key=lambda t: t.header.tick)
 

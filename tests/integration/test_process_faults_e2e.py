@@ -14,8 +14,14 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load_agent_view
 from pushwatch.launch.report import RunReport
-from pushwatch.recording import iter_messages
-from tests.integration.runs import RunResult, figures, run, spec_for, wait_until_gone
+from tests.integration.runs import (
+    RunResult,
+    figures,
+    recorded_payloads,
+    run,
+    spec_for,
+    wait_until_gone,
+)
 
 M = TypeVar("M", bound=m.Message)
 
@@ -38,14 +44,8 @@ class Recorded:
     """A run's recording by key (relative to the run's prefix), payloads decoded on demand."""
 
     def __init__(self, path: Path, run_id: str) -> None:
-        prefix = f"pushwatch/{run_id}/"
         self.payloads: dict[str, list[bytes]] = defaultdict(list)
-        self.log_ns: dict[str, list[int]] = defaultdict(list)
-        for msg in iter_messages(path):
-            if msg.topic.startswith(prefix):
-                key = msg.topic.removeprefix(prefix)
-                self.payloads[key].append(msg.payload)
-                self.log_ns[key].append(msg.log_time_ns)
+        self.payloads.update(recorded_payloads(path, run_id))
 
     def decoded(self, kind: type[M], key: str) -> list[M]:
         return [codec.decode(kind, p) for p in self.payloads[key]]

@@ -17,12 +17,15 @@ import pytest
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import RunKeys, topic_of
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 from pushwatch.launch.report import RunReport
 from pushwatch.recording import is_indexed, iter_messages, read_metadata, recover
+from pushwatch.recording.log_time import TIME_METADATA
 from pushwatch.recording.mcap_reader import read_channels
-from tests.integration.runs import pushwatch, run, spec_for, wait_until_gone
+from pushwatch.recording.replay import Selection, selected
+from tests.integration.runs import pushwatch, recorded_payloads, run, spec_for, wait_until_gone
+from tests.recording.samples import rewrite_old_style
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +59,7 @@ def test_main_job_recording_is_indexed_complete_and_valid(
                 json.loads(channel.schema_data)
             )
         validators[channel.topic].validate(json.loads(msg.payload))
-        kind = codec.type_for_key(msg.topic)
+        kind = codec.type_for_topic(msg.topic)
         if kind is not None:  # our own channels also decode with the strict decoder
             assert codec.schema_name(kind) == channel.schema_name
             codec.decode(kind, msg.payload)
@@ -65,9 +68,10 @@ def test_main_job_recording_is_indexed_complete_and_valid(
     keys = RunKeys(run_id)
     assert summary.ticks is not None
     ticks = summary.ticks
-    assert counts[keys.truth] == ticks + 1  # tick 0 .. final tick, every one recorded
-    assert counts[keys.command("pusher_l")] == ticks + 1  # agents also answer the last tick
-    assert counts[keys.summary] == 1
+    assert counts[topic_of(keys.truth)] == ticks + 1  # tick 0 .. final tick, every one recorded
+    assert counts[topic_of(keys.command("pusher_l"))] == ticks + 1  # agents answer the last too
+    assert counts[topic_of(keys.summary)] == 1
+    assert not any(run_id in topic for topic in counts)  # one layout fits every recording
     info = pushwatch("info", str(path), "--json")
     assert info.returncode == 0
     report = json.loads(info.stdout)
@@ -75,19 +79,79 @@ def test_main_job_recording_is_indexed_complete_and_valid(
     assert report["totals"]["duplicates"] == 0
     meta = read_metadata(path)
     assert meta["run"]["run_id"] == run_id and meta["run"]["seed"] == "0"
+    assert meta[TIME_METADATA]["log_time"] == "simulation"
+    assert meta[TIME_METADATA]["clock"] == "lockstep"
     assert 'name = "paper_static"' in meta["scenario"]["toml"]
     assert meta["software"]["eclipse-zenoh"].startswith("1.")
+
+
+def test_log_time_is_simulation_time_so_the_recording_plays_at_1x(
+    recorded_run: tuple[Path, RunReport],
+) -> None:
+    """Foxglove plays by log time: every tick's ground truth is logged at its simulation time
+    after the run's start, and the file spans the run's simulated seconds (a lockstep run
+    records them in a fraction of that); the receive wall time is the publish time."""
+    path, summary = recorded_run
+    origin = int(read_metadata(path)[TIME_METADATA]["origin_ns"])
+    truths = list(iter_messages(path, keys=["/truth/state"]))
+    assert len(truths) == (summary.ticks or 0) + 1
+    for msg in truths:
+        truth = codec.decode(m.GroundTruth, msg.payload)
+        assert msg.log_time_ns == origin + truth.sim_time_ns
+    every = list(iter_messages(path))
+    log_times = [msg.log_time_ns for msg in every]
+    assert log_times == sorted(log_times)  # never back: the file's order is arrival order
+    receive = [msg.publish_time_ns for msg in every]
+    assert receive == sorted(receive)
+    info = json.loads(pushwatch("info", str(path), "--json").stdout)
+    assert abs(info["totals"]["duration_s"] - summary.sim_time_s) <= 0.1  # simulated seconds
+    assert info["log_time"] == "simulation" and info["clock"] == "lockstep"
+    clock = next(c for c in info["channels"] if c["topic"] == "/sim/clock")
+    assert abs(clock["rate_hz"] - 10.0) < 0.05  # per simulated second: the control rate
+
+
+def test_an_older_file_of_the_same_run_reads_the_same(
+    recorded_run: tuple[Path, RunReport], tmp_path: Path
+) -> None:
+    """Recordings written before (whole-key topics, wall-clock log time) still read: info,
+    resim, replay's selection, recover."""
+    path, summary = recorded_run
+    old = tmp_path / "old.mcap"
+    rewrite_old_style(path, old)
+    assert all(
+        c.topic.startswith(f"pushwatch/{summary.run_id}/") or c.topic.startswith("/foxglove/")
+        for c in read_channels(old)
+    )
+    assert recorded_payloads(old, summary.run_id) == recorded_payloads(path, summary.run_id)
+    assert recorded_payloads(old, "another-run") == recorded_payloads(path, "another-run") == {}
+    info_new, info_old = (
+        json.loads(pushwatch("info", str(p), "--json").stdout) for p in (path, old)
+    )
+    assert info_old["run_id"] == info_new["run_id"] == summary.run_id
+    assert info_old["log_time"] == "receive"
+    assert info_old["totals"]["messages"] == info_new["totals"]["messages"]
+    assert info_old["totals"]["missing"] == info_new["totals"]["missing"] == 0
+    resim = pushwatch("resim", str(old), "--json")
+    assert resim.returncode == 0, resim.stdout + resim.stderr
+    assert json.loads(resim.stdout)["identical"] is True
+    new_sel = list(selected(Selection(path, (), None, None), 0))
+    old_sel = list(selected(Selection(old, (), None, None), 0))
+    assert [(k, m.payload) for m, k in old_sel] == [(k, m.payload) for m, k in new_sel]
+    fixed = tmp_path / "fixed.mcap"
+    assert not recover(old, fixed).data_lost
+    assert recorded_payloads(fixed, summary.run_id) == recorded_payloads(path, summary.run_id)
 
 
 def test_replay_republishes_exactly_the_recorded_bytes(
     recorded_run: tuple[Path, RunReport], router: str, run_id: str
 ) -> None:
+    """Topics go back to the recorded keys, under the replay's run id."""
     path, summary = recorded_run
-    recorded_prefix = f"pushwatch/{summary.run_id}/"
     expected = [
-        (msg.topic.removeprefix(recorded_prefix), msg.payload)
-        for msg in iter_messages(path, start_ns=None)
-        if msg.topic.startswith(recorded_prefix) and "/agent/" in msg.topic
+        (key, payload)
+        for key, payloads in recorded_payloads(path, summary.run_id).items()
+        if key.startswith(("agent/", "truth/"))
+        for payload in payloads
     ]
     got = asyncio.run(_replay_and_collect(path, router, run_id, len(expected)))
     # Different keys may interleave differently; each key's sequence must be exact.
@@ -105,7 +169,7 @@ async def _replay_and_collect(
         bus.subscribe(prefix + "**", lambda k, p: got.append((k.removeprefix(prefix), p)))
         proc = await asyncio.create_subprocess_exec(
             sys.executable, "-m", "pushwatch", "replay", str(path), "--connect", router,
-            "--run-id", run_id, "--rate", "50", "--keys", "agent/**",
+            "--run-id", run_id, "--rate", "50", "--keys", "agent/**", "--keys", "truth/**",
         )  # fmt: skip
         try:
             assert await asyncio.wait_for(proc.wait(), 120) == 0

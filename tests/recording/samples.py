@@ -8,12 +8,18 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
+
+import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
-from bus_schemas.keys import ROBOTS, RunKeys
-from pushwatch.recording.mcap_writer import RecordingWriter
+from bus_schemas.keys import ROBOTS, RunKeys, topic_of
+from pushwatch.recording.log_time import TIME_METADATA
+from pushwatch.recording.mcap_reader import iter_messages, read_channels, read_metadata
+from pushwatch.recording.mcap_writer import TOPICS_METADATA, RecordingWriter
+from pushwatch.recording.topics import read_run_topics
 
 T0_NS = 1_765_500_000_000_000_000  # a wall-clock log time, as the recorder stamps it
 TICK_NS = 50_000_000  # 20 Hz control
@@ -25,6 +31,11 @@ class Sent:
     payload: bytes
     log_time_ns: int
     publish_time_ns: int
+
+    @property
+    def topic(self) -> str:
+        """The topic a recording gives the key (``/sim/clock``)."""
+        return topic_of(self.key)
 
 
 def run_messages(ticks: int, run_id: str = "rec-test") -> list[Sent]:
@@ -162,3 +173,108 @@ class FailingRaw(io.RawIOBase):
 
     def tell(self) -> int:
         return len(self.data)
+
+
+# --- files as the recorder wrote them before topics were run-independent (topic = the whole
+# key, log time = receive wall time, publish time = header stamp, no pushwatch.topics or
+# pushwatch.time record), written with the mcap library's own writer: every reader must still
+# read them.
+
+
+def record_old_style(
+    path: Path,
+    messages: Iterable[Sent],
+    *,
+    metadata: dict[str, dict[str, str]] | None = None,
+    chunk_size: int = 4096,
+) -> None:
+    """A recording with whole-key topics, as written before."""
+    with open(path, "wb") as stream:
+        writer = _OldStyleWriter(stream, metadata or {}, chunk_size)
+        for sent in messages:
+            writer.add(sent.key, sent.payload, sent.log_time_ns, sent.publish_time_ns)
+        writer.finish()
+
+
+def rewrite_old_style(src: Path, dst: Path) -> None:
+    """``src`` (a recording of today) as the recorder would have written it before: every bus
+    topic its whole key under the recorded run, log time the receive wall time (today's
+    publish time), publish time the header stamp; derived channels and payloads unchanged."""
+    run = read_run_topics(src)
+    assert run.run_id is not None
+    metadata = {
+        name: data
+        for name, data in read_metadata(src).items()
+        if name not in (TOPICS_METADATA, TIME_METADATA)
+    }
+    specs = {spec.topic: spec for spec in read_channels(src)}
+    with open(dst, "wb") as stream:
+        writer = _OldStyleWriter(stream, metadata, 64 * 1024)
+        for msg in iter_messages(src):
+            key = run.key(msg.topic)
+            spec = specs[msg.topic]
+            if key is None:  # a derived channel
+                writer.add_derived(msg.topic, spec.schema_name, spec.schema_data, msg.payload,
+                                   msg.publish_time_ns)  # fmt: skip
+            else:
+                writer.add(key, msg.payload, msg.publish_time_ns, _stamp(msg.payload))
+        writer.finish()
+
+
+class _Stamp(msgspec.Struct):
+    stamp_ns: int = 0
+
+
+class _Stamped(msgspec.Struct):
+    header: _Stamp
+
+
+def _stamp(payload: bytes) -> int:
+    try:
+        return msgspec.json.decode(payload, type=_Stamped).header.stamp_ns
+    except msgspec.DecodeError:
+        return 0
+
+
+class _OldStyleWriter:
+    def __init__(
+        self, stream: IO[bytes], metadata: dict[str, dict[str, str]], chunk_size: int
+    ) -> None:
+        from mcap.writer import CompressionType, Writer  # tests may import mcap
+
+        self._writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start()
+        for name, data in metadata.items():
+            self._writer.add_metadata(name, data)
+        self._schemas: dict[tuple[str, bytes], int] = {}
+        self._channels: dict[str, int] = {}
+
+    def add(self, key: str, payload: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        channel = self._channels.get(key)
+        if channel is None:
+            schema = codec.key_schema(key)
+            schema_id = 0 if schema is None else self._schema(*schema)
+            channel = self._channels[key] = self._writer.register_channel(key, "json", schema_id)
+        self._writer.add_message(channel, log_time_ns, payload, publish_time_ns)
+
+    def add_derived(
+        self, topic: str, schema_name: str, schema: bytes, payload: bytes, log_time_ns: int
+    ) -> None:
+        channel = self._channels.get(topic)
+        if channel is None:
+            schema_id = self._schema(schema_name, schema)
+            channel = self._channels[topic] = self._writer.register_channel(
+                topic, "json", schema_id
+            )
+        self._writer.add_message(channel, log_time_ns, payload, log_time_ns)
+
+    def _schema(self, name: str, data: bytes) -> int:
+        found = self._schemas.get((name, data))
+        if found is None:
+            found = self._schemas[(name, data)] = self._writer.register_schema(
+                name, "jsonschema", data
+            )
+        return found
+
+    def finish(self) -> None:
+        self._writer.finish()  # type: ignore[no-untyped-call]

@@ -15,9 +15,18 @@ from pushwatch.recording.inspect import (
     recording_report,
     report_json,
 )
-from tests.recording.samples import T0_NS, TICK_NS, Sent, record, run_messages, wheel_command
+from tests.recording.samples import (
+    T0_NS,
+    TICK_NS,
+    Sent,
+    record,
+    record_old_style,
+    run_messages,
+    wheel_command,
+)
 
 CMD = "pushwatch/rec-test/agent/pusher_l/cmd"
+CMD_TOPIC = "/agent/pusher_l/cmd"  # what a recording calls it
 
 
 def commands(delivered: list[int]) -> list[Sent]:
@@ -40,7 +49,7 @@ def test_gap_in_seq_is_reported_with_its_range(tmp_path: Path) -> None:
 
     [info] = channel_report(path)
 
-    assert info.topic == CMD
+    assert info.topic == CMD_TOPIC
     assert info.schema == "pushwatch.WheelCommand"
     assert info.count == 5
     assert info.missing == 2
@@ -93,12 +102,36 @@ def test_json_and_table_show_the_gap(tmp_path: Path) -> None:
 
     data = json.loads(report_json(report))
     assert data["totals"]["missing"] == 2
-    cmd = next(c for c in data["channels"] if c["topic"] == CMD and c["missing"])
+    assert data["run_id"] == "rec-test"  # from the writer's metadata: no topic carries it
+    cmd = next(c for c in data["channels"] if c["topic"] == CMD_TOPIC and c["missing"])
     assert cmd["gaps"] == [{"sender": "pusher_l", "first_seq": 3, "last_seq": 4, "missing": 2}]
 
     out = io.StringIO()
     Console(file=out, width=160, color_system=None).print(build_table(report))
     text = out.getvalue()
     assert "3–4" in text
-    assert "agent/pusher_l/cmd" in text
-    assert "pushwatch/rec-test/…" in text  # the shared prefix is shown once, in the title
+    assert "/agent/pusher_l/cmd" in text
+    assert "run rec-test" in text  # in the title
+
+
+def test_an_older_file_with_whole_key_topics_reports_the_same(tmp_path: Path) -> None:
+    sent = [*run_messages(3), *commands([0, 1, 2, 5, 6])]
+    new, old = tmp_path / "new.mcap", tmp_path / "old.mcap"
+    record(new, sent)
+    record_old_style(old, sent)
+
+    now, before = recording_report(new), recording_report(old)
+
+    assert before.run_id == now.run_id == "rec-test"
+    assert [c.topic for c in before.channels] == sorted({s.key for s in sent})
+    assert [c.topic for c in now.channels] == sorted({s.topic for s in sent})
+    strip = {c.topic: c for c in before.channels}
+    for info in now.channels:
+        was = strip[f"pushwatch/rec-test{info.topic}"]
+        assert (was.count, was.missing, was.gaps, was.duplicates, was.out_of_order) == (
+            info.count, info.missing, info.gaps, info.duplicates, info.out_of_order
+        )  # fmt: skip
+    assert before.log_time == "receive" and now.log_time == "receive"  # no recorder wrote them
+    out = io.StringIO()
+    Console(file=out, width=160, color_system=None).print(build_table(before))
+    assert "pushwatch/rec-test/…" in out.getvalue()  # the shared prefix, once, in the title

@@ -19,20 +19,20 @@ def test_filters_by_key_and_half_open_time_window(tmp_path: Path) -> None:
     sent = run_messages(50)
     path = tmp_path / "run.mcap"
     record(path, sent)
-    wanted = [sent[1].key, sent[2].key]  # two pose keys
+    wanted = [sent[1].topic, sent[2].topic]  # two pose topics
     start, end = sent[70].log_time_ns, sent[200].log_time_ns
 
     got = list(iter_messages(path, keys=wanted, start_ns=start, end_ns=end))
 
-    expected = [s for s in sent if s.key in wanted and start <= s.log_time_ns < end]
+    expected = [s for s in sent if s.topic in wanted and start <= s.log_time_ns < end]
     assert len(expected) > 20
-    assert [(m.topic, m.payload) for m in got] == [(s.key, s.payload) for s in expected]
+    assert [(m.topic, m.payload) for m in got] == [(s.topic, s.payload) for s in expected]
 
 
 def test_unknown_key_gives_nothing(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     record(path, run_messages(5))
-    assert list(iter_messages(path, keys=["pushwatch/rec-test/nope"])) == []
+    assert list(iter_messages(path, keys=["/nope"])) == []
 
 
 def test_log_time_order_even_when_written_out_of_order(tmp_path: Path) -> None:
@@ -81,8 +81,8 @@ def test_schema_names_are_reported(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     record(path, [*run_messages(2), Sent("other/raw", b"x", T0_NS + 10**12, 0)])
     names = {m.topic: m.schema_name for m in iter_messages(path)}
-    assert names["pushwatch/rec-test/sim/clock"] == "pushwatch.ClockTick"
-    assert names["pushwatch/rec-test/agent/watcher/cmd"] == "pushwatch.WheelCommand"
+    assert names["/sim/clock"] == "pushwatch.ClockTick"
+    assert names["/agent/watcher/cmd"] == "pushwatch.WheelCommand"
     assert names["other/raw"] is None
 
 

@@ -20,8 +20,9 @@ from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from bus_schemas import codec
 from bus_schemas.header import Sequencer
+from bus_schemas.keys import topic_of
 from pushwatch.recording.mcap_reader import is_indexed, iter_messages, read_channels, read_metadata
-from pushwatch.recording.mcap_writer import RecordingWriter
+from pushwatch.recording.mcap_writer import TOPICS_METADATA, RecordingWriter
 from tests.recording.samples import (
     T0_NS,
     Sent,
@@ -43,8 +44,9 @@ def test_round_trip_keeps_exact_bytes_and_times(tmp_path: Path) -> None:
     got = list(iter_messages(path))
 
     assert [(g.topic, g.payload, g.log_time_ns, g.publish_time_ns) for g in got] == [
-        (s.key, s.payload, s.log_time_ns, s.publish_time_ns) for s in sent
+        (s.topic, s.payload, s.log_time_ns, s.publish_time_ns) for s in sent
     ]
+    assert got[-1].topic == "elsewhere/raw"  # a key of no run is its own topic
 
 
 def test_library_reader_sees_the_same_messages(tmp_path: Path) -> None:
@@ -58,7 +60,7 @@ def test_library_reader_sees_the_same_messages(tmp_path: Path) -> None:
             for _, channel, message in make_reader(stream, validate_crcs=True).iter_messages()
         ]
 
-    assert seen == [(s.key, s.payload, s.log_time_ns, s.publish_time_ns) for s in sent]
+    assert seen == [(s.topic, s.payload, s.log_time_ns, s.publish_time_ns) for s in sent]
 
 
 def test_one_channel_per_key_and_one_schema_per_type(tmp_path: Path) -> None:
@@ -71,13 +73,13 @@ def test_one_channel_per_key_and_one_schema_per_type(tmp_path: Path) -> None:
         summary = make_reader(stream).get_summary()
     assert summary is not None
     topics = [channel.topic for channel in summary.channels.values()]
-    assert sorted(topics) == sorted({s.key for s in sent})
+    assert sorted(topics) == sorted({s.topic for s in sent})
     assert all(channel.message_encoding == "json" for channel in summary.channels.values())
 
     by_topic = {channel.topic: channel for channel in summary.channels.values()}
     for key in {s.key for s in sent}:
         kind = codec.type_for_key(key)
-        channel = by_topic[key]
+        channel = by_topic[topic_of(key)]
         if kind is None:
             assert channel.schema_id == 0  # schemaless
             continue
@@ -125,7 +127,39 @@ def test_metadata_round_trip(tmp_path: Path) -> None:
         writer.write("pushwatch/x/sim/clock", b"{}", log_time_ns=1, publish_time_ns=1)
         writer.add_metadata("verdict", {"success": "true"})
 
-    assert read_metadata(path) == {**metadata, "verdict": {"success": "true"}}
+    assert read_metadata(path) == {
+        **metadata,
+        TOPICS_METADATA: {"form": "run-relative", "run_id": "x"},  # with the first key
+        "verdict": {"success": "true"},
+    }
+
+
+def test_topics_are_the_keys_under_the_run_prefix_and_the_run_id_is_metadata(
+    tmp_path: Path,
+) -> None:
+    """One Foxglove layout must fit every recording: no topic may carry the run id."""
+    path = tmp_path / "run.mcap"
+    with open(path, "wb") as stream, RecordingWriter(stream, metadata={}) as writer:
+        writer.write("pushwatch/run-7/sim/clock", b"{}", log_time_ns=1, publish_time_ns=1)
+        writer.write("pushwatch/run-7/agent/pusher_l/cmd", b"{}", log_time_ns=2, publish_time_ns=2)
+        writer.write("pushwatch/run-7/sim/clock", b"[]", log_time_ns=3, publish_time_ns=3)
+        assert writer.run_id == "run-7"
+
+    assert [c.topic for c in read_channels(path)] == ["/sim/clock", "/agent/pusher_l/cmd"]
+    assert [c.schema_name for c in read_channels(path)] == [
+        "pushwatch.ClockTick",
+        "pushwatch.WheelCommand",
+    ]
+    assert read_metadata(path)[TOPICS_METADATA] == {"form": "run-relative", "run_id": "run-7"}
+    assert "run-7" not in "".join(c.topic for c in read_channels(path))
+
+
+def test_a_recording_holds_one_run() -> None:
+    writer = RecordingWriter(io.BytesIO(), metadata={})
+    writer.write("pushwatch/a/sim/clock", b"{}", log_time_ns=1, publish_time_ns=1)
+    with pytest.raises(ValueError, match="holds one run"):
+        writer.write("pushwatch/b/sim/clock", b"{}", log_time_ns=2, publish_time_ns=2)
+    writer.write("pushwatch/a/sim/clock", b"{}", log_time_ns=3, publish_time_ns=3)  # still fine
 
 
 def test_metadata_must_be_strings() -> None:
@@ -148,7 +182,7 @@ def test_finished_file_is_indexed_with_right_statistics(tmp_path: Path) -> None:
     assert stats.channel_count == len(summary.channels) == len({s.key for s in sent})
     assert stats.message_start_time == min(s.log_time_ns for s in sent)
     assert stats.message_end_time == max(s.log_time_ns for s in sent)
-    per_topic = Counter(s.key for s in sent)
+    per_topic = Counter(s.topic for s in sent)
     assert {
         summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()
     } == per_topic
@@ -237,7 +271,10 @@ def test_completed_chunks_are_on_disk_before_finish(tmp_path: Path) -> None:
 
         on_disk = list(iter_messages(path))
         assert not is_indexed(path)
-        assert read_metadata(path) == {"run": {"id": "x"}}
+        assert read_metadata(path) == {  # the run id, as soon as its first key is written
+            "run": {"id": "x"},
+            TOPICS_METADATA: {"form": "run-relative", "run_id": "rec-test"},
+        }
         assert 0 < len(on_disk) < len(sent)
         assert len(sent) - len(on_disk) <= 2048 // 100  # only the open chunk is not there yet
         assert [m.payload for m in on_disk] == [s.payload for s in sent[: len(on_disk)]]
@@ -248,14 +285,26 @@ def test_completed_chunks_are_on_disk_before_finish(tmp_path: Path) -> None:
     assert is_indexed(path)
 
 
-def test_close_chunk_if_older_writes_out_a_quiet_chunk(tmp_path: Path) -> None:
+def test_an_idle_timer_closes_a_chunk_it_found_open_at_its_last_look(tmp_path: Path) -> None:
+    """The timer's clock is not log time (the recorder's log time is simulation time, which a
+    lockstep run moves 50 times faster than the wall clock): a chunk closes when two looks in a
+    row find the same one open, however little log time it spans."""
     path = tmp_path / "run.mcap"
     with open(path, "wb") as stream, RecordingWriter(stream, metadata={}) as writer:
+        assert writer.open_chunk is None
+        assert not writer.close_chunk_if_open(None)
         writer.write("pushwatch/x/sim/clock", b"{}", log_time_ns=T0_NS, publish_time_ns=0)
-
-        assert not writer.close_chunk_if_older(T0_NS + 999_999_999)
+        first_look = writer.open_chunk
+        assert first_look is not None
         assert list(iter_messages(path)) == []
-        assert writer.close_chunk_if_older(T0_NS + 1_000_000_000)
+
+        assert writer.close_chunk_if_open(first_look)  # still the same chunk: out it goes
+        assert [m.payload for m in iter_messages(path)] == [b"{}"]
+        assert writer.open_chunk is None
+
+        writer.write("pushwatch/x/sim/clock", b"[]", log_time_ns=T0_NS + 1, publish_time_ns=0)
+        assert writer.open_chunk != first_look  # a new chunk since: the old look closes nothing
+        assert not writer.close_chunk_if_open(first_look)
         assert [m.payload for m in iter_messages(path)] == [b"{}"]
 
 

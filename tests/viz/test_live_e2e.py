@@ -28,7 +28,7 @@ import jsonschema
 import pytest
 
 from bus_schemas import codec
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import RunKeys, relative_key
 from bus_schemas.scenario import resolve
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 from pushwatch.launch.spec import command
@@ -86,17 +86,19 @@ def watch(
     return client, RunResult(proc.returncode, out, err)
 
 
-def check_every_channel(client: FoxgloveClient, topics: set[str], run_id: str) -> None:
-    """Each topic advertised with its schema, received, decoded as its type; the scene valid
-    against Foxglove's schema."""
+def check_every_channel(client: FoxgloveClient, topics: set[str]) -> None:
+    """Each topic of the recording advertised live under the same name (so one layout fits
+    both) with its schema, received, decoded as its type; the scene valid against Foxglove's
+    schema."""
     assert client.subprotocol == "foxglove.sdk.v1"
     assert client.server_info is not None and client.server_info["op"] == "serverInfo"
     advertised = {c["topic"]: c for c in client.channels.values()}
-    bus_topics = {t for t in topics if t.startswith(f"pushwatch/{run_id}/")}
+    bus_topics = {t for t in topics if relative_key(t) is not None}
+    assert all(t.startswith("/") for t in advertised)  # run-independent: /sim/clock, ...
     assert len(bus_topics) >= 20 and bus_topics | {scene_topic} <= set(advertised)
     for topic in bus_topics:
         channel = advertised[topic]
-        kind = codec.type_for_key(topic)
+        kind = codec.type_for_topic(topic)
         assert kind is not None, topic
         assert channel["encoding"] == "json" and channel["schemaEncoding"] == "jsonschema"
         assert channel["schemaName"] == codec.schema_name(kind), topic
@@ -117,14 +119,14 @@ def check_every_channel(client: FoxgloveClient, topics: set[str], run_id: str) -
     for update in (scenes[0], scenes[-1]):
         official.validate(update)
     # The last scene shows the run's final state: the last ground truth.
-    last_truth = client.decoded(f"pushwatch/{run_id}/truth/state")[-1]
+    last_truth = client.decoded("/truth/state")[-1]
     box = next(e for e in scenes[-1]["entities"] if e["id"] == "box")
     stamp = box["timestamp"]["sec"] * 1_000_000_000 + box["timestamp"]["nsec"]
     assert stamp == last_truth["sim_time_ns"]
 
 
-def live_ticks(client: FoxgloveClient, run_id: str) -> list[int]:
-    return [tick["header"]["tick"] for tick in client.decoded(f"pushwatch/{run_id}/sim/clock")]
+def live_ticks(client: FoxgloveClient) -> list[int]:
+    return [tick["header"]["tick"] for tick in client.decoded("/sim/clock")]
 
 
 @pytest.mark.parametrize("placement", ["processes", "composed"])
@@ -141,8 +143,8 @@ def test_run_view_serves_every_channel_live(
     assert result.summary.ticks == 60, result.stderr  # the time limit: 6 s at 10 Hz
     assert "pushwatch view: the run ended" in result.stderr
     topics = {c.topic for c in read_channels(recording)}
-    check_every_channel(client, topics, run_id)
-    ticks = live_ticks(client, run_id)
+    check_every_channel(client, topics)
+    ticks = live_ticks(client)
     assert ticks == sorted(ticks) and len(ticks) > 1  # the run as it went, in order
 
 
@@ -163,9 +165,9 @@ def test_replay_view_serves_every_channel_of_the_recording(
     ]  # fmt: skip
     client, result = watch(argv, port, router, replayed)
     assert result.returncode == 0, result.stderr
-    recorded = {c.topic.replace(f"/{run_id}/", f"/{replayed}/") for c in read_channels(recording)}
-    check_every_channel(client, recorded, replayed)
-    assert live_ticks(client, replayed)
+    # Replayed under another run id, yet the same topics: the run id is in no topic.
+    check_every_channel(client, {c.topic for c in read_channels(recording)})
+    assert live_ticks(client)
 
 
 def free_endpoint() -> str:

@@ -9,7 +9,7 @@ import jsonschema
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import RunKeys, topic_of
 from pushwatch.viz.live_view import LiveView
 from pushwatch.viz.scene import scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema
@@ -33,7 +33,9 @@ class FakeSink:
     def log(self, channel_id: int, payload: bytes, log_time_ns: int) -> None:
         self.logged.append((channel_id, payload, log_time_ns))
 
-    def id_of(self, topic: str) -> int:
+    def id_of(self, key: str) -> int:
+        """The channel of a bus key (advertised under its topic) or of a derived topic."""
+        topic = topic_of(key)
         return next(i for i, (t, _, _) in self.channels.items() if t == topic)
 
     def on(self, topic: str) -> list[bytes]:
@@ -61,6 +63,10 @@ def test_each_key_is_a_channel_with_its_schema_and_bytes_as_they_came() -> None:
     assert name == "pushwatch.GroundTruth" and schema == codec.json_schema_bytes(m.GroundTruth)
     assert sink.channels[sink.id_of(f"{KEYS.prefix}/something/else")][1:] == ("", b"")
     assert sink.on(KEYS.truth) == [truth(0), truth(1)]
+    # Topics as in a recording, so one layout fits both: the key under the run's prefix.
+    assert [t for t, _, _ in sink.channels.values()] == view.topics == [
+        scene_topic, "/truth/world", "/truth/state", "/something/else"
+    ]  # fmt: skip
     assert [t for _, _, t in sink.logged] == [5, 5, 5, 6]
     assert sink.on(scene_topic) == []  # nobody watches the scene: none is built
     assert view.messages == 4
