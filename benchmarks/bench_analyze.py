@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bus_schemas import codec  # noqa: E402
+from bus_schemas.keys import relative_key  # noqa: E402
 from pushwatch.analysis.figures import write_figures  # noqa: E402
 from pushwatch.analysis.metrics import compute_metrics  # noqa: E402
 from pushwatch.analysis.timeline import load_timeline  # noqa: E402
@@ -42,11 +43,11 @@ def record_seed_run(folder: Path) -> Path:
 
 
 def tile(seed: Path, out: Path, target: int) -> int:
-    msgs = [x for x in iter_messages(seed) if x.topic.startswith("pushwatch/")]
+    msgs = [x for x in iter_messages(seed) if relative_key(x.topic) is not None]
     once = [x for x in msgs if x.topic.endswith(ONCE)]
     body = [x for x in msgs if not x.topic.endswith(ONCE)]
     decoded = [
-        (x, codec.decode(kind, x.payload)) for x in body if (kind := codec.type_for_key(x.topic))
+        (x, codec.decode(kind, x.payload)) for x in body if (kind := codec.type_for_topic(x.topic))
     ]
     ticks = 1 + max(msg.header.tick for _, msg in decoded)
     per_key: dict[str, int] = {}

@@ -52,7 +52,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.bench_run import baseline, figure, median, pushwatch_run  # noqa: E402
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
-from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, partner_of  # noqa: E402
+from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, partner_of, relative_key  # noqa: E402
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, open_bus  # noqa: E402
 from pushwatch.recording.mcap_reader import iter_messages  # noqa: E402
 
@@ -75,9 +75,9 @@ Script = dict[int, list[tuple[str, bytes]]]  # tick -> [(key relative to the run
 
 
 def relative(topic: str) -> str | None:
-    """``pushwatch/<run-id>/sim/clock`` -> ``sim/clock``; None for a derived channel (not bus)."""
-    parts = topic.split("/", 2)
-    return parts[2] if len(parts) == 3 and parts[0] == "pushwatch" else None
+    """``/sim/clock`` (or an older file's ``pushwatch/<run-id>/sim/clock``) -> ``sim/clock``;
+    None for a derived channel (not bus)."""
+    return relative_key(topic)
 
 
 def load_script(path: str, sender: str, pattern: str) -> Script:

@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
+from bus_schemas.keys import relative_key  # noqa: E402
 from pushwatch.launch.report import last_report  # noqa: E402
 from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 from pushwatch.recording import iter_messages  # noqa: E402
@@ -50,21 +51,21 @@ def one_run(scenario: str, rate: float, folder: Path, index: int) -> dict[str, d
 
 
 def notice_times(recording: Path, run_id: str) -> dict[str, dict[str, float]]:
-    prefix = f"pushwatch/{run_id}/"
+    # When the recorder received each event: publish time (log time is simulation time).
     requests: dict[str, int] = {}
     lost: dict[str, int] = {}
     back: dict[str, int] = {}
     for msg in iter_messages(recording):
-        topic = msg.topic.removeprefix(prefix)
+        topic = relative_key(msg.topic) or ""
         if not topic.startswith(("events/", "faults/sim")):
             continue
         event = codec.decode(m.Event, msg.payload)
         if event.kind in ("fault_kill", "fault_restart"):
-            requests.setdefault(event.kind, msg.log_time_ns)
+            requests.setdefault(event.kind, msg.publish_time_ns)
         elif event.kind in ("peer_lost", "process_lost") and "pusher_l" in event.detail:
-            lost.setdefault(event.source, msg.log_time_ns)
+            lost.setdefault(event.source, msg.publish_time_ns)
         elif event.kind == "peer_back" and "pusher_l" in event.detail:
-            back.setdefault(event.source, msg.log_time_ns)
+            back.setdefault(event.source, msg.publish_time_ns)
     kill_ns, restart_ns = requests["fault_kill"], requests["fault_restart"]
     return {
         "lost_ms": {p: (lost[p] - kill_ns) / 1e6 for p in OBSERVERS if p in lost},

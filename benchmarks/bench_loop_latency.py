@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
-from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys  # noqa: E402
+from bus_schemas.keys import PUSHERS, ROBOTS, RunKeys, topic_of  # noqa: E402
 from pushwatch.bus.security import install_secured_profile  # noqa: E402
 from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 from pushwatch.recording import iter_messages  # noqa: E402
@@ -41,20 +41,23 @@ from tests.deploy.procs import DEPLOY, TEAM, Processes, start_team  # noqa: E402
 
 def latencies(path: Path, run_id: str) -> tuple[list[float], list[float]]:
     keys = RunKeys(run_id)
+    perception_topic, clock_topic = topic_of(keys.perception), topic_of(keys.clock)
+    # Times are when the recorder received each message: publish time (log time is simulation
+    # time, pushwatch/recording/README.md).
     perception: dict[int, int] = {}
     clock: dict[int, int] = {}
     commands: dict[tuple[str, int], int] = {}
     for msg in iter_messages(path):
-        kind = codec.type_for_key(msg.topic)
+        kind = codec.type_for_topic(msg.topic)
         if kind is None:
             continue
         tick = codec.decode(kind, msg.payload).header.tick
-        if msg.topic == keys.perception:
-            perception[tick] = msg.log_time_ns
-        elif msg.topic == keys.clock:
-            clock[tick] = msg.log_time_ns
+        if msg.topic == perception_topic:
+            perception[tick] = msg.publish_time_ns
+        elif msg.topic == clock_topic:
+            clock[tick] = msg.publish_time_ns
         elif kind is m.WheelCommand:
-            commands[(msg.topic.split("/")[-2], tick)] = msg.log_time_ns
+            commands[(msg.topic.split("/")[-2], tick)] = msg.publish_time_ns
     use = [
         (commands[(p, k + 1)] - t) / 1e6
         for k, t in perception.items()

@@ -41,9 +41,9 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.bench_recording_io import bus_messages, write_raw  # noqa: E402
 from bus_schemas import codec  # noqa: E402
 from bus_schemas import messages as m  # noqa: E402
-from bus_schemas.keys import RunKeys  # noqa: E402
+from bus_schemas.keys import RunKeys, relative_key  # noqa: E402
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus, open_router  # noqa: E402
-from pushwatch.recording import channel_report  # noqa: E402
+from pushwatch.recording import channel_report, iter_messages  # noqa: E402
 
 RATE_TARGET = 200_000
 RATIO_TARGET = 0.65
@@ -174,12 +174,14 @@ def recorder_run(count: int, publishers: int, folder: Path) -> RecorderRun:
             for proc in procs:
                 if proc.poll() is None:
                     proc.kill()
-    channels = [c for c in channel_report(path) if c.topic.startswith(f"pushwatch/{run_id}/")]
+    channels = [c for c in channel_report(path) if relative_key(c.topic) is not None]
     data = [c for c in channels if not c.topic.endswith("/summary")]
     recorded = sum(c.count for c in data)
     missing = sum(c.missing for c in data) + (count - recorded if recorded < count else 0)
-    first = min(c.first_log_time_ns for c in data)
-    last = max(c.last_log_time_ns for c in data)
+    # The recorder's pace: when it received them (publish time; log time is simulation time).
+    topics = [c.topic for c in data]
+    first = min(msg.publish_time_ns for msg in iter_messages(path, keys=topics))
+    last = max(msg.publish_time_ns for msg in iter_messages(path, keys=topics))
     sent = sum(r["count"] for r in reports)
     span = max(r["end"] for r in reports) - min(r["start"] for r in reports)
     busy = sum(r["cpu_s"] for r in reports) / sum(r["end"] - r["start"] for r in reports)

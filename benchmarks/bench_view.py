@@ -115,6 +115,7 @@ def loop_cost(scenario: str, scene_max_hz: float) -> tuple[float, float, int, in
     import time
 
     from pushwatch.recording.mcap_reader import iter_messages
+    from pushwatch.recording.topics import read_run_topics
     from pushwatch.viz.foxglove_ws import WebSocketSink
     from pushwatch.viz.live_view import LiveView
 
@@ -123,8 +124,13 @@ def loop_cost(scenario: str, scene_max_hz: float) -> tuple[float, float, int, in
         out = subprocess.run(command(spec), capture_output=True, text=True, cwd=ROOT, check=False)
         report = last_report(out.stdout)
         assert spec.run_id is not None and report.ticks and report.stepping_s
-        messages = [(m.topic, m.payload) for m in iter_messages(Path(tmp) / "r.mcap")]
-    messages = [(k, p) for k, p in messages if k.startswith("pushwatch/")]
+        recording = Path(tmp) / "r.mcap"
+        run = read_run_topics(recording)  # the bus as it was: topics back to keys
+        messages = [
+            (key, m.payload)
+            for m in iter_messages(recording)
+            if (key := run.key(m.topic)) is not None
+        ]
     keys = RunKeys(spec.run_id)
     loop = asyncio.new_event_loop()
     holder: list[LiveView] = []

@@ -48,8 +48,8 @@ def test_run_json_prints_json_alone_on_stdout(run_id: str, tmp_path: Path) -> No
     assert "pushwatch run: SUCCESS" in result.stderr  # the person's summary went to stderr
 
 
-def test_a_piped_table_keeps_long_topic_names_whole(run_id: str, tmp_path: Path) -> None:
-    long_id = run_id + "-" + "x" * 60  # topics far wider than rich's 80-column default
+def test_a_piped_table_keeps_long_names_whole(run_id: str, tmp_path: Path) -> None:
+    long_id = run_id + "-" + "x" * 60  # a title far wider than rich's 80-column default
     path = tmp_path / "run.mcap"
     spec = spec_for(
         "paper_static", long_id, f"tcp/127.0.0.1:{free_port()}", placement="composed",
@@ -58,5 +58,6 @@ def test_a_piped_table_keeps_long_topic_names_whole(run_id: str, tmp_path: Path)
     assert run(spec).returncode == 0
     result = pushwatch("info", str(path), timeout_s=60)
     assert result.returncode == 0
-    topic = f"pushwatch/{long_id}/agent/pusher_l/cmd"
-    assert any(topic in line for line in result.stdout.splitlines())
+    lines = result.stdout.splitlines()
+    assert any("/agent/pusher_l/cmd" in line for line in lines)
+    assert any(long_id in line for line in lines)  # the run id whole, once, in the title

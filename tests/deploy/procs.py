@@ -18,7 +18,7 @@ from pathlib import Path
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
+from bus_schemas.keys import PUSHERS, WATCHER, RunKeys, topic_of
 from pushwatch.recording import iter_messages
 
 REPO = Path(__file__).resolve().parents[2]
@@ -146,8 +146,8 @@ def start_team(
 
 
 def recorded_summary(recording: Path, run_id: str) -> m.RunSummary:
-    key = RunKeys(run_id).summary
-    found = [codec.decode(m.RunSummary, r.payload) for r in iter_messages(recording, keys=[key])]
+    topic = topic_of(RunKeys(run_id).summary)
+    found = [codec.decode(m.RunSummary, r.payload) for r in iter_messages(recording, keys=[topic])]
     assert len(found) == 1, f"{len(found)} summaries in {recording}"
     return found[0]
 

@@ -22,7 +22,7 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS, SIMULATOR, WATCHER, RunKeys, partner_of
+from bus_schemas.keys import PUSHERS, ROBOTS, SIMULATOR, WATCHER, RunKeys, partner_of, topic_of
 from pushwatch.bus.security import PROCESSES, Profile
 from pushwatch.bus.zenoh_bus import BusConfig, BusError, open_bus, open_router
 from pushwatch.recording import iter_messages
@@ -349,8 +349,9 @@ def test_without_access_control_the_same_attack_reaches_the_team(
     _, attacker = run_team_under_attack(plain_router, procs, run_id, recording, ("recorder",))
 
     keys = RunKeys(run_id)
-    assert forgeries_in(recording, attacker) == sorted(k for k, _ in attacker.forged)
+    assert forgeries_in(recording, attacker) == sorted({topic_of(k) for k, _ in attacker.forged})
+    summary = topic_of(keys.summary)
     verdicts = [
-        codec.decode(m.RunSummary, r.payload) for r in iter_messages(recording, keys=[keys.summary])
+        codec.decode(m.RunSummary, r.payload) for r in iter_messages(recording, keys=[summary])
     ]
     assert verdicts and not any(v.success for v in verdicts), verdicts

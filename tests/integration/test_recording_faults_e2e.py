@@ -16,7 +16,7 @@ import pytest
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, SIMULATOR, WATCHER, RunKeys
+from bus_schemas.keys import PUSHERS, SIMULATOR, WATCHER, RunKeys, topic_of
 from pushwatch.bus.zenoh_bus import BusConfig, open_bus
 from pushwatch.nodes.recorder import DEFAULT_LOST_TIMEOUT_S
 from pushwatch.recording import RecordingError, is_indexed, iter_messages
@@ -56,7 +56,7 @@ def start_run_by_hand(
 
 def wait_for_ticks(path: Path, run_id: str, procs: Processes, timeout_s: float = 60.0) -> None:
     """Until the (unfinished) recording holds a few of the simulator's clock ticks."""
-    clock = RunKeys(run_id).clock
+    clock = topic_of(RunKeys(run_id).clock)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         try:
@@ -94,7 +94,7 @@ def test_the_recorder_ends_when_the_simulator_is_killed(
     line = one_line_of(team["recorder"])
     assert f"{path}: finished, " in line and "the simulator has been gone for 1" in line
     assert is_indexed(path)
-    assert sum(1 for _ in iter_messages(path, keys=[RunKeys(run_id).clock])) >= 5
+    assert sum(1 for _ in iter_messages(path, keys=[topic_of(RunKeys(run_id).clock)])) >= 5
 
 
 def test_the_recorder_ends_when_the_router_stops(
@@ -214,7 +214,7 @@ def test_a_full_disk_stops_the_recording_not_the_run(
     fixed = tmp_path / "fixed.mcap"
     recovered = pushwatch("recover", str(path), "-o", str(fixed))
     assert recovered.returncode == 3, recovered.stdout + recovered.stderr  # the cut chunk
-    truth = RunKeys(run_id).truth
+    truth = topic_of(RunKeys(run_id).truth)
     ticks = [
         codec.decode(m.GroundTruth, r.payload).header.tick
         for r in iter_messages(fixed, keys=[truth])
