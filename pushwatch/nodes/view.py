@@ -2,7 +2,8 @@
 
 ``pushwatch view --run-id ID|--latest [--connect ENDPOINT] [--port 8765]`` subscribes to
 everything under the run's prefix and serves it with the foxglove-sdk's WebSocket server
-(:mod:`pushwatch.viz.foxglove_ws`): one channel per key with its JSON Schema, and the derived
+(:mod:`pushwatch.viz.foxglove_ws`): one channel per key, under the topic a recording gives it
+(``/sim/clock``: no run id, so one layout fits both), with its JSON Schema, and the derived
 ``/foxglove/scene`` (:mod:`pushwatch.viz.live_view` says what and how often). Open Foxglove or
 Lichtblick at ``ws://localhost:8765``. ``pushwatch run --view`` and ``pushwatch replay --view``
 start it alongside, as a process of its own or as a node of a composed run (:func:`body`).
