@@ -301,11 +301,11 @@ class _ChunkedWriter:
     def open_chunk(self) -> int | None:
         """The number of the chunk being filled (another for every chunk), or None when no
         message waits: what an idle timer compares between two looks."""
-        return len(self._chunk_indexes) if self._buf else None
+        return self._chunk_count if self._buf else None
 
     def close_chunk_if_open(self, chunk: int) -> bool:
         """Close the open chunk if it is still ``chunk`` (an earlier :attr:`open_chunk`)."""
-        if self._buf and chunk == len(self._chunk_indexes):
+        if self._buf and chunk == self._chunk_count:
             self.flush()
             return True
         return False
