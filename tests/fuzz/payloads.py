@@ -83,6 +83,10 @@ def valid_value(t: mi.Type, rng: random.Random) -> Json:
         low = t.min_length or 0
         n = cap if rng.random() < 0.002 else rng.randint(low, min(cap, low + 6))
         return [valid_value(t.item_type, rng) for _ in range(n)]
+    if isinstance(t, mi.NoneType):
+        return None
+    if isinstance(t, mi.UnionType):  # e.g. an optional figure: either member, null included
+        return valid_value(rng.choice(t.types), rng)
     raise NotImplementedError(f"payloads.py cannot generate {t!r}: extend valid_value()")
 
 
@@ -162,6 +166,13 @@ def violations(value: Any, t: mi.Type, path: str = "$") -> Iterator[str]:
             yield f"{path}: fewer than {t.min_length} items"
         for i, item in enumerate(value):
             yield from violations(item, t.item_type, f"{path}[{i}]")
+    elif isinstance(t, mi.NoneType):
+        if value is not None:
+            yield f"{path}: {value!r} is not None"
+    elif isinstance(t, mi.UnionType):  # fine if it is fine as any one member
+        each = [list(violations(value, member, path)) for member in t.types]
+        if all(each):
+            yield from min(each, key=len)
     else:
         yield f"{path}: unknown type {t!r}"
 
