@@ -54,6 +54,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from pushwatch.launch.workers import PoolError
+
+    try:
+        return _dispatch(args)
+    except PoolError as err:  # --ray without Ray, a cluster that cannot be reached
+        print(f"pushwatch {args.command}: {err}", file=sys.stderr)
+        return 2
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "run":
         from pushwatch.launch import launcher
 

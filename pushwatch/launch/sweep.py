@@ -436,6 +436,12 @@ def main(args: argparse.Namespace) -> int:
     if problem is not None:
         print(f"pushwatch sweep: {problem}", file=sys.stderr)
         return 2
+    if args.ray and args.placement != "composed":
+        print("pushwatch sweep: --ray runs composed runs (drop --placement)", file=sys.stderr)
+        return 2
+    # Before any file is written: a cluster that cannot be reached is a one-line error (PoolError,
+    # printed by the command line), not a folder of plans with no results.
+    warm: Pool | None = open_pool(args) if args.placement == "composed" else None
     folder = out_dir(args)
     cells = grid(args.drop, args.delay)
     plans = write_plans(cells, keys, folder / "plans")
@@ -446,7 +452,6 @@ def main(args: argparse.Namespace) -> int:
         for s in seeds
     ]
     runner = Runner(args.timeout)
-    warm: Pool | None = open_pool(args) if args.placement == "composed" else None
     progress = Progress(
         TextColumn("[cyan]{task.description}"),
         BarColumn(),
@@ -485,6 +490,7 @@ def report(
         "delays_ticks": args.delay,
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "clock": args.clock,
+        "pool": f"ray {args.ray}" if args.ray else "local",
         "figure": str(png),
     }
     results = folder / "results.json"

@@ -64,23 +64,69 @@ class Pool(Protocol):
     def close(self) -> None: ...
 
 
+class PoolError(Exception):
+    """The pool asked for cannot be opened (Ray not installed, the cluster not reachable); the
+    message is one line for the user. The command line prints it and exits 2."""
+
+
 def _count(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
     if value < 1:
         raise argparse.ArgumentTypeError("must be >= 1")
     return value
 
 
+class _Jobs(argparse.Action):
+    """Stores J and notes that it was given: a cluster's pool sizes itself otherwise."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        namespace.jobs_given = True
+
+
 def add_pool_arguments(parser: argparse.ArgumentParser) -> None:
     """The options that choose where a campaign's runs go (sweep and hunt share them)."""
     parser.add_argument(
-        "--jobs", type=_count, default=os.cpu_count() or 1, metavar="J", help="runs in parallel"
+        "--jobs",
+        type=_count,
+        action=_Jobs,
+        default=os.cpu_count() or 1,
+        metavar="J",
+        help="runs at once (default: this machine's cores; with --ray, the cluster's CPUs)",
     )
+    parser.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="run on the Ray cluster at ADDRESS (auto, HOST:PORT or ray://HOST:PORT, as "
+        "ray.init takes it) instead of local workers; needs pip install 'pushwatch[cluster]'",
+    )
+    parser.set_defaults(jobs_given=False)
 
 
 def open_pool(args: argparse.Namespace) -> Pool:
-    """The pool those options ask for."""
-    return WarmPool(args.jobs)
+    """The pool those options ask for (:class:`PoolError` if it cannot be opened).
+
+    With ``--ray`` and no ``--jobs``, ``args.jobs`` becomes the cluster's CPU count, so that a
+    campaign keeps every CPU busy; a given J caps the runs in flight. Each run takes one CPU
+    of the cluster, so more in flight than it has only wait in Ray's queue."""
+    address = getattr(args, "ray", None)
+    if not address:
+        return WarmPool(args.jobs)
+    from pushwatch.launch.ray_pool import RayPool
+
+    pool = RayPool(address)
+    if not getattr(args, "jobs_given", False):
+        args.jobs = pool.cpus
+    return pool
 
 
 class WarmPool:

@@ -58,6 +58,7 @@ def test_the_tree_keeps_every_contract(tree: Path) -> None:
         ("agents.strategy.wheels", "import random", "the strategy is pure"),
         ("pushwatch.nodes.pusher", "import zenoh", "zenoh enters through"),
         ("pushwatch.analysis.metrics", "import mcap.reader", "mcap enters through"),
+        ("pushwatch.launch.sweep", "import ray", "ray enters through"),
     ],
 )
 def test_a_forbidden_import_breaks_its_contract(
