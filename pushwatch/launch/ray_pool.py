@@ -16,11 +16,16 @@ runs without it (`pip install 'pushwatch[cluster]'` adds it).
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import socket
+import sys
+import tempfile
 import threading
 import time
-from typing import Any
+from collections.abc import Iterator
+from typing import IO, Any
 from urllib.parse import urlsplit
 
 from pushwatch.launch.shipping import Packed, land, pack, run_parcel
@@ -45,7 +50,7 @@ def _import_ray() -> Any:
 
 def _one_line(err: BaseException) -> str:
     lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-    return (lines[0] if lines else type(err).__name__)[:300]
+    return (lines[0] if lines else type(err).__name__)[:600]
 
 
 def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
@@ -68,13 +73,23 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
         raise PoolError(f"cannot reach the Ray cluster at {address}: {why}") from None
 
 
-class RayPool:
-    """Runs as tasks on the Ray cluster at ``address``; :meth:`run` blocks until its run is
-    done and may be called from many threads at once (each call is one task in flight)."""
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[IO[bytes]]:
+    """File descriptor 2 into a file while connecting: Ray's C++ client logs there before its
+    logging starts (a refused token, say), beside the error we make one line of."""
+    with tempfile.TemporaryFile() as held:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(held.fileno(), 2)
+        try:
+            yield held
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
-    def __init__(self, address: str) -> None:
-        ray = _import_ray()
-        check_reachable(address)
+
+def _connect(ray: Any, address: str) -> None:
+    with _stderr_held() as held:
         try:
             ray.init(
                 address=address,
@@ -85,6 +100,21 @@ class RayPool:
         except Exception as err:  # ConnectionError, AuthenticationError, ValueError, ...
             why = _one_line(err)
             raise PoolError(f"cannot connect to the Ray cluster at {address}: {why}") from None
+        held.seek(0)
+        said = held.read()
+    if said:  # connected: what Ray said was meant for the user
+        sys.stderr.buffer.write(said)
+        sys.stderr.flush()
+
+
+class RayPool:
+    """Runs as tasks on the Ray cluster at ``address``; :meth:`run` blocks until its run is
+    done and may be called from many threads at once (each call is one task in flight)."""
+
+    def __init__(self, address: str) -> None:
+        ray = _import_ray()
+        check_reachable(address)
+        _connect(ray, address)
         self._ray = ray
         self.cpus = int(ray.cluster_resources().get("CPU", 0))
         if self.cpus < 1:
