@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -119,6 +120,7 @@ def measure(args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
     from tests.deploy.procs import Processes
 
     check_available()
+    print(f"load average at the start: {os.getloadavg()[0]:.1f}", file=sys.stderr)
     logs = Path(f"/tmp/bench_ray-{int(time.time())}")
     cluster = RayCluster(Lab(hosts=(HEAD, NODE)), Processes(logs))
     rows: dict[str, list[dict[str, Any]]] = {"local": [], "ray": []}
@@ -139,6 +141,7 @@ def measure(args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
                 print(f"  {name} #{rep + 1}: {rows[name][-1]['wall_s']:.2f} s", file=sys.stderr)
     finally:
         cluster.stop()
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}", file=sys.stderr)
     return rows
 
 

@@ -217,7 +217,8 @@ def run_all(
     """Every job, ``workers`` at a time; results in job order whatever order they finish in."""
     task = progress.add_task("sweep", total=len(jobs), last="") if progress else None
     records: dict[int, RunRecord] = {}
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, workers))
+    try:
         futures = {pool.submit(run, spec): i for i, (_, _, spec) in enumerate(jobs)}
         for future in as_completed(futures):
             i = futures[future]
@@ -225,6 +226,12 @@ def run_all(
             records[i] = record_of(cell, seed, *future.result())
             if progress is not None and task is not None:
                 progress.update(task, advance=1, last=f"{cell.name} seed {seed}")
+    except BaseException:
+        # Ctrl-C: queued runs never start, and the caller ends those in flight (kill_all, the
+        # pool's close) instead of waiting here for them to finish, on a cluster possibly.
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return [records[i] for i in range(len(jobs))]
 
 
