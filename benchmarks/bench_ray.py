@@ -5,14 +5,21 @@ each in two network namespaces, token authentication on; needs root for `ip netn
 alternating, drives the same N composed runs of a scenario (no recording, as a sweep or hunt
 makes them) from the head's namespace through `open_pool`: locally (`--jobs 2`, WarmPool) and
 with `--ray HEAD:PORT` (RayPool; the cluster's 2 CPUs). After one warm-up run per slot (both
-pools keep warm processes), it prints per pool, medians over the repeats:
+pools keep warm processes), it prints per pool, medians over the repeats (the nodes run in
+this script's own session, not each in one of its own as in the tests: Linux autogroups give
+every session an equal share of a loaded machine, which would hand the two nodes twice the
+local pool's share — measured: Ray "44 % faster" that way):
 
 - throughput (runs/s) and the Ray pool's overhead against the local one;
 - per-run cost: the run's own wall time inside its worker (run_in_this_process);
 - per-task overhead: what the driver waited for a run beyond the run itself (packing,
   scheduling, transfer, landing);
+- CPU seconds per run of every process involved (local: the driver and its workers; Ray:
+  every process of both nodes, the driver, raylets, GCS and workers included): the overhead
+  that does not depend on the share of a loaded machine the scheduler gives each pool;
 - the driver's CPU time per run (what limits how many nodes one driver can feed);
-- Ray's floor: the round trip of an empty task, one at a time and 200 at once.
+- Ray's floor: the round trip of an empty task, one at a time and 200 at once, and the CPU
+  the two idle nodes burn (raylets, GCS, monitors): a cost per node and second, not per run.
 
     sudo .venv/bin/python benchmarks/bench_ray.py [--runs 16] [--repeat 3] [--scenario NAME]
 """
@@ -22,8 +29,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -37,6 +46,7 @@ from pushwatch.launch.spec import RunSpec  # noqa: E402
 from pushwatch.launch.workers import add_pool_arguments, open_pool  # noqa: E402
 
 EMPTY_TASKS = 200
+IDLE_S = 5.0
 
 
 def specs(scenario: str, runs: int, first_seed: int) -> list[RunSpec]:
@@ -53,7 +63,35 @@ def specs(scenario: str, runs: int, first_seed: int) -> list[RunSpec]:
     ]
 
 
-def drive(pool_argv: list[str], scenario: str, runs: int) -> dict[str, Any]:
+def _cpu_s(pid: str) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _parent(pid: str) -> str:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]
+
+
+def cpu_of(namespaces: list[str]) -> float:
+    """CPU seconds so far of every process in these network namespaces, or, without any, of
+    this process and its descendants: what a campaign costs, whatever the machine's load."""
+    inodes = {os.stat(f"/run/netns/{name}").st_ino for name in namespaces}
+    pids = [p for p in os.listdir("/proc") if p.isdigit()]
+    mine, total = {str(os.getpid())}, 0.0
+    for pid in sorted(pids, key=int):  # parents before children, mostly
+        try:
+            if inodes:
+                if os.stat(f"/proc/{pid}/ns/net").st_ino in inodes:
+                    total += _cpu_s(pid)
+            elif pid in mine or _parent(pid) in mine:
+                mine.add(pid)
+                total += _cpu_s(pid)
+        except (OSError, IndexError, ValueError):  # gone meanwhile
+            continue
+    return total
+
+
+def drive(pool_argv: list[str], scenario: str, runs: int, namespaces: list[str]) -> dict[str, Any]:
     """In the head's namespace: open the pool, warm it, time ``runs`` runs through it."""
     parser = argparse.ArgumentParser()
     add_pool_arguments(parser)
@@ -73,10 +111,15 @@ def drive(pool_argv: list[str], scenario: str, runs: int) -> dict[str, Any]:
     try:
         with ThreadPoolExecutor(args.jobs) as threads:
             list(threads.map(timed, specs(scenario, args.jobs, 10_000)))  # one per slot: warm
-            cpu0, wall0 = time.process_time(), time.perf_counter()
+            cpu0, all0, wall0 = time.process_time(), cpu_of(namespaces), time.perf_counter()
             done = list(threads.map(timed, specs(scenario, runs, 0)))
             wall_s, cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
+            all_cpu_s = cpu_of(namespaces) - all0
         floor = empty_tasks() if args.ray else {}
+        if namespaces:  # what the cluster burns with nothing to do: raylets, GCS, monitors
+            idle0 = cpu_of(namespaces)
+            time.sleep(IDLE_S)
+            floor["idle_cores"] = (cpu_of(namespaces) - idle0) / IDLE_S
     finally:
         pool.close()
     return {
@@ -84,6 +127,7 @@ def drive(pool_argv: list[str], scenario: str, runs: int) -> dict[str, Any]:
         "open_s": open_s,
         "wall_s": wall_s,
         "driver_cpu_s": cpu_s,
+        "all_cpu_s": all_cpu_s,
         "waited_s": [d[0] for d in done],
         "run_s": [d[1] for d in done],
         "outcomes": [[d[2], d[3]] for d in done],
@@ -121,10 +165,12 @@ def measure(args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
 
     check_available()
     print(f"load average at the start: {os.getloadavg()[0]:.1f}", file=sys.stderr)
-    logs = Path(f"/tmp/bench_ray-{int(time.time())}")
-    cluster = RayCluster(Lab(hosts=(HEAD, NODE)), Processes(logs))
+    logs = Path(tempfile.mkdtemp(prefix="bench_ray-"))  # the nodes' output; gone at the end
+    cluster = RayCluster(Lab(hosts=(HEAD, NODE)), Processes(logs), own_sessions=False)
     rows: dict[str, list[dict[str, Any]]] = {"local": [], "ray": []}
     pools = {"local": ["--jobs", "2"], "ray": ["--ray", cluster.address]}
+    # CPU counted: the local driver and its workers; for Ray every process of both nodes.
+    namespaces = {"local": [], "ray": [cluster.lab.ns(HEAD), cluster.lab.ns(NODE)]}
     try:
         cluster.lab.build()
         began = time.perf_counter()
@@ -133,7 +179,8 @@ def measure(args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
         for rep in range(args.repeat):
             for name in ("local", "ray") if rep % 2 == 0 else ("ray", "local"):
                 argv = [sys.executable, __file__, "--drive", json.dumps(pools[name]),
-                        "--scenario", args.scenario, "--runs", str(args.runs)]  # fmt: skip
+                        "--scenario", args.scenario, "--runs", str(args.runs),
+                        "--namespaces", ",".join(namespaces[name])]  # fmt: skip
                 done = cluster.run(argv, timeout_s=1800)
                 if done.returncode != 0:
                     raise SystemExit(f"{name} driver failed:\n{done.stderr[-3000:]}")
@@ -141,6 +188,7 @@ def measure(args: argparse.Namespace) -> dict[str, list[dict[str, Any]]]:
                 print(f"  {name} #{rep + 1}: {rows[name][-1]['wall_s']:.2f} s", file=sys.stderr)
     finally:
         cluster.stop()
+        shutil.rmtree(logs, ignore_errors=True)
     print(f"load average at the end: {os.getloadavg()[0]:.1f}", file=sys.stderr)
     return rows
 
@@ -157,8 +205,9 @@ def summary(rows: list[dict[str, Any]], runs: int) -> dict[str, float]:
         "run_s": med([r for row in rows for r in row["run_s"]]),
         "task_overhead_s": med(waited),
         "driver_cpu_per_run_s": med([row["driver_cpu_s"] / runs for row in rows]),
+        "cpu_per_run_s": med([row["all_cpu_s"] / runs for row in rows]),
     }
-    for key in ("empty_task_round_trip_s", "empty_task_at_once_s"):
+    for key in ("empty_task_round_trip_s", "empty_task_at_once_s", "idle_cores"):
         if key in rows[0]:
             figures[key] = med([row[key] for row in rows])
     return figures
@@ -182,16 +231,20 @@ def report(rows: dict[str, list[dict[str, Any]]], args: argparse.Namespace) -> N
         ("opening the pool, s", "open_s", 1.0, "{:.2f}"),
         ("per-run cost (in its worker), s", "run_s", 1.0, "{:.3f}"),
         ("per-task overhead (waited − run), ms", "task_overhead_s", 1000.0, "{:.1f}"),
+        ("CPU per run, every process involved, s", "cpu_per_run_s", 1.0, "{:.3f}"),
         ("driver CPU per run, ms", "driver_cpu_per_run_s", 1000.0, "{:.2f}"),
         ("empty Ray task, one at a time, ms", "empty_task_round_trip_s", 1000.0, "{:.2f}"),
         ("empty Ray task, 200 at once, ms each", "empty_task_at_once_s", 1000.0, "{:.2f}"),
+        ("idle cluster (2 nodes), % of a core", "idle_cores", 100.0, "{:.1f}"),
     ]
     for label, key, scale, fmt in rows_out:
         cells = [fmt.format(s[key] * scale) if key in s else "–" for s in (local, ray)]
         table.add_row(label, *cells)
     Console(highlight=False).print(table)
     overhead = (local["runs_per_s"] / ray["runs_per_s"] - 1.0) * 100.0
-    print(f"Ray overhead on one machine: {overhead:+.1f} % of the local batch's time")
+    cpu_overhead = (ray["cpu_per_run_s"] / local["cpu_per_run_s"] - 1.0) * 100.0
+    print(f"Ray overhead on one machine, CPU per run: {cpu_overhead:+.1f} %")
+    print(f"Ray overhead on one machine, batch wall time: {overhead:+.1f} %")
     print(f"same outcomes (ticks, mean deviation) per seed in every batch: {same}")
 
 
@@ -201,9 +254,11 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--scenario", default="paper_static")
     parser.add_argument("--drive", metavar="POOL_ARGV_JSON", help=argparse.SUPPRESS)
+    parser.add_argument("--namespaces", default="", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.drive is not None:
-        print(json.dumps(drive(json.loads(args.drive), args.scenario, args.runs)))
+        namespaces = [n for n in args.namespaces.split(",") if n]
+        print(json.dumps(drive(json.loads(args.drive), args.scenario, args.runs, namespaces)))
         return 0
     report(measure(args), args)
     return 0

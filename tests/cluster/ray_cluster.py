@@ -42,6 +42,11 @@ class RayCluster:
     # Short on purpose: Ray's Unix sockets live below it and sun_path has 108 bytes.
     root: Path = field(default_factory=lambda: Path(tempfile.mkdtemp(prefix="pwray", dir="/tmp")))
     cpus_per_node: int = 1
+    # Each node in a session of its own (the default, as `ray start` on a machine of its own):
+    # on a loaded Linux machine with autogroups, each session gets an equal share of the CPUs.
+    # The benchmark starts the nodes in its own session instead, so that they get what a
+    # local pool started from it gets.
+    own_sessions: bool = True
 
     @property
     def address(self) -> str:
@@ -89,9 +94,17 @@ class RayCluster:
     def _start_node(self, host: str, args: Sequence[str]) -> Proc:
         tmp = self.node_tmp(host)
         tmp.mkdir()
-        proc = self.procs.start(
-            f"ray-{host}", [RAY, "start", *args], prefix=self.prefix(host, TMPDIR=str(tmp))
-        )
+        argv = [*self.prefix(host, TMPDIR=str(tmp)), RAY, "start", *args]
+        if self.own_sessions:
+            proc = self.procs.start(f"ray-{host}", argv)
+        else:  # stop() kills it with everything else in its namespace, by pid
+            self.procs.logs.mkdir(parents=True, exist_ok=True)
+            log = self.procs.logs / f"ray-{host}.log"
+            with log.open("wb") as out:
+                popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out,
+                                         stderr=subprocess.STDOUT, cwd=REPO)  # fmt: skip
+            proc = Proc(f"ray-{host}", popen, log)
+            self.procs.procs.append(proc)
         self.procs.wait_for_output(proc, STARTED, timeout_s=START_TIMEOUT_S)
         return proc
 
