@@ -218,7 +218,8 @@ def run_all(
     """Every job, ``workers`` at a time; results in job order whatever order they finish in."""
     task = progress.add_task("sweep", total=len(jobs), last="") if progress else None
     records: dict[int, RunRecord] = {}
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+    pool = ThreadPoolExecutor(max_workers=max(1, workers))
+    try:
         futures = {pool.submit(run, spec): i for i, (_, _, spec) in enumerate(jobs)}
         for future in as_completed(futures):
             i = futures[future]
@@ -226,6 +227,12 @@ def run_all(
             records[i] = record_of(cell, seed, *future.result())
             if progress is not None and task is not None:
                 progress.update(task, advance=1, last=f"{cell.name} seed {seed}")
+    except BaseException:
+        # Ctrl-C: queued runs never start, and the caller ends those in flight (kill_all, the
+        # pool's close) instead of waiting here for them to finish, on a cluster possibly.
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return [records[i] for i in range(len(jobs))]
 
 
@@ -437,6 +444,12 @@ def main(args: argparse.Namespace) -> int:
     if problem is not None:
         print(f"pushwatch sweep: {problem}", file=sys.stderr)
         return 2
+    if args.ray and args.placement != "composed":
+        print("pushwatch sweep: --ray runs composed runs (drop --placement)", file=sys.stderr)
+        return 2
+    # Before any file is written: a cluster that cannot be reached is a one-line error (PoolError,
+    # printed by the command line), not a folder of plans with no results.
+    warm: Pool | None = open_pool(args) if args.placement == "composed" else None
     folder = out_dir(args)
     cells = grid(args.drop, args.delay)
     plans = write_plans(cells, keys, folder / "plans")
@@ -447,7 +460,6 @@ def main(args: argparse.Namespace) -> int:
         for s in seeds
     ]
     runner = Runner(args.timeout)
-    warm: Pool | None = open_pool(args) if args.placement == "composed" else None
     progress = Progress(
         TextColumn("[cyan]{task.description}"),
         BarColumn(),
@@ -486,6 +498,7 @@ def report(
         "delays_ticks": args.delay,
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "clock": args.clock,
+        "pool": f"ray {args.ray}" if args.ray else "local",
         "figure": str(png),
     }
     results = folder / "results.json"
