@@ -216,7 +216,11 @@ def test_a_full_disk_stops_the_recording_not_the_run(
     # What is on the small disk is a prefix of the run that `recover` makes whole.
     fixed = tmp_path / "fixed.mcap"
     recovered = pushwatch("recover", str(path), "-o", str(fixed))
-    assert recovered.returncode == 3, recovered.stdout + recovered.stderr  # the cut chunk
+    # Where the disk ran out decides what was cut: a chunk (data lost: exit 3) or only the
+    # index after a complete chunk (exit 0). Chunks close on an idle timer, so either can be.
+    said = recovered.stdout + recovered.stderr
+    assert recovered.returncode in (0, 3), said
+    assert ("dropped a partial" in said) == (recovered.returncode == 3), said
     truth = topic_of(RunKeys(run_id).truth)
     ticks = [
         codec.decode(m.GroundTruth, r.payload).header.tick
