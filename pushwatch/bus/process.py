@@ -18,7 +18,8 @@ import time
 from collections.abc import Awaitable, Callable
 from contextlib import AbstractContextManager
 
-from bus_schemas.keys import PUSHERS, RunKeys, check_chunk
+from bus_schemas.keys import PUSHERS, RunKeys
+from pushwatch.argtypes import key_chunk
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus
 
 PARENT_POLL_S = 0.5
@@ -35,7 +36,7 @@ class Failed(Exception):
 
 def add_bus_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--run-id", required=True, type=_run_id, help="key prefix pushwatch/<run-id>/"
+        "--run-id", required=True, type=key_chunk, help="key prefix pushwatch/<run-id>/"
     )
     parser.add_argument(
         "--connect",
@@ -115,13 +116,6 @@ class LinkNotice:
                 f"pushwatch {self.name}: link to the router back after {down_s:.2f} s",
                 file=sys.stderr,
             )
-
-
-def _run_id(text: str) -> str:
-    try:
-        return check_chunk(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 # How a node opens its bus: a session of its own (a process of its own, the default), or a Bus

@@ -21,6 +21,7 @@ from typing import Literal, get_args
 import msgspec
 
 from bus_schemas.keys import check_chunk
+from pushwatch.argtypes import key_chunk, port_number
 from pushwatch.launch.restart_policy import (
     DEFAULT_POLICY,
     LIMITS,
@@ -143,7 +144,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--json", action="store_true", help="print the summary as one JSON line last"
     )
     parser.add_argument(
-        "--run-id", type=_run_id, help="key prefix pushwatch/<run-id>/ (default: generated)"
+        "--run-id", type=key_chunk, help="key prefix pushwatch/<run-id>/ (default: generated)"
     )
     parser.add_argument(
         "--listen", metavar="ENDPOINT", help="router endpoint (default: a free loopback port)"
@@ -153,7 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--wait-for",
         action="append",
         default=[],
-        type=_run_id,
+        type=key_chunk,
         metavar="PROCESS",
         help="before tick 0, also wait for PROCESS's liveliness token under the run's prefix "
         "(alive/PROCESS): a tool attached from outside sees the whole run (repeatable)",
@@ -165,7 +166,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--view",
         nargs="?",
         const=VIEW_PORT,
-        type=_port,
+        type=port_number,
         metavar="PORT",
         help=f"serve the run live to Foxglove at ws://localhost:PORT (default {VIEW_PORT})",
     )
@@ -197,23 +198,6 @@ def _positive(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError("must be > 0")
     return value
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"not a port number: {value}")
-    return value
-
-
-def _run_id(text: str) -> str:
-    try:
-        return check_chunk(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def from_args(args: argparse.Namespace) -> RunSpec:

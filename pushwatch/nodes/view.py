@@ -34,7 +34,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from bus_schemas.files import ConfigError
-from bus_schemas.keys import ROOT, SIMULATOR, VIEW, RunKeys, check_chunk
+from bus_schemas.keys import ROOT, SIMULATOR, VIEW, RunKeys
+from pushwatch.argtypes import key_chunk, port_number
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.nodes.recorder import DEFAULT_LOST_TIMEOUT_S, Others, Presence
@@ -52,7 +53,7 @@ PRESENCE_POLL_S = 0.5
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--run-id", type=_run_id, help="the run to show: pushwatch/<run-id>/")
+    which.add_argument("--run-id", type=key_chunk, help="the run to show: pushwatch/<run-id>/")
     which.add_argument(
         "--latest", action="store_true",
         help="the newest run whose simulator is live (the greatest run id if several; "
@@ -86,23 +87,6 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
         "--host", default=DEFAULT_HOST,
         help=f"the address it listens on (default {DEFAULT_HOST}; 0.0.0.0: every interface)",
     )  # fmt: skip
-
-
-def port_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"not a port number: {value}")
-    return value
-
-
-def _run_id(text: str) -> str:
-    try:
-        return check_chunk(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 async def latest_run(bus: Bus) -> str:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bus_schemas.keys import ROOT, check_chunk, matches
+from pushwatch.argtypes import key_chunk, port_number
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, open_bus
 from pushwatch.recording.mcap_format import RecordingError
@@ -156,12 +157,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--keep-keys", action="store_true", help="publish under the recorded run's keys"
     )
     parser.add_argument(
-        "--wait-for", action="append", default=[], type=_chunk, metavar="PROCESS",
+        "--wait-for", action="append", default=[], type=key_chunk, metavar="PROCESS",
         help="publish once PROCESS holds its liveliness token under the replay's prefix "
         "(alive/PROCESS), e.g. a recorder or viewer attached from elsewhere (repeatable)",
     )  # fmt: skip
     parser.add_argument(
-        "--view", nargs="?", const=8765, type=_port, metavar="PORT",
+        "--view", nargs="?", const=8765, type=port_number, metavar="PORT",
         help="serve the replay live to Foxglove at ws://localhost:PORT (default 8765); with "
         "no --connect, the replay needs no router",
     )  # fmt: skip
@@ -170,23 +171,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --view: the address it listens on (0.0.0.0: every interface)",
     )  # fmt: skip
     parser.add_argument("--settle", type=float, default=0.5, help=argparse.SUPPRESS)
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"not a port number: {value}")
-    return value
-
-
-def _chunk(text: str) -> str:
-    try:
-        return check_chunk(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 @dataclass(frozen=True)
