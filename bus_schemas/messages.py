@@ -138,6 +138,12 @@ class AgentState(Message, frozen=True, kw_only=True):
     pose_tick: Count
     mode: ModeName
     perception_tick: int  # tick of the perception in use, -1 if none yet
+    # A pusher's perceptions by the watcher's tick, up to the state's tick - 1: the newest it
+    # holds (-1: none) and, bit i of the mask, whether it holds newest - 1 - i (i < 32). Both
+    # pushers decide from the newest tick both announced (agents/strategy/agreement.py).
+    # Defaults: the watcher's state, and recordings made before these fields.
+    held_perception_tick: Annotated[int, Meta(ge=-1, le=2**53)] = -1
+    held_perception_mask: Annotated[int, Meta(ge=0, le=2**32 - 1)] = 0
 
 
 class RobotTruth(Struct, frozen=True, kw_only=True):

@@ -15,9 +15,17 @@ one-process harness calls the same two functions. Modules:
 * ``formation`` — the pushers' shared decision, Eqs. (10), (11), (14), (15);
 * ``pusher``    — one pusher's wheels with formation feedback; staleness;
 * ``watcher``   — Eqs. (6)–(9) and (12);
+* ``agreement`` — which perception both pushers decide from, when each may have lost some;
 * ``pusher_tick``, ``watcher_tick`` — one agent's whole tick.
 """
 
+from agents.strategy.agreement import (
+    HELD_WINDOW_TICKS,
+    NOTHING_HELD,
+    HeldPerceptions,
+    agreed_perception_tick,
+    held_perceptions,
+)
 from agents.strategy.clusters import cluster_points
 from agents.strategy.formation import (
     Avoidance,
@@ -63,10 +71,13 @@ from agents.strategy.wheels import PusherSide, Turn, WheelSpeeds, satisfies_eq5
 from bus_schemas.geometry import wrap_angle
 
 __all__ = [
+    "HELD_WINDOW_TICKS",
+    "NOTHING_HELD",
     "Avoidance",
     "DestinationEstimate",
     "Event",
     "FormationState",
+    "HeldPerceptions",
     "Mode",
     "ObstacleMap",
     "PerceptionView",
@@ -86,10 +97,12 @@ __all__ = [
     "WatcherOutput",
     "WatcherReadings",
     "WheelSpeeds",
+    "agreed_perception_tick",
     "box_lost",
     "box_seen",
     "cluster_points",
     "formation_step",
+    "held_perceptions",
     "initial_formation_state",
     "initial_pusher_memory",
     "initial_watcher_memory",

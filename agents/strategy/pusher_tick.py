@@ -9,9 +9,10 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   this pusher at the first decision that sees the partner's new life; both then run the same
   function on the same inputs again and agree without negotiating;
 * the **formation decision** (Eqs. (10), (11), (14), (15)) from a *snapshot of tick k−1*: both
-  pushers' poses of k−1 and the watcher's perception of k−1, so both pushers decide on the same
-  inputs and nobody waits for a message of its own tick. At tick 0 the start postures stand in
-  (the paper's constraint 3: they are known);
+  pushers' states of k−1 — the poses they carry, and the perceptions they announce holding —
+  and the newest perception that *both* announced (agreement.py), so both pushers decide on the
+  same inputs even when each lost different perceptions, and nobody waits for a message of its
+  own tick. At tick 0 the start postures stand in (the paper's constraint 3: they are known);
 * **stale perception** (older than ``perception_stale_ticks``) or a **partner gone or stale**
   ⇒ the formation halts (STOP), keeping its avoidance to resume it;
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
@@ -21,8 +22,10 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
+from agents.strategy.agreement import NOTHING_HELD, HeldPerceptions, agreed_perception_tick
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
@@ -83,12 +86,14 @@ class PusherInputs:
     """Everything a pusher knows at ``tick``.
 
     ``own`` and ``box`` are this tick's readings, None when a fault withheld one of them (or
-    the clock): the tick is blind. ``own_previous`` is its own pose of tick−1 (None if it has
-    none), ``partner`` the partner's newest pose at or before tick−1 and when it was taken,
-    ``partner_gone`` whether the partner's liveliness was lost. ``partner_returns`` counts the
-    partner's restarts, ``partner_new_life`` is true once a state of the partner's new life for
-    tick−1 has arrived. ``perception`` is the newest at or before tick−1 and its tick (None if
-    none yet); ``joined_tick`` the first tick this pusher handled (it may start off the box).
+    the clock): the tick is blind. ``own_previous`` is the pose its own state of tick−1 carried
+    (None if it has none), ``partner`` the pose in the partner's newest state at or before
+    tick−1 and that state's tick, ``partner_gone`` whether the partner's liveliness was lost.
+    ``partner_returns`` counts the partner's restarts, ``partner_new_life`` is true once a state
+    of the partner's new life for tick−1 has arrived. ``perceptions`` are the perceptions this
+    pusher holds, by the watcher's tick; ``own_held`` what its own state of tick−1 announced
+    holding, ``partner_held`` what the partner's state (of ``partner.tick``) announced (None if
+    no state). ``joined_tick`` is the first tick this pusher handled (it may start off the box).
     """
 
     tick: int
@@ -97,9 +102,10 @@ class PusherInputs:
     own_previous: Pose | None
     partner: TimedPose | None
     partner_gone: bool
-    perception: PerceptionView | None
-    perception_tick: int | None
     joined_tick: int
+    perceptions: Mapping[int, PerceptionView] = field(default_factory=dict)
+    own_held: HeldPerceptions = NOTHING_HELD
+    partner_held: HeldPerceptions | None = None
     rejoining: bool = False  # the first tick of a restarted (or late) pusher
     partner_returns: int = 0
     partner_new_life: bool = False
@@ -116,6 +122,7 @@ class PusherOutput:
     memory: PusherMemory
     wheels: WheelSpeeds
     events: tuple[PusherEvent, ...] = ()
+    perception_tick: int | None = None  # the perception the decision used (None: none)
 
 
 def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) -> PusherOutput:
@@ -124,7 +131,10 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         return PusherOutput(memory, STOPPED)
     memory = _reformed(config, inputs, memory)
     left, right, partner_ok = snapshot(config, inputs)
-    perception = usable_perception(config.params, inputs)
+    used_tick = agreed_perception_tick(
+        inputs.own_held, inputs.partner_held, partner_current=_partner_current(inputs)
+    )
+    perception = usable_perception(config.params, inputs.tick, used_tick, inputs.perceptions)
     formation = formation_step(
         memory.formation, left, right, perception, config.params, config.robot, config.box,
         partner_ok=partner_ok,
@@ -138,7 +148,12 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         config.params, inputs, inputs.box, replace(memory, formation=formation)
     )
     stop = memory.box_lost and config.box_lost_stop
-    return PusherOutput(memory, STOPPED if stop else wheels, events)
+    return PusherOutput(memory, STOPPED if stop else wheels, events, used_tick)
+
+
+def _partner_current(inputs: PusherInputs) -> bool:
+    """Whether the partner's state of tick−1 is the one at hand (not lost, not late)."""
+    return inputs.partner is not None and inputs.partner.tick == inputs.tick - 1
 
 
 def snapshot(config: PusherConfig, inputs: PusherInputs) -> tuple[Pose, Pose, bool]:
@@ -160,13 +175,20 @@ def snapshot(config: PusherConfig, inputs: PusherInputs) -> tuple[Pose, Pose, bo
     return (own, partner, fresh) if config.side == "left" else (partner, own, fresh)
 
 
-def usable_perception(params: StrategyParams, inputs: PusherInputs) -> PerceptionView | None:
-    """The perception of tick−1 if it is fresh enough and has a destination, else None (halt)."""
-    if inputs.perception is None or is_stale(
-        inputs.tick - 1, inputs.perception_tick, params.perception_stale_ticks
+def usable_perception(
+    params: StrategyParams,
+    tick: int,
+    perception_tick: int | None,
+    perceptions: Mapping[int, PerceptionView],
+) -> PerceptionView | None:
+    """The perception of ``perception_tick`` if it is held, fresh enough at ``tick`` (counted
+    from tick−1, the snapshot's) and has a destination, else None (halt)."""
+    if perception_tick is None or is_stale(
+        tick - 1, perception_tick, params.perception_stale_ticks
     ):
         return None
-    return inputs.perception if inputs.perception.destination is not None else None
+    view = perceptions.get(perception_tick)
+    return view if view is not None and view.destination is not None else None
 
 
 def _reformed(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) -> PusherMemory:

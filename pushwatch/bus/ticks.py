@@ -9,8 +9,9 @@ and :func:`readiness` of a tick's inputs, and it tells :class:`TickInputs` when 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from enum import Enum
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 if TYPE_CHECKING:
@@ -95,6 +96,10 @@ class TickBuffer(Generic[T]):
 
     def has(self, tick: int) -> bool:
         return tick in self._by_tick
+
+    def as_mapping(self) -> Mapping[int, T]:
+        """What is held now, by tick, read-only (a view: it follows later puts)."""
+        return MappingProxyType(self._by_tick)
 
     def latest(self) -> T | None:
         return self._by_tick.get(self.latest_tick)

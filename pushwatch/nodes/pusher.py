@@ -2,12 +2,15 @@
 
 It never sees obstacles or the destination except through the watcher's shared perception.
 
-Per tick k it first publishes its state (pose of tick k and the mode it is in), then decides.
-The formation decision uses a *snapshot of tick k-1*: both pushers' poses of k-1 (its own, kept
-here, and the partner's state message of k-1) and the watcher's perception of k-1. Both pushers
-so run the same pure function on the same inputs and reach the same mode without negotiating,
-and nobody waits for a message published in the same tick: in lockstep, everything a pusher needs
-at tick k was published before the simulator released tick k.
+Per tick k it first publishes its state (pose of tick k, the mode it is in, and the perception
+ticks it holds up to k-1: in lockstep once the perception of k-1 is settled, so that what it
+announces does not depend on timing), then decides. The formation decision uses a *snapshot of
+tick k-1*: both pushers' states of k-1 (its own, kept here, and the partner's) — the poses they
+carry and the newest perception both announced holding (agents/strategy/agreement.py). Both
+pushers so run the same pure function on the same inputs and reach the same mode without
+negotiating, also when each lost different perceptions, and nobody waits for a message
+published in the same tick: in lockstep, everything a pusher needs at tick k was published
+before the simulator released tick k.
 """
 
 from __future__ import annotations
@@ -67,6 +70,10 @@ class Pusher:
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         self.partner_states: TickBuffer[m.AgentState] = inputs.buffer(k.state(self.partner))
         self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
+        # The same perceptions as the strategy takes them, converted once on arrival.
+        self.views: TickBuffer[core.PerceptionView] = TickBuffer()
+        # What each of its own states announced holding (the next tick decides from it).
+        self.announced: TickBuffer[core.HeldPerceptions] = TickBuffer(keep=4)
         self.members = Membership()
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
@@ -152,6 +159,7 @@ class Pusher:
         # (stale after perception_stale_ticks) either way: telling them apart is for the record.
         self._heard(WATCHER, perception.header.seq)
         self.perceptions.put(perception.header.tick, perception)
+        self.views.put(perception.header.tick, self._view(perception))
         self.step_ready()
 
     def _on_clock(self, clock: m.ClockTick) -> None:
@@ -176,26 +184,34 @@ class Pusher:
         return self.poses.has(tick) and self.boxes.has(tick) and self.clocks.has(tick)
 
     def _shared_ready(self, tick: int) -> bool:
-        """Lockstep: the partner's state and the perception of tick-1, unless the sender is gone."""
+        """Lockstep: the partner's state of tick-1, unless the partner is gone (the perception
+        of tick-1 is settled before: :meth:`_perception_settled`)."""
         if tick == 0 or not self._lockstep():
             return True
         # Only a sender seen alive and then lost is not waited for: one whose token has not
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
-        partner_ok = (
+        return (
             self.partner_states.has(tick - 1)
             or self.partner_states.latest_tick >= tick
             or self.partner in self.gone
             or self.partner_states.withheld(tick - 1)
         )
-        watcher_ok = (
+
+    def _perception_settled(self, tick: int) -> bool:
+        """Lockstep: the perception of tick-1 arrived or will not come, so what this pusher
+        holds up to tick-1 — what its state of tick announces — no longer depends on timing.
+        Nothing of this tick waits for it: the watcher publishes it before its command of
+        tick-1, which the simulator had before it released this tick."""
+        if tick == 0 or not self._lockstep():
+            return True
+        return (
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
             or WATCHER in self.gone
             or self.perceptions.withheld(tick - 1)
         )
-        return partner_ok and watcher_ok
 
     def _step_ready(self) -> None:
         if not self._lockstep():
@@ -212,6 +228,8 @@ class Pusher:
             if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
+            if not self._perception_settled(tick):
+                return  # the state says what this pusher holds up to tick-1: settled first
             # Blind, or the first tick of a restarted pusher: the tick function stops; the
             # partner may be waiting for this state, so it leaves now.
             if own is Readiness.BLIND or self.members.rejoining(tick):
@@ -240,6 +258,8 @@ class Pusher:
             return
         self.states_published = tick
         pose_tick, pose_msg = found
+        held = self.held_up_to(tick - 1)
+        self.announced.put(tick, held)
         stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
         key = self.state_key
         self.out.put(
@@ -253,27 +273,37 @@ class Pusher:
                 # The perception its last decision used, not the newest that has arrived: that
                 # one depends on timing, and recorded payloads must not.
                 perception_tick=self.used_perception_tick,
+                held_perception_tick=held.newest_tick,
+                held_perception_mask=held.mask,
             ),
         )
+
+    def held_up_to(self, tick: int) -> core.HeldPerceptions:
+        """The perception ticks held up to ``tick``, since this pusher joined: the ones before
+        may or may not have reached a pusher started (or restarted) late, depending on timing."""
+        joined = self.members.joined_tick
+        low = max(0 if joined is None else joined, tick - core.HELD_WINDOW_TICKS)
+        return core.held_perceptions(t for t in range(tick, low - 1, -1) if self.views.has(t))
 
     def inputs_of(self, tick: int) -> core.PusherInputs:
         """What this pusher knows at ``tick``, as the tick function takes it."""
         pose_msg, box_msg = self.poses.get(tick), self.boxes.get(tick)
-        own_previous = self.poses.get(tick - 1)
+        # Its own pose as its state of tick-1 carried it (what the partner decides from too).
+        own_previous = self.poses.latest_at_or_before(tick - 1)
         partner = self.partner_states.latest_at_or_before(tick - 1)
-        perception = self.perceptions.latest_at_or_before(tick - 1)
         joined = self.members.joined_tick
         assert joined is not None  # handled() came first
         return core.PusherInputs(
             tick=tick,
             own=None if pose_msg is None else pose_msg.pose,
             box=box_msg,
-            own_previous=None if own_previous is None else own_previous.pose,
+            own_previous=None if own_previous is None else own_previous[1].pose,
             partner=None if partner is None else core.TimedPose(partner[0], partner[1].pose),
             partner_gone=self.partner in self.gone,
-            perception=None if perception is None else self._view(perception[1]),
-            perception_tick=None if perception is None else perception[0],
             joined_tick=joined,
+            perceptions=self.views.as_mapping(),
+            own_held=self.announced.get(tick - 1) or core.NOTHING_HELD,
+            partner_held=None if partner is None else _announced(partner[1]),
             partner_returns=self.members.returns.get(self.partner, 0),
             partner_new_life=self.partner_states.has(tick - 1),
         )
@@ -292,9 +322,9 @@ class Pusher:
         clock = self.clocks.get(tick)
         assert clock is not None
         inputs = self.inputs_of(tick)
-        self.used_perception_tick = -1 if inputs.perception_tick is None else inputs.perception_tick
         result = core.pusher_tick(self.config, inputs, self.memory)
         self.memory = result.memory
+        self.used_perception_tick = -1 if result.perception_tick is None else result.perception_tick
         stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
         for event in result.events:
             self.out.event(self.keys.events(self.name), tick, stamp, event.kind, event.detail)
@@ -308,6 +338,10 @@ class Pusher:
                 phi_r_radps=result.wheels.phi_r_radps,
             ),
         )
+
+
+def _announced(state: m.AgentState) -> core.HeldPerceptions:
+    return core.HeldPerceptions(state.held_perception_tick, state.held_perception_mask)
 
 
 def _start_pose(view: AgentView, robot: str) -> core.Pose:

@@ -9,6 +9,12 @@ in its state message of k−1) and the watcher's perception of tick k−1. The w
 the contract's messages, stamped here as the simulator's Outbox would. Nobody reads ground
 truth except the metrics.
 
+Perception loss is modelled as the bus runtime decides it: at each pusher independently, from a
+fault plan, the seed and the perception message's own header (``faults=``: the very engine the
+bus uses), and each pusher announces in its state what it holds; the two decide from the newest
+perception both announced (agents/strategy/agreement.py). ``faults`` may drop the perception
+only: delays, duplicates and the rest need the bus.
+
 Run it as a script to print a table: ``.venv/bin/python -m tests.harness.closed_loop [names]``.
 """
 
@@ -24,6 +30,9 @@ from dataclasses import dataclass, field
 import msgspec
 
 from agents.strategy import (
+    HELD_WINDOW_TICKS,
+    NOTHING_HELD,
+    HeldPerceptions,
     PerceptionView,
     PusherConfig,
     PusherInputs,
@@ -33,6 +42,7 @@ from agents.strategy import (
     WatcherConfig,
     WatcherReadings,
     initial_pusher_memory,
+    held_perceptions,
     initial_watcher_memory,
     pusher_tick,
     watcher_tick,
@@ -42,6 +52,9 @@ from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, ROBOTS, SIMULATOR, WATCHER
 from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
+from pushwatch.faults.engine import Action, FaultEngine
+from pushwatch.faults.plan import FaultPlan
+from pushwatch.faults.plan import load as load_plan
 from sim.metrics import ClearanceTracker, DeviationTracker
 from sim.world import World
 
@@ -114,6 +127,27 @@ class Readings:
         return poses, scan, seen, boxes
 
 
+PERCEPTION_KEY = "agent/watcher/perception"
+
+
+class PerceptionDrops:
+    """Which pusher loses which perception, as the bus runtime's fault layer decides it: the
+    plan's engine at each receiver, on the message's header (the watcher publishes one
+    perception a tick, so its seq is its tick)."""
+
+    def __init__(self, plan: FaultPlan | str, seed: int) -> None:
+        plan = load_plan(plan) if isinstance(plan, str) else plan
+        self._engines = {name: FaultEngine(plan, seed, name) for name in PUSHERS}
+
+    def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
+        decision = self._engines[receiver].on_message(
+            PERCEPTION_KEY, WATCHER, tick, tick, stamp_ns / 1e9
+        )
+        if decision.action not in (Action.DROP, Action.DELIVER) or decision.copies > 1:
+            raise ValueError("the harness models perception drops only, not " + str(decision))
+        return decision.action is Action.DROP
+
+
 def run(
     scenario: Scenario | str,
     seed: int = 0,
@@ -122,12 +156,12 @@ def run(
     noise: NoiseSpec | None = None,
     max_time_s: float | None = None,
     keep_trace: bool = False,
-    perception_lost: Callable[[int], bool] | None = None,
+    faults: FaultPlan | str | None = None,
     on_tick: Callable[[World], None] | None = None,
 ) -> RunResult:
-    """One run. ``perception_lost(tick)`` True withholds the perception from the pushers at that
-    tick, as a dropped or late message would (they must stop, then resume). ``on_tick(world)``
-    sees the world once per tick, before its readings (e.g. to record the trajectory)."""
+    """One run. ``faults``: a fault plan (or its name) whose perception drops apply, per pusher,
+    as over the bus. ``on_tick(world)`` sees the world once per tick, before its readings (e.g.
+    to record the trajectory)."""
     sc = load(scenario) if isinstance(scenario, str) else scenario
     if strategy is not None:
         sc = msgspec.structs.replace(sc, strategy=strategy)
@@ -164,8 +198,12 @@ def run(
     }
     pushers: dict[str, PusherMemory] = {n: initial_pusher_memory(c) for n, c in configs.items()}
     readings = Readings()
+    drops = None if faults is None else PerceptionDrops(faults, seed)
     prev_poses: dict[str, m.Pose2] | None = None
     prev_perception: PerceptionView | None = None
+    # Each pusher's perceptions by tick, and what its state of the last tick announced.
+    views: dict[str, dict[int, PerceptionView]] = {name: {} for name in PUSHERS}
+    announced: dict[str, HeldPerceptions] | None = None
     modes: Counter[str] = Counter()
     trace: list[tuple[int, str, str]] = []
     switches = 0
@@ -204,8 +242,19 @@ def run(
         world.set_wheels(WATCHER, *watched.wheels)
         eq5_bad += not satisfies_eq5(watched.wheels, robot.phi_max_radps)
 
-        # --- pushers: own readings of this tick, both poses and the perception of the last one
-        lost = perception_lost is not None and perception_lost(tick)
+        # --- pushers: the perception of the last tick reaches each (or not); each state of this
+        # tick announces what it holds up to the last tick; each decides from its own readings
+        # of this tick and both states of the last one (poses, the perception both hold).
+        if prev_perception is not None:
+            stamp_ns = (tick - 1) * (1_000_000_000 // sc.sim.control_hz)
+            for name in PUSHERS:
+                if drops is None or not drops.dropped(name, tick - 1, stamp_ns):
+                    views[name][tick - 1] = prev_perception
+                views[name].pop(tick - 1 - 2 * HELD_WINDOW_TICKS, None)
+        held_now = {
+            name: held_perceptions(t for t in views[name] if t >= tick - 1 - HELD_WINDOW_TICKS)
+            for name in PUSHERS
+        }
         for name, config in configs.items():
             partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
             inputs = PusherInputs(
@@ -215,9 +264,10 @@ def run(
                 own_previous=None if prev_poses is None else prev_poses[name],
                 partner=None if prev_poses is None else TimedPose(tick - 1, prev_poses[partner]),
                 partner_gone=False,
-                perception=None if lost else prev_perception,
-                perception_tick=None if prev_perception is None or lost else tick - 1,
                 joined_tick=0,
+                perceptions=views[name],
+                own_held=NOTHING_HELD if announced is None else announced[name],
+                partner_held=None if announced is None else announced[partner],
             )
             out = pusher_tick(config, inputs, pushers[name])
             pushers[name] = out.memory
@@ -235,6 +285,7 @@ def run(
             trace.append((tick, mode, str(memory.mode)))
         prev_poses = {name: poses[name].pose for name in PUSHERS}
         prev_perception = watched.perception
+        announced = held_now
         world.advance()
 
     return RunResult(

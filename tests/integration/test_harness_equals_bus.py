@@ -31,12 +31,32 @@ def truth_states(path: Path, run_id: str) -> list[m.GroundTruth]:
     return sorted(found, key=lambda t: t.header.tick)
 
 
-@pytest.mark.parametrize(("scenario", "seed"), [("paper_static", 0), ("noisy_static", 1)])
+# Each pusher loses its own 40 % of the perceptions (a draw per link): the harness asks the
+# bus's own fault engine which, and models what each pusher holds and announces.
+LOSS_40 = (
+    '[[rule]]\nname = "perception_loss"\nkeys = ["agent/watcher/perception"]\n'
+    "drop = { probability = 0.4 }\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "seed", "plan"),
+    [("paper_static", 0, None), ("noisy_static", 1, None), ("paper_dynamic", 9, LOSS_40)],
+)
 def test_harness_and_bus_run_give_the_same_trajectory(
-    scenario: str, seed: int, run_id: str, endpoint: str, tmp_path: Path
+    scenario: str, seed: int, plan: str | None, run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
     recording = tmp_path / "run.mcap"
-    result = run(spec_for(scenario, run_id, endpoint, seed=seed, recording_path=str(recording)))
+    faults = None
+    if plan is not None:
+        faults = tmp_path / "plan.toml"
+        faults.write_text(plan)
+    result = run(
+        spec_for(
+            scenario, run_id, endpoint, seed=seed, recording_path=str(recording),
+            faults=None if faults is None else str(faults),
+        )
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     assert wait_until_gone(run_id) == []
     on_bus = truth_states(recording, run_id)
@@ -47,7 +67,9 @@ def test_harness_and_bus_run_give_the_same_trajectory(
         truth = world.truth()
         in_memory.append((truth.tick, [r.pose for r in truth.robots], truth.box))
 
-    harness = harness_run(scenario, seed, on_tick=record)
+    harness = harness_run(
+        scenario, seed, on_tick=record, faults=None if faults is None else str(faults)
+    )
 
     assert [t.header.tick for t in on_bus] == [tick for tick, _, _ in in_memory]
     for truth, (tick, robots, box) in zip(on_bus, in_memory, strict=True):

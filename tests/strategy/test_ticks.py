@@ -6,6 +6,7 @@ import math
 from dataclasses import replace
 
 from agents.strategy import (
+    HeldPerceptions,
     Mode,
     PusherConfig,
     PusherInputs,
@@ -40,6 +41,12 @@ def no_box() -> BoxSensing:
     return mk_box(-math.pi / 6, math.pi / 15, 1.0, (1.0,) * 5, False)
 
 
+def both_hold(perception_tick: int, view: object = AHEAD) -> dict[str, object]:
+    """Inputs in which both pushers announced holding ``view`` at ``perception_tick`` only."""
+    held = HeldPerceptions(perception_tick)
+    return {"perceptions": {perception_tick: view}, "own_held": held, "partner_held": held}
+
+
 def inputs(tick: int = 5, **changes: object) -> PusherInputs:
     """A pusher at its start, partner fresh, the truck ahead: it should push on."""
     base = PusherInputs(
@@ -49,9 +56,8 @@ def inputs(tick: int = 5, **changes: object) -> PusherInputs:
         own_previous=LEFT,
         partner=TimedPose(tick - 1, RIGHT),
         partner_gone=False,
-        perception=AHEAD,
-        perception_tick=tick - 1,
         joined_tick=0,
+        **both_hold(tick - 2),  # type: ignore[arg-type]
     )
     return replace(base, **changes)  # type: ignore[arg-type]
 
@@ -78,14 +84,24 @@ def test_the_first_tick_of_a_restarted_pusher_stops() -> None:
 
 def test_stale_perception_halts_the_formation() -> None:
     limit = PARAMS.perception_stale_ticks
-    fresh = pusher_tick(CONFIG, inputs(perception_tick=4 - limit), initial_pusher_memory(CONFIG))
+    tick = limit + 10
+    fresh = pusher_tick(
+        CONFIG, inputs(tick, **both_hold(tick - 1 - limit)), initial_pusher_memory(CONFIG)
+    )
     assert fresh.memory.formation.mode is Mode.TRACK_FORWARD  # exactly the limit old: fresh
-    stale = pusher_tick(CONFIG, inputs(perception_tick=3 - limit), initial_pusher_memory(CONFIG))
+    assert fresh.perception_tick == tick - 1 - limit
+    stale = pusher_tick(
+        CONFIG, inputs(tick, **both_hold(tick - 2 - limit)), initial_pusher_memory(CONFIG)
+    )
     assert stale.memory.formation.mode is Mode.STOP and stale.wheels == STOP
 
 
 def test_no_perception_or_no_destination_yet_halts_the_formation() -> None:
-    for missing in (inputs(perception=None, perception_tick=None), inputs(perception=view(None))):
+    nothing = HeldPerceptions()
+    for missing in (
+        inputs(perceptions={}, own_held=nothing, partner_held=nothing),
+        inputs(**both_hold(3, view(None))),
+    ):
         out = pusher_tick(CONFIG, missing, initial_pusher_memory(CONFIG))
         assert out.memory.formation.mode is Mode.STOP and out.wheels == STOP
 
@@ -141,13 +157,15 @@ def test_a_restarted_partner_makes_both_start_from_the_initial_formation() -> No
 
 
 def test_at_tick_zero_the_start_postures_stand_in() -> None:
-    start = inputs(tick=0, own_previous=None, partner=None, perception=None, perception_tick=None)
+    start = inputs(
+        tick=0, own_previous=None, partner=None, perceptions={}, own_held=HeldPerceptions(),
+        partner_held=None,
+    )  # fmt: skip
     out = pusher_tick(CONFIG, start, initial_pusher_memory(CONFIG))
     # Fresh partner (the start posture is known), but no perception yet: halt, not a fault.
     assert out.memory.formation.mode is Mode.STOP
     assert out.memory.formation.spacing_m == initial_formation_state(LEFT, RIGHT).spacing_m
-    with_view = pusher_tick(CONFIG, replace(start, perception=AHEAD), initial_pusher_memory(CONFIG))
-    assert with_view.memory.formation.mode is Mode.STOP  # a perception of tick -1 cannot be
+    assert out.perception_tick is None
 
 
 # ---------------------------------------------------------------------- the watcher

@@ -1,0 +1,103 @@
+"""Which perception both pushers decide from, when either may have lost some.
+
+Perception loss is decided at each receiving pusher independently, so at a given tick the two
+may hold different perceptions; deciding each from its own newest one makes their formation
+decisions differ (a mode, a turn start, an avoidance side), and the difference can last: the
+formation state each carries on is no longer the other's. So neither uses its own newest:
+
+* each pusher **announces** in its AgentState of tick k the perception ticks it holds, up to
+  k−1: the newest (``newest_tick``) and which of the ``HELD_WINDOW_TICKS`` ticks below it
+  (``mask``, bit i ⇒ newest − 1 − i). The state of k leaves once the perception of k−1 is
+  settled (arrived or withheld by a fault), so in lockstep the announcement is deterministic;
+* at tick k each pusher decides from the **newest tick in both announcements of tick k−1** —
+  its own and its partner's. Both pushers compute the same intersection from the same two
+  messages, so they decide from the same perception, and the same poses (also from those two
+  states): the same inputs, the same formation state, the same mode — without a message of the
+  own tick, at the cost of one tick (without loss: the perception of k−2, not k−1);
+* **the partner's state of k−1 is missing** (lost or late): its newest announcement stands in,
+  and every tick newer than that is taken as held by the partner (loss is the exception): the
+  pusher falls back to its own newest when that is newer. The two can then decide one tick
+  from different perceptions — only at ticks whose partner state is missing, and only when the
+  guess was wrong. (Older than ``partner_stale_ticks``, or gone: the formation halts anyway.)
+
+Starting needs a perception both hold as well, so both leave STOP at the same tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import Final
+
+# The window below the newest tick an announcement covers: longer than the default
+# perception_stale_ticks (20), so a perception both hold is found while it is still fresh.
+HELD_WINDOW_TICKS: Final = 32
+
+
+@dataclass(frozen=True, slots=True)
+class HeldPerceptions:
+    """The perception ticks one pusher announced that it holds."""
+
+    newest_tick: int = -1  # -1: none
+    mask: int = 0  # bit i set: it also holds newest_tick - 1 - i (i < HELD_WINDOW_TICKS)
+
+    def holds(self, tick: int) -> bool:
+        if self.newest_tick < 0 or tick > self.newest_tick:
+            return False
+        below = self.newest_tick - 1 - tick
+        return below < 0 or (below < HELD_WINDOW_TICKS and bool(self.mask >> below & 1))
+
+    def ticks(self) -> Iterator[int]:
+        """The ticks held, newest first."""
+        if self.newest_tick < 0:
+            return
+        yield self.newest_tick
+        for below in range(min(HELD_WINDOW_TICKS, self.newest_tick)):
+            if self.mask >> below & 1:
+                yield self.newest_tick - 1 - below
+
+
+NOTHING_HELD: Final = HeldPerceptions()
+
+
+def held_perceptions(ticks: Iterable[int]) -> HeldPerceptions:
+    """The announcement for these held ticks: the newest and the window below it."""
+    held = sorted(set(ticks), reverse=True)
+    if not held or held[0] < 0:
+        return NOTHING_HELD
+    newest = held[0]
+    mask = 0
+    for tick in held[1:]:
+        below = newest - 1 - tick
+        if below >= HELD_WINDOW_TICKS or tick < 0:
+            break
+        mask |= 1 << below
+    return HeldPerceptions(newest, mask)
+
+
+def agreed_perception_tick(
+    own: HeldPerceptions, partner: HeldPerceptions | None, partner_current: bool
+) -> int | None:
+    """The perception tick to decide from: the newest in both announcements.
+
+    ``own`` and ``partner`` are the two pushers' announcements in their states of tick k−1;
+    ``partner_current`` False means the partner's of k−1 is missing and ``partner`` is its
+    newest older one (None: none at all): then every tick newer than what it announced counts
+    as held by it. None: no perception both hold (the formation does not move).
+    """
+    if partner is None:
+        partner = NOTHING_HELD
+        partner_current = False
+    for tick in own.ticks():
+        if partner.holds(tick) or (not partner_current and tick > partner.newest_tick):
+            return tick
+    return None
+
+
+__all__ = [
+    "HELD_WINDOW_TICKS",
+    "NOTHING_HELD",
+    "HeldPerceptions",
+    "agreed_perception_tick",
+    "held_perceptions",
+]
