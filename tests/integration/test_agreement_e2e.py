@@ -40,6 +40,7 @@ def test_with_40_percent_perception_loss_both_pushers_keep_one_mode(
     assert summary.success is True and summary.deterministic is True
     assert summary.obstacle_collisions == 0 and summary.wheel_limit_violations == 0
     found = recorded_agreement(recording, run_id)
+    assert summary.ticks is not None
     assert found.ticks_compared >= summary.ticks - 1  # a state of both for (nearly) every tick
     assert found.longest_apart_ticks <= 1, found
     assert found.start_gap_ticks == 0, found  # they start pushing at the same tick

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 from agents.strategy import (
     HeldPerceptions,
@@ -41,7 +42,7 @@ def no_box() -> BoxSensing:
     return mk_box(-math.pi / 6, math.pi / 15, 1.0, (1.0,) * 5, False)
 
 
-def both_hold(perception_tick: int, view: object = AHEAD) -> dict[str, object]:
+def both_hold(perception_tick: int, view: object = AHEAD) -> dict[str, Any]:
     """Inputs in which both pushers announced holding ``view`` at ``perception_tick`` only."""
     held = HeldPerceptions(perception_tick)
     return {"perceptions": {perception_tick: view}, "own_held": held, "partner_held": held}
@@ -57,7 +58,7 @@ def inputs(tick: int = 5, **changes: object) -> PusherInputs:
         partner=TimedPose(tick - 1, RIGHT),
         partner_gone=False,
         joined_tick=0,
-        **both_hold(tick - 2),  # type: ignore[arg-type]
+        **both_hold(tick - 2),
     )
     return replace(base, **changes)  # type: ignore[arg-type]
 
