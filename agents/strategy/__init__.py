@@ -25,6 +25,7 @@ from agents.strategy.agreement import (
     HeldPerceptions,
     agreed_perception_tick,
     held_perceptions,
+    perception_tick_to_use,
 )
 from agents.strategy.clusters import cluster_points
 from agents.strategy.formation import (
@@ -109,6 +110,7 @@ __all__ = [
     "is_stale",
     "partner_stale",
     "perception_stale",
+    "perception_tick_to_use",
     "pusher_tick",
     "pusher_wheels",
     "satisfies_eq5",

@@ -20,6 +20,16 @@ formation state each carries on is no longer the other's. So neither uses its ow
   from different perceptions — only at ticks whose partner state is missing, and only when the
   guess was wrong. (Older than ``partner_stale_ticks``, or gone: the formation halts anyway.)
 
+* **no perception both hold is fresh** (within ``perception_stale_ticks``) once they have
+  started (decided from one both hold before): each falls back to its own newest, as if
+  alone. Both see that at the same tick (the intersection is the same for both), so both fall
+  back together and come back together; meanwhile they may decide from different
+  perceptions. With independent loss p at each pusher a given tick is held by both
+  with probability (1−p)², so this is rare at moderate loss (40 %: no common tick in 20 ticks
+  with probability 0.64²⁰ ≈ 10⁻⁴) and what keeps the team moving at very high loss (90 %: a
+  common tick every 100 ticks on average, longer than the 2 s a perception stays fresh), where
+  without it the formation would stand still.
+
 Starting needs a perception both hold as well, so both leave STOP at the same tick.
 """
 
@@ -94,10 +104,39 @@ def agreed_perception_tick(
     return None
 
 
+@dataclass(frozen=True, slots=True)
+class PerceptionChoice:
+    tick: int | None  # the perception to decide from (None: none)
+    agreed: bool  # True: one both announced; False: the own newest (or none)
+
+
+def perception_tick_to_use(
+    tick: int,
+    own: HeldPerceptions,
+    partner: HeldPerceptions | None,
+    partner_current: bool,
+    stale_ticks: int,
+    started: bool,
+) -> PerceptionChoice:
+    """The perception tick to decide ``tick`` from: the newest both announced (see
+    :func:`agreed_perception_tick`) while it is fresh (at most ``stale_ticks`` before tick−1);
+    else, once ``started`` (an agreed one was used before), the own newest. Before the start
+    there is no fallback: both start from a perception both hold. Freshness of a fallback is
+    the caller's fail safe."""
+    agreed = agreed_perception_tick(own, partner, partner_current)
+    if agreed is not None and tick - 1 - agreed <= stale_ticks:
+        return PerceptionChoice(agreed, True)
+    if started and own.newest_tick >= 0:
+        return PerceptionChoice(own.newest_tick, False)
+    return PerceptionChoice(None, False)
+
+
 __all__ = [
     "HELD_WINDOW_TICKS",
     "NOTHING_HELD",
     "HeldPerceptions",
+    "PerceptionChoice",
     "agreed_perception_tick",
     "held_perceptions",
+    "perception_tick_to_use",
 ]

@@ -11,8 +11,9 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 * the **formation decision** (Eqs. (10), (11), (14), (15)) from a *snapshot of tick k−1*: both
   pushers' states of k−1 — the poses they carry, and the perceptions they announce holding —
   and the newest perception that *both* announced (agreement.py), so both pushers decide on the
-  same inputs even when each lost different perceptions, and nobody waits for a message of its
-  own tick. At tick 0 the start postures stand in (the paper's constraint 3: they are known);
+  same inputs even when each lost different perceptions (while one both hold is fresh; else
+  each its own newest), and nobody waits for a message of its own tick. At tick 0 the start
+  postures stand in (the paper's constraint 3: they are known);
 * **stale perception** (older than ``perception_stale_ticks``) or a **partner gone or stale**
   ⇒ the formation halts (STOP), keeping its avoidance to resume it;
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
@@ -25,7 +26,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
-from agents.strategy.agreement import NOTHING_HELD, HeldPerceptions, agreed_perception_tick
+from agents.strategy.agreement import NOTHING_HELD, HeldPerceptions, perception_tick_to_use
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
@@ -67,6 +68,9 @@ class PusherMemory:
     box_seen_tick: int | None = None  # the last tick its fan saw the box
     box_lost: bool = False
     synced_returns: int = 0  # the partner's restarts this pusher has re-formed with
+    # It has decided from a perception both pushers held (agreement.py: only then may it fall
+    # back to its own newest perception when none both hold is fresh).
+    agreed_before: bool = False
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -131,9 +135,11 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         return PusherOutput(memory, STOPPED)
     memory = _reformed(config, inputs, memory)
     left, right, partner_ok = snapshot(config, inputs)
-    used_tick = agreed_perception_tick(
-        inputs.own_held, inputs.partner_held, partner_current=_partner_current(inputs)
-    )
+    choice = perception_tick_to_use(
+        inputs.tick, inputs.own_held, inputs.partner_held, _partner_current(inputs),
+        config.params.perception_stale_ticks, memory.agreed_before,
+    )  # fmt: skip
+    used_tick = choice.tick
     perception = usable_perception(config.params, inputs.tick, used_tick, inputs.perceptions)
     formation = formation_step(
         memory.formation, left, right, perception, config.params, config.robot, config.box,
@@ -144,8 +150,12 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         formation, config.side, inputs.own, partner, inputs.box, config.params, config.robot,
         config.box,
     )  # fmt: skip
+    agreed = memory.agreed_before or choice.agreed
     memory, events = _box_watch(
-        config.params, inputs, inputs.box, replace(memory, formation=formation)
+        config.params,
+        inputs,
+        inputs.box,
+        replace(memory, formation=formation, agreed_before=agreed),
     )
     stop = memory.box_lost and config.box_lost_stop
     return PusherOutput(memory, STOPPED if stop else wheels, events, used_tick)
@@ -197,7 +207,10 @@ def _reformed(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) 
     if inputs.partner_returns == memory.synced_returns or not inputs.partner_new_life:
         return memory
     return replace(
-        memory, formation=config.initial_formation(), synced_returns=inputs.partner_returns
+        memory,
+        formation=config.initial_formation(),
+        synced_returns=inputs.partner_returns,
+        agreed_before=False,  # the pair starts again from a perception both hold
     )
 
 

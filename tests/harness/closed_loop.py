@@ -82,6 +82,9 @@ class RunResult:
     min_robot_clearance_m: float
     mode_switches: int
     wall_time_s: float
+    # Ticks at which the two pushers decided from different perceptions (agreement.py: only
+    # when no perception both hold is fresh); from the first, their formations may differ.
+    perception_apart_ticks: int = 0
     modes: Counter[str] = field(default_factory=Counter)
     trace: list[tuple[int, str, str]] = field(default_factory=list)  # (tick, formation, watcher)
 
@@ -209,6 +212,7 @@ def run(
     switches = 0
     eq5_bad = 0
     last_mode = ""
+    apart = 0
     success = False
     wall0 = time.perf_counter()
     while True:
@@ -255,6 +259,7 @@ def run(
             name: held_perceptions(t for t in views[name] if t >= tick - 1 - HELD_WINDOW_TICKS)
             for name in PUSHERS
         }
+        used: set[int | None] = set()
         for name, config in configs.items():
             partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
             inputs = PusherInputs(
@@ -271,10 +276,12 @@ def run(
             )
             out = pusher_tick(config, inputs, pushers[name])
             pushers[name] = out.memory
+            used.add(out.perception_tick)
             eq5_bad += not satisfies_eq5(out.wheels, robot.phi_max_radps)
             world.set_wheels(name, *out.wheels)
+        apart += len(used) > 1
         formation = pushers[PUSHER_LEFT].formation
-        if formation != pushers[PUSHER_RIGHT].formation:
+        if apart == 0 and formation != pushers[PUSHER_RIGHT].formation:
             raise AssertionError(f"tick {tick}: the pushers disagree on the formation state")
         mode = str(formation.mode)
         modes[mode] += 1
@@ -304,6 +311,7 @@ def run(
         min_robot_clearance_m=clearance.min_any_robot_m,
         mode_switches=switches,
         wall_time_s=time.perf_counter() - wall0,
+        perception_apart_ticks=apart,
         modes=modes,
         trace=trace,
     )

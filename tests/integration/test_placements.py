@@ -80,7 +80,9 @@ def test_a_composed_run_reports_one_process(run_id: str, endpoint: str) -> None:
     result = run(spec_for("paper_static", run_id, endpoint, placement="composed", record=False))
     assert result.returncode == 0, result.stderr[-3000:]
     report = result.summary
-    assert report.success is True and report.ticks == 450
+    # 451: the pushers decide from the perception both announced in their states of the last
+    # tick (agents/strategy/agreement.py), one tick later than the newest.
+    assert report.success is True and report.ticks == 451
     assert report.mean_deviation_m is not None and report.mean_deviation_m < 0.0316
     assert set(report.peak_rss_mb) == {"composed"} and set(report.cpu_s) == {"composed"}
 

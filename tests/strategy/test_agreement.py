@@ -19,6 +19,7 @@ from agents.strategy import (
     agreed_perception_tick,
     held_perceptions,
     initial_pusher_memory,
+    perception_tick_to_use,
     pusher_tick,
 )
 from agents.strategy.geometry import Point
@@ -71,6 +72,22 @@ def test_without_the_partners_state_of_last_tick_the_newer_ticks_count_as_held()
     assert agreed_perception_tick(held_perceptions([6, 5]), older, partner_current=False) == 6
     assert agreed_perception_tick(own, None, partner_current=False) == 9
     assert agreed_perception_tick(HeldPerceptions(), older, partner_current=False) is None
+
+
+def test_when_no_perception_both_hold_is_fresh_each_falls_back_to_its_own_newest() -> None:
+    limit = PARAMS.perception_stale_ticks
+    tick = 100
+    common = tick - 1 - limit  # exactly the limit old: still fresh
+    own = held_perceptions([tick - 2, common])
+    partner = held_perceptions([tick - 3, common])
+    assert perception_tick_to_use(tick, own, partner, True, limit, True).tick == common
+    # One tick later the common one is stale: both fall back at the same tick, each alone.
+    assert perception_tick_to_use(tick + 1, own, partner, True, limit, True).tick == tick - 2
+    assert perception_tick_to_use(tick + 1, partner, own, True, limit, True).tick == tick - 3
+    assert not perception_tick_to_use(tick + 1, own, partner, True, limit, True).agreed
+    # Not before they have started: both wait for a perception both hold.
+    assert perception_tick_to_use(tick + 1, own, partner, True, limit, False).tick is None
+    assert perception_tick_to_use(tick, HeldPerceptions(), partner, True, limit, True).tick is None
 
 
 # ---------------------------------------------------------------------- in the tick
