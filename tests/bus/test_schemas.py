@@ -146,3 +146,19 @@ def test_key_expression_matching(pattern: str, key: str, expected: bool) -> None
     from bus_schemas.keys import matches
 
     assert matches(pattern, key) is expected
+
+
+def test_an_agent_state_without_the_held_perceptions_decodes_with_their_defaults() -> None:
+    """Recordings made before the fields existed (and the watcher's states) still decode."""
+    old = (
+        b'{"header": {"sender": "pusher_l", "seq": 0, "tick": 7, "stamp_ns": 0}, '
+        b'"robot": "pusher_l", "pose": {"x_m": 0, "y_m": 0, "theta_rad": 0}, "pose_tick": 7, '
+        b'"mode": "stop", "perception_tick": -1}'
+    )
+    state = codec.decode(m.AgentState, old)
+    assert (state.held_perception_tick, state.held_perception_mask) == (-1, 0)
+    held = msgspec.structs.replace(state, held_perception_tick=6, held_perception_mask=2**32 - 1)
+    assert codec.decode(m.AgentState, codec.encode(held)) == held
+    for bad in (b'"held_perception_mask": 4294967296', b'"held_perception_tick": -2'):
+        with pytest.raises(msgspec.ValidationError):
+            codec.decode(m.AgentState, old[:-1] + b", " + bad + b"}")
