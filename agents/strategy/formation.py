@@ -56,7 +56,7 @@ sweep would touch a mapped point is postponed (go straight) until it is clear.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from agents.strategy.clusters import Cluster
 from agents.strategy.geometry import (
@@ -82,6 +82,8 @@ DONE_HYSTERESIS_M = 0.3  # leave DONE only if the destination got this much fart
 EQ15_EXIT_FRACTION = 0.5  # a tracking turn ends at |y_vir,D| ≤ this · δ (hysteresis)
 LEAD_TIME_MAX_S = 30.0  # aim at the moving destination's position this far ahead at most
 TRACK_SWEEP_CHECK = True  # postpone a tracking turn whose sweep would touch a mapped point
+CLEARANCE_TOLERANCE_M = 0.02  # the box may come this much nearer than η margin (issue 12)
+TURN_GUARD_STEPS = 2  # an avoidance turn stops when its sweep is this many steps from a point
 SHAPE_FILTER_ALPHA = 0.15  # smoothing of the pair's shape estimate (time constant ≈ 6 ticks)
 
 AVOID_TURNS = (Mode.AVOID_TURN_L, Mode.AVOID_TURN_R)
@@ -95,9 +97,24 @@ TRACKING = (Mode.TRACK_FORWARD, Mode.TRACK_TURN_L, Mode.TRACK_TURN_R)
 class Avoidance:
     """The obstacle being avoided, stored at detection (world frame)."""
 
-    turn: Turn  # Eq. (11), decided once
+    turn: Turn  # Eq. (11), decided once (or turned round once by the watchdog)
     anchor: Point  # q_o: the cluster's nearest point in the corridor at detection
     cluster: frozenset[Point]  # the cluster's points known so far (grows as the map grows)
+    replanned: bool = False  # the watchdog has turned this avoidance round already
+    # A clear corridor was found at detection within a turn of this side (plan_turn): the turn
+    # then ends as soon as the corridor ahead is clear (the tight detour, or a gap passed).
+    slip: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Progress:
+    """The progress watchdog's memory of the current leg (see "No mode without progress")."""
+
+    leg: str  # "track", or the avoidance mode's value
+    best_m: float  # the leg's cost at its last progress mark (smaller is better)
+    stalled_steps: int  # steps since that mark
+    turned_rad: float  # rotation in the avoidance turn's direction since the leg began
+    heading_rad: float  # the virtual robot's heading at the last step
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +140,8 @@ class FormationState:
     avoidance: Avoidance | None = None
     handled: frozenset[Point] = frozenset()  # obstacle points already passed
     shape: ShapeEstimate | None = None  # None until the first step
+    progress: Progress | None = None  # the watchdog's view of the current leg
+    stall_reason: str = ""  # why the watchdog stopped the formation (mode STALLED)
     # Derived from the last perception's points and ``handled``, kept for the next step (most
     # steps see the same points): a cache, so not part of the state's value.
     index: PointIndex | None = field(default=None, repr=False, compare=False)
@@ -346,6 +365,7 @@ class _Scene:
     fp: Footprint
     radius_m: float  # turning centre's distance from the virtual robot
     lookahead_m: float  # η is evaluated this far ahead
+    turn_step_rad: float  # how far a turn rotates the formation in one step
     params: StrategyParams
     box: BoxSpec
 
@@ -372,6 +392,7 @@ def _scene(
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
+    dt_s: float,
 ) -> _Scene:
     vir = virtual_robot(left, right)
     frame = Frame.of(vir)
@@ -403,6 +424,7 @@ def _scene(
         fp=fp,
         radius_m=radius,
         lookahead_m=swept_radius_m(radius, fp) + params.sweep_margin_m,
+        turn_step_rad=cruise * dt_s / (radius + state.spacing_m / 2.0 + robot.axle_m / 2.0),
         params=params,
         box=box,
     )
@@ -428,6 +450,11 @@ def _start_avoidance(scene: _Scene) -> Avoidance | None:
     y_mid = (min(q.y_m for q in ahead) + max(q.y_m for q in ahead)) / 2.0
     representative = Point(x_m=scene.local(anchor).x_m, y_m=y_mid)
     turn = eq11_turn(representative, scene.q2, scene.q3)
+    plans = {side: plan_turn(scene, side) for side in (turn, Turn(-int(turn)))}
+    found = [(angle, k, side) for k, (side, angle) in enumerate(plans.items()) if angle is not None]
+    if found:  # the side that reaches a clear corridor with the smaller turn (Eq. (11)'s on ties)
+        _, _, side = min(found)
+        return Avoidance(side, anchor, frozenset(cluster), slip=True)
     avoidance = Avoidance(turn, anchor, frozenset(cluster))
     margin = scene.params.sweep_margin_m
     if turn_due(avoidance.cluster, scene.vir, turn, scene.radius_m, scene.fp, margin):
@@ -437,6 +464,46 @@ def _start_avoidance(scene: _Scene) -> Avoidance | None:
         if not _sweep_ok(scene, anchor, turn) and _sweep_ok(scene, anchor, other):
             avoidance = Avoidance(other, anchor, avoidance.cluster)
     return avoidance
+
+
+PLAN_STEP_RAD = math.radians(1.0)  # the resolution of plan_turn's search
+PLAN_MAX_RAD = math.pi / 2.0  # a clear corridor farther round than this is no slip
+
+
+def plan_turn(scene: _Scene, turn: Turn) -> float | None:
+    """The smallest rotation (multiple of PLAN_STEP_RAD, up to PLAN_MAX_RAD) of this turn after
+    which Eq. (10)'s corridor is clear of every mapped point, with the turn's sweep the η margin
+    clear of them all the way; None if there is none.
+
+    Rotating the formation by α about the turning centre C (virtual frame) shows a fixed point
+    q at Rot(−s·α)(q − C) + C, s = ±1 the turn's sign."""
+    margin = scene.params.eta_margin_m
+    clear = turn_clear_angle(
+        _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
+    )
+    half = scene.box.width_m / 2.0 + margin
+    rear = scene.fp.x_rear_m - margin
+    reach = scene.radius_m + math.hypot(max(scene.lookahead_m, -rear), half)
+    pts = [scene.local(p) for p in near(scene.index.by_x, scene.vir, reach)]
+    s = int(turn)
+    cy = s * scene.radius_m
+    steps = int(PLAN_MAX_RAD / PLAN_STEP_RAD)
+    for k in range(1, steps + 1):
+        alpha = k * PLAN_STEP_RAD
+        if alpha >= clear:
+            return None
+        c, sn = math.cos(alpha), math.sin(-s * alpha)
+        blocked = False
+        for q in pts:
+            u, w = q.x_m, q.y_m - cy
+            x = c * u - sn * w
+            y = sn * u + c * w + cy
+            if rear <= x <= scene.lookahead_m and abs(y) <= half:
+                blocked = True
+                break
+        if not blocked:
+            return alpha
+    return None
 
 
 def _may_fire(scene: _Scene) -> list[Point]:
@@ -474,6 +541,8 @@ def _sweep_points(scene: _Scene, turn: Turn, margin_m: float) -> tuple[Point, ..
 
 
 def _avoidance_event(scene: _Scene, avoidance: Avoidance) -> Event:
+    if avoidance.slip:  # planned from this pose: turning later would need more (plan_turn)
+        return Event.START_TURN_L if avoidance.turn is Turn.LEFT else Event.START_TURN_R
     due = turn_due(
         avoidance.cluster,
         scene.vir,
@@ -487,6 +556,32 @@ def _avoidance_event(scene: _Scene, avoidance: Avoidance) -> Event:
     return Event.START_TURN_L if avoidance.turn is Turn.LEFT else Event.START_TURN_R
 
 
+def _turn_can_go_on(scene: _Scene, turn: Turn) -> bool:
+    """Whether the next steps of this turn keep every mapped point out of the box grown by
+    (η margin − CLEARANCE_TOLERANCE_M)/√2: the sweep's clear angle exceeds TURN_GUARD_STEPS
+    steps of rotation. A point inside that grown rectangle is nearer the box than η margin −
+    tolerance (at the rectangle's corners, √2 times the growth), and one farther than that
+    never is: the guard never stops a turn that keeps the target clearance."""
+    margin = (scene.params.eta_margin_m - CLEARANCE_TOLERANCE_M) / math.sqrt(2.0)
+    clear = turn_clear_angle(
+        _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
+    )
+    return clear > TURN_GUARD_STEPS * scene.turn_step_rad
+
+
+def _corridor_clear(scene: _Scene) -> bool:
+    """No mapped point (handled ones too) in Eq. (10)'s corridor from the box's rear to the
+    look-ahead: driving straight on keeps the margin."""
+    half = scene.box.width_m / 2.0 + scene.params.eta_margin_m
+    rear = scene.fp.x_rear_m - scene.params.eta_margin_m
+    reach = math.hypot(max(scene.lookahead_m, -rear), half)
+    for p in near(scene.index.by_x, scene.vir, reach):
+        q = scene.local(p)
+        if rear <= q.x_m <= scene.lookahead_m and abs(q.y_m) <= half:
+            return False
+    return True
+
+
 def _refresh(scene: _Scene, avoidance: Avoidance) -> Avoidance:
     """The stored cluster grown by the current clusters that share a point with it (the map
     grows as the watcher sees more of the obstacle)."""
@@ -496,7 +591,7 @@ def _refresh(scene: _Scene, avoidance: Avoidance) -> Avoidance:
             grown.update(cluster)
     if len(grown) == len(avoidance.cluster):
         return avoidance
-    return Avoidance(avoidance.turn, avoidance.anchor, frozenset(grown))
+    return replace(avoidance, cluster=frozenset(grown))
 
 
 def _track_event(scene: _Scene, mode: Mode) -> Event:
@@ -542,6 +637,8 @@ def _observe(
     if state.mode is Mode.DONE:
         departed = to_goal > DONE_DISTANCE_M + DONE_HYSTERESIS_M
         return (Event.DEPARTED if departed else Event.NONE), None, handled
+    if state.mode is Mode.STALLED:  # stopped for good: nothing to observe
+        return Event.NONE, None, handled
     if to_goal <= DONE_DISTANCE_M:
         return Event.ARRIVED, None, handled
 
@@ -560,7 +657,16 @@ def _observe(
         abeam = eq14_turn_end(scene.local(avoidance.anchor))
         if abeam and not any(scene.fires(p) for p in sorted(avoidance.cluster)):
             return Event.TURN_END, avoidance, handled
-        return Event.NONE, avoidance, handled
+        if avoidance.slip and _corridor_clear(scene):
+            return Event.TURN_END, avoidance, handled
+        if _turn_can_go_on(scene, avoidance.turn):
+            return Event.NONE, avoidance, handled
+        # The turn's geometry allows no more: straight on if the way ahead is clear, else
+        # the other side (once), else stop.
+        if _corridor_clear(scene):
+            return Event.TURN_END, avoidance, handled
+        event, flipped, _ = _expired(mode, avoidance, "")
+        return event, flipped, handled
     # AVOID_PASS
     new = _start_avoidance(scene)
     if new is not None:
@@ -569,6 +675,109 @@ def _observe(
     if all(scene.local(p).x_m <= behind for p in avoidance.cluster):
         return Event.PASSED, None, handled | avoidance.cluster
     return Event.NONE, avoidance, handled
+
+
+# ---------------------------------------------------------------------- the progress watchdog
+
+PROGRESS_STEP_M = 0.5  # what counts as progress: the leg's cost down by this (see below)
+SLOWEST_FRACTION = 0.5  # = pusher.MAX_SLOW: the formation feedback takes at most half a wheel
+DEFAULT_CONTROL_DT_S = 0.1  # SimSpec's default control period (10 Hz)
+
+
+@dataclass(frozen=True, slots=True)
+class WatchLimits:
+    """The watchdog's bounds, in steps, derived from the formation's geometry and speeds.
+
+    * v_min, the slowest a moving mode legitimately drives the virtual robot: cruise speed
+      r·φ̇_MAX, times (1 − SLOWEST_FRACTION) for the formation feedback, times R/(R + D/2 +
+      d/2) in a turn (the virtual robot is inside the outer wheel, which runs at φ̇_MAX).
+    * stall: a leg's cost must fall by PROGRESS_STEP_M within PROGRESS_STEP_M / v_min
+      (3.1 s with the paper's robots and R = 3 m). PROGRESS_STEP_M is 50 times the 1 cm pose
+      noise of noisy_static, so noise cannot fake progress, and shorter than any leg's length.
+    * track: tracking may legitimately move away from the destination for half a turn (a
+      destination behind, Eq. (15)'s keep-turning rule): (π·R + PROGRESS_STEP_M) / v_min
+      (62 s).
+    * over-turn: an avoidance turn that has rotated more than π has turned the formation round;
+      no obstacle needs that (the other side is nearer).
+    """
+
+    stall_steps: int
+    track_steps: int
+    over_turn_rad: float = math.pi
+
+    @staticmethod
+    def of(robot: RobotParams, radius_m: float, spacing_m: float, dt_s: float) -> WatchLimits:
+        cruise = robot.wheel_radius_m * robot.phi_max_radps
+        inside = radius_m / (radius_m + spacing_m / 2.0 + robot.axle_m / 2.0)
+        v_min = cruise * (1.0 - SLOWEST_FRACTION) * inside
+        stall = PROGRESS_STEP_M / v_min
+        track = (math.pi * radius_m + PROGRESS_STEP_M) / v_min
+        return WatchLimits(math.ceil(stall / dt_s), math.ceil(track / dt_s))
+
+
+def _leg(mode: Mode) -> str:
+    return "track" if mode in TRACKING else str(mode)
+
+
+def _leg_cost(scene: _Scene, mode: Mode, avoidance: Avoidance | None, turned_rad: float) -> float:
+    """What the leg is making smaller: the distance to the aim point (tracking), to the obstacle
+    (approach), minus the arc turned (turn), the cluster's farthest point ahead (pass)."""
+    if mode in TRACKING or avoidance is None:
+        return math.hypot(scene.aim_vir.x_m, scene.aim_vir.y_m)
+    if mode is Mode.AVOID_APPROACH:
+        return distance(scene.vir, avoidance.anchor)
+    if mode in AVOID_TURNS:
+        return -turned_rad * scene.radius_m
+    return max(scene.local(p).x_m for p in avoidance.cluster)
+
+
+def _watch(
+    state: FormationState,
+    scene: _Scene,
+    mode: Mode,
+    avoidance: Avoidance | None,
+    limits: WatchLimits,
+) -> tuple[Progress, str | None]:
+    """The leg's progress after this step, and why it has expired (None: it has not)."""
+    heading = scene.vir.theta_rad
+    old = state.progress
+    same = (
+        old is not None
+        and old.leg == _leg(mode)
+        and (state.avoidance is None) == (avoidance is None)
+        and (
+            avoidance is None
+            or state.avoidance is None
+            or state.avoidance.anchor == avoidance.anchor
+        )
+    )
+    if not same or old is None:
+        return Progress(_leg(mode), _leg_cost(scene, mode, avoidance, 0.0), 0, 0.0, heading), None
+    turned = old.turned_rad
+    if mode in AVOID_TURNS and avoidance is not None:
+        turned += int(avoidance.turn) * wrap_angle(heading - old.heading_rad)
+    cost = _leg_cost(scene, mode, avoidance, turned)
+    if cost <= old.best_m - PROGRESS_STEP_M:
+        progress = Progress(old.leg, cost, 0, turned, heading)
+    else:
+        progress = Progress(old.leg, old.best_m, old.stalled_steps + 1, turned, heading)
+    limit = limits.track_steps if mode in TRACKING else limits.stall_steps
+    if progress.stalled_steps > limit:
+        return progress, f"{mode}: no progress for {progress.stalled_steps} steps (bound {limit})"
+    if mode in AVOID_TURNS and turned > limits.over_turn_rad:
+        return progress, f"{mode}: turned {math.degrees(turned):.0f}° without clearing the way"
+    return progress, None
+
+
+def _expired(
+    mode: Mode, avoidance: Avoidance | None, why: str
+) -> tuple[Event, Avoidance | None, str]:
+    """What an expired leg does: an avoidance turn tries the other side once; else stop."""
+    if mode in AVOID_TURNS and avoidance is not None and not avoidance.replanned:
+        other = Turn(-int(avoidance.turn))
+        flipped = replace(avoidance, turn=other, replanned=True)
+        return (Event.REPLAN_L if other is Turn.LEFT else Event.REPLAN_R), flipped, ""
+    return Event.NO_PROGRESS, avoidance, why
 
 
 def formation_step(
@@ -581,21 +790,43 @@ def formation_step(
     box: BoxSpec,
     *,
     partner_ok: bool = True,
+    control_dt_s: float = DEFAULT_CONTROL_DT_S,
 ) -> FormationState:
     """One decision of the formation from both pushers' poses (of the same tick) and the
     watcher's perception. ``perception`` None (stale or never received) or ``partner_ok``
-    False (the partner's state is stale) ⇒ STOP, keeping the avoidance to resume it."""
+    False (the partner's state is stale) ⇒ STOP, keeping the avoidance to resume it.
+    ``control_dt_s`` is the time between steps: the progress watchdog counts steps."""
     index = state.index
     scene: _Scene | None = None
+    progress, reason = state.progress, state.stall_reason
     if perception is None or not partner_ok or perception.destination is None:
         event, avoidance, handled = Event.HALT, state.avoidance, state.handled
     elif state.mode is Mode.STOP:
         event, avoidance, handled = Event.RESUME, state.avoidance, state.handled
     else:
-        scene = _scene(state, left, right, perception, perception.destination, params, robot, box)
+        scene = _scene(
+            state, left, right, perception, perception.destination, params, robot, box,
+            control_dt_s,
+        )  # fmt: skip
         event, avoidance, handled = _observe(state, scene)
         index = scene.index
     mode = next_mode(state.mode, event, state.previous)
+    if scene is not None and mode in (
+        *TRACKING,
+        Mode.AVOID_APPROACH,
+        Mode.AVOID_PASS,
+        *AVOID_TURNS,
+    ):
+        limits = WatchLimits.of(robot, scene.radius_m, state.spacing_m, control_dt_s)
+        progress, why = _watch(state, scene, mode, avoidance, limits)
+        if why is not None:
+            event, avoidance, reason = _expired(mode, avoidance, why)
+            mode = next_mode(mode, event, state.previous)
+            progress = None  # the re-planned leg starts afresh
+    elif scene is not None:
+        progress = None  # DONE or STALLED: no leg to watch
+    if event is Event.NO_PROGRESS and not reason:
+        reason = f"{state.mode}: the turn would touch an obstacle and the way ahead is blocked"
     previous = state.mode if state.mode is not Mode.STOP else state.previous
     if mode not in (Mode.STOP, Mode.AVOID_APPROACH, Mode.AVOID_PASS, *AVOID_TURNS):
         avoidance = None
@@ -603,4 +834,6 @@ def formation_step(
         measure_shape(left, right) if scene is None else _shape(left, right, scene.q2, scene.q3)
     )
     shape = filter_shape(state.shape, measured)
-    return FormationState(mode, previous, state.spacing_m, avoidance, handled, shape, index)
+    return FormationState(
+        mode, previous, state.spacing_m, avoidance, handled, shape, progress, reason, index
+    )

@@ -25,6 +25,7 @@ class Mode(StrEnum):
     AVOID_PASS = "avoid_pass"  # forward after Eq. (14) until the obstacle is behind
     STOP = "stop"  # fail safe: stale perception, lost partner, no destination yet
     DONE = "done"  # the box is at the destination
+    STALLED = "stalled"  # the progress watchdog gave up: stopped for good, the state says why
 
 
 class Event(StrEnum):
@@ -37,6 +38,9 @@ class Event(StrEnum):
     START_TURN_R = "start_turn_r"  # ... right
     TURN_END = "turn_end"  # Eq. (14): the obstacle is abeam and out of the corridor
     PASSED = "passed"  # the whole cluster is behind the pusher line by the pass margin
+    REPLAN_L = "replan_l"  # the watchdog: the avoidance turn made no progress, turn left instead
+    REPLAN_R = "replan_r"  # ... right instead
+    NO_PROGRESS = "no_progress"  # the watchdog: no progress and nothing left to re-plan
     DEST_AHEAD = "dest_ahead"  # Eq. (15) Forward
     DEST_LEFT = "dest_left"  # Eq. (15) TurnL
     DEST_RIGHT = "dest_right"  # Eq. (15) TurnR
@@ -57,7 +61,8 @@ _MOVING = (*_TRACKING, Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R
 
 TRANSITIONS: Final[dict[tuple[Mode, Event], Mode | _Previous]] = {
     # Fail safe from anywhere (STOP itself included: it stays STOP).
-    **{(m, Event.HALT): Mode.STOP for m in (*_MOVING, Mode.STOP, Mode.DONE)},
+    # STALLED too: STOP then resumes into STALLED (PREVIOUS), so a stall is never undone.
+    **{(m, Event.HALT): Mode.STOP for m in (*_MOVING, Mode.STOP, Mode.DONE, Mode.STALLED)},
     (Mode.STOP, Event.RESUME): PREVIOUS,
     # Arrival wins over everything else that moves.
     **{(m, Event.ARRIVED): Mode.DONE for m in _MOVING},
@@ -80,6 +85,12 @@ TRANSITIONS: Final[dict[tuple[Mode, Event], Mode | _Previous]] = {
     (Mode.AVOID_TURN_L, Event.TURN_END): Mode.AVOID_PASS,
     (Mode.AVOID_TURN_R, Event.TURN_END): Mode.AVOID_PASS,
     (Mode.AVOID_PASS, Event.PASSED): Mode.TRACK_FORWARD,
+    # The progress watchdog (formation.py, "No mode without progress"): an avoidance turn
+    # that stalls or over-turns is tried the other way once; anything else that makes no
+    # progress stops for good.
+    (Mode.AVOID_TURN_L, Event.REPLAN_R): Mode.AVOID_TURN_R,
+    (Mode.AVOID_TURN_R, Event.REPLAN_L): Mode.AVOID_TURN_L,
+    **{(m, Event.NO_PROGRESS): Mode.STALLED for m in _MOVING},
 }
 
 

@@ -15,6 +15,7 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 * **stale perception** (older than ``perception_stale_ticks``) or a **partner gone or stale**
   ⇒ the formation halts (STOP), keeping its avoidance to resume it;
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
+* **stalled**: the formation's progress watchdog gave up (formation.py): an event saying why;
 * **box lost**: a fan that has not seen the box for longer than ``box_lost_ticks`` ⇒ stop, with
   an event when that starts and ends.
 """
@@ -26,6 +27,7 @@ from dataclasses import dataclass, replace
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
+from agents.strategy.modes import Mode
 from agents.strategy.pusher import box_lost, box_seen, is_stale, pusher_wheels
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
@@ -42,6 +44,7 @@ class PusherConfig:
     params: StrategyParams
     robot: RobotParams
     box: BoxSpec
+    control_hz: int = 10  # the run's control rate (SimSpec.control_hz): the watchdog counts ticks
     # Tests only: False disables the box-lost fail safe, so that the fault hunt has a known
     # failure to find (pushwatch/nodes/test_only.py; no scenario or option can set it).
     box_lost_stop: bool = True
@@ -107,7 +110,7 @@ class PusherInputs:
 
 @dataclass(frozen=True, slots=True)
 class PusherEvent:
-    kind: str  # "box_lost" | "box_found"
+    kind: str  # "box_lost" | "box_found" | "formation_stalled"
     detail: str
 
 
@@ -127,18 +130,27 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     perception = usable_perception(config.params, inputs)
     formation = formation_step(
         memory.formation, left, right, perception, config.params, config.robot, config.box,
-        partner_ok=partner_ok,
+        partner_ok=partner_ok, control_dt_s=1.0 / config.control_hz,
     )  # fmt: skip
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(
         formation, config.side, inputs.own, partner, inputs.box, config.params, config.robot,
         config.box,
     )  # fmt: skip
+    stalled = _stalled(memory.formation, formation)
     memory, events = _box_watch(
         config.params, inputs, inputs.box, replace(memory, formation=formation)
     )
+    events = stalled + events
     stop = memory.box_lost and config.box_lost_stop
     return PusherOutput(memory, STOPPED if stop else wheels, events)
+
+
+def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent, ...]:
+    """An event when the progress watchdog stops the formation for good (it says why)."""
+    if after.mode is Mode.STALLED and before.mode is not Mode.STALLED:
+        return (PusherEvent("formation_stalled", after.stall_reason),)
+    return ()
 
 
 def snapshot(config: PusherConfig, inputs: PusherInputs) -> tuple[Pose, Pose, bool]:

@@ -80,6 +80,7 @@ class Pusher:
             params=v.strategy,
             robot=v.robot,
             box=v.box,
+            control_hz=v.sim.control_hz,
             box_lost_stop="box_lost" not in self.weakened,
         )
         self.memory = core.initial_pusher_memory(self.config)

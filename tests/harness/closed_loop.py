@@ -159,6 +159,7 @@ def run(
             params=params,
             robot=robot,
             box=box,
+            control_hz=sc.sim.control_hz,
         )
         for name, side in SIDES
     }

@@ -263,7 +263,7 @@ def test_every_point_that_fires_is_a_may_fire_candidate() -> None:
 def _scene_of(state: FormationState, left: Pose, right: Pose, points: tuple[Point, ...]) -> _Scene:
     perception = view(Point(x_m=30.0, y_m=0.0), *points)
     assert perception.destination is not None
-    return _scene(state, left, right, perception, perception.destination, PARAMS, ROBOT, BOX)
+    return _scene(state, left, right, perception, perception.destination, PARAMS, ROBOT, BOX, 0.1)
 
 
 def _drive(keep_index: bool, points_by_tick: list[tuple[Point, ...]]) -> list[FormationState]:

@@ -64,13 +64,11 @@ def test_obstacles_row_avoids_each_obstacle_once() -> None:
     entries = [b for (_, a, _), (_, b, _) in zip(r.trace, r.trace[1:], strict=False) if a != b]
     avoid = [m for m in entries if m.startswith("avoid")]
     assert avoid.count("avoid_pass") in (2, 3)
-    triples = [tuple(avoid[i : i + 3]) for i in range(0, len(avoid), 3)]
-    assert all(
-        t[0] == "avoid_approach"
-        and t[1] in ("avoid_turn_l", "avoid_turn_r")
-        and t[2] == "avoid_pass"
-        for t in triples
+    # Each avoidance: [approach (none when plan_turn found a corridor at once)], turn, pass.
+    groups = "".join(
+        "a" if m == "avoid_approach" else "p" if m == "avoid_pass" else "t" for m in avoid
     )
+    assert groups.replace("atp", "").replace("tp", "") == "", avoid
 
 
 @pytest.mark.parametrize("name", ["noisy_static", "paper_dynamic"])

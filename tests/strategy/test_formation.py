@@ -44,6 +44,9 @@ RHO_MAX = math.hypot(0.95, 3.8)
 DUE = RHO_MAX + 0.25
 FP = formation_footprint(ROBOT, BOX, SPACING)
 FAR = Point(x_m=30.0, y_m=0.0)  # a destination far ahead
+# Detection shows as an avoidance: the approach, or at once the turn when plan_turn found a
+# clear corridor from this pose (which side: the avoidance's turn).
+DETECTED = (Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R)
 
 
 def state(mode: Mode, **kw: object) -> FormationState:
@@ -77,7 +80,7 @@ def test_eq10_eta_uses_box_half_width() -> None:
 
 def test_eq10_detection_needs_ahead_nearer_than_destination_and_within_lookahead() -> None:
     s = state(Mode.TRACK_FORWARD)
-    assert step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=0.5))).mode is Mode.AVOID_APPROACH
+    assert step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=0.5))).mode in DETECTED
     assert (
         step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=1.05))).mode is Mode.TRACK_FORWARD
     )  # η > 0
@@ -132,7 +135,7 @@ def test_eq11_for_a_wall_takes_the_near_end() -> None:
     the short way round is right; mirrored, left."""
     wall = [Point(x_m=7.0, y_m=0.45 + 0.1 * k) for k in range(41)]
     s = step(state(Mode.TRACK_FORWARD), (2.9, 0, 0), view(FAR, *wall))
-    assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
+    assert s.mode in DETECTED and s.avoidance is not None
     assert s.avoidance.turn is Turn.RIGHT
     mirrored = [Point(x_m=p.x_m, y_m=-p.y_m) for p in wall]
     s = step(state(Mode.TRACK_FORWARD), (2.9, 0, 0), view(FAR, *mirrored))
@@ -171,7 +174,7 @@ def test_turn_starts_when_a_point_comes_within_rho_max_plus_margin_of_the_centre
 def test_turn_start_left_for_a_point_right_of_centre() -> None:
     p = Point(x_m=4.0, y_m=-0.5)
     s = step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(FAR, p))
-    assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
+    assert s.mode in DETECTED and s.avoidance is not None
     assert s.avoidance.turn is Turn.LEFT
     assert step(s, (2.5, 0, 0), view(FAR, p)).mode is Mode.AVOID_TURN_L
 
@@ -238,7 +241,7 @@ def test_eq14_turn_ends_when_the_point_is_abeam_and_the_corridor_is_clear() -> N
     assert step(s, (3.5, -0.7, 0), view(FAR, p)).mode is Mode.AVOID_TURN_R  # local (0.5, 1.2)
     assert step(s, (4.0, -0.7, 0), view(FAR, p)).mode is Mode.AVOID_PASS  # local (0, 1.2)
     # Abeam, but another point of the same obstacle still in the corridor: keep turning.
-    q = Point(x_m=5.0, y_m=0.0)  # local (1.0, 0.7)
+    q = Point(x_m=6.0, y_m=0.0)  # local (2.0, 0.7)
     av2 = Avoidance(Turn.RIGHT, p, frozenset({p, q}))
     s2 = state(Mode.AVOID_TURN_R, avoidance=av2)
     assert step(s2, (4.0, -0.7, 0), view(FAR, p, q)).mode is Mode.AVOID_TURN_R
@@ -272,7 +275,7 @@ def test_handled_points_do_not_fire_again() -> None:
     p = Point(x_m=4.0, y_m=0.0)
     fresh = state(Mode.TRACK_FORWARD)
     handled = state(Mode.TRACK_FORWARD, handled=frozenset({p}))
-    assert step(fresh, (0, 0, 0), view(FAR, p)).mode is Mode.AVOID_APPROACH
+    assert step(fresh, (0, 0, 0), view(FAR, p)).mode in DETECTED
     assert step(handled, (0, 0, 0), view(FAR, p)).mode is Mode.TRACK_FORWARD
 
 
@@ -280,7 +283,7 @@ def test_a_new_obstacle_during_the_pass_starts_a_new_avoidance() -> None:
     p, new = Point(x_m=4.0, y_m=0.5), Point(x_m=8.0, y_m=-0.6)
     av = Avoidance(Turn.RIGHT, p, frozenset({p}))
     s = step(state(Mode.AVOID_PASS, avoidance=av), (4.2, -0.7, 0), view(FAR, p, new))
-    assert s.mode is Mode.AVOID_APPROACH and s.avoidance is not None
+    assert s.mode in DETECTED and s.avoidance is not None
     assert s.avoidance.anchor == new and s.avoidance.turn is Turn.RIGHT  # local y = +0.1
     s = step(state(Mode.AVOID_PASS, avoidance=av), (5.5, -0.7, 0), view(FAR, p, new))
     assert s.mode is Mode.AVOID_TURN_R  # hypot(2.5, 3) < 4.167: due at once
@@ -407,7 +410,7 @@ def test_same_inputs_same_states_whatever_the_point_order() -> None:
     first, second, third = _drive(obstacle), _drive(obstacle), _drive(tuple(shuffled))
     assert first == second == third
     visited = [s.mode for s in first]  # it did decide something
-    assert Mode.AVOID_APPROACH in visited and Mode.AVOID_TURN_R in visited
+    assert Mode.AVOID_TURN_R in visited
 
 
 @settings(max_examples=40, deadline=None)

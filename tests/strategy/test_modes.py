@@ -46,6 +46,9 @@ EXPECTED: dict[tuple[Mode, Event], Mode | object] = {
     (Mode.AVOID_TURN_L, Event.TURN_END): Mode.AVOID_PASS,
     (Mode.AVOID_TURN_R, Event.TURN_END): Mode.AVOID_PASS,
     (Mode.AVOID_PASS, Event.PASSED): Mode.TRACK_FORWARD,
+    (Mode.AVOID_TURN_L, Event.REPLAN_R): Mode.AVOID_TURN_R,
+    (Mode.AVOID_TURN_R, Event.REPLAN_L): Mode.AVOID_TURN_L,
+    **{(m, Event.NO_PROGRESS): Mode.STALLED for m in MOVING},
 }
 
 
@@ -75,6 +78,7 @@ def test_modes_stringify_for_agent_state() -> None:
         "avoid_pass",
         "stop",
         "done",
+        "stalled",
     }
     assert all(len(str(m)) <= 32 for m in (*Mode, *WatcherMode))  # AgentState.mode limit
 

@@ -1,0 +1,104 @@
+"""Issue 12: no mode without progress, margins that hold under noise, tighter detours.
+
+The worlds are built in code (tests/harness/worlds.py): a passage between two obstacles
+across the route, at widths relative to the 1.6 m box (2.0 m is the box plus twice the 0.2 m
+η margin), with noisy_static's sensor noise (tests/harness/closed_loop.MODERATE_NOISE).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from agents.strategy.formation import (
+    SLOWEST_FRACTION,
+    Avoidance,
+    FormationState,
+    WatchLimits,
+    formation_step,
+)
+from agents.strategy.geometry import Point
+from agents.strategy.modes import Mode
+from agents.strategy.pusher import MAX_SLOW
+from agents.strategy.wheels import Turn
+from tests.harness.closed_loop import MODERATE_NOISE, run
+from tests.harness.worlds import gap_scenario
+from tests.strategy.conftest import BOX, PARAMS, ROBOT, SPACING, pushers_at, view
+
+FAR = Point(x_m=30.0, y_m=0.0)
+
+
+def test_watch_limits_follow_from_the_speeds_and_the_turn_radius() -> None:
+    """v_min = 0.4 m/s · 0.5 · 3/(3 + 0.6 + 0.15) = 0.16 m/s: stall 0.5 m / v_min = 3.125 s,
+    tracking (π·3 + 0.5) / v_min = 62.0 s, at 10 Hz."""
+    assert SLOWEST_FRACTION == MAX_SLOW
+    limits = WatchLimits.of(ROBOT, 3.0, SPACING, 0.1)
+    assert limits.stall_steps == 32
+    assert limits.track_steps == math.ceil((math.pi * 3.0 + 0.5) / 0.16 / 0.1)
+    assert WatchLimits.of(ROBOT, 3.0, SPACING, 0.05).stall_steps == 63  # ticks, not seconds
+
+
+def _pinned_turn(replanned: bool) -> list[FormationState]:
+    """An avoidance turn whose formation does not move (pinned): the same poses every step."""
+    p = Point(x_m=9.0, y_m=3.0)  # a point the turn never reaches, abeam never
+    av = Avoidance(Turn.LEFT, Point(x_m=9.0, y_m=-0.5), frozenset({p}), replanned=replanned)
+    s = FormationState(Mode.AVOID_TURN_L, Mode.AVOID_TURN_L, SPACING, avoidance=av)
+    left, right = pushers_at(0.0, 0.0)
+    states = []
+    for _ in range(100):
+        s = formation_step(s, left, right, view(FAR, p), PARAMS, ROBOT, BOX)
+        states.append(s)
+    return states
+
+
+def test_a_pinned_avoidance_turn_tries_the_other_side_then_stops_saying_why() -> None:
+    limit = WatchLimits.of(ROBOT, 3.0, SPACING, 0.1).stall_steps
+    states = _pinned_turn(replanned=False)
+    modes = [s.mode for s in states]
+    flip = modes.index(Mode.AVOID_TURN_R)
+    assert all(m is Mode.AVOID_TURN_L for m in modes[:flip])
+    assert flip == limit + 1  # the first step past the bound
+    flipped = states[flip].avoidance
+    assert flipped is not None and flipped.replanned
+    stalled = modes.index(Mode.STALLED)
+    assert stalled == flip + limit + 2
+    assert "no progress" in states[stalled].stall_reason
+    assert all(m is Mode.STALLED for m in modes[stalled:])  # for good
+
+
+def test_a_stalled_formation_stays_stalled_through_a_fail_safe_stop() -> None:
+    s = _pinned_turn(replanned=True)[-1]
+    assert s.mode is Mode.STALLED
+    left, right = pushers_at(0.0, 0.0)
+    stopped = formation_step(s, left, right, None, PARAMS, ROBOT, BOX)
+    assert stopped.mode is Mode.STOP
+    resumed = formation_step(stopped, left, right, view(FAR), PARAMS, ROBOT, BOX)
+    assert resumed.mode is Mode.STALLED and resumed.stall_reason == s.stall_reason
+
+
+def test_halted_steps_do_not_count_as_no_progress() -> None:
+    p = Point(x_m=9.0, y_m=3.0)
+    av = Avoidance(Turn.LEFT, Point(x_m=9.0, y_m=-0.5), frozenset({p}))
+    s = FormationState(Mode.AVOID_TURN_L, Mode.AVOID_TURN_L, SPACING, avoidance=av)
+    left, right = pushers_at(0.0, 0.0)
+    s = formation_step(s, left, right, view(FAR, p), PARAMS, ROBOT, BOX)
+    for _ in range(200):  # perception lost: STOP, the watchdog frozen
+        s = formation_step(s, left, right, None, PARAMS, ROBOT, BOX)
+    assert s.mode is Mode.STOP and s.progress is not None and s.progress.stalled_steps == 0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_gap_wider_than_box_plus_margins_is_passed_under_noise(seed: int) -> None:
+    """2.4 m: 0.4 m each side. Before issue 12, 3 seeds of 1-5 turned into an obstacle and
+    stayed in avoid_turn_l to the time limit; the others went round the whole obstacle."""
+    r = run(gap_scenario(2.4), seed, noise=MODERATE_NOISE)
+    assert r.success and r.obstacle_collisions == 0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
+    assert r.sim_time_s < 60.0  # through the gap: the way round takes about 80 s
+
+
+def test_a_gap_narrower_than_box_plus_margins_is_never_driven_into() -> None:
+    r = run(gap_scenario(1.9), 0)
+    assert r.obstacle_collisions == 0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02 or not r.success
