@@ -45,6 +45,23 @@ The manoeuvre, one obstacle cluster at a time:
    obstacle, and the paper never says which one it is for TurnL. Testing the pusher *line* (the
    virtual frame's x) makes the rule the same for both turn directions and both pushers.
 
+Beyond the paper (issue 12; tests/strategy/test_replan.py):
+
+* **A clear corridor first** (:func:`plan_turn`): at detection, for both sides, the smallest turn
+  after which Eq. (10)'s corridor is clear of *every* mapped point with the turn's sweep the η
+  margin clear all the way. If one exists, the smaller (Eq. (11)'s side on ties) is taken at
+  once, and the turn ends as soon as the corridor is clear (not at Eq. (14)'s abeam): a gap
+  wider than box + margins is driven through, and a single obstacle is passed with the least
+  heading change. Without one, the paper's manoeuvre as above (approach, Eq. (11), Eq. (14)).
+* **Turn guard**: an avoidance turn whose next steps would bring a mapped point nearer the box
+  than η margin − 2 cm stops turning: straight on if the corridor is clear, else the other side
+  once, else STALLED.
+* **No mode without progress** (:class:`WatchLimits`): each leg (tracking, approach, turn, pass)
+  has a cost it must lower by PROGRESS_STEP_M within a bound derived from the slowest speed the
+  mode legitimately drives (3.1 s; tracking 62 s, half a turn); an avoidance turn also may not
+  rotate more than π. On expiry a turn tries the other side once, anything else stops for good
+  (STALLED, with ``stall_reason``). Counted in steps; halted steps (STOP) do not count.
+
 Tracking (Eq. (15)) is ±δ on y_vir,D, with two additions: *hysteresis* (a tracking turn runs
 until |y| ≤ δ/2, not δ, so that a target drifting sideways does not flip Forward/Turn every tick;
 the band δ/2 still covers the overshoot of one-tick-late turning at 15 m), and *destination

@@ -102,3 +102,9 @@ def test_a_gap_narrower_than_box_plus_margins_is_never_driven_into() -> None:
     r = run(gap_scenario(1.9), 0)
     assert r.obstacle_collisions == 0
     assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02 or not r.success
+
+
+def test_the_shipped_gap_noisy_is_passed_through_the_gap() -> None:
+    r = run("gap_noisy", 4)
+    assert r.success and r.obstacle_collisions == 0 and r.sim_time_s < 60.0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
