@@ -17,6 +17,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT
 from pushwatch.recording.mcap_reader import iter_messages
+from pushwatch.recording.topics import read_run_topics
 
 STOP_MODE = "stop"
 
@@ -32,9 +33,10 @@ class Agreement:
 
 def pusher_states(path: str | Path, run_id: str) -> dict[str, dict[int, m.AgentState]]:
     """Each pusher's states in a recording, by tick (a re-sent duplicate counts once)."""
-    prefix = f"pushwatch/{run_id}/agent/"
-    topics = {f"{prefix}{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
-    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in topics.values()}
+    keys = read_run_topics(path, run_id).keys  # topic -> key relative to the run, either form
+    wanted = {f"agent/{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
+    topics = {topic: wanted[rel] for topic, rel in keys.items() if rel in wanted}
+    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in wanted.values()}
     for msg in iter_messages(path, keys=list(topics)):
         robot = topics.get(msg.topic)
         if robot is not None:

@@ -80,9 +80,10 @@ def test_a_composed_run_reports_one_process(run_id: str, endpoint: str) -> None:
     result = run(spec_for("paper_static", run_id, endpoint, placement="composed", record=False))
     assert result.returncode == 0, result.stderr[-3000:]
     report = result.summary
-    # 451: the pushers decide from the perception both announced in their states of the last
-    # tick (agents/strategy/agreement.py), one tick later than the newest.
-    assert report.success is True and report.ticks == 451
+    # 435 (deterministic): the pushers decide from the perception both announced in their
+    # states of the last tick (agents/strategy/agreement.py), and turn by plan_turn, the
+    # smallest turn to a clear corridor (agents/strategy/formation.py).
+    assert report.success is True and report.ticks == 435
     assert report.mean_deviation_m is not None and report.mean_deviation_m < 0.0316
     assert set(report.peak_rss_mb) == {"composed"} and set(report.cpu_s) == {"composed"}
 
@@ -97,4 +98,4 @@ def test_the_realtime_clock_works_composed(run_id: str, endpoint: str) -> None:
     report = result.summary
     assert report.success is True and report.clock == "realtime"
     assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
-    assert report.wall_time_s >= 45.0 / 8.0  # paced to the wall clock, not run flat out
+    assert report.wall_time_s >= report.sim_time_s / 8.0  # paced to the wall clock, not flat out
