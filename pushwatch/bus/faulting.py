@@ -12,8 +12,13 @@ tick from several senders (three agents' commands, a frozen receiver's backlog) 
 order that depends on timing, and each event takes the next ``seq`` of ``faults/<receiver>``.
 So they wait until their tick is settled for the receiver (``SETTLED_LAG_TICKS`` behind the
 tick it starts) and leave sorted by the message they are about: same run, same payloads. An
-event about a message that arrives after its tick was published (a frozen sender's backlog)
-leaves when the receiver is done, sorted with the rest: when it arrives depends on timing.
+event about a message that arrives after its tick was published leaves when the receiver is
+done, sorted with the rest: when it arrives depends on timing. So does every event about a
+message stamped in a freeze of its sender (or of this receiver), wherever it arrives: the
+frozen process sends those whenever it happens to run — ahead of the freeze (it settles
+those ticks as silent as soon as it is done with the tick before, if the signal has not come
+yet), partly before the signal and partly after, or all after it resumes — so whether it
+arrives before or after its tick is published is timing, and the lag cannot sort it.
 When the receiver is done, only the events about messages a tick it began could use are
 published: whether a message meant for a tick after the run's last (the watcher's last
 perception) arrives before the run's end or after it is timing too.
@@ -25,6 +30,7 @@ import asyncio
 from collections.abc import Callable
 
 from bus_schemas.keys import sender_of
+from bus_schemas.messages import Header
 from pushwatch.faults.engine import relative_key
 from pushwatch.faults.inbox import FaultInbox, peek_header
 
@@ -77,7 +83,7 @@ class FaultFilter:
             detail = f"{fault.rule}: {rel} from {header.sender} seq {header.seq}: {fault.detail}"
             event = (fault.event_kind, header.tick, header.stamp_ns, detail)
             if self._sorted:
-                late = header.tick <= self._published_through
+                late = header.tick <= self._published_through or self._silent(header)
                 waiting = self._late if late else self._pending
                 waiting[(header.tick, rel, header.sender, header.seq, index)] = event
             else:
@@ -128,6 +134,12 @@ class FaultFilter:
         ready = sorted(k for k in self._pending if up_to_tick is None or k[0] <= up_to_tick)
         for k in ready:
             self._emit(*self._pending.pop(k))
+
+    def _silent(self, header: Header) -> bool:
+        """Whether the message is of a tick its sender is frozen at for this receiver (or this
+        receiver is frozen at): when such a message comes is no function of ticks at all."""
+        engine = self._inbox.engine
+        return engine.can_silence and engine.silent(header.sender, header.tick)
 
     def withheld(self, key: str, tick: int) -> bool:
         """True when the message of (key, tick) will not be handed on: dropped or held, or its
