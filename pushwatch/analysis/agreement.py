@@ -17,6 +17,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT
 from pushwatch.recording.mcap_reader import iter_messages
+from pushwatch.recording.topics import read_run_topics
 
 STOP_MODE = "stop"
 
@@ -31,10 +32,13 @@ class Agreement:
 
 
 def pusher_states(path: str | Path, run_id: str) -> dict[str, dict[int, m.AgentState]]:
-    """Each pusher's states in a recording, by tick (a re-sent duplicate counts once)."""
-    prefix = f"pushwatch/{run_id}/agent/"
-    topics = {f"{prefix}{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
-    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in topics.values()}
+    """Each pusher's states in a recording of run ``run_id``, by tick (a re-sent duplicate
+    counts once). Files of either topic form (``/agent/pusher_l/state``, or older files'
+    ``pushwatch/<run-id>/agent/pusher_l/state``)."""
+    states = {f"agent/{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
+    keys = read_run_topics(path, run_id).keys
+    topics = {topic: states[rel] for topic, rel in keys.items() if rel in states}
+    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in states.values()}
     for msg in iter_messages(path, keys=list(topics)):
         robot = topics.get(msg.topic)
         if robot is not None:
