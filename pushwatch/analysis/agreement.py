@@ -32,11 +32,13 @@ class Agreement:
 
 
 def pusher_states(path: str | Path, run_id: str) -> dict[str, dict[int, m.AgentState]]:
-    """Each pusher's states in a recording, by tick (a re-sent duplicate counts once)."""
-    keys = read_run_topics(path, run_id).keys  # topic -> key relative to the run, either form
-    wanted = {f"agent/{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
-    topics = {topic: wanted[rel] for topic, rel in keys.items() if rel in wanted}
-    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in wanted.values()}
+    """Each pusher's states in a recording of run ``run_id``, by tick (a re-sent duplicate
+    counts once). Files of either topic form (``/agent/pusher_l/state``, or older files'
+    ``pushwatch/<run-id>/agent/pusher_l/state``)."""
+    states = {f"agent/{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
+    keys = read_run_topics(path, run_id).keys
+    topics = {topic: states[rel] for topic, rel in keys.items() if rel in states}
+    found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in states.values()}
     for msg in iter_messages(path, keys=list(topics)):
         robot = topics.get(msg.topic)
         if robot is not None:
