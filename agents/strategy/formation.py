@@ -789,11 +789,16 @@ def _watch(
 def _expired(
     mode: Mode, avoidance: Avoidance | None, why: str
 ) -> tuple[Event, Avoidance | None, str]:
-    """What an expired leg does: an avoidance turn tries the other side once; else stop."""
+    """What an expired leg does: an avoidance turn tries the other side once; a pass that
+    stopped gaining gives the avoidance up and tracks again (the cluster is not marked
+    handled, so if it is still in the way Eq. (10) plans a fresh avoidance from where the
+    formation is: e.g. after a partner froze and the pair re-formed mid-pass); else stop."""
     if mode in AVOID_TURNS and avoidance is not None and not avoidance.replanned:
         other = Turn(-int(avoidance.turn))
         flipped = replace(avoidance, turn=other, replanned=True)
         return (Event.REPLAN_L if other is Turn.LEFT else Event.REPLAN_R), flipped, ""
+    if mode is Mode.AVOID_PASS:
+        return Event.PASSED, None, ""
     return Event.NO_PROGRESS, avoidance, why
 
 

@@ -108,3 +108,15 @@ def test_the_shipped_gap_noisy_is_passed_through_the_gap() -> None:
     r = run("gap_noisy", 4)
     assert r.success and r.obstacle_collisions == 0 and r.sim_time_s < 60.0
     assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
+
+
+def test_a_pass_that_stops_gaining_gives_the_avoidance_up_and_tracks_again() -> None:
+    """After a partner froze mid-pass the pair re-forms slowly; that is no reason to stop for
+    good: the pass is given up (the cluster not marked handled, so Eq. (10) plans afresh if
+    it is still in the way), unlike a turn, which tries the other side and then stalls."""
+    from agents.strategy.formation import _expired
+    from agents.strategy.modes import Event, Mode, next_mode
+
+    event, avoidance, reason = _expired(Mode.AVOID_PASS, None, "avoid_pass: no progress")
+    assert (event, avoidance, reason) == (Event.PASSED, None, "")
+    assert next_mode(Mode.AVOID_PASS, event, Mode.AVOID_TURN_L) is Mode.TRACK_FORWARD
