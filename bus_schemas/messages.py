@@ -196,6 +196,12 @@ class RunSummary(Message, frozen=True, kw_only=True):
     clock: Literal["lockstep", "realtime"]
     deterministic: bool
     rejected_messages: Count = 0  # inbound messages the simulator refused (invalid, not theirs)
+    # The smallest gap between the box and any obstacle over the run (0: touched); None in a
+    # world without obstacles.
+    min_clearance_m: Range | None = None
+    # The longest distance a pusher drove while more than 0.3 m from the box (sim/metrics.py):
+    # a pusher that has lost the box must stop, not push on without it.
+    max_drive_without_box_m: Range = 0.0
 
 
 MESSAGE_TYPES: tuple[type[Message], ...] = (

@@ -5,6 +5,8 @@
   |d(t) − d(0)|. The paper reports its mean over the run: 0.0316 m (static), 0.0211 m (moving).
 * :class:`ClearanceTracker`: the smallest gap seen between the box / each robot and any obstacle,
   0 when touching or overlapping.
+* :class:`DriveWithoutBoxTracker`: the longest distance a pusher drove while away from the box
+  (a pusher that lost the box must stop, not go on to the truck alone).
 """
 
 from __future__ import annotations
@@ -161,3 +163,54 @@ class ClearanceTracker:
     @property
     def min_any_robot_m(self) -> float:
         return min(self.min_robot_m.values(), default=math.inf)
+
+
+# A pusher this far (gap between its circle and the box's outline) from the box is not pushing
+# it: the box-sensing fan reaches 1 m, a pusher in contact has a gap of 0.
+AWAY_FROM_BOX_M = 0.3
+
+
+class DriveWithoutBoxTracker:
+    """How far a robot drove while it was away from the box: per robot, the longest stretch
+    (metres travelled while its gap to the box stays above ``away_m``), and the longest of all.
+
+    A pusher that loses the box should stop (the box-lost fail safe: at most ``box_lost_ticks``
+    of driving on); one that goes on to the truck without it drives metres. Fed once per
+    control tick with ground truth.
+    """
+
+    def __init__(
+        self,
+        box_width_m: float,
+        box_depth_m: float,
+        robot_radius_m: float,
+        away_m: float = AWAY_FROM_BOX_M,
+    ) -> None:
+        self._box_width_m = box_width_m
+        self._box_depth_m = box_depth_m
+        self._robot_radius_m = robot_radius_m
+        self._away_m = away_m
+        self._last: dict[str, Point] = {}
+        self._stretch_m: dict[str, float] = {}
+        self.max_by_robot_m: dict[str, float] = {}
+
+    def update(
+        self, box_x_m: float, box_y_m: float, box_theta_rad: float, robots: Mapping[str, Point]
+    ) -> None:
+        corners = box_corners(box_x_m, box_y_m, box_theta_rad, self._box_width_m, self._box_depth_m)
+        for name, centre in robots.items():
+            gap = point_polygon_distance(centre, corners) - self._robot_radius_m
+            last = self._last.get(name, centre)
+            self._last[name] = centre
+            if gap <= self._away_m:
+                self._stretch_m[name] = 0.0
+                self.max_by_robot_m.setdefault(name, 0.0)
+                continue
+            step = math.hypot(centre[0] - last[0], centre[1] - last[1])
+            stretch = self._stretch_m.get(name, 0.0) + step
+            self._stretch_m[name] = stretch
+            self.max_by_robot_m[name] = max(self.max_by_robot_m.get(name, 0.0), stretch)
+
+    @property
+    def max_m(self) -> float:
+        return max(self.max_by_robot_m.values(), default=0.0)

@@ -42,6 +42,9 @@ class PusherConfig:
     params: StrategyParams
     robot: RobotParams
     box: BoxSpec
+    # Tests only: False disables the box-lost fail safe, so that the fault hunt has a known
+    # failure to find (pushwatch/nodes/test_only.py; no scenario or option can set it).
+    box_lost_stop: bool = True
 
     def initial_formation(self) -> FormationState:
         return initial_formation_state(self.start_left, self.start_right)
@@ -134,7 +137,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     memory, events = _box_watch(
         config.params, inputs, inputs.box, replace(memory, formation=formation)
     )
-    return PusherOutput(memory, STOPPED if memory.box_lost else wheels, events)
+    stop = memory.box_lost and config.box_lost_stop
+    return PusherOutput(memory, STOPPED if stop else wheels, events)
 
 
 def snapshot(config: PusherConfig, inputs: PusherInputs) -> tuple[Pose, Pose, bool]:

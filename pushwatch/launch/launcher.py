@@ -594,6 +594,8 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
         deterministic=summary.deterministic,
         real_time_factor=summary.sim_time_s / stepping if stepping else None,
         ticks_per_s=summary.ticks / stepping if stepping else None,
+        min_clearance_m=summary.min_clearance_m,
+        max_drive_without_box_m=summary.max_drive_without_box_m,
     )
 
 

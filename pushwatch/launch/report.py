@@ -51,6 +51,11 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     # Why the recording stopped before the run's end (a write failed, e.g. a full disk: the file is
     # left readable up to its last complete chunk), None if it did not; `pushwatch run` exits 3.
     recording_error: str | None = None
+    # The simulator's safety figures beside the collisions (sim/metrics.py): the box's smallest
+    # gap to any obstacle over the run (None without obstacles or without a verdict), and the
+    # longest distance a pusher drove while away from the box.
+    min_clearance_m: float | None = None
+    max_drive_without_box_m: float | None = None
 
 
 _encoder = msgspec.json.Encoder()

@@ -41,6 +41,7 @@ from pushwatch.nodes.agent_shell import (
     report_membership,
     track_peer,
 )
+from pushwatch.nodes.test_only import disabled_failsafes, warn_if_weakened
 
 M = TypeVar("M", bound=m.Message)
 
@@ -70,6 +71,8 @@ class Pusher:
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
         v = self.view
+        self.weakened = disabled_failsafes()
+        warn_if_weakened(self.name, self.weakened)
         self.config = core.PusherConfig(
             side="left" if self.name == PUSHER_LEFT else "right",
             start_left=_start_pose(v, PUSHER_LEFT),
@@ -77,6 +80,7 @@ class Pusher:
             params=v.strategy,
             robot=v.robot,
             box=v.box,
+            box_lost_stop="box_lost" not in self.weakened,
         )
         self.memory = core.initial_pusher_memory(self.config)
         self.next_tick = self.first_tick or 0

@@ -7,13 +7,14 @@ clock tick, then the ground truth for the observers; once at the start, the stat
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.scenario import Scenario
 from pushwatch.bus.outbox import Outbox
-from sim.metrics import DeviationTracker
+from sim.metrics import ClearanceTracker, DeviationTracker, DriveWithoutBoxTracker
 from sim.world import World
 
 
@@ -24,6 +25,9 @@ class SimPublisher:
         self.world = world
         self.scenario = scenario
         self.deviation = DeviationTracker()
+        box, radius = scenario.box, scenario.robot.radius_m
+        self.clearance = ClearanceTracker(world.obstacle_polygons(), box.width_m, box.depth_m, 0.0)
+        self.without_box = DriveWithoutBoxTracker(box.width_m, box.depth_m, radius)
         # The box's distance to the truck on the last truth published: the verdict's final
         # distance, which stays finite when the run ends because the physics diverged.
         self.distance_to_goal_m = world.distance_to_goal_m()
@@ -114,6 +118,12 @@ class SimPublisher:
         self.deviation.update(
             (truth.box.x_m, truth.box.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m)
         )
+        b, pushers = (
+            truth.box,
+            {PUSHERS[0]: (left.x_m, left.y_m), PUSHERS[1]: (right.x_m, right.y_m)},
+        )
+        self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
+        self.without_box.update(b.x_m, b.y_m, b.theta_rad, pushers)
         key = self.keys.truth
         distance = self.world.distance_to_goal_m()
         self.out.put(
@@ -129,3 +139,9 @@ class SimPublisher:
             ),
         )
         self.distance_to_goal_m = distance
+
+    @property
+    def min_clearance_m(self) -> float | None:
+        """The box's smallest gap to an obstacle so far; None without obstacles."""
+        gap = self.clearance.min_box_m
+        return gap if math.isfinite(gap) else None

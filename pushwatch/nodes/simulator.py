@@ -259,6 +259,8 @@ class Simulator:
             clock=self.opts.clock,
             deterministic=self.deterministic,
             rejected_messages=self.commands.rejected,
+            min_clearance_m=self.publish.min_clearance_m,
+            max_drive_without_box_m=self.publish.without_box.max_m,
         )
 
 

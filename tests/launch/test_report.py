@@ -44,7 +44,7 @@ LINE_BEFORE = (
     '"sim": 0}, "recording": null}'
 )
 # Keys added since, in order: a line of before decodes, and encodes as itself plus these.
-KEYS_ADDED = ["recording_error"]
+KEYS_ADDED = ["recording_error", "min_clearance_m", "max_drive_without_box_m"]
 KEYS_NOW = [*KEYS_BEFORE, *KEYS_ADDED]
 
 
@@ -52,7 +52,8 @@ def test_the_line_of_before_decodes_and_encodes_back_to_itself() -> None:
     report = decode_report(LINE_BEFORE)
     assert report.success is True and report.ticks == 450 and report.recording is None
     assert report.peak_rss_mb["pusher_l"] == 53.625 and report.rejected_messages["sim"] == 0
-    assert encode_report(report) == LINE_BEFORE[:-1] + ', "recording_error": null}'
+    added = ', "recording_error": null, "min_clearance_m": null, "max_drive_without_box_m": null}'
+    assert encode_report(report) == LINE_BEFORE[:-1] + added
     assert list(json.loads(encode_report(report))) == KEYS_NOW
 
 
@@ -110,7 +111,7 @@ SUMMARY = m.RunSummary(
     success=True, reason="box delivered to the truck", scenario="paper_static",
     sim_time_s=45.0, final_distance_m=0.98, mean_deviation_m=0.001, max_deviation_m=0.004,
     obstacle_collisions=0, wheel_limit_violations=1, ticks=450, seed=7, clock="lockstep",
-    deterministic=True, rejected_messages=2,
+    deterministic=True, rejected_messages=2, min_clearance_m=0.26, max_drive_without_box_m=0.1,
 )  # fmt: skip
 
 
@@ -135,6 +136,7 @@ def test_the_launcher_reports_the_verdict_and_its_own_figures() -> None:
         real_time_factor=30.0, ticks_per_s=300.0, stepping_s=1.5, startup_s=1.0,
         peak_rss_mb={"sim": 50.0, "watcher": None}, cpu_s={"sim": 0.5, "watcher": None},
         rejected_messages={"watcher": 0, "sim": 2}, recording="runs/x.mcap",
+        min_clearance_m=0.26, max_drive_without_box_m=0.1,
     )  # fmt: skip
     assert list(json.loads(encode_report(report))) == KEYS_NOW
 

@@ -10,6 +10,7 @@ from bus_schemas.geometry import box_corners
 from sim.metrics import (
     ClearanceTracker,
     DeviationTracker,
+    DriveWithoutBoxTracker,
     convex_polygons_overlap,
     point_polygon_distance,
     polygon_distance,
@@ -98,3 +99,32 @@ def test_clearance_without_obstacles_is_infinite() -> None:
     tracker.update(0.0, 0.0, 0.0, {"watcher": (1.0, 1.0)})
     assert tracker.min_box_m == math.inf
     assert tracker.min_any_robot_m == math.inf
+
+
+def test_driving_away_from_the_box_counts_the_longest_stretch_only() -> None:
+
+    tracker = DriveWithoutBoxTracker(box_width_m=1.6, box_depth_m=0.8, robot_radius_m=0.15)
+    box = (0.0, 0.0, 0.0)
+    # Touching the rear edge (x = -0.4), then 3 m away from it (a step that leaves counts),
+    # back on it, then 1.45 m away.
+    path = [
+        (-0.55, 0.6),
+        (-1.55, 0.6),
+        (-2.55, 0.6),
+        (-3.55, 0.6),
+        (-0.55, 0.6),
+        (-1.5, 0.6),
+        (-2.0, 0.6),
+    ]
+    for x, y in path:
+        tracker.update(*box, {"pusher_l": (x, y), "pusher_r": (-0.55, -0.6)})
+    assert tracker.max_by_robot_m == {"pusher_l": pytest.approx(3.0), "pusher_r": 0.0}
+    assert tracker.max_m == pytest.approx(3.0)
+
+
+def test_a_pusher_that_stays_on_the_box_never_drives_without_it() -> None:
+
+    tracker = DriveWithoutBoxTracker(box_width_m=1.6, box_depth_m=0.8, robot_radius_m=0.15)
+    for k in range(20):  # box and pusher move together along x
+        tracker.update(0.1 * k, 0.0, 0.0, {"pusher_l": (0.1 * k - 0.55, 0.6)})
+    assert tracker.max_m == 0.0
