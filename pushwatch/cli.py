@@ -39,6 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_parser("sweep", help="robustness sweep over fault levels and seeds")
     )
 
+    from pushwatch.hunt import command as hunt
+
+    hunt.add_arguments(
+        sub.add_parser("hunt", help="random fault plans (and worlds), invariants, shrinking")
+    )
+
     from pushwatch.analysis import resim
 
     resim.add_arguments(sub.add_parser("resim", help="re-run a recording's world and compare"))
@@ -101,6 +107,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pushwatch.launch import sweep
 
         return sweep.main(args)
+    if args.command == "hunt":
+        from pushwatch.hunt import command as hunt
+
+        return hunt.main(args)
     if args.command == "resim":
         from pushwatch.analysis import resim
 

@@ -273,6 +273,11 @@ def _process_rule_problem(rule: Rule, at: str, action: str) -> Problem | None:
     return None
 
 
+def key_problem(expr: str) -> str | None:
+    """What is wrong with a rule's key expression, or None (also for files that hold keys)."""
+    return _key_problem(expr)
+
+
 def _key_problem(expr: str) -> str | None:
     if expr.startswith("pushwatch/") or expr.startswith("/"):
         return f"({expr!r}) is relative to pushwatch/<run-id>/: leave the prefix out"

@@ -19,14 +19,15 @@ def dumps(plan: FaultPlan, *, comment: str = "") -> str:
     data: dict[str, Any] = msgspec.to_builtins(plan)
     lines = [f"# {line}".rstrip() for line in comment.splitlines()]
     rules = data.pop("rule")
-    lines += [f"{k} = {_value(v)}" for k, v in data.items() if v is not None]
+    lines += [f"{k} = {toml_value(v)}" for k, v in data.items() if v is not None]
     for rule in rules:
         lines += ["", "[[rule]]"]
-        lines += [f"{k} = {_value(v)}" for k, v in rule.items() if v is not None]
+        lines += [f"{k} = {toml_value(v)}" for k, v in rule.items() if v is not None]
     return "\n".join(lines) + "\n"
 
 
-def _value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """One TOML value (an inline table for a dict); also for other files written as TOML."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -38,8 +39,8 @@ def _value(v: Any) -> str:
     if isinstance(v, str):
         return json.dumps(v)  # a JSON string is a TOML basic string
     if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        items = ", ".join(f"{k} = {_value(x)}" for k, x in v.items() if x is not None)
+        items = ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items() if x is not None)
         return "{ " + items + " }" if items else "{}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")

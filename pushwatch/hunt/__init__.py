@@ -1,0 +1,1 @@
+"""`pushwatch hunt`: fault plans (and worlds) drawn from a space, invariants, shrinking."""
