@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -94,6 +95,9 @@ def write_repro(folder: Path, scenario: str, case: Case, weakened: frozenset[str
         scenario = str(Path(scenario).resolve())
     run = " ".join(shlex.quote(a) for a in repro_command(scenario, case))
     env = f"export {WEAKEN_ENV}={','.join(sorted(weakened))}  # the hunt ran a weakened team\n"
+    # The same code as the hunt's: an interpreter (and a source tree the hunt ran from).
+    path = os.environ.get("PYTHONPATH")
+    code = f'export PYTHONPATH="${{PYTHONPATH:-{path}}}"\n' if path else ""
     text = (
         "#!/bin/sh\n"
         f"# pushwatch hunt: {folder.name}. Runs the minimal case again, recording repro.mcap,\n"
@@ -101,14 +105,15 @@ def write_repro(folder: Path, scenario: str, case: Case, weakened: frozenset[str
         "set -u\n"
         'cd "$(dirname "$0")"\n'
         f'PYTHON="${{PYTHON:-{shlex.quote(sys.executable)}}}"\n'
+        + code
         + (env if weakened else "")
         + f'"$PYTHON" -m pushwatch {run} > repro.json\n'
         + '"$PYTHON" -m pushwatch.hunt.verify .\n'
     )
-    path = folder / REPRO
-    path.write_text(text)
-    path.chmod(0o755)
-    return path
+    script = folder / REPRO
+    script.write_text(text)
+    script.chmod(0o755)
+    return script
 
 
 def limits_of(summary: dict[str, Any]) -> Invariants:

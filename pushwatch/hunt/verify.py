@@ -41,7 +41,7 @@ def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python -m pushwatch.hunt.verify FAILURE_DIR", file=sys.stderr)
         return 2
-    code, line = verify(Path(argv[0]))
+    code, line = verify(Path(argv[0]).resolve())
     print(line, file=sys.stderr if code else sys.stdout)
     return code
 

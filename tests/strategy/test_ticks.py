@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import replace
 
@@ -112,6 +113,14 @@ def test_losing_the_box_stops_the_pusher_and_says_so_once() -> None:
     found = pusher_tick(CONFIG, inputs(tick=4 + limit), again.memory)
     assert not found.memory.box_lost and found.wheels != STOP
     assert [e.kind for e in found.events] == ["box_found"]
+
+
+def test_the_test_only_weakened_pusher_drives_on_without_the_box() -> None:
+    weak = dataclasses.replace(CONFIG, box_lost_stop=False)
+    memory = pusher_tick(weak, inputs(tick=1), initial_pusher_memory(weak)).memory
+    lost = pusher_tick(weak, inputs(tick=2 + PARAMS.box_lost_ticks, box=no_box()), memory)
+    assert lost.memory.box_lost and lost.wheels != STOP  # noticed, and not stopped
+    assert [e.kind for e in lost.events] == ["box_lost"]
 
 
 def test_a_pusher_that_never_saw_the_box_counts_from_the_tick_it_joined() -> None:
