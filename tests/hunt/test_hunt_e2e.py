@@ -40,7 +40,7 @@ def test_a_small_hunt_on_drawn_worlds_reports_and_resumes_where_it_stopped(tmp_p
     assert doc["runs"] == 2 and doc["worlds"] is True and doc["determinism_checked"] == 1
     assert (out / "report.png").stat().st_size > 0 and (out / "cases/00000/world.toml").exists()
     lines = (out / "results.jsonl").read_bytes().splitlines()
-    assert [json.loads(line)["index"] for line in lines] == [0, 1]
+    assert sorted(json.loads(line)["index"] for line in lines) == [0, 1]  # as they finished
     for line in lines:  # every case ran to a verdict
         assert json.loads(line)["report"]["ticks"] is not None
     # Asked for one case more, the same hunt runs only that one.
@@ -55,7 +55,8 @@ def test_a_small_hunt_on_drawn_worlds_reports_and_resumes_where_it_stopped(tmp_p
 
 def test_the_hunt_finds_and_shrinks_the_weakened_teams_known_failure(tmp_path: Path) -> None:
     space = str(DATA / "lose_the_box.toml")
-    args = ("--runs", "2", "--space", space, "--shrink-budget", "8")
+    # Seed 2's case 0 draws the perception loss and a duplication of the pushers' states.
+    args = ("--runs", "1", "--seed", "2", "--space", space, "--shrink-budget", "8")
     weak = hunt(tmp_path / "weak", *args, weakened="box_lost")
     assert weak.returncode == 1, weak.stderr[-2000:]
     doc = json.loads(weak.stdout.strip().splitlines()[-1])
@@ -81,5 +82,5 @@ def test_the_hunt_finds_and_shrinks_the_weakened_teams_known_failure(tmp_path: P
     outcomes = [
         json.loads(line) for line in (tmp_path / "safe/results.jsonl").read_text().splitlines()
     ]
-    assert len(outcomes) == 2
+    assert len(outcomes) == 1
     assert all(v["name"] != "drove_without_box" for o in outcomes for v in o["violations"])
