@@ -187,6 +187,7 @@ class Hunt:
             index=index, case=case, returncode=ran.returncode, report=ran.report,
             error=ran.error, violations=[Found(name=v.name, detail=v.detail) for v in found],
             determinism_checked=checked, wall_s=ran.wall_s,
+            stderr_tail=ran.stderr_tail if found else "",
         )  # fmt: skip
         self.store.append(outcome)
         return outcome

@@ -75,6 +75,7 @@ def write_failure(
         "weakened": sorted(weakened),
         "hunt": meta,
         "report": msgspec.to_builtins(ran.report),
+        "stderr_tail": ran.stderr_tail,
         "case": msgspec.to_builtins(case),
     }
     (folder / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")

@@ -26,6 +26,7 @@ from pushwatch.launch.workers import Pool
 
 PLAN = "plan.toml"
 WORLD = "world.toml"
+STDERR_LINES = 8
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class Ran:
     error: str | None
     violations: list[Violation]
     wall_s: float
+    stderr_tail: str = ""  # the run's last lines on stderr: why a process ended, say
 
 
 @dataclass(frozen=True)
@@ -72,7 +74,8 @@ class CaseRunner:
         except ReportError:
             tail = err.strip().splitlines()[-1:] or ["no output"]
             error = f"exit {code}: {tail[0][:300]}"
-        return Ran(code, report, error, violations(report, error, self.limits), wall)
+        tail = "\n".join(err.strip().splitlines()[-STDERR_LINES:])
+        return Ran(code, report, error, violations(report, error, self.limits), wall, tail)
 
     def reproduces(self, case: Case, folder: Path, first: Path) -> tuple[Ran, Violation | None]:
         """The case run again, recorded beside ``first`` (a recording of it): the run, and a

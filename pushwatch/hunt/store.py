@@ -44,6 +44,7 @@ class Outcome(msgspec.Struct, frozen=True, kw_only=True):
     violations: list[Found]
     determinism_checked: bool  # a second, recorded run compared payloads
     wall_s: float
+    stderr_tail: str = ""  # the run's last lines on stderr, for a failed one
 
     @property
     def failed(self) -> bool:
