@@ -74,8 +74,8 @@ class CaseRunner:
         except ReportError:
             tail = err.strip().splitlines()[-1:] or ["no output"]
             error = f"exit {code}: {tail[0][:300]}"
-        tail = "\n".join(err.strip().splitlines()[-STDERR_LINES:])
-        return Ran(code, report, error, violations(report, error, self.limits), wall, tail)
+        last_lines = "\n".join(err.strip().splitlines()[-STDERR_LINES:])
+        return Ran(code, report, error, violations(report, error, self.limits), wall, last_lines)
 
     def reproduces(self, case: Case, folder: Path, first: Path) -> tuple[Ran, Violation | None]:
         """The case run again, recorded beside ``first`` (a recording of it): the run, and a
