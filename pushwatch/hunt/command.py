@@ -236,7 +236,8 @@ class Hunt:
         )
         task = progress.add_task("shrink", total=len(failing), last="")
         kept = []
-        for rank, o in enumerate(failing):
+        shrunk_so_far = 0
+        for o in failing:
             invariant = first([_violation(v) for v in o.violations]) or "?"
             folder = self.folder / "failures" / failure_id(o.index, invariant)
             if (folder / SUMMARY).exists():  # kept before an interruption
@@ -244,10 +245,11 @@ class Hunt:
             else:
                 shrunk = None
                 if (
-                    rank < self.args.shrink_max
+                    shrunk_so_far < self.args.shrink_max
                     and self.args.shrink_budget > 0
                     and invariant not in UNSHRUNK
                 ):
+                    shrunk_so_far += 1  # those kept as drawn take no place
                     scratch = self.folder / "shrinking" / folder.name
                     shrunk = shrink(
                         o.case, self._still_fails(invariant, scratch),
