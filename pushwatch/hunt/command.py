@@ -38,7 +38,7 @@ from bus_schemas.scenario import load as load_scenario
 from pushwatch.hunt import report as hunt_report
 from pushwatch.hunt.draw import Case, draw_case
 from pushwatch.hunt.failures import SUMMARY, failure_id, write_failure
-from pushwatch.hunt.invariants import first
+from pushwatch.hunt.invariants import DEADLINE_TRIPPED, first
 from pushwatch.hunt.running import CaseRunner
 from pushwatch.hunt.shrink import shrink
 from pushwatch.hunt.space import SHIPPED, Space, SpaceError
@@ -51,7 +51,6 @@ DEFAULT_SPACE = "survivable"
 CHECK_EVERY = 20
 SHRINK_BUDGET = 40
 SHRINK_MAX = 20
-UNSHRUNK = ("deterministic",)  # needs two recorded runs per candidate: kept as drawn
 
 
 def _positive_int(text: str) -> int:
@@ -247,7 +246,7 @@ class Hunt:
                 if (
                     shrunk_so_far < self.args.shrink_max
                     and self.args.shrink_budget > 0
-                    and invariant not in UNSHRUNK
+                    and shrinkable(o)
                 ):
                     shrunk_so_far += 1  # those kept as drawn take no place
                     scratch = self.folder / "shrinking" / folder.name
@@ -274,6 +273,13 @@ class Hunt:
             return [invariant in {v.name for v in r.violations} for r in ran]
 
         return still_fails
+
+
+def shrinkable(outcome: Outcome) -> bool:
+    """Every failure but two runs recording different payloads: that one would need two
+    recorded runs per candidate, and is kept as drawn. A tripped deadline is in one report."""
+    v = outcome.violations[0]
+    return v.name != "deterministic" or v.detail == DEADLINE_TRIPPED
 
 
 def _violation(found: Found) -> Any:

@@ -38,6 +38,7 @@ NAMES = (
     "delivered",
 )
 _DIVERGED = ("physics diverged", "could not be published")
+DEADLINE_TRIPPED = "a lockstep deadline tripped"  # seen in one run's report: can be shrunk
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ def violations(report: RunReport | None, error: str | None, limits: Invariants) 
             )
         )
     if report.deterministic is False:
-        found.append(Violation("deterministic", "a lockstep deadline tripped"))
+        found.append(Violation("deterministic", DEADLINE_TRIPPED))
     if limits.delivered and report.ticks is not None and not report.success:
         found.append(Violation("delivered", f"not delivered: {report.reason}"))
     return sorted(found, key=lambda v: NAMES.index(v.name))
