@@ -4,9 +4,10 @@ Both as a user starts them (`pushwatch hunt` / `pushwatch sweep`, fresh interpre
 composed workers, `--jobs J`), alternating, each timed whole (start-up, the pool, the runs,
 the report). The sweep is the baseline: N runs of `paper_static` at 30 % perception loss; the
 hunt draws N cases from the survivable space (every case's plan different, the determinism
-check off: `--check-every` beyond N), then with `--worlds`. Shrinking is not part of the
-figure (a survivable hunt of the shipped team normally has nothing to shrink; the runs it
-needs are counted in the report when it does).
+check off: `--check-every` beyond N), then with `--worlds`. The hunt's runs/s is over its
+drawing phase (`hunting_s` in its report): keeping failures (two recorded runs each, one
+failure at a time) and shrinking come after it and depend on what was found, so the whole
+command's wall is printed beside it.
 
     .venv/bin/python benchmarks/bench_hunt.py [--runs N] [--jobs J] [--repeat R]
 """
@@ -62,6 +63,8 @@ def main() -> None:
     args = parser.parse_args()
     walls: dict[str, list[float]] = {"sweep": [], "hunt": [], "hunt --worlds": []}
     run_walls: dict[str, list[float]] = {"hunt": [], "hunt --worlds": []}
+    hunting: dict[str, list[float]] = {"hunt": [], "hunt --worlds": []}
+    kept: dict[str, list[int]] = {"hunt": [], "hunt --worlds": []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeat):
             base = Path(tmp) / str(r)
@@ -70,18 +73,24 @@ def main() -> None:
                 wall, doc = hunt(args.runs, args.jobs, base / name.replace(" ", ""), *extra)
                 walls[name].append(wall)
                 run_walls[name].append(float(doc["mean_run_wall_s"]))  # type: ignore[arg-type]
+                hunting[name].append(float(doc["hunting_s"]))  # type: ignore[arg-type]
+                kept[name].append(len(doc["failures"]))  # type: ignore[arg-type]
     table = Table(
         title=f"{args.runs} runs, --jobs {args.jobs}, medians of {args.repeat} (whole commands)"
     )
-    for col in ("campaign", "wall s", "runs/s", "× sweep", "mean wall per run s"):
+    for col in ("campaign", "wall s", "runs/s", "× sweep", "mean wall per run s", "failures kept"):
         table.add_column(col, justify="right")
     baseline = args.runs / statistics.median(walls["sweep"])
     for name, values in walls.items():
-        rate = args.runs / statistics.median(values)
+        drawing = hunting.get(name, values)  # the sweep: its whole command
+        rate = args.runs / statistics.median(drawing)
         per_run = f"{statistics.median(run_walls[name]):.2f}" if name in run_walls else "–"
+        whole = f"{statistics.median(values):.1f}"
+        if name in hunting:
+            whole = f"{statistics.median(drawing):.1f} (whole {whole})"
         table.add_row(
-            name, f"{statistics.median(values):.1f}", f"{rate:.2f}", f"{rate / baseline:.2f}",
-            per_run,
+            name, whole, f"{rate:.2f}", f"{rate / baseline:.2f}", per_run,
+            str(statistics.median(kept[name])) if name in kept else "–",
         )  # fmt: skip
     Console().print(table)
 

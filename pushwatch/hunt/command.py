@@ -177,7 +177,7 @@ class Hunt:
         ran = self.runner.run(case, self.folder / "cases" / f"{index:05d}")
         found = list(ran.violations)
         checked = False
-        if not found and index % self.args.check_every == 0:
+        if not found and (index + 1) % self.args.check_every == 0:  # cases M-1, 2M-1, ...
             checked = True
             difference = self.runner.determinism_check(case, self.folder / "checks" / str(index))
             if difference is not None:
