@@ -324,6 +324,11 @@ def plan_pushes_checked(
     return plan.pushes
 
 
+def key_problem(expr: str) -> str | None:
+    """What is wrong with a rule's key expression, or None (also for files that hold keys)."""
+    return _key_problem(expr)
+
+
 def _key_problem(expr: str) -> str | None:
     if expr.startswith("pushwatch/") or expr.startswith("/"):
         return f"({expr!r}) is relative to pushwatch/<run-id>/: leave the prefix out"
