@@ -152,3 +152,35 @@ def test_a_cluster_that_cannot_be_used_is_one_line_and_exit_2(
         f"pushwatch sweep: cannot {'reach' if case == 'no cluster there' else 'connect to'} the Ray cluster at {address}: "
     )
     assert not out.exists()  # nothing started, nothing written
+
+
+def hunt_outcomes(folder: Path) -> list[dict[str, Any]]:
+    """A hunt's results by case, without what a run measures about itself."""
+    runs = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+    for run in runs:
+        run.pop("wall_s")
+        run.pop("stderr_tail", None)
+        if run["report"] is not None:
+            run["report"] = {k: v for k, v in run["report"].items() if k not in VOLATILE}
+    return sorted(runs, key=lambda run: run["index"])
+
+
+def test_a_hunt_on_the_cluster_gives_the_local_hunts_results(
+    ray_cluster: RayCluster, tmp_path: Path
+) -> None:
+    """The same seed draws the same cases; on the cluster they end as they do locally (the
+    drawn plans travel with their runs: no shared folder)."""
+    scenario = short_scenario(tmp_path / "in", sim_s=6.0)
+    hunt = [str(scenario), "--runs", "6", "--seed", "4", "--space", "hostile", "--shrink-max", "0"]
+    hunt += ["--no-progress"]
+    on_ray = ray_cluster.run(
+        [PYTHON, "-m", "pushwatch", "hunt", *hunt, "--ray", ray_cluster.address,
+         "--out", str(tmp_path / "ray")],
+    )  # fmt: skip
+    local = pushwatch("hunt", *hunt, "--jobs", "2", "--out", str(tmp_path / "local"))
+    assert on_ray.returncode in (0, 1), on_ray.stderr[-3000:]  # 1: it found violations
+    assert local.returncode == on_ray.returncode, local.stderr[-3000:]
+    ray_cases, local_cases = hunt_outcomes(tmp_path / "ray"), hunt_outcomes(tmp_path / "local")
+    assert [c["index"] for c in ray_cases] == list(range(6))
+    assert all(c["report"] is not None for c in ray_cases), ray_cases
+    assert ray_cases == local_cases
