@@ -27,7 +27,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
-from agents.strategy.agreement import NOTHING_HELD, HeldPerceptions, perception_tick_to_use
+from agents.strategy.agreement import (
+    NOTHING_HELD,
+    HeldPerceptions,
+    PerceptionChoice,
+    perception_tick_to_use,
+)
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
@@ -52,6 +57,9 @@ class PusherConfig:
     # Tests only: False disables the box-lost fail safe, so that the fault hunt has a known
     # failure to find (pushwatch/nodes/test_only.py; no scenario or option can set it).
     box_lost_stop: bool = True
+    # Test only, like box_lost_stop: False decides from the own newest perception, not the one
+    # both pushers hold (agents/strategy/agreement.py), as the team did before it agreed.
+    agreed_perception: bool = True
 
     def initial_formation(self) -> FormationState:
         return initial_formation_state(self.start_left, self.start_right)
@@ -142,6 +150,9 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         inputs.tick, inputs.own_held, inputs.partner_held, _partner_current(inputs),
         config.params.perception_stale_ticks, memory.agreed_before,
     )  # fmt: skip
+    if not config.agreed_perception:  # the test-only weakened team
+        newest = inputs.own_held.newest_tick
+        choice = PerceptionChoice(newest if newest >= 0 else None, False)
     used_tick = choice.tick
     perception = usable_perception(config.params, inputs.tick, used_tick, inputs.perceptions)
     formation = formation_step(

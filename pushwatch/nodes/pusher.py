@@ -89,6 +89,7 @@ class Pusher:
             box=v.box,
             control_hz=v.sim.control_hz,
             box_lost_stop="box_lost" not in self.weakened,
+            agreed_perception="agreement" not in self.weakened,
         )
         self.memory = core.initial_pusher_memory(self.config)
         self.next_tick = self.first_tick or 0

@@ -7,6 +7,8 @@ field, command-line option or fault plan can weaken the team, and a weakened nod
 stderr when it starts.
 
     PUSHWATCH_TEST_ONLY_WEAKEN=box_lost   the pushers do not stop when they have lost the box
+    PUSHWATCH_TEST_ONLY_WEAKEN=agreement  each pusher decides from its own newest perception,
+                                          not the one both hold (comma-separate several)
 
 A warm worker reads it once per run from its own environment (inherited from whoever started
 the pool), so a hunt started with it set runs every case weakened, and the failures it keeps
@@ -19,7 +21,7 @@ import os
 import sys
 
 WEAKEN_ENV = "PUSHWATCH_TEST_ONLY_WEAKEN"
-FAILSAFES = ("box_lost",)
+FAILSAFES = ("box_lost", "agreement")
 
 
 class WeakenError(ValueError):

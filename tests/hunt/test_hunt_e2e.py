@@ -57,7 +57,9 @@ def test_the_hunt_finds_and_shrinks_the_weakened_teams_known_failure(tmp_path: P
     space = str(DATA / "lose_the_box.toml")
     # Seed 2's case 0 draws the perception loss and a duplication of the pushers' states.
     args = ("--runs", "1", "--seed", "2", "--space", space, "--shrink-budget", "8")
-    weak = hunt(tmp_path / "weak", *args, weakened="box_lost")
+    # Both fail safes off: since the pushers agree on a perception both hold, near-total loss
+    # only stops them; deciding each from its own newest (as before) lets the box slip away.
+    weak = hunt(tmp_path / "weak", *args, weakened="box_lost,agreement")
     assert weak.returncode == 1, weak.stderr[-2000:]
     doc = json.loads(weak.stdout.strip().splitlines()[-1])
     kept = [f for f in doc["failures"] if f["invariant"] == "drove_without_box"]

@@ -14,5 +14,7 @@ def test_nothing_is_disabled_without_the_variable() -> None:
 
 def test_the_variable_names_the_fail_safes_it_disables() -> None:
     assert disabled_failsafes({WEAKEN_ENV: "box_lost"}) == {"box_lost"}
+    both = {WEAKEN_ENV: "box_lost, agreement"}
+    assert disabled_failsafes(both) == {"box_lost", "agreement"}
     with pytest.raises(WeakenError, match="unknown fail safe stale"):
         disabled_failsafes({WEAKEN_ENV: "box_lost,stale"})
