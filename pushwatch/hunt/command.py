@@ -35,6 +35,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from bus_schemas.scenario import Scenario, ScenarioError
 from bus_schemas.scenario import load as load_scenario
+from pushwatch.argtypes import positive_count, positive_number
 from pushwatch.hunt import report as hunt_report
 from pushwatch.hunt.draw import Case, draw_case
 from pushwatch.hunt.failures import SUMMARY, failure_id, write_failure
@@ -53,32 +54,12 @@ SHRINK_BUDGET = 40
 SHRINK_MAX = 20
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be > 0")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name (see `pushwatch scenarios`) or TOML file")
     how_long = parser.add_mutually_exclusive_group(required=True)
-    how_long.add_argument("--runs", type=_positive_int, metavar="N", help="cases 0..N-1")
+    how_long.add_argument("--runs", type=positive_count, metavar="N", help="cases 0..N-1")
     how_long.add_argument(
-        "--time", type=_seconds, metavar="S", help="draw cases for S seconds (then shrink)"
+        "--time", type=positive_number, metavar="S", help="draw cases for S seconds (then shrink)"
     )
     parser.add_argument(
         "--seed", type=int, default=0, help="the hunt's seed: same seed ⇒ same cases"
@@ -99,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="results; again to resume")
     parser.add_argument(
         "--check-every",
-        type=_positive_int,
+        type=positive_count,
         default=CHECK_EVERY,
         metavar="M",
         help=f"run every M-th passing case twice more, recorded, to compare payloads "

@@ -21,7 +21,7 @@ from typing import Literal, get_args
 import msgspec
 
 from bus_schemas.keys import check_chunk
-from pushwatch.argtypes import key_chunk, port_number
+from pushwatch.argtypes import key_chunk, port_number, positive_number
 from pushwatch.launch.restart_policy import (
     DEFAULT_POLICY,
     LIMITS,
@@ -137,7 +137,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "process over one shared Zenoh session, same keys and bytes, for speed",
     )
     parser.add_argument(
-        "--rate", type=_positive, default=1.0, help="realtime: sim seconds per wall second"
+        "--rate", type=positive_number, default=1.0, help="realtime: sim seconds per wall second"
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
@@ -188,16 +188,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="record every message of the run here (default: runs/<scenario>-<run-id>.mcap)",
     )
     rec.add_argument("--no-record", action="store_true", help="do not start the recorder")
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be > 0")
-    return value
 
 
 def from_args(args: argparse.Namespace) -> RunSpec:

@@ -32,6 +32,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from pushwatch.argtypes import positive_count
 from pushwatch.faults.plan import Delay, Drop, FaultPlan, Rule
 from pushwatch.faults.writer import dumps
 from pushwatch.launch.report import ReportError, RunReport, last_report
@@ -370,16 +371,6 @@ def _ints(text: str) -> list[int]:
     return values
 
 
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name (see `pushwatch scenarios`) or TOML file")
     parser.add_argument(
@@ -394,7 +385,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEYEXPR[,KEYEXPR]",
         help=f"keys to fault, relative to the run (repeatable; default {DEFAULT_KEYS[0]})",
     )
-    parser.add_argument("--seeds", type=_count, default=1, metavar="N", help="seeds per cell")
+    parser.add_argument(
+        "--seeds", type=positive_count, default=1, metavar="N", help="seeds per cell"
+    )
     parser.add_argument("--first-seed", type=int, default=0, help="seeds run from here up")
     add_pool_arguments(parser)
     parser.add_argument("--out", metavar="DIR", help="default: runs/sweep-<scenario>-<time>/")

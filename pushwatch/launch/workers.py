@@ -25,6 +25,7 @@ from typing import Protocol
 
 import msgspec
 
+from pushwatch.argtypes import positive_count
 from pushwatch.launch.report import encode_report
 from pushwatch.launch.spec import RunSpec
 
@@ -69,16 +70,6 @@ class PoolError(Exception):
     message is one line for the user. The command line prints it and exits 2."""
 
 
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return value
-
-
 class _Jobs(argparse.Action):
     """Stores J and notes that it was given: a cluster's pool sizes itself otherwise."""
 
@@ -97,7 +88,7 @@ def add_pool_arguments(parser: argparse.ArgumentParser) -> None:
     """The options that choose where a campaign's runs go (sweep and hunt share them)."""
     parser.add_argument(
         "--jobs",
-        type=_count,
+        type=positive_count,
         action=_Jobs,
         default=os.cpu_count() or 1,
         metavar="J",
