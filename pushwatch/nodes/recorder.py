@@ -64,6 +64,7 @@ CHUNK_TIMER_S = 0.5
 # this long (a process that never leaves, or one of another run's tools on the same prefix).
 LINGER_AFTER_SUMMARY_S = 0.5
 PRESENCE_POLL_S = 0.5  # how often the recorder looks whether the router and the simulator are there
+ROUTER_EXPLAINS_S = 2 * PRESENCE_POLL_S  # how long before the router is seen gone its loss shows
 # How long the simulator (once seen) or the router may be gone before the recording ends. It must
 # outlast a link blip: another process's token vanishes for everyone whose link to the router is
 # down, and comes back only once both links are up again. After a 3 s outage of the router Zenoh's
@@ -315,6 +316,11 @@ class Presence:
 
     def lost(self, now: float) -> str | None:
         router, sim = self.router_gone_since, self.sim_gone_since
+        if router is not None and sim is not None and sim >= router - ROUTER_EXPLAINS_S:
+            # The token's loss comes by callback at once, the router's is seen at the next poll:
+            # a token lost just before the router was seen gone went with the router.
+            router = min(router, sim)
+            sim = None
         if router is not None and now - router >= self.timeout_s:
             return f"the router has been unreachable for {now - router:.1f} s"
         if sim is not None and now - sim >= self.timeout_s:

@@ -70,3 +70,23 @@ def test_the_bound_is_an_option_longer_than_a_blip_and_zenohs_reconnect() -> Non
             build_parser().parse_args(
                 ["record", "x.mcap", "--run-id", "r", "--lost-timeout-s", bad]
             )
+
+
+def test_a_token_lost_just_before_the_router_was_seen_gone_went_with_the_router() -> None:
+    # The token's loss comes at once; the router's is only seen at the next poll.
+    presence = Presence(T)
+    presence.on_routers(1, 0.0)
+    presence.on_sim(True, 0.0)
+    presence.on_sim(False, 5.0)
+    presence.on_routers(0, 5.4)
+    assert presence.lost(7.9) is None
+    assert presence.lost(8.0) == "the router has been unreachable for 3.0 s"
+
+
+def test_a_simulator_gone_long_before_the_router_is_the_simulators_loss() -> None:
+    presence = Presence(T)
+    presence.on_routers(1, 0.0)
+    presence.on_sim(True, 0.0)
+    presence.on_sim(False, 5.0)
+    presence.on_routers(0, 7.5)
+    assert presence.lost(8.0) == "the simulator has been gone for 3.0 s, with no run summary"
