@@ -566,22 +566,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", help="scenario name or file, stored in the metadata")
     parser.add_argument("--meta", action="append", metavar="NAME=VALUE", help="extra run metadata")
     parser.add_argument(
-        "--lost-timeout-s", type=_positive_seconds, default=DEFAULT_LOST_TIMEOUT_S,
+        "--lost-timeout-s", type=process.positive_seconds, default=DEFAULT_LOST_TIMEOUT_S,
         metavar="S",
         help="end the recording (exit 1) once the simulator, after it was seen, or the router "
         f"has been gone this long (default {DEFAULT_LOST_TIMEOUT_S:g}: longer than a link blip "
         "and Zenoh's reconnect)",
     )  # fmt: skip
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError("must be > 0 seconds")
-    return value
 
 
 def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:

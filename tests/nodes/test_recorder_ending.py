@@ -65,7 +65,7 @@ def test_the_bound_is_an_option_longer_than_a_blip_and_zenohs_reconnect() -> Non
         ["record", "x.mcap", "--run-id", "r", "--lost-timeout-s", "30"]
     )
     assert args.lost_timeout_s == 30.0
-    for bad in ("0", "-1", "soon"):
+    for bad in ("0", "-1", "soon", "inf", "nan"):
         with pytest.raises(SystemExit):
             build_parser().parse_args(
                 ["record", "x.mcap", "--run-id", "r", "--lost-timeout-s", bad]
