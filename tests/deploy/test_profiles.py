@@ -198,3 +198,18 @@ def test_every_client_config_retries_a_lost_link_as_pushwatch_does() -> None:
         assert retry == {
             k: float(v) if k.endswith("factor") else v for k, v in RECONNECT_RETRY.items()
         }, path
+
+
+def test_every_shipped_config_turns_zenohs_shared_memory_off_as_pushwatch_does() -> None:
+    """Zenoh's default shared-memory pool costs every process on a host +17 MB for messages a
+    copy moves for nothing (README, Memory); a shipped config must not bring it back."""
+    import json
+
+    from pushwatch.bus.zenoh_bus import SHARED_MEMORY, BusConfig, _zenoh_config
+
+    configs = [p for p in DEPLOY.rglob("*.json5") if "mode:" in p.read_text()]
+    assert len(configs) >= 10
+    for path in configs:
+        mode = "router" if "router" in path.name else "client"
+        conf = _zenoh_config(BusConfig(config_file=str(path), mode=mode))
+        assert json.loads(conf.get_json("transport/shared_memory/enabled")) is SHARED_MEMORY, path
