@@ -65,7 +65,7 @@ RECONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 200, "period_increase_
 # (+35 MB in the two routers, which map two pools), and a few MB of private memory besides.
 # Our messages are a few KB (the largest, the perception, ~3 KB): a copy over loopback costs
 # nothing worth 16 MiB a publisher. `benchmarks/bench_soak.py` shows the jump with it on.
-# A config file decides for itself (Zenoh's default is on; every shipped deploy/*.json5 turns it off).
+# A config file decides for itself (Zenoh's default is on; each shipped deploy/*.json5: off).
 SHARED_MEMORY = False
 
 
