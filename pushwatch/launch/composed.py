@@ -66,6 +66,8 @@ class NodeTeam:
     retired: list[Node] = field(default_factory=list)
     argv: dict[str, list[str]] = field(default_factory=dict)
     frozen: set[str] = field(default_factory=set)
+    # The process's CPU when this run began: a warm worker runs many, and getrusage counts all.
+    cpu_at_start_s: float = field(default_factory=lambda: _process_cpu_s())
 
     def start(self, name: str, argv: list[str]) -> None:
         """Start a node from ``argv``, as its own process would be started."""
@@ -157,9 +159,16 @@ class NodeTeam:
                 await task
 
     def peak_rss_mb(self) -> dict[str, float | None]:
-        """The one process's peak (the launcher included: it is the same process)."""
+        """The one process's peak (the launcher included: it is the same process; on a warm
+        worker, the peak of every run it has held so far)."""
         return {COMPOSED: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
     def cpu_s(self) -> dict[str, float | None]:
-        usage = resource.getrusage(resource.RUSAGE_SELF)
-        return {COMPOSED: usage.ru_utime + usage.ru_stime}
+        """This run's CPU: the process's since the team was made (a warm worker's earlier runs
+        are not this run's)."""
+        return {COMPOSED: _process_cpu_s() - self.cpu_at_start_s}
+
+
+def _process_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
