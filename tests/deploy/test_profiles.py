@@ -210,6 +210,8 @@ def test_every_shipped_config_turns_zenohs_shared_memory_off_as_pushwatch_does()
     configs = [p for p in DEPLOY.rglob("*.json5") if "mode:" in p.read_text()]
     assert len(configs) >= 10
     for path in configs:
-        mode = "router" if "router" in path.name else "client"
-        conf = _zenoh_config(BusConfig(config_file=str(path), mode=mode))
+        router = "router" in path.name
+        conf = _zenoh_config(
+            BusConfig(config_file=str(path), mode="router" if router else "client")
+        )
         assert json.loads(conf.get_json("transport/shared_memory/enabled")) is SHARED_MEMORY, path

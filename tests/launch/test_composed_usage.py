@@ -5,7 +5,8 @@ from __future__ import annotations
 import time
 from typing import cast
 
-from pushwatch.launch.composed import COMPOSED, NodeTeam, SharedSession
+from pushwatch.bus.zenoh_bus import SharedSession
+from pushwatch.launch.composed import COMPOSED, NodeTeam
 
 
 def _burn(seconds: float) -> None:
