@@ -307,6 +307,10 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # has lost the box, and pushing on would only drive it away (1 s at 10 Hz; in every shipped
     # scenario the box is in view on every tick).
     box_lost_ticks: Annotated[int, Meta(ge=1, le=100000)] = 10
+    # A pusher whose own pose of a tick is withheld carries its last one on by the wheel speeds
+    # it commanded (agents/strategy/dead_reckoning.py) for at most this many ticks in a row,
+    # then stops; 0: it stops on every such tick.
+    dead_reckoning_ticks: Annotated[int, Meta(ge=0, le=100)] = 5
 
 
 class Scenario(Spec, frozen=True, kw_only=True):

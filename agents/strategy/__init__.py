@@ -53,6 +53,7 @@ from agents.strategy.pusher_tick import (
     PusherOutput,
     TimedPose,
     initial_pusher_memory,
+    own_pose_estimate,
     pusher_tick,
 )
 from agents.strategy.watcher import (
@@ -108,6 +109,7 @@ __all__ = [
     "initial_pusher_memory",
     "initial_watcher_memory",
     "is_stale",
+    "own_pose_estimate",
     "partner_stale",
     "perception_stale",
     "perception_tick_to_use",

@@ -3,7 +3,10 @@
 Everything a pusher decides lives here, fail-safes included, so that the process shell only
 gathers inputs and publishes outputs, and the one-process harness runs the very same strategy:
 
-* **blind tick** (own pose, box sensing or clock of this tick withheld by a fault) or the
+* **own pose withheld** by a fault: the pose it acted on at tick−1, carried on by the wheel
+  speeds it commanded then (dead_reckoning.py), stands in for at most
+  ``dead_reckoning_ticks`` ticks in a row; the decision is otherwise the normal one;
+* **blind tick** (box sensing or clock withheld, or the pose beyond dead reckoning) or the
   **first tick of a restarted pusher** (no history to act on) ⇒ stop, memory unchanged;
 * **re-forming**: a partner that came back starts from the initial formation state, and so does
   this pusher at the first decision that sees the partner's new life; both then run the same
@@ -33,6 +36,7 @@ from agents.strategy.agreement import (
     PerceptionChoice,
     perception_tick_to_use,
 )
+from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
@@ -82,6 +86,11 @@ class PusherMemory:
     # It has decided from a perception both pushers held (agreement.py: only then may it fall
     # back to its own newest perception when none both hold is fresh).
     agreed_before: bool = False
+    # The pose its last decision acted on (measured or dead-reckoned), the wheels it commanded
+    # then, and how many of the ticks in a row up to it had no measured pose.
+    acted_pose: TimedPose | None = None
+    acted_wheels: WheelSpeeds = STOPPED
+    blind_ticks: int = 0
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -140,10 +149,28 @@ class PusherOutput:
     perception_tick: int | None = None  # the perception the decision used (None: none)
 
 
+def own_pose_estimate(config: PusherConfig, memory: PusherMemory, tick: int) -> Pose | None:
+    """Its own pose at ``tick`` dead-reckoned from its decision of tick−1, or None: no decision
+    at tick−1 to carry on (it stopped blind, or restarted), or already ``dead_reckoning_ticks``
+    ticks in a row without a measured pose. The process shell publishes it in its state too."""
+    last = memory.acted_pose
+    if last is None or last.tick != tick - 1:
+        return None
+    if memory.blind_ticks >= config.params.dead_reckoning_ticks:
+        return None
+    return dead_reckoned(last.pose, memory.acted_wheels, config.robot, 1.0 / config.control_hz)
+
+
 def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) -> PusherOutput:
     """The pusher's decision at ``inputs.tick`` (see the module docstring for every rule)."""
-    if inputs.own is None or inputs.box is None or inputs.rejoining:
+    if inputs.box is None or inputs.rejoining:
         return PusherOutput(memory, STOPPED)
+    own, blind_ticks = inputs.own, 0
+    if own is None:
+        own = own_pose_estimate(config, memory, inputs.tick)
+        if own is None:
+            return PusherOutput(memory, STOPPED)
+        blind_ticks = memory.blind_ticks + 1
     memory = _reformed(config, inputs, memory)
     left, right, partner_ok = snapshot(config, inputs)
     choice = perception_tick_to_use(
@@ -161,7 +188,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     )  # fmt: skip
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(
-        formation, config.side, inputs.own, partner, inputs.box, config.params, config.robot,
+        formation, config.side, own, partner, inputs.box, config.params, config.robot,
         config.box,
     )  # fmt: skip
     agreed = memory.agreed_before or choice.agreed
@@ -174,7 +201,10 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     )
     events = stalled + events
     stop = memory.box_lost and config.box_lost_stop
-    return PusherOutput(memory, STOPPED if stop else wheels, events, used_tick)
+    wheels = STOPPED if stop else wheels
+    acted = TimedPose(inputs.tick, own)
+    memory = replace(memory, acted_pose=acted, acted_wheels=wheels, blind_ticks=blind_ticks)
+    return PusherOutput(memory, wheels, events, used_tick)
 
 
 def _partner_current(inputs: PusherInputs) -> bool:

@@ -74,6 +74,8 @@ class Pusher:
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
         # What each of its own states announced holding (the next tick decides from it).
         self.announced: TickBuffer[core.HeldPerceptions] = TickBuffer(keep=4)
+        # The pose each of its own states carried (the partner decides from the same one).
+        self.state_poses: TickBuffer[core.Pose] = TickBuffer(keep=4)
         self.members = Membership()
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
@@ -232,9 +234,10 @@ class Pusher:
             self.members.handled(tick)
             if not self._perception_settled(tick):
                 return  # the state says what this pusher holds up to tick-1: settled first
-            # Blind, or the first tick of a restarted pusher: the tick function stops; the
-            # partner may be waiting for this state, so it leaves now.
-            if own is Readiness.BLIND or self.members.rejoining(tick):
+            # Blind (beyond a withheld own pose: the tick function dead-reckons that), or the
+            # first tick of a restarted pusher: it stops; the partner may be waiting for this
+            # state, so it leaves now.
+            if self._blind(tick, own) or self.members.rejoining(tick):
                 self.publish_state(tick)
                 publish_stop(self.out, self.command_key, self.name, tick, self.view.sim.control_hz)
                 self.next_tick += 1
@@ -249,17 +252,27 @@ class Pusher:
                 self.step(tick)
             self.next_tick += 1
 
+    def _blind(self, tick: int, own: Readiness) -> bool:
+        """A fault withheld its box sensing or clock of ``tick`` (a withheld pose alone is the
+        tick function's to bridge)."""
+        return own is Readiness.BLIND and not (self.boxes.has(tick) and self.clocks.has(tick))
+
     # ---- acting
     def publish_state(self, tick: int) -> None:
         if self.states_published >= tick:
             return
-        # On a blind tick (a fault withheld this tick's pose) the newest pose known stands in:
-        # the partner waits for this state and must not wait for ever.
+        # A fault withheld this tick's pose: the dead-reckoned one (what the decision will act
+        # on), else the newest known stands in: the partner waits for this state and must not
+        # wait for ever. pose_tick stays the newest measured pose's tick.
         found = self.poses.latest_at_or_before(tick)
         if found is None:
             return
         self.states_published = tick
         pose_tick, pose_msg = found
+        pose = pose_msg.pose
+        if pose_tick != tick:
+            pose = core.own_pose_estimate(self.config, self.memory, tick) or pose
+        self.state_poses.put(tick, pose)
         held = self.held_up_to(tick - 1)
         self.announced.put(tick, held)
         stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
@@ -269,7 +282,7 @@ class Pusher:
             m.AgentState(
                 header=self.out.header(key, tick, stamp),
                 robot=self.name,
-                pose=pose_msg.pose,
+                pose=pose,
                 pose_tick=pose_tick,
                 mode=str(self.memory.formation.mode),
                 # The perception its last decision used, not the newest that has arrived: that
@@ -291,7 +304,10 @@ class Pusher:
         """What this pusher knows at ``tick``, as the tick function takes it."""
         pose_msg, box_msg = self.poses.get(tick), self.boxes.get(tick)
         # Its own pose as its state of tick-1 carried it (what the partner decides from too).
-        own_previous = self.poses.latest_at_or_before(tick - 1)
+        own_previous = self.state_poses.get(tick - 1)
+        if own_previous is None:
+            newest = self.poses.latest_at_or_before(tick - 1)
+            own_previous = None if newest is None else newest[1].pose
         partner = self.partner_states.latest_at_or_before(tick - 1)
         joined = self.members.joined_tick
         assert joined is not None  # handled() came first
@@ -299,7 +315,7 @@ class Pusher:
             tick=tick,
             own=None if pose_msg is None else pose_msg.pose,
             box=box_msg,
-            own_previous=None if own_previous is None else own_previous[1].pose,
+            own_previous=own_previous,
             partner=None if partner is None else core.TimedPose(partner[0], partner[1].pose),
             partner_gone=self.partner in self.gone,
             joined_tick=joined,

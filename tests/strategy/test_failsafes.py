@@ -1,0 +1,98 @@
+"""The pusher's fail-safes under sensing faults (issue 13): a withheld own pose is bridged by
+dead reckoning for a bounded number of ticks; the box-lost stop keys on contact, not the fan."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import msgspec
+
+from agents.strategy import (
+    PusherConfig,
+    initial_pusher_memory,
+    own_pose_estimate,
+    pusher_tick,
+)
+from agents.strategy.dead_reckoning import dead_reckoned
+from agents.strategy.geometry import Pose
+from agents.strategy.wheels import STOPPED, WheelSpeeds, body_velocity, forward_wheels
+from tests.strategy.conftest import PARAMS, ROBOT
+from tests.strategy.test_ticks import CONFIG, inputs
+
+DT_S = 1.0 / CONFIG.control_hz
+
+
+def test_dead_reckoning_drives_straight_on_equal_wheels() -> None:
+    start = Pose(x_m=1.0, y_m=2.0, theta_rad=math.pi / 2)
+    wheels = forward_wheels(ROBOT.phi_max_radps)
+    v, _ = body_velocity(wheels, ROBOT)
+    moved = dead_reckoned(start, wheels, ROBOT, DT_S)
+    assert math.isclose(moved.x_m, 1.0, abs_tol=1e-12)
+    assert math.isclose(moved.y_m, 2.0 + v * DT_S)
+    assert math.isclose(moved.theta_rad, math.pi / 2)
+
+
+def test_dead_reckoning_follows_the_arc_of_unequal_wheels() -> None:
+    start = Pose(x_m=0.0, y_m=0.0, theta_rad=0.3)
+    wheels = WheelSpeeds(2.0, 7.0)  # turning left
+    v, omega = body_velocity(wheels, ROBOT)
+    x, y, theta = 0.0, 0.0, 0.3
+    steps = 10_000
+    for _ in range(steps):  # the same motion, integrated finely
+        x += v * math.cos(theta) * DT_S / steps
+        y += v * math.sin(theta) * DT_S / steps
+        theta += omega * DT_S / steps
+    moved = dead_reckoned(start, wheels, ROBOT, DT_S)
+    assert math.isclose(moved.x_m, x, abs_tol=1e-5) and math.isclose(moved.y_m, y, abs_tol=1e-5)
+    assert math.isclose(moved.theta_rad, theta, abs_tol=1e-9)
+
+
+def _decided(config: PusherConfig, tick: int = 5):  # type: ignore[no-untyped-def]
+    """Memory after a normal decision at ``tick`` (measured pose) and its output."""
+    return pusher_tick(config, inputs(tick), initial_pusher_memory(config))
+
+
+def test_a_withheld_own_pose_is_dead_reckoned_not_a_stop() -> None:
+    first = _decided(CONFIG)
+    assert first.wheels != STOPPED
+    estimate = own_pose_estimate(CONFIG, first.memory, 6)
+    assert estimate == dead_reckoned(inputs(5).own, first.wheels, ROBOT, DT_S)  # type: ignore[arg-type]
+    blind = pusher_tick(CONFIG, inputs(6, own=None), first.memory)
+    # The same decision as with the estimate measured.
+    seen = pusher_tick(CONFIG, inputs(6, own=estimate), first.memory)
+    assert blind.wheels == seen.wheels and blind.wheels != STOPPED
+    assert blind.memory.formation == seen.memory.formation
+    assert blind.memory.acted_pose is not None and blind.memory.acted_pose.pose == estimate
+    assert blind.memory.blind_ticks == 1 and seen.memory.blind_ticks == 0
+
+
+def test_dead_reckoning_is_bounded_then_the_pusher_stops() -> None:
+    memory = _decided(CONFIG).memory
+    limit = PARAMS.dead_reckoning_ticks
+    assert limit >= 1
+    tick = 6
+    for _ in range(limit):
+        out = pusher_tick(CONFIG, inputs(tick, own=None), memory)
+        assert out.wheels != STOPPED
+        memory, tick = out.memory, tick + 1
+    stopped = pusher_tick(CONFIG, inputs(tick, own=None), memory)
+    assert stopped.wheels == STOPPED and stopped.memory is memory
+    # Still blind: nothing to carry on from (it did not act at tick-1).
+    assert own_pose_estimate(CONFIG, memory, tick + 1) is None
+    # A measured pose ends it; the count starts again.
+    back = pusher_tick(CONFIG, inputs(tick + 1), memory)
+    assert back.wheels != STOPPED and back.memory.blind_ticks == 0
+    assert pusher_tick(CONFIG, inputs(tick + 2, own=None), back.memory).wheels != STOPPED
+
+
+def test_without_dead_reckoning_a_withheld_pose_stops_as_before() -> None:
+    config = replace(CONFIG, params=msgspec.structs.replace(PARAMS, dead_reckoning_ticks=0))
+    memory = _decided(config).memory
+    out = pusher_tick(config, inputs(6, own=None), memory)
+    assert out.wheels == STOPPED and out.memory is memory
+
+
+def test_a_gap_in_its_decisions_is_not_dead_reckoned() -> None:
+    memory = _decided(CONFIG).memory  # it acted at tick 5, not at 6
+    assert pusher_tick(CONFIG, inputs(7, own=None), memory).wheels == STOPPED
