@@ -311,6 +311,10 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # it commanded (agents/strategy/dead_reckoning.py) for at most this many ticks in a row,
     # then stops; 0: it stops on every such tick.
     dead_reckoning_ticks: Annotated[int, Meta(ge=0, le=100)] = 5
+    # A pusher is at contact distance while it touches the box or its fan puts the box face
+    # this close; one that drives for longer than box_lost_ticks away from it docks again
+    # (steers to the box), and stops after 3 × box_lost_ticks (the box-lost stop).
+    box_contact_gap_m: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.15
 
 
 class Scenario(Spec, frozen=True, kw_only=True):

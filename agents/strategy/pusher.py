@@ -100,6 +100,24 @@ def box_gap_m(view: BoxSensing, robot_radius_m: float) -> float | None:
     return sum(gaps) / len(gaps) if gaps else None
 
 
+def dock_wheels(view: BoxSensing, robot: RobotParams) -> WheelSpeeds:
+    """Full speed at the box: the wheel on the side of the fan's hits slows by the mean hit
+    angle (never below 0, never above the law's speed: Eq. (5) holds)."""
+    angles = [
+        view.angle_min_rad + k * view.angle_increment_rad
+        for k, rng in enumerate(view.ranges_m)
+        if 0.0 <= rng < view.range_max_m
+    ]
+    base = forward_wheels(robot.phi_max_radps)
+    if not angles:
+        return base
+    bearing = sum(angles) / len(angles)  # + = the box is to the left
+    slow = min(HEADING_GAIN_PER_RAD * abs(bearing), MAX_SLOW)
+    if bearing > 0.0:
+        return WheelSpeeds(base.phi_l_radps * (1.0 - slow), base.phi_r_radps)
+    return WheelSpeeds(base.phi_l_radps, base.phi_r_radps * (1.0 - slow))
+
+
 def pusher_wheels(
     state: FormationState,
     side: PusherSide,

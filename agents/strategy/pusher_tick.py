@@ -22,7 +22,12 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
 * **stalled**: the formation's progress watchdog gave up (formation.py): an event saying why;
 * **box lost**: a fan that has not seen the box for longer than ``box_lost_ticks`` ⇒ stop, with
-  an event when that starts and ends.
+  an event when that starts and ends; seen again, it docks (below) and goes on;
+* **off contact**: a pusher driving while the box is not at contact distance (touching, or the
+  fan's face within ``box_contact_gap_m``) for longer than ``box_lost_ticks`` *docks*: it steers
+  straight at the box at full speed (the partner ahead slows by the formation feedback) until
+  at contact again, with an event each way; still off contact after 3 × ``box_lost_ticks`` ⇒
+  stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it).
 """
 
 from __future__ import annotations
@@ -41,7 +46,14 @@ from agents.strategy.formation import FormationState, formation_step, initial_fo
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
-from agents.strategy.pusher import box_lost, box_seen, is_stale, pusher_wheels
+from agents.strategy.pusher import (
+    box_gap_m,
+    box_lost,
+    box_seen,
+    dock_wheels,
+    is_stale,
+    pusher_wheels,
+)
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
@@ -91,6 +103,8 @@ class PusherMemory:
     acted_pose: TimedPose | None = None
     acted_wheels: WheelSpeeds = STOPPED
     blind_ticks: int = 0
+    contact_tick: int | None = None  # the last tick the box was at contact distance
+    docking: bool = False
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -200,6 +214,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         replace(memory, formation=formation, agreed_before=agreed),
     )
     events = stalled + events
+    memory, wheels, docked = _contact_watch(config, inputs, memory, wheels)
+    events = events + docked
     stop = memory.box_lost and config.box_lost_stop
     wheels = STOPPED if stop else wheels
     acted = TimedPose(inputs.tick, own)
@@ -283,3 +299,34 @@ def _box_watch(
             else (PusherEvent("box_found", "box seen again"),)
         )
     return replace(memory, box_seen_tick=seen_tick, box_lost=lost), events
+
+
+def at_contact(view: BoxSensing, params: StrategyParams, robot: RobotParams) -> bool:
+    """Touching the box, or the fan puts its face within ``box_contact_gap_m``."""
+    gap = box_gap_m(view, robot.radius_m)
+    return view.in_contact or (gap is not None and gap <= params.box_contact_gap_m)
+
+
+def _contact_watch(
+    config: PusherConfig, inputs: PusherInputs, memory: PusherMemory, wheels: WheelSpeeds
+) -> tuple[PusherMemory, WheelSpeeds, tuple[PusherEvent, ...]]:
+    """Docking again when a driving pusher is off contact for long, stopping when for too long
+    (see the module docstring); the wheels it drives and an event when docking starts/ends."""
+    params, view, tick = config.params, inputs.box, inputs.tick
+    assert view is not None
+    if at_contact(view, params, config.robot):
+        events = (PusherEvent("box_docked", "at the box again"),) if memory.docking else ()
+        return replace(memory, contact_tick=tick, docking=False), wheels, events
+    since = memory.contact_tick if memory.contact_tick is not None else inputs.joined_tick
+    away = tick - since
+    if wheels == STOPPED or away <= params.box_lost_ticks:
+        return memory, wheels, ()
+    if away > 3 * params.box_lost_ticks or not box_seen(view):
+        lost = (
+            () if memory.box_lost else (PusherEvent("box_lost", f"off contact since tick {since}"),)
+        )
+        return replace(memory, box_lost=True, docking=False), wheels, lost
+    events = (
+        () if memory.docking else (PusherEvent("box_docking", f"off contact since tick {since}"),)
+    )
+    return replace(memory, docking=True), dock_wheels(view, config.robot), events

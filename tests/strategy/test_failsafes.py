@@ -17,7 +17,9 @@ from agents.strategy import (
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Pose
 from agents.strategy.wheels import STOPPED, WheelSpeeds, body_velocity, forward_wheels
+from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import PARAMS, ROBOT
+from tests.strategy.readings import mk_box
 from tests.strategy.test_ticks import CONFIG, inputs
 
 DT_S = 1.0 / CONFIG.control_hz
@@ -96,3 +98,34 @@ def test_without_dead_reckoning_a_withheld_pose_stops_as_before() -> None:
 def test_a_gap_in_its_decisions_is_not_dead_reckoned() -> None:
     memory = _decided(CONFIG).memory  # it acted at tick 5, not at 6
     assert pusher_tick(CONFIG, inputs(7, own=None), memory).wheels == STOPPED
+
+
+def box_far() -> BoxSensing:
+    """The box in the fan, 0.6 m ahead and a little to the left: not at contact distance."""
+    return mk_box(-math.pi / 6, math.pi / 15, 1.0, (1.0, 1.0, 0.6, 0.6, 0.6), False)
+
+
+def test_a_pusher_driving_off_contact_docks_then_stops_though_the_fan_sees_the_box() -> None:
+    memory = _decided(CONFIG, tick=1).memory  # at contact at tick 1
+    limit = PARAMS.box_lost_ticks
+    near = pusher_tick(CONFIG, inputs(1 + limit, box=box_far()), memory)
+    assert near.wheels != STOPPED and near.events == ()  # a short loss of contact is normal
+    docking = pusher_tick(CONFIG, inputs(2 + limit, box=box_far()), near.memory)
+    assert [e.kind for e in docking.events] == ["box_docking"]
+    assert docking.wheels.phi_l_radps < docking.wheels.phi_r_radps  # steers left, at the box
+    assert docking.wheels.phi_r_radps == ROBOT.phi_max_radps
+    still = pusher_tick(CONFIG, inputs(1 + 3 * limit, box=box_far()), docking.memory)
+    assert still.wheels != STOPPED and still.events == ()
+    stopped = pusher_tick(CONFIG, inputs(2 + 3 * limit, box=box_far()), still.memory)
+    assert stopped.wheels == STOPPED and [e.kind for e in stopped.events] == ["box_lost"]
+
+
+def test_a_docking_pusher_at_the_box_again_goes_on_and_says_so() -> None:
+    memory = _decided(CONFIG, tick=1).memory
+    limit = PARAMS.box_lost_ticks
+    docking = pusher_tick(CONFIG, inputs(2 + limit, box=box_far()), memory)
+    assert docking.memory.docking
+    back = pusher_tick(CONFIG, inputs(3 + limit), docking.memory)
+    assert [e.kind for e in back.events] == ["box_docked"] and not back.memory.docking
+    normal = pusher_tick(CONFIG, inputs(3 + limit), initial_pusher_memory(CONFIG))
+    assert back.wheels == normal.wheels
