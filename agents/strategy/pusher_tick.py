@@ -3,7 +3,10 @@
 Everything a pusher decides lives here, fail-safes included, so that the process shell only
 gathers inputs and publishes outputs, and the one-process harness runs the very same strategy:
 
-* **blind tick** (own pose, box sensing or clock of this tick withheld by a fault) or the
+* **own pose withheld** by a fault: the pose it acted on at tick−1, carried on by the wheel
+  speeds it commanded then (dead_reckoning.py), stands in for at most
+  ``dead_reckoning_ticks`` ticks in a row; the decision is otherwise the normal one;
+* **blind tick** (box sensing or clock withheld, or the pose beyond dead reckoning) or the
   **first tick of a restarted pusher** (no history to act on) ⇒ stop, memory unchanged;
 * **re-forming**: a partner that came back starts from the initial formation state, and so does
   this pusher at the first decision that sees the partner's new life; both then run the same
@@ -19,7 +22,12 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
 * **stalled**: the formation's progress watchdog gave up (formation.py): an event saying why;
 * **box lost**: a fan that has not seen the box for longer than ``box_lost_ticks`` ⇒ stop, with
-  an event when that starts and ends.
+  an event when that starts and ends; seen again, it docks (below) and goes on;
+* **off contact**: a pusher driving while the box is not at contact distance (touching, or the
+  fan's face within ``box_contact_gap_m``) for longer than ``box_lost_ticks`` *docks*: it steers
+  straight at the box at full speed (the partner ahead slows by the formation feedback) until
+  at contact again, with an event each way; still off contact after 3 × ``box_lost_ticks`` ⇒
+  stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it).
 """
 
 from __future__ import annotations
@@ -33,11 +41,19 @@ from agents.strategy.agreement import (
     PerceptionChoice,
     perception_tick_to_use,
 )
+from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
-from agents.strategy.pusher import box_lost, box_seen, is_stale, pusher_wheels
+from agents.strategy.pusher import (
+    box_gap_m,
+    box_lost,
+    box_seen,
+    dock_wheels,
+    is_stale,
+    pusher_wheels,
+)
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
@@ -82,6 +98,13 @@ class PusherMemory:
     # It has decided from a perception both pushers held (agreement.py: only then may it fall
     # back to its own newest perception when none both hold is fresh).
     agreed_before: bool = False
+    # The pose its last decision acted on (measured or dead-reckoned), the wheels it commanded
+    # then, and how many of the ticks in a row up to it had no measured pose.
+    acted_pose: TimedPose | None = None
+    acted_wheels: WheelSpeeds = STOPPED
+    blind_ticks: int = 0
+    contact_tick: int | None = None  # the last tick the box was at contact distance
+    docking: bool = False
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -140,10 +163,28 @@ class PusherOutput:
     perception_tick: int | None = None  # the perception the decision used (None: none)
 
 
+def own_pose_estimate(config: PusherConfig, memory: PusherMemory, tick: int) -> Pose | None:
+    """Its own pose at ``tick`` dead-reckoned from its decision of tick−1, or None: no decision
+    at tick−1 to carry on (it stopped blind, or restarted), or already ``dead_reckoning_ticks``
+    ticks in a row without a measured pose. The process shell publishes it in its state too."""
+    last = memory.acted_pose
+    if last is None or last.tick != tick - 1:
+        return None
+    if memory.blind_ticks >= config.params.dead_reckoning_ticks:
+        return None
+    return dead_reckoned(last.pose, memory.acted_wheels, config.robot, 1.0 / config.control_hz)
+
+
 def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) -> PusherOutput:
     """The pusher's decision at ``inputs.tick`` (see the module docstring for every rule)."""
-    if inputs.own is None or inputs.box is None or inputs.rejoining:
+    if inputs.box is None or inputs.rejoining:
         return PusherOutput(memory, STOPPED)
+    own, blind_ticks = inputs.own, 0
+    if own is None:
+        own = own_pose_estimate(config, memory, inputs.tick)
+        if own is None:
+            return PusherOutput(memory, STOPPED)
+        blind_ticks = memory.blind_ticks + 1
     memory = _reformed(config, inputs, memory)
     left, right, partner_ok = snapshot(config, inputs)
     choice = perception_tick_to_use(
@@ -161,7 +202,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     )  # fmt: skip
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(
-        formation, config.side, inputs.own, partner, inputs.box, config.params, config.robot,
+        formation, config.side, own, partner, inputs.box, config.params, config.robot,
         config.box,
     )  # fmt: skip
     agreed = memory.agreed_before or choice.agreed
@@ -173,8 +214,13 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         replace(memory, formation=formation, agreed_before=agreed),
     )
     events = stalled + events
+    memory, wheels, docked = _contact_watch(config, inputs, memory, wheels)
+    events = events + docked
     stop = memory.box_lost and config.box_lost_stop
-    return PusherOutput(memory, STOPPED if stop else wheels, events, used_tick)
+    wheels = STOPPED if stop else wheels
+    acted = TimedPose(inputs.tick, own)
+    memory = replace(memory, acted_pose=acted, acted_wheels=wheels, blind_ticks=blind_ticks)
+    return PusherOutput(memory, wheels, events, used_tick)
 
 
 def _partner_current(inputs: PusherInputs) -> bool:
@@ -253,3 +299,34 @@ def _box_watch(
             else (PusherEvent("box_found", "box seen again"),)
         )
     return replace(memory, box_seen_tick=seen_tick, box_lost=lost), events
+
+
+def at_contact(view: BoxSensing, params: StrategyParams, robot: RobotParams) -> bool:
+    """Touching the box, or the fan puts its face within ``box_contact_gap_m``."""
+    gap = box_gap_m(view, robot.radius_m)
+    return view.in_contact or (gap is not None and gap <= params.box_contact_gap_m)
+
+
+def _contact_watch(
+    config: PusherConfig, inputs: PusherInputs, memory: PusherMemory, wheels: WheelSpeeds
+) -> tuple[PusherMemory, WheelSpeeds, tuple[PusherEvent, ...]]:
+    """Docking again when a driving pusher is off contact for long, stopping when for too long
+    (see the module docstring); the wheels it drives and an event when docking starts/ends."""
+    params, view, tick = config.params, inputs.box, inputs.tick
+    assert view is not None
+    if at_contact(view, params, config.robot):
+        events = (PusherEvent("box_docked", "at the box again"),) if memory.docking else ()
+        return replace(memory, contact_tick=tick, docking=False), wheels, events
+    since = memory.contact_tick if memory.contact_tick is not None else inputs.joined_tick
+    away = tick - since
+    if wheels == STOPPED or away <= params.box_lost_ticks:
+        return memory, wheels, ()
+    if away > 3 * params.box_lost_ticks or not box_seen(view):
+        lost = (
+            () if memory.box_lost else (PusherEvent("box_lost", f"off contact since tick {since}"),)
+        )
+        return replace(memory, box_lost=True, docking=False), wheels, lost
+    events = (
+        () if memory.docking else (PusherEvent("box_docking", f"off contact since tick {since}"),)
+    )
+    return replace(memory, docking=True), dock_wheels(view, config.robot), events
