@@ -292,6 +292,9 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
 
     turn_model: Literal["common_centre", "paper_eq13", "rigid_pivot"] = "common_centre"
     turn_radius_m: Positive = 3.0  # common-centre turn radius about the virtual robot
+    # The same for Eq. (15)'s tracking turns (no obstacle to clear, so wider: at 3 m a heavy or
+    # off-centre box slides outward along the pushers in a long turn; agents/strategy/wheels.py).
+    track_turn_radius_m: Positive = 3.5
     delta_m: NonNegative = 0.15  # Eq. (15) band δ
     delta_p_m: NonNegative = 0.15  # Eqs. (6)-(9) band δ_P
     eta_margin_m: NonNegative = 0.2  # Eq. (10) clearance beyond the box half-width

@@ -89,7 +89,7 @@ from agents.strategy.geometry import (
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Event, Mode, next_mode
 from agents.strategy.point_index import PointIndex, index_points, near
-from agents.strategy.wheels import Turn, turn_radius_about_virtual_m
+from agents.strategy.wheels import Turn, tracking_turn_radius_m, turn_radius_about_virtual_m
 from bus_schemas.geometry import wrap_angle
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
@@ -380,7 +380,8 @@ class _Scene:
     points: tuple[Point, ...]  # every mapped point (world)
     index: PointIndex  # the points sorted, and the clusters of those not yet handled
     fp: Footprint
-    radius_m: float  # turning centre's distance from the virtual robot
+    radius_m: float  # turning centre's distance from the virtual robot (avoidance turns)
+    track_radius_m: float  # the same in Eq. (15)'s tracking turns (wheels.tracking_turn_radius_m)
     lookahead_m: float  # η is evaluated this far ahead
     turn_step_rad: float  # how far a turn rotates the formation in one step
     params: StrategyParams
@@ -440,6 +441,7 @@ def _scene(
         index=index,
         fp=fp,
         radius_m=radius,
+        track_radius_m=tracking_turn_radius_m(params, robot, state.spacing_m),
         lookahead_m=swept_radius_m(radius, fp) + params.sweep_margin_m,
         turn_step_rad=cruise * dt_s / (radius + state.spacing_m / 2.0 + robot.axle_m / 2.0),
         params=params,
@@ -543,18 +545,22 @@ def _sweep_ok(scene: _Scene, anchor: Point, turn: Turn) -> bool:
     return clear > needed_turn_angle(scene.local(anchor), turn, scene.radius_m)
 
 
-def _sweep_points(scene: _Scene, turn: Turn, margin_m: float) -> tuple[Point, ...]:
-    """The mapped points turn_clear_angle needs (virtual frame) for this turn and margin.
+def _sweep_points(
+    scene: _Scene, turn: Turn, margin_m: float, radius_m: float | None = None
+) -> tuple[Point, ...]:
+    """The mapped points turn_clear_angle needs (virtual frame) for this turn and margin
+    (about the avoidance turns' centre, or one ``radius_m`` to the side).
 
     turn_clear_angle skips every point outside the annulus r − h ≤ ρ ≤ ρ_max about the
     turning centre (the grown footprint lies inside it), and its result is a minimum over the
     rest: leaving such points out gives the same angle. near() tests the annulus in the world
     frame, widened by its margin, so only points sure to be outside are left out.
     """
-    centre = turn_centre(scene.vir, turn, scene.radius_m)
-    _, _, h, rho_max = _sweep_bounds(scene.radius_m, scene.fp, margin_m)
+    radius = scene.radius_m if radius_m is None else radius_m
+    centre = turn_centre(scene.vir, turn, radius)
+    _, _, h, rho_max = _sweep_bounds(radius, scene.fp, margin_m)
     local = scene.frame.local
-    return tuple(local(p) for p in near(scene.index.by_x, centre, rho_max, scene.radius_m - h))
+    return tuple(local(p) for p in near(scene.index.by_x, centre, rho_max, radius - h))
 
 
 def _avoidance_event(scene: _Scene, avoidance: Avoidance) -> Event:
@@ -634,8 +640,9 @@ def _track_event(scene: _Scene, mode: Mode) -> Event:
     if TRACK_SWEEP_CHECK and scene.points:
         needed = abs(math.atan2(y, x))
         margin = scene.params.sweep_margin_m
+        radius = scene.track_radius_m
         clear = turn_clear_angle(
-            _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
+            _sweep_points(scene, turn, margin, radius), turn, radius, scene.fp, margin
         )
         if clear < needed:
             return Event.DEST_AHEAD
@@ -712,8 +719,8 @@ class WatchLimits:
       (3.1 s with the paper's robots and R = 3 m). PROGRESS_STEP_M is 50 times the 1 cm pose
       noise of noisy_static, so noise cannot fake progress, and shorter than any leg's length.
     * track: tracking may legitimately move away from the destination for half a turn (a
-      destination behind, Eq. (15)'s keep-turning rule): (π·R + PROGRESS_STEP_M) / v_min
-      (62 s).
+      destination behind, Eq. (15)'s keep-turning rule): (π·R_t + PROGRESS_STEP_M) / v_min,
+      with R_t the tracking turns' radius and v_min at it (78 s at R_t = 4 m).
     * over-turn: an avoidance turn that has rotated more than π has turned the formation round;
       no obstacle needs that (the other side is nearer).
     """
@@ -723,12 +730,24 @@ class WatchLimits:
     over_turn_rad: float = math.pi
 
     @staticmethod
-    def of(robot: RobotParams, radius_m: float, spacing_m: float, dt_s: float) -> WatchLimits:
+    def of(
+        robot: RobotParams,
+        radius_m: float,
+        spacing_m: float,
+        dt_s: float,
+        track_radius_m: float | None = None,
+    ) -> WatchLimits:
+        """``radius_m``: the avoidance turns'; ``track_radius_m`` the tracking turns' (None:
+        the same)."""
         cruise = robot.wheel_radius_m * robot.phi_max_radps
-        inside = radius_m / (radius_m + spacing_m / 2.0 + robot.axle_m / 2.0)
-        v_min = cruise * (1.0 - SLOWEST_FRACTION) * inside
-        stall = PROGRESS_STEP_M / v_min
-        track = (math.pi * radius_m + PROGRESS_STEP_M) / v_min
+
+        def v_min(radius: float) -> float:
+            inside = radius / (radius + spacing_m / 2.0 + robot.axle_m / 2.0)
+            return cruise * (1.0 - SLOWEST_FRACTION) * inside
+
+        r_track = radius_m if track_radius_m is None else track_radius_m
+        stall = PROGRESS_STEP_M / v_min(radius_m)
+        track = (math.pi * r_track + PROGRESS_STEP_M) / v_min(r_track)
         return WatchLimits(math.ceil(stall / dt_s), math.ceil(track / dt_s))
 
 
@@ -839,7 +858,9 @@ def formation_step(
         Mode.AVOID_PASS,
         *AVOID_TURNS,
     ):
-        limits = WatchLimits.of(robot, scene.radius_m, state.spacing_m, control_dt_s)
+        limits = WatchLimits.of(
+            robot, scene.radius_m, state.spacing_m, control_dt_s, scene.track_radius_m
+        )
         progress, why = _watch(state, scene, mode, avoidance, limits)
         if why is not None:
             event, avoidance, reason = _expired(mode, avoidance, why)

@@ -80,10 +80,11 @@ def mode_wheels(
     """The open-loop law of a mode (the paper's): Forward, Eq. (13)-family turn, or stop."""
     if mode in (Mode.TRACK_FORWARD, Mode.AVOID_APPROACH, Mode.AVOID_PASS):
         return forward_wheels(robot.phi_max_radps)
+    tracking = mode in (Mode.TRACK_TURN_L, Mode.TRACK_TURN_R)
     if mode in (Mode.TRACK_TURN_L, Mode.AVOID_TURN_L):
-        return turn_wheels(Turn.LEFT, side, params, robot, spacing_m)
+        return turn_wheels(Turn.LEFT, side, params, robot, spacing_m, tracking=tracking)
     if mode in (Mode.TRACK_TURN_R, Mode.AVOID_TURN_R):
-        return turn_wheels(Turn.RIGHT, side, params, robot, spacing_m)
+        return turn_wheels(Turn.RIGHT, side, params, robot, spacing_m, tracking=tracking)
     return STOPPED
 
 

@@ -144,10 +144,14 @@ def turn_wheels(
     params: StrategyParams,
     robot: RobotParams,
     spacing_m: float,
+    *,
+    tracking: bool = False,
 ) -> WheelSpeeds:
     """The selected turning law for one pusher (also used for Eq. (15) heading tracking,
     as the paper prescribes: 'this turning velocity is also the velocity ... in destination
-    tracking'). Always satisfies Eq. (5) (clamped as a last resort, e.g. R < D/2 + d/2)."""
+    tracking'; ``tracking`` selects the tracking radius of a common-centre turn, see
+    :func:`tracking_turn_radius_m`). Always satisfies Eq. (5) (clamped as a last resort,
+    e.g. R < D/2 + d/2)."""
     phi_max, d = robot.phi_max_radps, robot.axle_m
     model: TurnModel = params.turn_model
     if model == "paper_eq13":
@@ -155,7 +159,8 @@ def turn_wheels(
     elif model == "rigid_pivot":
         wheels = rigid_pivot_turn_wheels(turn, side, spacing_m, d, phi_max)
     else:
-        wheels = common_centre_turn_wheels(turn, side, params.turn_radius_m, spacing_m, d, phi_max)
+        radius = params.track_turn_radius_m if tracking else params.turn_radius_m
+        wheels = common_centre_turn_wheels(turn, side, radius, spacing_m, d, phi_max)
     return clamp_eq5(wheels, phi_max)
 
 
@@ -174,6 +179,25 @@ def turn_radius_about_virtual_m(
     if params.turn_model == "rigid_pivot":
         return spacing_m / 2.0 + d / 2.0
     return spacing_m + 1.5 * d - spacing_m / 2.0
+
+
+def tracking_turn_radius_m(params: StrategyParams, robot: RobotParams, spacing_m: float) -> float:
+    """The turning centre's lateral distance from the virtual robot in an Eq. (15) tracking
+    turn: ``track_turn_radius_m`` for a common-centre turn, else as an avoidance turn.
+
+    *Why wider than an avoidance turn:* in a common-centre turn of radius R the box's centre,
+    x_b = 0.55 m ahead of the pushers' axle line, moves atan(x_b/R) off the pushers' heading,
+    so the floor's drag on the box has a sideways part that only pusher–box friction holds. At
+    R = 3 m (10.4°) a heavy box, one whose centre of mass is off to one side, or one on a rough
+    floor slides outward along the pushers through a long turn and stays there: 0.15 m in the
+    70° start turn of paper_static_heavy seed 4, a mean deviation of 16 mm. At 3.5 m (8.9°)
+    it slides 1.3 mm's worth, at 4 m (7.8°) it holds (0.1 mm) but a U-turn to a destination
+    behind takes 11 s longer than at 3 m (5 s at 3.5 m). Avoidance turns keep
+    ``turn_radius_m``: they are short, and a wider one would widen every detour.
+    """
+    if params.turn_model == "common_centre":
+        return params.track_turn_radius_m
+    return turn_radius_about_virtual_m(params, robot, spacing_m)
 
 
 # ---------------------------------------------------------------------- Eq. (16)

@@ -10,6 +10,7 @@ import msgspec
 import pytest
 
 from bus_schemas.scenario import load
+from sim.world import World
 from tests.harness.closed_loop import MODERATE_NOISE, RunResult, run
 
 
@@ -22,10 +23,31 @@ def _ok(r: RunResult, mean_m: float, max_m: float) -> None:
 
 
 def test_paper_static_reaches_the_truck_far_below_the_papers_deviation() -> None:
-    r = run("paper_static")
+    """With the wider tracking turns (3.5 m) the start turn ends far enough right that the
+    obstacle at (1.6, 5) is outside Eq. (10)'s corridor: the box passes it on the right (the
+    side of Fig. 3) without an avoidance manoeuvre, its clearance above the η margin."""
+    box_x_at_obstacle: list[float] = []
+
+    def watch(world: World) -> None:
+        box = world.truth().box
+        if not box_x_at_obstacle and box.y_m >= 5.0:
+            box_x_at_obstacle.append(box.x_m)
+
+    r = run("paper_static", on_tick=watch)
     _ok(r, mean_m=0.003, max_m=0.01)  # paper: 0.0316 mean
     assert r.sim_time_s < 60.0
-    assert r.modes["avoid_turn_r"] > 0  # it did go round the obstacle (to the right, Fig. 3)
+    assert box_x_at_obstacle and box_x_at_obstacle[0] > 1.6  # right of the obstacle (Fig. 3)
+    assert r.min_box_clearance_m >= load("paper_static").strategy.eta_margin_m
+
+
+def test_paper_static_with_one_turn_radius_goes_round_the_obstacle() -> None:
+    """Tracking turns as tight as the avoidance turns (3 m, the prototype's): the formation
+    heads straighter for the truck, Eq. (10) fires and it goes round to the right (Fig. 3)."""
+    sc = load("paper_static")
+    one = msgspec.structs.replace(sc.strategy, track_turn_radius_m=sc.strategy.turn_radius_m)
+    r = run(sc, strategy=one)
+    _ok(r, mean_m=0.003, max_m=0.01)
+    assert r.modes["avoid_turn_r"] > 0 and r.modes["avoid_turn_l"] == 0
 
 
 def test_paper_dynamic_reaches_the_moving_truck_far_below_the_papers_deviation() -> None:

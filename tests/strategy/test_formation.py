@@ -338,6 +338,23 @@ def test_tracking_turn_waits_while_its_sweep_would_touch_a_point() -> None:
     assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(dest)).mode is Mode.TRACK_TURN_L
 
 
+def test_tracking_turn_sweep_is_checked_at_the_tracking_radius() -> None:
+    """A point left-front outside the corridor: a 3 m left turn clears it for 43.7°, the
+    3.5 m tracking turn the pushers actually drive only for 37.9°. The destination 40° left:
+    the check must use the radius driven (go straight for now); at 3 m the turn would start."""
+    p = Point(x_m=3.0, y_m=1.6)
+    assert math.degrees(turn_clear_angle((p,), Turn.LEFT, 3.0, FP, 0.25)) > 40.0
+    assert math.degrees(turn_clear_angle((p,), Turn.LEFT, 3.5, FP, 0.25)) < 40.0
+    a = math.radians(40.0)
+    dest = Point(x_m=10.0 * math.cos(a), y_m=10.0 * math.sin(a))
+    assert PARAMS.track_turn_radius_m == 3.5
+    assert step(state(Mode.TRACK_FORWARD), (0, 0, 0), view(dest, p)).mode is Mode.TRACK_FORWARD
+    left, right = pushers_at(0.0, 0.0)
+    tight = msgspec.structs.replace(PARAMS, track_turn_radius_m=3.0)
+    s = formation_step(state(Mode.TRACK_FORWARD), left, right, view(dest, p), tight, ROBOT, BOX)
+    assert s.mode is Mode.TRACK_TURN_L
+
+
 def test_moving_destination_is_led() -> None:
     """Ambiguity: track the truck where it will be (the watcher estimates its velocity). Truck
     10 m dead ahead moving +y at 0.1 m/s: 25 s at 0.4 m/s ⇒ aim 2.5 m to the left ⇒ TurnL, where

@@ -56,10 +56,18 @@ def test_mode_laws() -> None:
         assert mode_wheels(mode, "left", PARAMS, ROBOT, SPACING) == WheelSpeeds(8.0, 8.0)
     for mode in (Mode.STOP, Mode.DONE):
         assert mode_wheels(mode, "right", PARAMS, ROBOT, SPACING) == WheelSpeeds(0.0, 0.0)
-    for mode, turn in ((Mode.TRACK_TURN_L, Turn.LEFT), (Mode.AVOID_TURN_R, Turn.RIGHT)):
-        assert mode_wheels(mode, "left", PARAMS, ROBOT, SPACING) == common_centre_turn_wheels(
-            turn, "left", 3.0, SPACING, AXLE, PHI_MAX
-        )
+    # Avoidance turns at turn_radius_m (3 m), Eq. (15)'s tracking turns at the wider
+    # track_turn_radius_m (3.5 m): a long turn at 3 m slides a heavy box outward.
+    for mode, turn, radius in (
+        (Mode.TRACK_TURN_L, Turn.LEFT, 3.5),
+        (Mode.TRACK_TURN_R, Turn.RIGHT, 3.5),
+        (Mode.AVOID_TURN_L, Turn.LEFT, 3.0),
+        (Mode.AVOID_TURN_R, Turn.RIGHT, 3.0),
+    ):
+        for side in ("left", "right"):
+            assert mode_wheels(mode, side, PARAMS, ROBOT, SPACING) == common_centre_turn_wheels(
+                turn, side, radius, SPACING, AXLE, PHI_MAX
+            )
 
 
 def test_open_loop_gain_zero_is_the_paper_law() -> None:

@@ -39,6 +39,15 @@ def test_watch_limits_follow_from_the_speeds_and_the_turn_radius() -> None:
     assert WatchLimits.of(ROBOT, 3.0, SPACING, 0.05).stall_steps == 63  # ticks, not seconds
 
 
+def test_the_tracking_bound_is_half_a_tracking_turn() -> None:
+    """Tracking turns at R_t = 3.5 m: v_min = 0.2 · 3.5/4.25 m/s, half a turn π·3.5 m; the
+    stall bound (avoidance legs) stays at the avoidance radius."""
+    limits = WatchLimits.of(ROBOT, 3.0, SPACING, 0.1, 3.5)
+    v_min = 0.4 * 0.5 * 3.5 / (3.5 + 0.6 + 0.15)
+    assert limits.track_steps == math.ceil((math.pi * 3.5 + 0.5) / v_min / 0.1)
+    assert limits.stall_steps == WatchLimits.of(ROBOT, 3.0, SPACING, 0.1).stall_steps
+
+
 def _pinned_turn(replanned: bool) -> list[FormationState]:
     """An avoidance turn whose formation does not move (pinned): the same poses every step."""
     p = Point(x_m=9.0, y_m=3.0)  # a point the turn never reaches, abeam never

@@ -23,6 +23,7 @@ from agents.strategy.wheels import (
     forward_wheels,
     rigid_pivot_turn_wheels,
     satisfies_eq5,
+    tracking_turn_radius_m,
     turn_radius_about_virtual_m,
     turn_wheels,
 )
@@ -148,3 +149,29 @@ def test_eq16_virtual_robot_speed() -> None:
     c2 = common_centre_turn_wheels(Turn.RIGHT, "left", 3.0, SPACING, AXLE, PHI_MAX)
     c3 = common_centre_turn_wheels(Turn.RIGHT, "right", 3.0, SPACING, AXLE, PHI_MAX)
     assert eq16_virtual_speed(True, c2, c3, R_WHEEL) == pytest.approx(0.4 / 3.75 * 3.0)
+
+
+def test_tracking_turns_use_their_own_radius_for_a_common_centre_turn_only() -> None:
+    """A tracking turn at track_turn_radius_m: both pushers share one centre R_t to the side
+    (rigid), the outer wheel at φ̇_MAX; the pivot models have one geometry for every turn."""
+    params = msgspec.structs.replace(PARAMS, turn_radius_m=3.0, track_turn_radius_m=4.0)
+    assert tracking_turn_radius_m(params, ROBOT, SPACING) == 4.0
+    for turn in (Turn.LEFT, Turn.RIGHT):
+        q2 = turn_wheels(turn, "left", params, ROBOT, SPACING, tracking=True)
+        q3 = turn_wheels(turn, "right", params, ROBOT, SPACING, tracking=True)
+        centre = int(turn) * 4.0
+        assert _turn_centre_y(q2, SPACING / 2) == pytest.approx(centre)
+        assert _turn_centre_y(q3, -SPACING / 2) == pytest.approx(centre)
+        assert max(*q2, *q3) == pytest.approx(PHI_MAX)
+        assert turn_wheels(turn, "left", params, ROBOT, SPACING) == common_centre_turn_wheels(
+            turn, "left", 3.0, SPACING, AXLE, PHI_MAX
+        )
+    for model in ("rigid_pivot", "paper_eq13"):
+        pivot = msgspec.structs.replace(params, turn_model=model)
+        assert tracking_turn_radius_m(pivot, ROBOT, SPACING) == turn_radius_about_virtual_m(
+            pivot, ROBOT, SPACING
+        )
+        for side in ("left", "right"):
+            assert turn_wheels(Turn.LEFT, side, pivot, ROBOT, SPACING, tracking=True) == (
+                turn_wheels(Turn.LEFT, side, pivot, ROBOT, SPACING)
+            )
