@@ -28,6 +28,7 @@ from bus_schemas.scenario import Push, Scenario, load, loads
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from pushwatch.recording.topics import read_run_topics
+from sim.drivers import command_drives, command_timeout_ticks
 from sim.world import World
 
 
@@ -96,6 +97,8 @@ def resimulate(rec: Recorded) -> ResimReport:
     max_err = 0.0
     final_err = 0.0
     compared = 0
+    timeout_ticks = command_timeout_ticks(world.control_period_ns)
+    driving: dict[str, m.WheelCommand] = {}
     for tick in range(last + 1):
         recorded = rec.truths.get(tick)
         if recorded is not None:
@@ -108,12 +111,15 @@ def resimulate(rec: Recorded) -> ResimReport:
                 first_divergent = tick
         if tick == last:
             break
-        for robot in ROBOTS:  # as the simulator's lockstep apply: this tick's command or stop
+        for robot in ROBOTS:  # as the simulator applies them: the newest until it times out
             cmd = rec.commands.get((robot, tick))
-            if cmd is None:
+            if cmd is not None:
+                driving[robot] = cmd
+            held = driving.get(robot)
+            if held is None or not command_drives(held.header.tick, tick, timeout_ticks):
                 world.stop(robot)
             else:
-                world.set_wheels(robot, cmd.phi_l_radps, cmd.phi_r_radps)
+                world.set_wheels(robot, held.phi_l_radps, held.phi_r_radps)
         world.advance()
     return ResimReport(compared, first_divergent is None, first_divergent, max_err, final_err)
 

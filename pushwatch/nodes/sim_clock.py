@@ -2,14 +2,16 @@
 
 * **lockstep**: the tick advances when every agent that has not ended (killed by the fault
   plan) and is responsive has answered it, or a fault settled its command (withheld: the robot
-  stops for the tick). An agent whose liveliness token is out of sight is still waited for: it
-  may only have lost its link, and when it is back the tick is asked again. A wall-clock
-  deadline is the last resort against a hung (or long cut off) agent; when it trips the run is
-  no longer deterministic, and that agent is not waited for again until it answers on time.
-  Only the command *of the tick* drives a robot.
-* **realtime**: the tick advances when the wall clock (× the rate) says so; a robot's newest
-  command drives it until it is older than ``COMMAND_TIMEOUT_S``, as a real driver stops a
-  robot whose commands time out.
+  runs on its newest command, as below). An agent whose liveliness token is out of sight is
+  still waited for: it may only have lost its link, and when it is back the tick is asked
+  again. A wall-clock deadline is the last resort against a hung (or long cut off) agent; when
+  it trips the run is no longer deterministic, and that agent is not waited for again until it
+  answers on time.
+* **realtime**: the tick advances when the wall clock (× the rate) says so.
+
+In both a robot's newest command drives it until it is older than ``COMMAND_TIMEOUT_S``, as a
+real driver stops a robot whose commands time out (sim/drivers.py). In lockstep the newest
+command at a tick is the same in every run: every older one was settled before the tick.
 
 The commands and liveliness arrive through :class:`Commands` and :class:`Liveness`; both wake
 the one event the lockstep wait sleeps on.
@@ -26,9 +28,9 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
 from pushwatch.bus.ticks import TickInputs
+from sim.drivers import command_drives, command_timeout_ticks
 
 LOCKSTEP_DEADLINE_S = 10.0  # far beyond any loaded machine's tick; tripping it is a failure mode
-COMMAND_TIMEOUT_S = 0.5  # realtime: a robot whose last command is older than this is stopped
 REASK_S = 0.2  # lockstep: how often a tick is asked again of an agent back from a lost link
 UNSEEN_LIMIT_S = 60.0  # no agent in sight this long ends the run
 
@@ -137,8 +139,10 @@ class LockstepClock:
         *,
         reask: Callable[[], None] = lambda: None,
         unseen_limit_s: float = UNSEEN_LIMIT_S,
+        control_period_ns: int = 100_000_000,
     ) -> None:
         self.commands = commands
+        self.timeout_ticks = command_timeout_ticks(control_period_ns)
         self.liveness = liveness
         self.inputs = inputs
         self.keys = keys
@@ -239,8 +243,9 @@ class LockstepClock:
         ]
 
     def drives(self, cmd: m.WheelCommand, tick: int) -> bool:
-        """Only the command of the tick drives the robot."""
-        return cmd.header.tick == tick
+        """The newest command drives the robot until it is older than COMMAND_TIMEOUT_S: a
+        command of the tick that a fault withheld leaves the robot on the one before."""
+        return command_drives(cmd.header.tick, tick, self.timeout_ticks)
 
 
 class RealtimeClock:
@@ -252,7 +257,7 @@ class RealtimeClock:
         self.period_s = control_period_ns / 1e9
         self.rate = rate
         self.start_wall = time.monotonic()
-        self.timeout_ticks = max(1, round(COMMAND_TIMEOUT_S * 1e9 / control_period_ns))
+        self.timeout_ticks = command_timeout_ticks(control_period_ns)
 
     def start(self) -> None:
         self.start_wall = time.monotonic()
@@ -263,4 +268,4 @@ class RealtimeClock:
 
     def drives(self, cmd: m.WheelCommand, tick: int) -> bool:
         """The newest command drives the robot until it is older than COMMAND_TIMEOUT_S."""
-        return tick - cmd.header.tick <= self.timeout_ticks
+        return command_drives(cmd.header.tick, tick, self.timeout_ticks)

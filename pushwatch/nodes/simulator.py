@@ -88,7 +88,7 @@ class Simulator:
             self.clock = LockstepClock(
                 self.commands, self.liveness, self.inputs, self.keys, self.event, wake,
                 opts.lockstep_deadline_s, reask=self.publish.reask,
-                unseen_limit_s=opts.unseen_limit_s,
+                unseen_limit_s=opts.unseen_limit_s, control_period_ns=self.world.control_period_ns,
             )  # fmt: skip
         else:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
@@ -179,8 +179,8 @@ class Simulator:
     def apply_commands(self, tick: int) -> None:
         """Each robot's command that drives this tick (the clock says which), else stop.
 
-        An agent out of sight (its link may be down) is no different: its command drives while
-        the clock says it does (lockstep: the command of the tick; realtime: one not too old).
+        An agent out of sight (its link may be down) is no different: its newest command drives
+        until it is older than the drivers' timeout (sim/drivers.py), in either clock.
         """
         for robot in ROBOTS:
             cmd = self.commands.latest.get(robot)

@@ -4,7 +4,10 @@ plan and the hunt's seed, plus a few more seeds.
 
 The hunt ran on 3a677f5. There both collide (16 and 1 obstacle contacts); since the avoidance
 re-plans (41f25d4: plan_turn, the turn guard, the progress watchdog) neither does, so these
-keep that so. What the delay still does to the pair (their decisions part) is the last test,
+keep that so. The dropped commands' cause was the lockstep simulator stopping a robot at every
+lost command (one pusher still for a tick while the other pushes: the box yaws); a driver now
+holds the newest command until it times out (sim/drivers.py), and the deviation test fails
+without that. What the delay still does to the pair (their decisions part) is the last test,
 marked as the known failure it is.
 """
 
@@ -79,6 +82,9 @@ def test_dropped_wheel_commands_keep_the_box_off_the_obstacle(
                    record=False)  # fmt: skip
     _assert_safe(summary)
     assert summary.success is True, summary.reason
+    # A lost command leaves the robot on the one before (sim/drivers.py), so the loss no longer
+    # yaws the box: the lossless formation's millimetre (a stop per lost command: 4.6-7.9 mm).
+    assert summary.mean_deviation_m is not None and summary.mean_deviation_m < 0.002, summary
 
 
 @pytest.mark.xfail(
