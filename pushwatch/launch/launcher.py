@@ -249,6 +249,7 @@ class Monitor:
     recording_failed: str | None = None  # why, as the recorder said on events/recorder
     last_clock: bytes | None = None  # the newest clock tick heard, decoded only when asked
     supervisor: Supervisor | None = None  # notes when a restarted agent speaks again
+    lockstep: bool = False  # the simulator waits for every agent: its clock stops at a death
 
     def on_clock(self, _key: str, payload: bytes) -> None:
         self.last_clock = payload  # every tick: keep it cheap
@@ -525,7 +526,10 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stopped_by.append, sig)
     started = time.monotonic()
-    monitor = Monitor(keys, view, supervisor=Supervisor(launch.spec.restart))
+    monitor = Monitor(
+        keys, view, supervisor=Supervisor(launch.spec.restart),
+        lockstep=launch.spec.clock == "lockstep",
+    )  # fmt: skip
     monitor.wire(bus)
     executor = process_fault_executor(launch.spec, team, keys)
     if executor is not None:
@@ -606,11 +610,24 @@ async def _wait_for_end(
             if given_up is not None:
                 await asyncio.sleep(0.5)  # a summary may still be in flight
                 if not monitor.done.is_set():
-                    return given_up
+                    return _settled(given_up, child, monitor)
                 assert monitor.supervisor is not None
                 monitor.supervisor.forget_last()  # the run was over: that exit was its end
                 return "finished"
         await asyncio.sleep(0.05)
+
+
+def _settled(given_up: str, child: Member, monitor: Monitor) -> str:
+    """The run ends at this exit. In lockstep the simulator waited for the dead process, so
+    the clock stopped where it died; the tick the launcher had heard when it saw the exit may
+    lag that under load: the exit is booked again at the clock heard since."""
+    supervisor = monitor.supervisor
+    assert supervisor is not None and child.returncode is not None
+    if not monitor.lockstep:
+        return given_up
+    seen = supervisor.forget_last()
+    decision = supervisor.on_exit(child.name, child.returncode, seen, monitor.sim_time_s())
+    return decision.reason if isinstance(decision, GiveUp) else given_up
 
 
 async def _unplanned_exit(child: Member, monitor: Monitor, team: Members, bus: Bus) -> str | None:

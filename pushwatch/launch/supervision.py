@@ -45,10 +45,10 @@ class Supervisor:
         self.entries.append(_Entry(exit_, restarted=isinstance(decision, Restart)))
         return decision
 
-    def forget_last(self) -> None:
-        """The last exit was the run's end after all (its verdict was on its way): no news."""
-        if self.entries:
-            self.entries.pop()
+    def forget_last(self) -> float:
+        """The last exit was the run's end after all (its verdict was on its way): no news.
+        Returns when it was seen (monotonic), for booking it again."""
+        return self.entries.pop().exit.wall_s
 
     def awaiting(self, process: str) -> bool:
         """Whether ``process`` was restarted and has not spoken since."""

@@ -94,3 +94,15 @@ def test_the_supervisor_books_each_exit_its_restart_and_its_rejoining() -> None:
     )  # fmt: skip
     book.forget_last()  # the run was over after all
     assert [e.process for e in book.exits()] == ["pusher_l"]
+
+
+def test_an_exit_booked_again_keeps_when_it_was_seen_and_takes_the_later_sim_time() -> None:
+    # The launcher books the run's last exit again once the lockstep clock has settled.
+    book = Supervisor("never")
+    first = book.on_exit("pusher_l", -9, 20.0, 8.0)
+    seen = book.forget_last()
+    again = book.on_exit("pusher_l", -9, seen, 8.2)
+    assert isinstance(first, GiveUp) and isinstance(again, GiveUp)
+    assert "8.0" in first.reason and "8.2" in again.reason
+    [exit_] = book.exits()
+    assert exit_.sim_time_s == 8.2 and seen == 20.0
