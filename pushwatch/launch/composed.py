@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from bus_schemas.files import ConfigError
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, BusError, SharedSession
+from pushwatch.launch.restart_policy import restart_argv
 from pushwatch.nodes import commands
 
 KILLED = -9  # what a SIGKILLed process's exit status reads as (Popen.returncode)
@@ -125,7 +126,8 @@ class NodeTeam:
 
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
-            self.start(name, [*self.argv[name], "--first-tick", str(first_tick)])
+            running = {c.name for c in self.children}
+            self.start(name, restart_argv(self.argv[name], name, first_tick, running))
 
     def freeze(self, name: str) -> None:
         node = self.child(name)

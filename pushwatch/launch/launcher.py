@@ -46,7 +46,7 @@ from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_rou
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
 from pushwatch.launch.report import RunReport, UnplannedExit, encode_report
-from pushwatch.launch.restart_policy import GiveUp, describe
+from pushwatch.launch.restart_policy import GiveUp, describe, restart_argv
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
 from pushwatch.launch.supervision import Supervisor
 from pushwatch.nodes.recorder import EXIT_RECORDING_FAILED, FAILED_EVENT, RECORDER
@@ -159,7 +159,8 @@ class Team:
 
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
-            self.start(name, [*self.argv[name], "--first-tick", str(first_tick)])
+            running = {c.name for c in self.children}
+            self.start(name, restart_argv(self.argv[name], name, first_tick, running))
 
     def freeze(self, name: str) -> None:
         child = self.child(name)

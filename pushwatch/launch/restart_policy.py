@@ -15,12 +15,13 @@ which a restart would meet again; systemd's ``on-failure`` does not restart the 
 ``RestartPreventExitStatus=2`` keeps it from the second: so neither is restarted here either.
 
 Pure: no clock, no process, no bus. The launcher asks :func:`decide` with the exit it saw and
-the earlier ones, and does what comes back.
+the earlier ones, and does what comes back; :func:`restart_argv` is the command a restart runs.
 """
 
 from __future__ import annotations
 
 import signal
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Literal, get_args
 
@@ -127,6 +128,22 @@ def decide(
     return Restart(limits.delay_s)
 
 
+def restart_argv(
+    argv: list[str], name: str, first_tick: int, running: Collection[str]
+) -> list[str]:
+    """The command line that starts agent ``name`` again: its first one, the tick it joins at,
+    and the other agents that are down (not ``running``) as it starts.
+
+    A new process knows no history: a peer it never saw alive is not gone to it, only not yet
+    in sight, and it would wait for that peer's messages and never report the peer's return
+    (two pushers down at once: the first back waited for its partner's state, and the
+    simulator for its word that the second was back). The launcher knows who is down — in a
+    planned run, by the plan's steps done so far — so it says so, and the run repeats.
+    """
+    down = [r for r in ROBOTS if r != name and r not in running]
+    return [*argv, "--first-tick", str(first_tick), *(a for r in down for a in ("--gone", r))]
+
+
 __all__ = [
     "DEFAULT_POLICY",
     "LIMITS",
@@ -140,5 +157,6 @@ __all__ = [
     "decide",
     "describe",
     "how_it_ended",
+    "restart_argv",
     "signal_name",
 ]

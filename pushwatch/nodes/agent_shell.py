@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, TypeVar
 
@@ -31,6 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="K",
         help="join a run at tick K, or at the newest tick it sees if the run is further on "
         "(a restarted agent; default: the first tick it sees)",
+    )
+    parser.add_argument(
+        "--gone",
+        action="append",
+        default=[],
+        choices=ROBOTS,
+        metavar="PEER",
+        help="a peer that is down as this agent starts (a restart's: the launcher says who): "
+        "gone until its token comes, as if this agent had seen it go; repeatable",
     )
     parser.add_argument(
         "--unseen-limit-s",
@@ -98,6 +107,15 @@ class Membership:
                 self.rejoin = True
             change = PEER_LOST
         return change
+
+    def start_gone(self, names: Iterable[str]) -> None:
+        """Peers down as this agent starts (``--gone``): gone, as if it had seen them go, so that
+        it does not wait for them and reports their return; their first message then says a
+        new life (nothing of theirs was heard before)."""
+        for name in names:
+            if name not in self.alive:
+                self.gone.add(name)
+                self.unsettled.setdefault(name, None)
 
     def awaits_word_from(self, name: str) -> bool:
         """Whether ``name`` was lost and has not spoken since (a return not yet told apart)."""

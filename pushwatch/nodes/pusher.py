@@ -57,6 +57,7 @@ class Pusher:
     name: str
     first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
+    gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
 
     def __post_init__(self) -> None:
         self.partner = partner_of(self.name)
@@ -75,6 +76,7 @@ class Pusher:
         # What each of its own states announced holding (the next tick decides from it).
         self.announced: TickBuffer[core.HeldPerceptions] = TickBuffer(keep=4)
         self.members = Membership()
+        self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
         v = self.view
@@ -358,7 +360,7 @@ async def serve(
     with opener(args, loop) as bus:
         pusher = Pusher(
             bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s,
+            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
         await live(pusher, bus, args, name)
 

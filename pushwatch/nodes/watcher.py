@@ -49,6 +49,7 @@ class Watcher:
     view: AgentView
     first_tick: int | None = None  # --first-tick: a restarted watcher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
+    gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
 
     def __post_init__(self) -> None:
         self.out = Outbox(self.bus, WATCHER)
@@ -65,6 +66,7 @@ class Watcher:
         self.memory = core.initial_watcher_memory(v.strategy)
         self.next_tick = self.first_tick or 0
         self.members = Membership()
+        self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         # Per-tick constants, made once: the keys.
         self.command_key = self.keys.command(WATCHER)
@@ -200,7 +202,7 @@ async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOp
     with opener(args, loop) as bus:
         watcher = Watcher(
             bus, RunKeys(args.run_id), view, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s,
+            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
         await live(watcher, bus, args, WATCHER)
 

@@ -60,6 +60,22 @@ def test_a_peer_back_from_a_cut_link_is_not_a_restart() -> None:
     assert team.heard("pusher_r", 5) == "peer_restarted"
 
 
+def test_a_peer_down_as_an_agent_starts_is_gone_and_its_return_is_news() -> None:
+    """A restarted agent told that its partner is down too (--gone) does not wait for it,
+    reports its return (the simulator waits for that word) and takes it for a new life."""
+    agent = Membership()
+    agent.start_gone(["pusher_r"])
+    assert agent.gone == {"pusher_r"} and agent.awaits_word_from("pusher_r")
+    assert agent.on_alive(alive("watcher"), True) is None  # in sight: not news
+    assert agent.on_alive(alive("pusher_r"), True) == "peer_back"
+    assert agent.gone == set()
+    assert agent.heard("pusher_r", 0) == "peer_restarted"
+    assert agent.returns == {"pusher_r": 1}
+    # Without --gone the same token is only a peer coming into sight: no word of it.
+    fresh = Membership()
+    assert fresh.on_alive(alive("pusher_r"), True) is None
+
+
 def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> None:
     """In lockstep the simulator waits for it (the newest tick is its next): no jump. If it went
     on without it (a deadline tripped), the ticks missed are not coming: it joins the newest."""
@@ -202,7 +218,12 @@ def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
         team.restart("x", first_tick=120)
         second = team.child("x")
         assert second is not None and second.popen.pid != first.popen.pid
-        assert second.popen.args[-4:-2] == ["--first-tick", "120"]  # type: ignore[index]
+        args = list(second.popen.args)  # type: ignore[arg-type]
+        at = args.index("--first-tick")
+        assert args[at : at + 2] == ["--first-tick", "120"]
+        # No agent of the team runs here: each is said to be down as it starts.
+        gone = [args[i + 1] for i, a in enumerate(args) if a == "--gone"]
+        assert gone == ["watcher", "pusher_l", "pusher_r"]
         team.freeze("x")
     finally:
         team.stop(grace_s=0.0)  # resumes the frozen one so that SIGTERM reaches it

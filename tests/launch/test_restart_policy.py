@@ -13,6 +13,7 @@ from pushwatch.launch.restart_policy import (
     decide,
     describe,
     how_it_ended,
+    restart_argv,
     signal_name,
 )
 from pushwatch.launch.supervision import Supervisor
@@ -94,3 +95,19 @@ def test_the_supervisor_books_each_exit_its_restart_and_its_rejoining() -> None:
     )  # fmt: skip
     book.forget_last()  # the run was over after all
     assert [e.process for e in book.exits()] == ["pusher_l"]
+
+
+def test_a_restart_names_its_first_tick_and_the_other_agents_that_are_down() -> None:
+    argv = ["agent", "pusher_l", "paper_static"]
+    everyone = {"sim", "recorder", "watcher", "pusher_l", "pusher_r"}
+    assert restart_argv(argv, "pusher_l", 270, everyone - {"pusher_l"}) == [
+        *argv, "--first-tick", "270",
+    ]  # fmt: skip
+    # Its partner down too (two pushers down at once): said, so it does not wait for it.
+    assert restart_argv(argv, "pusher_l", 270, {"sim", "recorder", "watcher"}) == [
+        *argv, "--first-tick", "270", "--gone", "pusher_r",
+    ]  # fmt: skip
+    # Only agents are named, in a fixed order, never the one started.
+    assert restart_argv(argv, "watcher", 5, {"sim"}) == [
+        *argv, "--first-tick", "5", "--gone", "pusher_l", "--gone", "pusher_r",
+    ]  # fmt: skip
