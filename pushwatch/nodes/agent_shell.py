@@ -89,19 +89,25 @@ class Membership:
     heard_seq: dict[str, int] = field(default_factory=dict)  # the last seq heard, per peer
     # peers lost whose next message tells how they came back -> the last seq heard before
     unsettled: dict[str, int | None] = field(default_factory=dict)
+    # per peer, its last absence: from the tick this agent was at when it went to the tick it
+    # was at when it came back (None: not back yet), as told by :meth:`on_alive`'s ``tick``
+    absences: dict[str, tuple[int, int | None]] = field(default_factory=dict)
 
-    def on_alive(self, key: str, alive: bool) -> str | None:
-        """Record a token change; returns "peer_lost" / "peer_back" when one went or came back."""
+    def on_alive(self, key: str, alive: bool, tick: int = 0) -> str | None:
+        """Record a token change seen while this agent is at ``tick`` (the next it handles);
+        returns "peer_lost" / "peer_back" when one went or came back."""
         name = key.rsplit("/", 1)[-1]
         change = None
         if alive:
             if name in self.gone:
                 change = PEER_BACK
+                self.absences[name] = (self.absences.get(name, (-1, None))[0], tick)
             self.alive.add(name)
             self.gone.discard(name)
         elif name in self.alive:
             self.alive.discard(name)
             self.gone.add(name)
+            self.absences[name] = (tick, None)
             self.unsettled.setdefault(name, self.heard_seq.get(name))
             if name == SIMULATOR:
                 self.rejoin = True
@@ -116,6 +122,16 @@ class Membership:
             if name not in self.alive:
                 self.gone.add(name)
                 self.unsettled.setdefault(name, None)
+                self.absences[name] = (-1, None)
+
+    def was_gone_at(self, name: str, tick: int) -> bool:
+        """Whether ``name`` was gone while this agent was at ``tick`` (or is gone now). In
+        lockstep a planned kill and restart pin both ends: the simulator holds the tick of each
+        until every agent has said it saw the change, stamped with that very tick."""
+        if name in self.gone:
+            return True
+        since, until = self.absences.get(name, (0, -1))
+        return since <= tick and (until is None or tick < until)
 
     def awaits_word_from(self, name: str) -> bool:
         """Whether ``name`` was lost and has not spoken since (a return not yet told apart)."""
@@ -276,7 +292,7 @@ def track_peer(
     peer = key.rsplit("/", 1)[-1]
     if peer == sender:
         return None
-    change = members.on_alive(key, alive)
+    change = members.on_alive(key, alive, tick)
     if change is not None and peer in ROBOTS and not run_over:
         report_membership(out, keys, sender, change, peer, tick, control_hz)
     return change

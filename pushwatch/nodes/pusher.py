@@ -207,13 +207,17 @@ class Pusher:
         """Lockstep: the perception of tick-1 arrived or will not come, so what this pusher
         holds up to tick-1 — what its state of tick announces — no longer depends on timing.
         Nothing of this tick waits for it: the watcher publishes it before its command of
-        tick-1, which the simulator had before it released this tick."""
+        tick-1, which the simulator had before it released this tick.
+
+        A watcher gone at tick-1 sent nothing for it, also when it is back at this tick (a
+        restart: its new life begins here, and its first perception, of this tick, may be
+        delayed or lost: it cannot be what settles tick-1)."""
         if tick == 0 or not self._lockstep():
             return True
         return (
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
-            or WATCHER in self.gone
+            or self.members.was_gone_at(WATCHER, tick - 1)
             or self.perceptions.withheld(tick - 1)
         )
 

@@ -76,6 +76,23 @@ def test_a_peer_down_as_an_agent_starts_is_gone_and_its_return_is_news() -> None
     assert fresh.on_alive(alive("pusher_r"), True) is None
 
 
+def test_membership_knows_at_which_ticks_a_peer_was_gone() -> None:
+    """Killed while this agent was at tick 75, back while it was at 77: gone at 75 and 76 (it
+    sent nothing for them), not at 74 nor at 77."""
+    agent = Membership()
+    agent.on_alive(alive("watcher"), True, 0)
+    agent.on_alive(alive("watcher"), False, 75)
+    assert agent.was_gone_at("watcher", 80)  # gone now
+    agent.on_alive(alive("watcher"), True, 77)
+    assert [t for t in range(72, 80) if agent.was_gone_at("watcher", t)] == [75, 76]
+    assert not agent.was_gone_at("pusher_l", 75)  # never lost
+    # Down as the agent started (--gone): gone at every tick before its return.
+    late = Membership()
+    late.start_gone(["watcher"])
+    late.on_alive(alive("watcher"), True, 130)
+    assert late.was_gone_at("watcher", 129) and not late.was_gone_at("watcher", 130)
+
+
 def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> None:
     """In lockstep the simulator waits for it (the newest tick is its next): no jump. If it went
     on without it (a deadline tripped), the ticks missed are not coming: it joins the newest."""

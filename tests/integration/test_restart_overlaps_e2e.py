@@ -69,3 +69,46 @@ def test_both_pushers_down_at_once_the_first_back_waits_for_nobody_and_reports_t
     assert back == [("peer_back", 272, "pusher_r"), ("peer_restarted", 272, "pusher_r")]
     # Together again: the pair moves on.
     assert any(moving(c) for c in rec.commands("pusher_r") if c.header.tick > 275)
+
+
+# The watcher killed at 7.5 s and back at 7.7 s, its perception 2 ± 1 ticks late meanwhile
+# (the hunt's case 267 as shrunk).
+WATCHER_BACK_LATE = """
+[[rule]]
+name = "kill1"
+kill = { process = "watcher", at_s = 7.5, restart_after_s = 0.2 }
+
+[[rule]]
+name = "delay2"
+keys = ["agent/watcher/perception"]
+start_s = 0.0
+end_s = 30.0
+delay = { ticks = 2, jitter_ticks = 1 }
+"""
+
+
+def test_a_restarted_watcher_whose_perception_is_late_is_not_waited_for_in_wall_time(
+    run_id: str, tmp_path: Path
+) -> None:
+    """Back at tick 77, the watcher sent nothing for 76 (it was dead) and its first perception,
+    of 77, is held 1–3 ticks: the pushers count 76 as settled by the watcher's absence instead
+    of waiting for a perception that could only come once the clock moved on. Twice, the same
+    payloads (the hunt found the two recordings apart)."""
+    from tests.conftest import free_port
+
+    plan = plan_file(tmp_path, WATCHER_BACK_LATE)
+    runs = []
+    for i in range(2):
+        rid, folder = f"{run_id}{i}", tmp_path / f"r{i}"
+        folder.mkdir()
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        runs.append(delivered_run(plan, rid, endpoint, folder, placement="composed"))
+    first, second = (dict(r.payloads) for r in runs)
+    steps = [(e.kind, e.header.tick) for e in runs[0].events("faults/sim")]
+    assert steps == [("fault_kill", 75), ("fault_restart", 77)]
+    for robot in ("pusher_l", "pusher_r"):  # every tick of theirs answered, none held back
+        ticks = [c.header.tick for c in runs[0].commands(robot)]
+        assert ticks[:120] == list(range(120)), robot
+    assert first.keys() == second.keys()
+    for key in first:
+        assert first[key] == second[key], key
