@@ -144,6 +144,10 @@ class AgentState(Message, frozen=True, kw_only=True):
     # Defaults: the watcher's state, and recordings made before these fields.
     held_perception_tick: Annotated[int, Meta(ge=-1, le=2**53)] = -1
     held_perception_mask: Annotated[int, Meta(ge=0, le=2**32 - 1)] = 0
+    # False: the agent has read no pose of its own since it joined (every one lost so far);
+    # ``pose`` is then its start posture and ``pose_tick`` 0, placeholders nobody acts on. The
+    # state still leaves, because the partner waits for it (and its announcement).
+    has_pose: bool = True
 
 
 class RobotTruth(Struct, frozen=True, kw_only=True):

@@ -70,6 +70,9 @@ class Pusher:
         self.boxes: TickBuffer[m.BoxSensing] = inputs.buffer(k.box_sensing(self.name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         self.partner_states: TickBuffer[m.AgentState] = inputs.buffer(k.state(self.partner))
+        # The partner's states that carry no pose (it has read none yet): they settle the wait
+        # for their tick, and are otherwise as lost.
+        self.partner_blank: TickBuffer[m.AgentState] = TickBuffer(keep=4)
         self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
         # The same perceptions as the strategy takes them, converted once on arrival.
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
@@ -153,9 +156,13 @@ class Pusher:
         change = self._heard(self.partner, state.header.seq)
         if change == PEER_RESTARTED:
             self.partner_states.clear()  # the poses of its previous life are nobody's now
+            self.partner_blank.clear()
         elif change is not None:
             self.partner_states.take_back()  # the same life: its history stands
-        self.partner_states.put(state.header.tick, state)
+        if state.has_pose:
+            self.partner_states.put(state.header.tick, state)
+        else:
+            self.partner_blank.put(state.header.tick, state)
         self.step_ready()
 
     def _on_perception(self, perception: m.Perception) -> None:
@@ -196,9 +203,12 @@ class Pusher:
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
+        # A state without a pose settles its tick as well: the partner has read none yet.
         return (
             self.partner_states.has(tick - 1)
             or self.partner_states.latest_tick >= tick
+            or self.partner_blank.has(tick - 1)
+            or self.partner_blank.latest_tick >= tick
             or self.partner in self.gone
             or self.partner_states.withheld(tick - 1)
         )
@@ -260,12 +270,14 @@ class Pusher:
         if self.states_published >= tick:
             return
         # On a blind tick (a fault withheld this tick's pose) the newest pose known stands in:
-        # the partner waits for this state and must not wait for ever.
+        # the partner waits for this state and must not wait for ever — also when no pose has
+        # arrived since this pusher joined: then the state says so (``has_pose``), with the
+        # start posture as a placeholder.
         found = self.poses.latest_at_or_before(tick)
-        if found is None:
-            return
         self.states_published = tick
-        pose_tick, pose_msg = found
+        pose_tick, pose = (
+            (0, self.config.own_start()) if found is None else (found[0], found[1].pose)
+        )
         held = self.held_up_to(tick - 1)
         self.announced.put(tick, held)
         stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
@@ -275,7 +287,7 @@ class Pusher:
             m.AgentState(
                 header=self.out.header(key, tick, stamp),
                 robot=self.name,
-                pose=pose_msg.pose,
+                pose=pose,
                 pose_tick=pose_tick,
                 mode=str(self.memory.formation.mode),
                 # The perception its last decision used, not the newest that has arrived: that
@@ -283,6 +295,7 @@ class Pusher:
                 perception_tick=self.used_perception_tick,
                 held_perception_tick=held.newest_tick,
                 held_perception_mask=held.mask,
+                has_pose=found is not None,
             ),
         )
 

@@ -112,3 +112,48 @@ def test_a_restarted_watcher_whose_perception_is_late_is_not_waited_for_in_wall_
     assert first.keys() == second.keys()
     for key in first:
         assert first[key] == second[key], key
+
+
+# The robots' own poses lost with p = 0.325 for the first 15 s (the hunt's minimal case, seed
+# 1407553530): pusher_r reads no pose of its own before tick 4, pusher_l none before tick 2.
+POSES_LOST = """
+[[rule]]
+name = "drop2"
+keys = ["sim/*/pose"]
+start_s = 0.0
+end_s = 15.0
+drop = { probability = 0.325 }
+"""
+POSES_LOST_SEED = 1407553530
+
+
+def test_a_pusher_that_has_read_no_pose_yet_still_says_so_each_tick(
+    run_id: str, tmp_path: Path
+) -> None:
+    """Its partner waits for its state of each tick; with no pose ever read, none left, and
+    pusher_l at tick 2 waited the deadline for pusher_r's state of tick 1. Now the state leaves
+    without a pose (``has_pose`` false), which settles the wait: no deadline, and the composed
+    run and the run in separate processes record the same payloads."""
+    from bus_schemas import messages as m
+    from tests.conftest import free_port
+
+    plan = plan_file(tmp_path, POSES_LOST)
+    runs = []
+    for placement in ("composed", "processes"):
+        rid, folder = f"{run_id}{placement[0]}", tmp_path / placement
+        folder.mkdir()
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        runs.append(
+            delivered_run(plan, rid, endpoint, folder, placement=placement, seed=POSES_LOST_SEED)
+        )
+    rec = runs[0]
+    assert not [e for e in rec.events("events/sim") if e.kind == "lockstep_deadline"]
+    for robot, first_pose in (("pusher_r", 4), ("pusher_l", 2)):
+        states = rec.decoded(m.AgentState, f"agent/{robot}/state")
+        blank = [s.header.tick for s in states if not s.has_pose]
+        assert blank == list(range(first_pose)), robot
+        assert [s.header.tick for s in states[: first_pose + 1]] == list(range(first_pose + 1))
+    first, second = (dict(r.payloads) for r in runs)
+    assert first.keys() == second.keys()
+    for key in first:
+        assert first[key] == second[key], key
