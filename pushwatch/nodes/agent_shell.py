@@ -137,13 +137,19 @@ class Membership:
         """Whether ``name`` was lost and has not spoken since (a return not yet told apart)."""
         return name in self.unsettled
 
-    def heard(self, name: str, seq: int) -> str | None:
-        """A message from ``name`` numbered ``seq`` (on the one key this agent reads it by).
+    def heard(self, name: str, seq: int, tick: int | None = None) -> str | None:
+        """A message from ``name`` numbered ``seq``, of ``tick`` (on the one key this agent
+        reads it by).
 
         The first after a loss tells how the peer came back: "peer_restarted" when its numbers
         started again (lower than the last heard, or none heard before), "peer_reconnected"
-        when they go on (the same as the last: a message sent again after the cut).
+        when they go on (the same as the last: a message sent again after the cut). One of a
+        tick before the loss tells nothing of that: sent before it, and late (a delay held it),
+        it would pass a restarted peer off as reconnected.
         """
+        since = self.absences.get(name, (-1, None))[0]
+        if tick is not None and tick < since and name in self.unsettled:
+            return None
         before = self.unsettled.pop(name, _NOT_AWAITED)
         self.heard_seq[name] = seq
         if before == _NOT_AWAITED:

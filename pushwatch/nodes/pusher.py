@@ -142,9 +142,9 @@ class Pusher:
             self.partner_states.set_aside()
         self.step_ready()
 
-    def _heard(self, peer: str, seq: int) -> str | None:
+    def _heard(self, peer: str, seq: int, tick: int) -> str | None:
         """A message of ``peer``: after a loss, an event saying how it came back."""
-        change = self.members.heard(peer, seq)
+        change = self.members.heard(peer, seq, tick)
         if change is not None and not self.control.finished.is_set():
             report_membership(
                 self.out, self.keys, self.name, change, peer, self.next_tick,
@@ -153,7 +153,7 @@ class Pusher:
         return change
 
     def _on_partner_state(self, state: m.AgentState) -> None:
-        change = self._heard(self.partner, state.header.seq)
+        change = self._heard(self.partner, state.header.seq, state.header.tick)
         if change == PEER_RESTARTED:
             self.partner_states.clear()  # the poses of its previous life are nobody's now
             self.partner_blank.clear()
@@ -168,7 +168,7 @@ class Pusher:
     def _on_perception(self, perception: m.Perception) -> None:
         # A restarted watcher maps again; until it shares a perception, the last one stands in
         # (stale after perception_stale_ticks) either way: telling them apart is for the record.
-        self._heard(WATCHER, perception.header.seq)
+        self._heard(WATCHER, perception.header.seq, perception.header.tick)
         self.perceptions.put(perception.header.tick, perception)
         self.views.put(perception.header.tick, self._view(perception))
         self.step_ready()
@@ -209,7 +209,7 @@ class Pusher:
             or self.partner_states.latest_tick >= tick
             or self.partner_blank.has(tick - 1)
             or self.partner_blank.latest_tick >= tick
-            or self.partner in self.gone
+            or self.members.was_gone_at(self.partner, tick - 1)  # sent nothing for it
             or self.partner_states.withheld(tick - 1)
         )
 

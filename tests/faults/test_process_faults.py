@@ -93,6 +93,20 @@ def test_membership_knows_at_which_ticks_a_peer_was_gone() -> None:
     assert late.was_gone_at("watcher", 129) and not late.was_gone_at("watcher", 130)
 
 
+def test_a_late_message_from_before_a_loss_does_not_say_how_the_peer_came_back() -> None:
+    """Delayed, the states of a killed pusher's old life arrive after its loss: their numbers
+    go on, but they were sent before it — its new life's first message tells."""
+    agent = Membership()
+    agent.on_alive(alive("pusher_l"), True, 0)
+    agent.heard("pusher_l", 97, 97)
+    agent.on_alive(alive("pusher_l"), False, 100)
+    assert agent.heard("pusher_l", 98, 98) is None  # of tick 98, held 2 ticks
+    assert agent.heard("pusher_l", 99, 99) is None
+    assert agent.on_alive(alive("pusher_l"), True, 120) == "peer_back"
+    assert agent.heard("pusher_l", 0, 120) == "peer_restarted"
+    assert agent.returns == {"pusher_l": 1} and agent.reconnects == {}
+
+
 def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> None:
     """In lockstep the simulator waits for it (the newest tick is its next): no jump. If it went
     on without it (a deadline tripped), the ticks missed are not coming: it joins the newest."""

@@ -157,3 +157,35 @@ def test_a_pusher_that_has_read_no_pose_yet_still_says_so_each_tick(
     assert first.keys() == second.keys()
     for key in first:
         assert first[key] == second[key], key
+
+
+# pusher_l killed at 10 s and back at 12 s, every pusher's state 2 ticks late.
+PUSHER_BACK_STATES_LATE = """
+[[rule]]
+name = "kill1"
+kill = { process = "pusher_l", at_s = 10.0, restart_after_s = 2.0 }
+
+[[rule]]
+name = "delay2"
+keys = ["agent/*/state"]
+delay = { ticks = 2 }
+"""
+
+
+def test_a_restarted_pusher_whose_states_are_late_is_taken_for_a_new_life_in_time(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """The same as the watcher's, for the partner's state: pusher_l sent nothing for tick 119
+    (dead), and its state of 120 is held 2 ticks, so pusher_r counts 119 as settled by the
+    absence. Its old life's late states (of 98, 99) do not pass it off as reconnected: its
+    new life's first state says it restarted, and the pair forms again."""
+    plan = plan_file(tmp_path, PUSHER_BACK_STATES_LATE)
+    rec = delivered_run(plan, run_id, endpoint, tmp_path, placement="composed")
+    said = [
+        (e.kind, e.header.tick)
+        for e in rec.events("events/pusher_r")
+        if e.kind.startswith("peer_") and e.detail.startswith("pusher_l")
+    ]
+    assert said == [("peer_lost", 100), ("peer_back", 120), ("peer_restarted", 123)]
+    ticks = [c.header.tick for c in rec.commands("pusher_r")]
+    assert ticks[:140] == list(range(140))  # none held back
