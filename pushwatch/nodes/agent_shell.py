@@ -308,7 +308,9 @@ def report_membership(
     out: Outbox, keys: RunKeys, sender: str, change: str, peer: str, tick: int, control_hz: int
 ) -> None:
     """An event when a peer is lost or comes back, stamped with the tick this agent is at:
-    the recording then shows when each agent noticed (``pushwatch info``, the fault tests)."""
+    the recording then shows when each agent noticed (``pushwatch info``, the fault tests).
+    How it came back (restarted, reconnected) is stamped with the tick of the message that
+    told: when that one arrives is timing."""
     key = keys.events(sender)
     what = _WHAT[change]
     out.event(key, tick, tick * (1_000_000_000 // control_hz), change, f"{peer} {what}")

@@ -143,13 +143,14 @@ class Pusher:
         self.step_ready()
 
     def _heard(self, peer: str, seq: int, tick: int) -> str | None:
-        """A message of ``peer``: after a loss, an event saying how it came back."""
+        """A message of ``peer``: after a loss, an event saying how it came back, stamped with
+        the message's tick (when it arrives, this pusher may be at that tick or the next: a
+        peer gone at the tick before is not waited for)."""
         change = self.members.heard(peer, seq, tick)
         if change is not None and not self.control.finished.is_set():
             report_membership(
-                self.out, self.keys, self.name, change, peer, self.next_tick,
-                self.view.sim.control_hz,
-            )  # fmt: skip
+                self.out, self.keys, self.name, change, peer, tick, self.view.sim.control_hz
+            )
         return change
 
     def _on_partner_state(self, state: m.AgentState) -> None:

@@ -186,6 +186,6 @@ def test_a_restarted_pusher_whose_states_are_late_is_taken_for_a_new_life_in_tim
         for e in rec.events("events/pusher_r")
         if e.kind.startswith("peer_") and e.detail.startswith("pusher_l")
     ]
-    assert said == [("peer_lost", 100), ("peer_back", 120), ("peer_restarted", 123)]
+    assert said == [("peer_lost", 100), ("peer_back", 120), ("peer_restarted", 120)]
     ticks = [c.header.tick for c in rec.commands("pusher_r")]
     assert ticks[:140] == list(range(140))  # none held back
