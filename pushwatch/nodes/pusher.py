@@ -271,14 +271,13 @@ class Pusher:
         if self.states_published >= tick:
             return
         # On a blind tick (a fault withheld this tick's pose) the newest pose known stands in:
-        # the partner waits for this state and must not wait for ever — also when no pose has
-        # arrived since this pusher joined: then the state says so (``has_pose``), with the
-        # start posture as a placeholder.
+        # the partner waits for this state and must not wait for ever.
         found = self.poses.latest_at_or_before(tick)
+        if found is None:
+            self._publish_blank_state(tick)
+            return
         self.states_published = tick
-        pose_tick, pose = (
-            (0, self.config.own_start()) if found is None else (found[0], found[1].pose)
-        )
+        pose_tick, pose_msg = found
         held = self.held_up_to(tick - 1)
         self.announced.put(tick, held)
         stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
@@ -288,7 +287,7 @@ class Pusher:
             m.AgentState(
                 header=self.out.header(key, tick, stamp),
                 robot=self.name,
-                pose=pose,
+                pose=pose_msg.pose,
                 pose_tick=pose_tick,
                 mode=str(self.memory.formation.mode),
                 # The perception its last decision used, not the newest that has arrived: that
@@ -296,9 +295,30 @@ class Pusher:
                 perception_tick=self.used_perception_tick,
                 held_perception_tick=held.newest_tick,
                 held_perception_mask=held.mask,
-                has_pose=found is not None,
             ),
         )
+
+    def _publish_blank_state(self, tick: int) -> None:
+        """No pose of its own has arrived since this pusher joined (all lost): the state still
+        leaves, for the partner waits for it, and says so (``has_pose``), the start posture as
+        a placeholder; the partner takes it as a lost state."""
+        self.states_published = tick
+        held = self.held_up_to(tick - 1)
+        self.announced.put(tick, held)
+        key = self.state_key
+        stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
+        state = m.AgentState(
+            header=self.out.header(key, tick, stamp),
+            robot=self.name,
+            pose=self.config.own_start(),
+            pose_tick=0,
+            mode=str(self.memory.formation.mode),
+            perception_tick=self.used_perception_tick,
+            held_perception_tick=held.newest_tick,
+            held_perception_mask=held.mask,
+            has_pose=False,
+        )
+        self.out.put(key, state)
 
     def held_up_to(self, tick: int) -> core.HeldPerceptions:
         """The perception ticks held up to ``tick``, since this pusher joined: the ones before
