@@ -222,8 +222,10 @@ class Pusher:
 
         A watcher gone at tick-1 sent nothing for it, also when it is back at this tick (a
         restart: its new life begins here, and its first perception, of this tick, may be
-        delayed or lost: it cannot be what settles tick-1)."""
-        if tick == 0 or not self._lockstep():
+        delayed or lost: it cannot be what settles tick-1). Nor is anything of the ticks before
+        this pusher joined (a restart): it was not there to hear it, and announces none of it."""
+        joined = self.members.joined_tick
+        if tick == 0 or not self._lockstep() or (joined is not None and tick <= joined):
             return True
         return (
             self.perceptions.has(tick - 1)

@@ -189,3 +189,29 @@ def test_a_restarted_pusher_whose_states_are_late_is_taken_for_a_new_life_in_tim
     assert said == [("peer_lost", 100), ("peer_back", 120), ("peer_restarted", 120)]
     ticks = [c.header.tick for c in rec.commands("pusher_r")]
     assert ticks[:140] == list(range(140))  # none held back
+
+
+# pusher_l killed at 16.4 s and back at 17.9 s, the watcher's perception 1 tick late (found
+# by a hunt of restarts with late inputs, seed 13, case 4).
+PUSHER_BACK_PERCEPTION_LATE = """
+[[rule]]
+name = "kill1"
+kill = { process = "pusher_l", at_s = 16.4, restart_after_s = 1.5 }
+
+[[rule]]
+name = "delay2"
+keys = ["agent/watcher/perception"]
+delay = { ticks = 1 }
+"""
+
+
+def test_a_restarted_pusher_does_not_wait_for_a_perception_sent_before_it_was_started(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """Its first tick (179) needs the perception of 178 settled; that one left before the new
+    process existed, and the one of 179 is held a tick: a pusher announces nothing from
+    before it joined, so nothing from then is waited for."""
+    plan = plan_file(tmp_path, PUSHER_BACK_PERCEPTION_LATE)
+    rec = delivered_run(plan, run_id, endpoint, tmp_path, placement="composed", seed=785433249)
+    second_life = [c.header.tick for c in rec.commands("pusher_l") if c.header.tick >= 179]
+    assert second_life[:20] == list(range(179, 199))
