@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, TypeVar
 
@@ -31,6 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="K",
         help="join a run at tick K, or at the newest tick it sees if the run is further on "
         "(a restarted agent; default: the first tick it sees)",
+    )
+    parser.add_argument(
+        "--gone",
+        action="append",
+        default=[],
+        choices=ROBOTS,
+        metavar="PEER",
+        help="a peer that is down as this agent starts (a restart's: the launcher says who): "
+        "gone until its token comes, as if this agent had seen it go; repeatable",
     )
     parser.add_argument(
         "--unseen-limit-s",
@@ -80,36 +89,67 @@ class Membership:
     heard_seq: dict[str, int] = field(default_factory=dict)  # the last seq heard, per peer
     # peers lost whose next message tells how they came back -> the last seq heard before
     unsettled: dict[str, int | None] = field(default_factory=dict)
+    # per peer, its last absence: from the tick this agent was at when it went to the tick it
+    # was at when it came back (None: not back yet), as told by :meth:`on_alive`'s ``tick``
+    absences: dict[str, tuple[int, int | None]] = field(default_factory=dict)
 
-    def on_alive(self, key: str, alive: bool) -> str | None:
-        """Record a token change; returns "peer_lost" / "peer_back" when one went or came back."""
+    def on_alive(self, key: str, alive: bool, tick: int = 0) -> str | None:
+        """Record a token change seen while this agent is at ``tick`` (the next it handles);
+        returns "peer_lost" / "peer_back" when one went or came back."""
         name = key.rsplit("/", 1)[-1]
         change = None
         if alive:
             if name in self.gone:
                 change = PEER_BACK
+                self.absences[name] = (self.absences.get(name, (-1, None))[0], tick)
             self.alive.add(name)
             self.gone.discard(name)
         elif name in self.alive:
             self.alive.discard(name)
             self.gone.add(name)
+            self.absences[name] = (tick, None)
             self.unsettled.setdefault(name, self.heard_seq.get(name))
             if name == SIMULATOR:
                 self.rejoin = True
             change = PEER_LOST
         return change
 
+    def start_gone(self, names: Iterable[str]) -> None:
+        """Peers down as this agent starts (``--gone``): gone, as if it had seen them go, so that
+        it does not wait for them and reports their return; their first message then says a
+        new life (nothing of theirs was heard before)."""
+        for name in names:
+            if name not in self.alive:
+                self.gone.add(name)
+                self.unsettled.setdefault(name, None)
+                self.absences[name] = (-1, None)
+
+    def was_gone_at(self, name: str, tick: int) -> bool:
+        """Whether ``name`` was gone while this agent was at ``tick`` (or is gone now). In
+        lockstep a planned kill and restart pin both ends: the simulator holds the tick of each
+        until every agent has said it saw the change, stamped with that very tick."""
+        if name in self.gone:
+            return True
+        since, until = self.absences.get(name, (0, -1))
+        return since <= tick and (until is None or tick < until)
+
     def awaits_word_from(self, name: str) -> bool:
         """Whether ``name`` was lost and has not spoken since (a return not yet told apart)."""
         return name in self.unsettled
 
-    def heard(self, name: str, seq: int) -> str | None:
-        """A message from ``name`` numbered ``seq`` (on the one key this agent reads it by).
+    def heard(self, name: str, seq: int, tick: int | None = None) -> str | None:
+        """A message from ``name`` numbered ``seq``, of ``tick`` (on the one key this agent
+        reads it by).
 
         The first after a loss tells how the peer came back: "peer_restarted" when its numbers
         started again (lower than the last heard, or none heard before), "peer_reconnected"
-        when they go on (the same as the last: a message sent again after the cut).
+        when they go on (the same as the last: a message sent again after the cut). One of a
+        tick before the loss tells nothing of that: sent before it, and late (a delay held it),
+        it would pass a restarted peer off as reconnected.
         """
+        since = self.absences.get(name, (-1, None))[0]
+        if tick is not None and tick < since and name in self.unsettled:
+            return None
         before = self.unsettled.pop(name, _NOT_AWAITED)
         self.heard_seq[name] = seq
         if before == _NOT_AWAITED:
@@ -258,7 +298,7 @@ def track_peer(
     peer = key.rsplit("/", 1)[-1]
     if peer == sender:
         return None
-    change = members.on_alive(key, alive)
+    change = members.on_alive(key, alive, tick)
     if change is not None and peer in ROBOTS and not run_over:
         report_membership(out, keys, sender, change, peer, tick, control_hz)
     return change
@@ -268,7 +308,9 @@ def report_membership(
     out: Outbox, keys: RunKeys, sender: str, change: str, peer: str, tick: int, control_hz: int
 ) -> None:
     """An event when a peer is lost or comes back, stamped with the tick this agent is at:
-    the recording then shows when each agent noticed (``pushwatch info``, the fault tests)."""
+    the recording then shows when each agent noticed (``pushwatch info``, the fault tests).
+    How it came back (restarted, reconnected) is stamped with the tick of the message that
+    told: when that one arrives is timing."""
     key = keys.events(sender)
     what = _WHAT[change]
     out.event(key, tick, tick * (1_000_000_000 // control_hz), change, f"{peer} {what}")

@@ -57,6 +57,7 @@ class Pusher:
     name: str
     first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
+    gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
 
     def __post_init__(self) -> None:
         self.partner = partner_of(self.name)
@@ -69,6 +70,9 @@ class Pusher:
         self.boxes: TickBuffer[m.BoxSensing] = inputs.buffer(k.box_sensing(self.name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         self.partner_states: TickBuffer[m.AgentState] = inputs.buffer(k.state(self.partner))
+        # The partner's states that carry no pose (it has read none yet): they settle the wait
+        # for their tick, and are otherwise as lost.
+        self.partner_blank: TickBuffer[m.AgentState] = TickBuffer(keep=4)
         self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
         # The same perceptions as the strategy takes them, converted once on arrival.
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
@@ -77,6 +81,7 @@ class Pusher:
         # The pose each of its own states carried (the partner decides from the same one).
         self.state_poses: TickBuffer[core.Pose] = TickBuffer(keep=4)
         self.members = Membership()
+        self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
         v = self.view
@@ -139,29 +144,34 @@ class Pusher:
             self.partner_states.set_aside()
         self.step_ready()
 
-    def _heard(self, peer: str, seq: int) -> str | None:
-        """A message of ``peer``: after a loss, an event saying how it came back."""
-        change = self.members.heard(peer, seq)
+    def _heard(self, peer: str, seq: int, tick: int) -> str | None:
+        """A message of ``peer``: after a loss, an event saying how it came back, stamped with
+        the message's tick (when it arrives, this pusher may be at that tick or the next: a
+        peer gone at the tick before is not waited for)."""
+        change = self.members.heard(peer, seq, tick)
         if change is not None and not self.control.finished.is_set():
             report_membership(
-                self.out, self.keys, self.name, change, peer, self.next_tick,
-                self.view.sim.control_hz,
-            )  # fmt: skip
+                self.out, self.keys, self.name, change, peer, tick, self.view.sim.control_hz
+            )
         return change
 
     def _on_partner_state(self, state: m.AgentState) -> None:
-        change = self._heard(self.partner, state.header.seq)
+        change = self._heard(self.partner, state.header.seq, state.header.tick)
         if change == PEER_RESTARTED:
             self.partner_states.clear()  # the poses of its previous life are nobody's now
+            self.partner_blank.clear()
         elif change is not None:
             self.partner_states.take_back()  # the same life: its history stands
-        self.partner_states.put(state.header.tick, state)
+        if state.has_pose:
+            self.partner_states.put(state.header.tick, state)
+        else:
+            self.partner_blank.put(state.header.tick, state)
         self.step_ready()
 
     def _on_perception(self, perception: m.Perception) -> None:
         # A restarted watcher maps again; until it shares a perception, the last one stands in
         # (stale after perception_stale_ticks) either way: telling them apart is for the record.
-        self._heard(WATCHER, perception.header.seq)
+        self._heard(WATCHER, perception.header.seq, perception.header.tick)
         self.perceptions.put(perception.header.tick, perception)
         self.views.put(perception.header.tick, self._view(perception))
         self.step_ready()
@@ -196,10 +206,13 @@ class Pusher:
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
+        # A state without a pose settles its tick as well: the partner has read none yet.
         return (
             self.partner_states.has(tick - 1)
             or self.partner_states.latest_tick >= tick
-            or self.partner in self.gone
+            or self.partner_blank.has(tick - 1)
+            or self.partner_blank.latest_tick >= tick
+            or self.members.was_gone_at(self.partner, tick - 1)  # sent nothing for it
             or self.partner_states.withheld(tick - 1)
         )
 
@@ -207,13 +220,19 @@ class Pusher:
         """Lockstep: the perception of tick-1 arrived or will not come, so what this pusher
         holds up to tick-1 — what its state of tick announces — no longer depends on timing.
         Nothing of this tick waits for it: the watcher publishes it before its command of
-        tick-1, which the simulator had before it released this tick."""
-        if tick == 0 or not self._lockstep():
+        tick-1, which the simulator had before it released this tick.
+
+        A watcher gone at tick-1 sent nothing for it, also when it is back at this tick (a
+        restart: its new life begins here, and its first perception, of this tick, may be
+        delayed or lost: it cannot be what settles tick-1). Nor is anything of the ticks before
+        this pusher joined (a restart): it was not there to hear it, and announces none of it."""
+        joined = self.members.joined_tick
+        if tick == 0 or not self._lockstep() or (joined is not None and tick <= joined):
             return True
         return (
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
-            or WATCHER in self.gone
+            or self.members.was_gone_at(WATCHER, tick - 1)
             or self.perceptions.withheld(tick - 1)
         )
 
@@ -266,6 +285,7 @@ class Pusher:
         # wait for ever. pose_tick stays the newest measured pose's tick.
         found = self.poses.latest_at_or_before(tick)
         if found is None:
+            self._publish_blank_state(tick)
             return
         self.states_published = tick
         pose_tick, pose_msg = found
@@ -292,6 +312,28 @@ class Pusher:
                 held_perception_mask=held.mask,
             ),
         )
+
+    def _publish_blank_state(self, tick: int) -> None:
+        """No pose of its own has arrived since this pusher joined (all lost): the state still
+        leaves, for the partner waits for it, and says so (``has_pose``), the start posture as
+        a placeholder; the partner takes it as a lost state."""
+        self.states_published = tick
+        held = self.held_up_to(tick - 1)
+        self.announced.put(tick, held)
+        key = self.state_key
+        stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
+        state = m.AgentState(
+            header=self.out.header(key, tick, stamp),
+            robot=self.name,
+            pose=self.config.own_start(),
+            pose_tick=0,
+            mode=str(self.memory.formation.mode),
+            perception_tick=self.used_perception_tick,
+            held_perception_tick=held.newest_tick,
+            held_perception_mask=held.mask,
+            has_pose=False,
+        )
+        self.out.put(key, state)
 
     def held_up_to(self, tick: int) -> core.HeldPerceptions:
         """The perception ticks held up to ``tick``, since this pusher joined: the ones before
@@ -374,7 +416,7 @@ async def serve(
     with opener(args, loop) as bus:
         pusher = Pusher(
             bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s,
+            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
         await live(pusher, bus, args, name)
 

@@ -60,6 +60,53 @@ def test_a_peer_back_from_a_cut_link_is_not_a_restart() -> None:
     assert team.heard("pusher_r", 5) == "peer_restarted"
 
 
+def test_a_peer_down_as_an_agent_starts_is_gone_and_its_return_is_news() -> None:
+    """A restarted agent told that its partner is down too (--gone) does not wait for it,
+    reports its return (the simulator waits for that word) and takes it for a new life."""
+    agent = Membership()
+    agent.start_gone(["pusher_r"])
+    assert agent.gone == {"pusher_r"} and agent.awaits_word_from("pusher_r")
+    assert agent.on_alive(alive("watcher"), True) is None  # in sight: not news
+    assert agent.on_alive(alive("pusher_r"), True) == "peer_back"
+    assert agent.gone == set()
+    assert agent.heard("pusher_r", 0) == "peer_restarted"
+    assert agent.returns == {"pusher_r": 1}
+    # Without --gone the same token is only a peer coming into sight: no word of it.
+    fresh = Membership()
+    assert fresh.on_alive(alive("pusher_r"), True) is None
+
+
+def test_membership_knows_at_which_ticks_a_peer_was_gone() -> None:
+    """Killed while this agent was at tick 75, back while it was at 77: gone at 75 and 76 (it
+    sent nothing for them), not at 74 nor at 77."""
+    agent = Membership()
+    agent.on_alive(alive("watcher"), True, 0)
+    agent.on_alive(alive("watcher"), False, 75)
+    assert agent.was_gone_at("watcher", 80)  # gone now
+    agent.on_alive(alive("watcher"), True, 77)
+    assert [t for t in range(72, 80) if agent.was_gone_at("watcher", t)] == [75, 76]
+    assert not agent.was_gone_at("pusher_l", 75)  # never lost
+    # Down as the agent started (--gone): gone at every tick before its return.
+    late = Membership()
+    late.start_gone(["watcher"])
+    late.on_alive(alive("watcher"), True, 130)
+    assert late.was_gone_at("watcher", 129) and not late.was_gone_at("watcher", 130)
+
+
+def test_a_late_message_from_before_a_loss_does_not_say_how_the_peer_came_back() -> None:
+    """Delayed, the states of a killed pusher's old life arrive after its loss: their numbers
+    go on, but they were sent before it — its new life's first message tells."""
+    agent = Membership()
+    agent.on_alive(alive("pusher_l"), True, 0)
+    agent.heard("pusher_l", 97, 97)
+    agent.on_alive(alive("pusher_l"), False, 100)
+    assert agent.heard("pusher_l", 98, 98) is None  # of tick 98, held 2 ticks
+    assert agent.heard("pusher_l", 99, 99) is None
+    assert agent.on_alive(alive("pusher_l"), True, 120) == "peer_back"
+    assert agent.heard("pusher_l", 0, 120) == "peer_restarted"
+    assert agent.returns == {"pusher_l": 1} and agent.reconnects == {}
+
+
 def test_an_agent_that_lost_the_simulator_joins_the_newest_tick_once_back() -> None:
     """In lockstep the simulator waits for it (the newest tick is its next): no jump. If it went
     on without it (a deadline tripped), the ticks missed are not coming: it joins the newest."""
@@ -202,7 +249,12 @@ def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
         team.restart("x", first_tick=120)
         second = team.child("x")
         assert second is not None and second.popen.pid != first.popen.pid
-        assert second.popen.args[-4:-2] == ["--first-tick", "120"]  # type: ignore[index]
+        args = list(second.popen.args)  # type: ignore[arg-type]
+        at = args.index("--first-tick")
+        assert args[at : at + 2] == ["--first-tick", "120"]
+        # No agent of the team runs here: each is said to be down as it starts.
+        gone = [args[i + 1] for i, a in enumerate(args) if a == "--gone"]
+        assert gone == ["watcher", "pusher_l", "pusher_r"]
         team.freeze("x")
     finally:
         team.stop(grace_s=0.0)  # resumes the frozen one so that SIGTERM reaches it

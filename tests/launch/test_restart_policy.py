@@ -13,6 +13,7 @@ from pushwatch.launch.restart_policy import (
     decide,
     describe,
     how_it_ended,
+    restart_argv,
     signal_name,
 )
 from pushwatch.launch.supervision import Supervisor
@@ -106,3 +107,19 @@ def test_an_exit_booked_again_keeps_when_it_was_seen_and_takes_the_later_sim_tim
     assert "8.0" in first.reason and "8.2" in again.reason
     [exit_] = book.exits()
     assert exit_.sim_time_s == 8.2 and seen == 20.0
+
+
+def test_a_restart_names_its_first_tick_and_the_other_agents_that_are_down() -> None:
+    argv = ["agent", "pusher_l", "paper_static"]
+    everyone = {"sim", "recorder", "watcher", "pusher_l", "pusher_r"}
+    assert restart_argv(argv, "pusher_l", 270, everyone - {"pusher_l"}) == [
+        *argv, "--first-tick", "270",
+    ]  # fmt: skip
+    # Its partner down too (two pushers down at once): said, so it does not wait for it.
+    assert restart_argv(argv, "pusher_l", 270, {"sim", "recorder", "watcher"}) == [
+        *argv, "--first-tick", "270", "--gone", "pusher_r",
+    ]  # fmt: skip
+    # Only agents are named, in a fixed order, never the one started.
+    assert restart_argv(argv, "watcher", 5, {"sim"}) == [
+        *argv, "--first-tick", "5", "--gone", "pusher_l", "--gone", "pusher_r",
+    ]  # fmt: skip
