@@ -343,6 +343,9 @@ class AgentView(msgspec.Struct, frozen=True, kw_only=True):
     robot: RobotParams = RobotParams()
     robots: RobotsSpec
     sensors: SensorSpec = SensorSpec()
+    # The sensors' noise figures, as on a data sheet: the planner sizes its allowance for the
+    # map's noisy edges from them (agents/strategy/mapping.map_allowance_m).
+    noise: NoiseSpec = NoiseSpec()
     strategy: StrategyParams = StrategyParams()
     sim: SimSpec = SimSpec()
 

@@ -35,7 +35,12 @@ from agents.strategy.formation import (
     initial_formation_state,
 )
 from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
-from agents.strategy.mapping import DestinationEstimate, ObstacleMap, PerceptionView
+from agents.strategy.mapping import (
+    DestinationEstimate,
+    ObstacleMap,
+    PerceptionView,
+    map_allowance_m,
+)
 from agents.strategy.modes import Event, Mode, WatcherMode
 from agents.strategy.pusher import (
     box_lost,
@@ -108,6 +113,7 @@ __all__ = [
     "initial_pusher_memory",
     "initial_watcher_memory",
     "is_stale",
+    "map_allowance_m",
     "partner_stale",
     "perception_stale",
     "perception_tick_to_use",

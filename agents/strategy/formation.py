@@ -121,6 +121,9 @@ class Avoidance:
     # A clear corridor was found at detection within a turn of this side (plan_turn): the turn
     # then ends as soon as the corridor ahead is clear (the tight detour, or a gap passed).
     slip: bool = False
+    # A slip turn that corrects a pass whose corridor closed (the map crept by more than the
+    # allowance): it ends as soon as the plain corridor (no allowance) is clear.
+    correction: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -382,6 +385,8 @@ class _Scene:
     fp: Footprint
     radius_m: float  # turning centre's distance from the virtual robot
     lookahead_m: float  # η is evaluated this far ahead
+    plan_ahead_m: float  # Eq. (10) decides an avoidance this far ahead (see PLAN_AHEAD_M)
+    allowance_m: float  # how much nearer the map's edges may still come (map_allowance_m)
     turn_step_rad: float  # how far a turn rotates the formation in one step
     params: StrategyParams
     box: BoxSpec
@@ -399,6 +404,19 @@ class _Scene:
             return False
         return eq10_eta(q, self.box.width_m, self.params.eta_margin_m) <= 0.0
 
+    def plans(self, p: Point) -> bool:
+        """Eq. (10) for deciding: :meth:`fires` out to the planning range, with the corridor
+        widened by the allowance, so that a passage only just wider than the formation is
+        decided on (pass or go round) while both are still possible, not when the map's
+        noisy edges creep into the corridor at the last moment."""
+        q = self.local(p)
+        if q.x_m <= 0.0:
+            return False
+        d = math.hypot(q.x_m, q.y_m)
+        if d >= self.dest_dist_m or d > self.plan_ahead_m:
+            return False
+        return eq10_eta(q, self.box.width_m, self.params.eta_margin_m) <= self.allowance_m
+
 
 def _scene(
     state: FormationState,
@@ -410,6 +428,7 @@ def _scene(
     robot: RobotParams,
     box: BoxSpec,
     dt_s: float,
+    allowance_m: float = 0.0,
 ) -> _Scene:
     vir = virtual_robot(left, right)
     frame = Frame.of(vir)
@@ -428,6 +447,7 @@ def _scene(
     index = state.index
     if index is None or not index.serves(points, state.handled, link):
         index = index_points(points, state.handled, link)
+    lookahead = swept_radius_m(radius, fp) + params.sweep_margin_m
     return _Scene(
         vir=vir,
         frame=frame,
@@ -440,23 +460,34 @@ def _scene(
         index=index,
         fp=fp,
         radius_m=radius,
-        lookahead_m=swept_radius_m(radius, fp) + params.sweep_margin_m,
+        lookahead_m=lookahead,
+        plan_ahead_m=lookahead + PLAN_AHEAD_M,
+        allowance_m=allowance_m,
         turn_step_rad=cruise * dt_s / (radius + state.spacing_m / 2.0 + robot.axle_m / 2.0),
         params=params,
         box=box,
     )
 
 
-def _start_avoidance(scene: _Scene) -> Avoidance | None:
-    """Eq. (10) over all unhandled clusters: the one with the nearest point in the way."""
+def _start_avoidance(scene: _Scene, passing: frozenset[Point] = frozenset()) -> Avoidance | None:
+    """Eq. (10) over all unhandled clusters: the one with the nearest point in the way.
+
+    Decided with the planning range and allowance (:meth:`_Scene.plans`), except for the
+    points of the obstacle being ``passing`` (AVOID_PASS): the way past it was chosen with the
+    allowance to spare, so only a point truly in the corridor (:meth:`_Scene.fires`) counts.
+    """
+
+    def test(p: Point) -> bool:
+        return scene.fires(p) if p in passing else scene.plans(p)
+
     # Usually nothing is in the way: find that out from the few points near enough to fire,
     # without clustering. Otherwise the full pass below decides (its order breaks ties).
-    if not any(scene.fires(p) for p in _may_fire(scene)):
+    if not any(test(p) for p in _may_fire(scene)):
         return None
     best: tuple[float, Point, Cluster] | None = None
     for cluster in scene.index.clusters():
         for p in cluster:
-            if scene.fires(p):
+            if test(p):
                 d = distance(scene.vir, p)
                 if best is None or d < best[0]:
                     best = (d, p, cluster)
@@ -467,11 +498,16 @@ def _start_avoidance(scene: _Scene) -> Avoidance | None:
     y_mid = (min(q.y_m for q in ahead) + max(q.y_m for q in ahead)) / 2.0
     representative = Point(x_m=scene.local(anchor).x_m, y_m=y_mid)
     turn = eq11_turn(representative, scene.q2, scene.q3)
-    plans = {side: plan_turn(scene, side) for side in (turn, Turn(-int(turn)))}
+    # A point of the obstacle being passed in the corridor: the map crept by more than the
+    # allowance while the formation drove the way it chose. The allowance is spent: correct
+    # with the smallest turn to a corridor that is clear now (ahead to the turn look-ahead).
+    spent = anchor in passing
+    planner = replace(scene, allowance_m=0.0, plan_ahead_m=scene.lookahead_m) if spent else scene
+    plans = {side: plan_turn(planner, side) for side in (turn, Turn(-int(turn)))}
     found = [(angle, k, side) for k, (side, angle) in enumerate(plans.items()) if angle is not None]
     if found:  # the side that reaches a clear corridor with the smaller turn (Eq. (11)'s on ties)
         _, _, side = min(found)
-        return Avoidance(side, anchor, frozenset(cluster), slip=True)
+        return Avoidance(side, anchor, frozenset(cluster), slip=True, correction=spent)
     avoidance = Avoidance(turn, anchor, frozenset(cluster))
     margin = scene.params.sweep_margin_m
     if turn_due(avoidance.cluster, scene.vir, turn, scene.radius_m, scene.fp, margin):
@@ -483,6 +519,7 @@ def _start_avoidance(scene: _Scene) -> Avoidance | None:
     return avoidance
 
 
+PLAN_AHEAD_M = 1.0  # Eq. (10) decides this much farther ahead than the turn start look-ahead
 PLAN_STEP_RAD = math.radians(1.0)  # the resolution of plan_turn's search
 PLAN_MAX_RAD = math.pi / 2.0  # a clear corridor farther round than this is no slip
 
@@ -498,9 +535,12 @@ def plan_turn(scene: _Scene, turn: Turn) -> float | None:
     clear = turn_clear_angle(
         _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
     )
-    half = scene.box.width_m / 2.0 + margin
+    # The corridor must be clear with the allowance to spare, out to the planning range: the
+    # map's edges may still come nearer by the allowance while the formation drives through.
+    half = scene.box.width_m / 2.0 + margin + scene.allowance_m
     rear = scene.fp.x_rear_m - margin
-    reach = scene.radius_m + math.hypot(max(scene.lookahead_m, -rear), half)
+    ahead = scene.plan_ahead_m
+    reach = scene.radius_m + math.hypot(max(ahead, -rear), half)
     pts = [scene.local(p) for p in near(scene.index.by_x, scene.vir, reach)]
     s = int(turn)
     cy = s * scene.radius_m
@@ -515,7 +555,7 @@ def plan_turn(scene: _Scene, turn: Turn) -> float | None:
             u, w = q.x_m, q.y_m - cy
             x = c * u - sn * w
             y = sn * u + c * w + cy
-            if rear <= x <= scene.lookahead_m and abs(y) <= half:
+            if rear <= x <= ahead and abs(y) <= half:
                 blocked = True
                 break
         if not blocked:
@@ -524,14 +564,15 @@ def plan_turn(scene: _Scene, turn: Turn) -> float | None:
 
 
 def _may_fire(scene: _Scene) -> list[Point]:
-    """The unhandled points that may satisfy scene.fires: a superset, from the index.
+    """The unhandled points that may satisfy scene.plans (or scene.fires, a subset of it): a
+    superset, from the index.
 
-    A point that fires is in the rectangle 0 < x ≤ lookahead, |y| ≤ W/2 + η margin of the
-    virtual frame, so within the rectangle's circumscribed circle, centred half the look-ahead
-    ahead of the virtual robot: a third of the look-ahead disc.
+    A point that plans is in the rectangle 0 < x ≤ planning range, |y| ≤ W/2 + η margin +
+    allowance of the virtual frame, so within the rectangle's circumscribed circle, centred
+    half the planning range ahead of the virtual robot.
     """
-    half = scene.lookahead_m / 2.0
-    lateral = scene.box.width_m / 2.0 + scene.params.eta_margin_m
+    half = scene.plan_ahead_m / 2.0
+    lateral = scene.box.width_m / 2.0 + scene.params.eta_margin_m + scene.allowance_m
     centre = Point(
         x_m=scene.vir.x_m + half * scene.frame.cos, y_m=scene.vir.y_m + half * scene.frame.sin
     )
@@ -586,15 +627,20 @@ def _turn_can_go_on(scene: _Scene, turn: Turn) -> bool:
     return clear > TURN_GUARD_STEPS * scene.turn_step_rad
 
 
-def _corridor_clear(scene: _Scene) -> bool:
+def _corridor_clear(scene: _Scene, *, planned: bool = False) -> bool:
     """No mapped point (handled ones too) in Eq. (10)'s corridor from the box's rear to the
-    look-ahead: driving straight on keeps the margin."""
+    look-ahead: driving straight on keeps the margin. ``planned``: the corridor plan_turn
+    asked for (out to the planning range, the allowance to spare), which ends its turn."""
     half = scene.box.width_m / 2.0 + scene.params.eta_margin_m
     rear = scene.fp.x_rear_m - scene.params.eta_margin_m
-    reach = math.hypot(max(scene.lookahead_m, -rear), half)
+    ahead = scene.lookahead_m
+    if planned:
+        half += scene.allowance_m
+        ahead = scene.plan_ahead_m
+    reach = math.hypot(max(ahead, -rear), half)
     for p in near(scene.index.by_x, scene.vir, reach):
         q = scene.local(p)
-        if rear <= q.x_m <= scene.lookahead_m and abs(q.y_m) <= half:
+        if rear <= q.x_m <= ahead and abs(q.y_m) <= half:
             return False
     return True
 
@@ -674,7 +720,7 @@ def _observe(
         abeam = eq14_turn_end(scene.local(avoidance.anchor))
         if abeam and not any(scene.fires(p) for p in sorted(avoidance.cluster)):
             return Event.TURN_END, avoidance, handled
-        if avoidance.slip and _corridor_clear(scene):
+        if avoidance.slip and _corridor_clear(scene, planned=not avoidance.correction):
             return Event.TURN_END, avoidance, handled
         if _turn_can_go_on(scene, avoidance.turn):
             return Event.NONE, avoidance, handled
@@ -685,7 +731,7 @@ def _observe(
         event, flipped, _ = _expired(mode, avoidance, "")
         return event, flipped, handled
     # AVOID_PASS
-    new = _start_avoidance(scene)
+    new = _start_avoidance(scene, avoidance.cluster)
     if new is not None:
         return _avoidance_event(scene, new), new, handled
     behind = -scene.params.pass_margin_m
@@ -774,7 +820,7 @@ def _watch(
     if mode in AVOID_TURNS and avoidance is not None:
         turned += int(avoidance.turn) * wrap_angle(heading - old.heading_rad)
     cost = _leg_cost(scene, mode, avoidance, turned)
-    if cost <= old.best_m - PROGRESS_STEP_M:
+    if cost <= old.best_m - PROGRESS_STEP_M or _goal_moved(state, mode, avoidance, cost):
         progress = Progress(old.leg, cost, 0, turned, heading)
     else:
         progress = Progress(old.leg, old.best_m, old.stalled_steps + 1, turned, heading)
@@ -784,6 +830,24 @@ def _watch(
     if mode in AVOID_TURNS and turned > limits.over_turn_rad:
         return progress, f"{mode}: turned {math.degrees(turned):.0f}° without clearing the way"
     return progress, None
+
+
+def _goal_moved(
+    state: FormationState, mode: Mode, avoidance: Avoidance | None, cost: float
+) -> bool:
+    """A pass whose obstacle's map grew farther ahead (a pass decided at the planning range
+    sees the obstacle's far side mapped while it drives): its cost rose with information,
+    not for want of progress, so the mark is set afresh. The map's cells are finite, so
+    this cannot postpone the bound for ever."""
+    old = state.avoidance
+    return (
+        mode is Mode.AVOID_PASS
+        and avoidance is not None
+        and old is not None
+        and len(avoidance.cluster) > len(old.cluster)
+        and state.progress is not None
+        and cost > state.progress.best_m
+    )
 
 
 def _expired(
@@ -813,6 +877,7 @@ def formation_step(
     *,
     partner_ok: bool = True,
     control_dt_s: float = DEFAULT_CONTROL_DT_S,
+    map_allowance_m: float = 0.0,
 ) -> FormationState:
     """One decision of the formation from both pushers' poses (of the same tick) and the
     watcher's perception. ``perception`` None (stale or never received) or ``partner_ok``
@@ -828,7 +893,7 @@ def formation_step(
     else:
         scene = _scene(
             state, left, right, perception, perception.destination, params, robot, box,
-            control_dt_s,
+            control_dt_s, map_allowance_m,
         )  # fmt: skip
         event, avoidance, handled = _observe(state, scene)
         index = scene.index

@@ -14,6 +14,7 @@ from dataclasses import InitVar, dataclass, field
 
 from agents.strategy.geometry import Point, Pose
 from bus_schemas.messages import LidarScan, TargetSighting
+from bus_schemas.scenario import NoiseSpec, SensorSpec
 
 # Alpha-beta tracker gains for the destination (position α, velocity β). With α = 0.25 a white
 # position noise is reduced to √(α/(2−α)) ≈ 0.38 of its σ. β sets how quiet the velocity is: a
@@ -107,6 +108,34 @@ def update_map(obstacle_map: ObstacleMap, pose: Pose, scan: LidarScan) -> Obstac
     if new <= obstacle_map.cells:
         return obstacle_map
     return ObstacleMap(res, obstacle_map.cells | new, obstacle_map)
+
+
+# How many standard deviations of one lidar hit the map's edges may still move: the planner's
+# allowance (map_allowance_m). Cells are never removed, so every noisy hit that lands in free
+# space stays there: an edge's mapped position is the *outermost* of all its hits so far, and
+# creeps into free space as hits accumulate (measured, gap_2.2 with noisy_static's noise: the
+# gap's mapped edges 2-8 cm inside the true ones when first in view, 14-18 cm when the
+# formation is at them). The map's edges are therefore conservative for clearance; what they
+# are not is stable: a corridor decided clear by less than this allowance closes later.
+MAP_ALLOWANCE_SIGMAS = 1.0
+
+
+def hit_sigma_m(noise: NoiseSpec, range_m: float) -> float:
+    """The standard deviation of one lidar hit's position in the world frame at ``range_m``:
+    range noise along the ray, bearing noise and the watcher's heading noise across it (both
+    × range), and the watcher's position noise, independent."""
+    across = range_m * math.hypot(noise.bearing_sigma_rad, noise.pose_sigma_rad)
+    return math.sqrt(noise.range_sigma_m**2 + across**2 + noise.pose_sigma_m**2)
+
+
+def map_allowance_m(noise: NoiseSpec, sensors: SensorSpec, resolution_m: float) -> float:
+    """How much nearer the map's obstacle edges may still come than they are now: the
+    planner's allowance. MAP_ALLOWANCE_SIGMAS × a hit's σ at the lidar's full range (where an
+    edge is first mapped), plus half a cell: a cell's centre stands for hits up to half a cell
+    from it, and which cell an edge's hits fall into may change as more of it is seen (without
+    noise: 2.5 cm at the default 5 cm cells; with noisy_static's noise 13.6 cm)."""
+    sigma = hit_sigma_m(noise, sensors.lidar_range_m)
+    return MAP_ALLOWANCE_SIGMAS * sigma + resolution_m / 2.0
 
 
 def map_points(obstacle_map: ObstacleMap) -> tuple[Point, ...]:

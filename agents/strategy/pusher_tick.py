@@ -54,6 +54,9 @@ class PusherConfig:
     robot: RobotParams
     box: BoxSpec
     control_hz: int = 10  # the run's control rate (SimSpec.control_hz): the watchdog counts ticks
+    # How much the map's edges may still move, from the sensors' noise (mapping.map_allowance_m):
+    # the planner decides pass-or-go-round with it to spare.
+    map_allowance_m: float = 0.0
     # Tests only: False disables the box-lost fail safe, so that the fault hunt has a known
     # failure to find (pushwatch/nodes/test_only.py; no scenario or option can set it).
     box_lost_stop: bool = True
@@ -126,9 +129,12 @@ class PusherInputs:
     partner_new_life: bool = False
 
 
+STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
+
+
 @dataclass(frozen=True, slots=True)
 class PusherEvent:
-    kind: str  # "box_lost" | "box_found" | "formation_stalled"
+    kind: str  # "box_lost" | "box_found" | STALLED_EVENT
     detail: str
 
 
@@ -158,6 +164,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     formation = formation_step(
         memory.formation, left, right, perception, config.params, config.robot, config.box,
         partner_ok=partner_ok, control_dt_s=1.0 / config.control_hz,
+        map_allowance_m=config.map_allowance_m,
     )  # fmt: skip
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(
@@ -185,7 +192,7 @@ def _partner_current(inputs: PusherInputs) -> bool:
 def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent, ...]:
     """An event when the progress watchdog stops the formation for good (it says why)."""
     if after.mode is Mode.STALLED and before.mode is not Mode.STALLED:
-        return (PusherEvent("formation_stalled", after.stall_reason),)
+        return (PusherEvent(STALLED_EVENT, after.stall_reason),)
     return ()
 
 

@@ -88,6 +88,7 @@ class Pusher:
             robot=v.robot,
             box=v.box,
             control_hz=v.sim.control_hz,
+            map_allowance_m=core.map_allowance_m(v.noise, v.sensors, v.strategy.map_resolution_m),
             box_lost_stop="box_lost" not in self.weakened,
             agreed_perception="agreement" not in self.weakened,
         )

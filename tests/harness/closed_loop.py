@@ -44,6 +44,7 @@ from agents.strategy import (
     held_perceptions,
     initial_pusher_memory,
     initial_watcher_memory,
+    map_allowance_m,
     pusher_tick,
     watcher_tick,
 )
@@ -197,6 +198,7 @@ def run(
             robot=robot,
             box=box,
             control_hz=sc.sim.control_hz,
+            map_allowance_m=map_allowance_m(sc.noise, sc.sensors, params.map_resolution_m),
         )
         for name, side in SIDES
     }

@@ -87,9 +87,11 @@ def test_eq10_detection_needs_ahead_nearer_than_destination_and_within_lookahead
     assert (
         step(s, (0, 0, 0), view(FAR, Point(x_m=-0.5, y_m=0.0))).mode is Mode.TRACK_FORWARD
     )  # behind
+    # Decided at the planning range: the turn's look-ahead (4.167 m) + PLAN_AHEAD_M (1 m).
+    assert step(s, (0, 0, 0), view(FAR, Point(x_m=5.1, y_m=0.0))).mode in DETECTED
     assert (
-        step(s, (0, 0, 0), view(FAR, Point(x_m=4.3, y_m=0.0))).mode is Mode.TRACK_FORWARD
-    )  # > 4.167
+        step(s, (0, 0, 0), view(FAR, Point(x_m=5.2, y_m=0.0))).mode is Mode.TRACK_FORWARD
+    )  # > 5.167
     # Beyond the destination (3.5 m away) it does not matter.
     assert (
         step(s, (0, 0, 0), view(Point(x_m=3.5, y_m=0.0), Point(x_m=4.0, y_m=0.0))).mode

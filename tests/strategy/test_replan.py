@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import pytest
 
 from agents.strategy.formation import (
@@ -96,6 +97,57 @@ def test_a_gap_wider_than_box_plus_margins_is_passed_under_noise(seed: int) -> N
     assert r.success and r.obstacle_collisions == 0
     assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
     assert r.sim_time_s < 60.0  # through the gap: the way round takes about 80 s
+
+
+@pytest.mark.parametrize("width_m", [2.0, 2.1, 2.2])
+@pytest.mark.parametrize("seed", range(1, 11))
+def test_a_gap_too_narrow_for_the_noise_is_passed_safely_or_gone_round_never_stalled(
+    width_m: float, seed: int
+) -> None:
+    """0.2, 0.25, 0.3 m each side of the box: the mapped gap (its edges crept 14-18 cm in by
+    the noise) is narrower than box + 2 margins + 2 allowances, so the pass-or-go-round choice
+    is made at the planning range: round both obstacles (~73 s), or through when it fits.
+    Before: 0/10 (2.0, 2.2 m: stalled in front of the gap, box 9-16 cm from it)."""
+    r = run(gap_scenario(width_m), seed, noise=MODERATE_NOISE, keep_trace=True)
+    assert not any(mode == Mode.STALLED for _, mode, _ in r.trace)
+    assert r.success and r.obstacle_collisions == 0 and r.wheel_limit_violations == 0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
+
+
+def test_a_gap_of_box_plus_margins_without_noise_is_gone_round() -> None:
+    """Without noise the 2.0 m gap maps to 1.95-2.05 m (which 5 cm cell its corners' hits
+    fall in): the allowance of half a cell makes it no passage. Before: stalled."""
+    r = run(gap_scenario(2.0), 0, keep_trace=True)
+    assert r.success and r.obstacle_collisions == 0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
+    assert r.sim_time_s > 60.0  # round, not through
+
+
+def test_a_pass_whose_corridor_closes_corrects_its_heading_instead_of_stalling() -> None:
+    """The gap 0.4 m off the route, seed 1: the slip turn towards it ended with the planned
+    corridor clear, then the map crept by more than the allowance while passing; the pass
+    corrects with the smallest turn to a corridor clear now. Without the correction it
+    started the paper's manoeuvre round both obstacles from inside the gap and stalled."""
+    r = run(gap_scenario(2.4, offset_m=0.4), 1, noise=MODERATE_NOISE, keep_trace=True)
+    assert not any(mode == Mode.STALLED for _, mode, _ in r.trace)
+    assert r.success and r.obstacle_collisions == 0 and r.sim_time_s < 60.0
+    assert r.min_box_clearance_m >= PARAMS.eta_margin_m - 0.02
+
+
+def test_the_map_allowance_is_one_sigma_of_a_hit_at_full_range_plus_half_a_cell() -> None:
+    from agents.strategy.mapping import MAP_ALLOWANCE_SIGMAS, hit_sigma_m, map_allowance_m
+    from bus_schemas.scenario import NoiseSpec, SensorSpec
+
+    sensors = SensorSpec()
+    assert map_allowance_m(NoiseSpec(), sensors, 0.05) == pytest.approx(0.025)
+    sigma = math.sqrt(0.02**2 + 0.01**2 + 25.0 * (0.008727**2 + 0.005236**2))
+    assert hit_sigma_m(MODERATE_NOISE, 5.0) == pytest.approx(sigma)
+    assert MAP_ALLOWANCE_SIGMAS == 1.0
+    assert map_allowance_m(MODERATE_NOISE, sensors, 0.05) == pytest.approx(sigma + 0.025)
+    near = msgspec.structs.replace(sensors, lidar_range_m=2.5)
+    assert map_allowance_m(MODERATE_NOISE, near, 0.05) < map_allowance_m(
+        MODERATE_NOISE, sensors, 0.05
+    )
 
 
 def test_a_gap_narrower_than_box_plus_margins_is_never_driven_into() -> None:
