@@ -38,6 +38,7 @@ from typing import Any, Protocol, TypeVar
 
 import msgspec
 
+from agents.strategy.pusher_tick import STALLED_EVENT
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import LAUNCHER, PUSHERS, ROBOTS, VIEW, WATCHER, RunKeys
@@ -45,7 +46,7 @@ from bus_schemas.scenario import Scenario, ScenarioError, load
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
-from pushwatch.launch.report import RunReport, UnplannedExit, encode_report
+from pushwatch.launch.report import RunReport, Stall, UnplannedExit, encode_report
 from pushwatch.launch.restart_policy import GiveUp, describe
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
 from pushwatch.launch.supervision import Supervisor
@@ -249,6 +250,7 @@ class Monitor:
     recording_failed: str | None = None  # why, as the recorder said on events/recorder
     last_clock: bytes | None = None  # the newest clock tick heard, decoded only when asked
     supervisor: Supervisor | None = None  # notes when a restarted agent speaks again
+    stall: Stall | None = None  # the earliest formation_stalled event heard
 
     def on_clock(self, _key: str, payload: bytes) -> None:
         self.last_clock = payload  # every tick: keep it cheap
@@ -296,6 +298,14 @@ class Monitor:
             self.rejected[event.source] = int(event.detail)
         elif event.kind == FAILED_EVENT and event.source == RECORDER:
             self.recording_failed = event.detail
+        elif event.kind == STALLED_EVENT:
+            self.on_stall(event)
+
+    def on_stall(self, event: m.Event) -> None:
+        """Keep the earliest stall (both pushers send one, usually at the same tick)."""
+        at_s = event.header.stamp_ns / 1e9
+        if self.stall is None or at_s < self.stall.sim_time_s:
+            self.stall = Stall(pusher=event.source, sim_time_s=at_s, reason=event.detail)
 
     def on_summary(self, _key: str, payload: bytes) -> None:
         summary = _decoded(m.RunSummary, payload)
@@ -457,6 +467,7 @@ class Outcome:
     sim_time_s: float = 0.0  # the newest clock tick the launcher heard (without a verdict)
     unplanned: list[UnplannedExit] = field(default_factory=list)
     stopped_by: int | None = None  # the signal that stopped the launcher before a verdict
+    stall: Stall | None = None  # the formation stopped for good: when and why
 
 
 class Member(Protocol):
@@ -559,6 +570,7 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
         monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected,
         recording_error, sim_time_s=monitor.sim_time_s(), unplanned=monitor.supervisor.exits(),
         stopped_by=stopped_by[0] if monitor.summary is None and stopped_by else None,
+        stall=monitor.stall,
     )  # fmt: skip
 
 
@@ -666,6 +678,7 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
         recording=None if launch.recording is None else str(launch.recording),
         recording_error=outcome.recording_error,
         unplanned_exits=outcome.unplanned,
+        stall=outcome.stall,
     )
     summary = outcome.summary
     if summary is None:

@@ -43,6 +43,19 @@ class UnplannedExit(msgspec.Struct, frozen=True, kw_only=True):
         return f"{self.process} {how} at sim {self.sim_time_s:.1f} s: {what}"
 
 
+class Stall(msgspec.Struct, frozen=True, kw_only=True):
+    """The formation's progress watchdog stopped the team for good (mode ``stalled``): the
+    first ``formation_stalled`` event of the run (each pusher sends one; the earliest)."""
+
+    pusher: str  # the pusher whose event came first
+    sim_time_s: float  # the simulated time of that event
+    reason: str  # the watchdog's reason, as the pusher's state says it
+
+    def __str__(self) -> str:
+        """One line for the summary: ``at sim 22.3 s (pusher_l): avoid_turn_r: no progress``."""
+        return f"at sim {self.sim_time_s:.1f} s ({self.pusher}): {self.reason}"
+
+
 class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     """The figures of one run, in the order `--json` prints them."""
 
@@ -82,6 +95,9 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     # longest distance a pusher drove while away from the box.
     min_clearance_m: float | None = None
     max_drive_without_box_m: float | None = None
+    # Why and when the formation stopped for good, if it did (heard on the pushers' events,
+    # also without a verdict); None: it never stalled.
+    stall: Stall | None = None
 
 
 _encoder = msgspec.json.Encoder()
@@ -112,6 +128,7 @@ def last_report(stdout: str | bytes) -> RunReport:
 __all__ = [
     "ReportError",
     "RunReport",
+    "Stall",
     "UnplannedExit",
     "decode_report",
     "encode_report",

@@ -7,6 +7,7 @@ snake_case keys; this is what `pushwatch run` prints at the end for whoever is w
       outcome     45.0 s simulated in 450 ticks, 0.98 m from the truck, repeatable
       formation   deviation of d from d0: mean 0.9 mm, max 3.7 mm
       safety      0 obstacle collisions, 0 wheel-limit violations
+      stalled     at sim 22.3 s (pusher_l): avoid_turn_r: no progress ...   (only if it did)
       speed       1.05 s wall (start-up 0.40 s, stepping 0.49 s), 91× real time
       recording   runs/paper_static-….mcap
     process   CPU s   peak MB   rejected
@@ -62,6 +63,8 @@ def _fact_rows(r: RunReport) -> list[tuple[str, str]]:
             )
         )
     rows.append(("safety", _safety(r)))
+    if r.stall is not None:
+        rows.append(("stalled", str(r.stall)))
     rows += [("exit", str(e)) for e in r.unplanned_exits]
     rows.append(("speed", _speed(r)))
     rows.append(("recording", _recording(r)))

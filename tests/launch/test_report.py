@@ -44,7 +44,9 @@ LINE_BEFORE = (
     '"sim": 0}, "recording": null}'
 )
 # Keys added since, in order: a line of before decodes, and encodes as itself plus these.
-KEYS_ADDED = ["recording_error", "unplanned_exits", "min_clearance_m", "max_drive_without_box_m"]
+KEYS_ADDED = [
+    "recording_error", "unplanned_exits", "min_clearance_m", "max_drive_without_box_m", "stall",
+]  # fmt: skip
 KEYS_NOW = [*KEYS_BEFORE, *KEYS_ADDED]
 
 
@@ -54,7 +56,7 @@ def test_the_line_of_before_decodes_and_encodes_back_to_itself() -> None:
     assert report.peak_rss_mb["pusher_l"] == 53.625 and report.rejected_messages["sim"] == 0
     added = (
         ', "recording_error": null, "unplanned_exits": [], "min_clearance_m": null,'
-        ' "max_drive_without_box_m": null}'
+        ' "max_drive_without_box_m": null, "stall": null}'
     )
     assert encode_report(report) == LINE_BEFORE[:-1] + added
     assert list(json.loads(encode_report(report))) == KEYS_NOW
@@ -191,3 +193,39 @@ def test_without_a_verdict_the_time_reached_and_the_unplanned_exits_are_the_laun
     delivered = dataclasses.replace(outcome(SUMMARY), sim_time_s=44.0, unplanned=[restarted])
     report = report_of(delivered, launch)
     assert report.sim_time_s == SUMMARY.sim_time_s and report.unplanned_exits == [restarted]
+
+
+def _event(source: str, kind: str, tick: int, detail: str) -> bytes:
+    from bus_schemas import codec
+
+    header = m.Header(sender=source, seq=tick, tick=tick, stamp_ns=tick * 100_000_000)
+    return codec.encode(m.Event(header=header, kind=kind, source=source, detail=detail))
+
+
+def test_a_stall_heard_on_the_pushers_events_is_reported_with_its_time_and_reason() -> None:
+    """Both pushers send formation_stalled; the earliest is the report's, with or without a
+    verdict, and the JSON carries it; other events and other sources change nothing."""
+    from bus_schemas.keys import RunKeys
+    from pushwatch.launch.launcher import Monitor
+    from pushwatch.launch.progress import ProgressView
+    from pushwatch.launch.report import Stall
+
+    keys = RunKeys("r4")
+    monitor = Monitor(keys, ProgressView("paper_static", enabled=False))
+    why = "avoid_turn_r: no progress for 33 steps (bound 32)"
+    monitor.on_event(keys.events("pusher_r"), _event("pusher_r", "formation_stalled", 224, why))
+    monitor.on_event(keys.events("pusher_l"), _event("pusher_l", "formation_stalled", 223, why))
+    monitor.on_event(keys.events("pusher_l"), _event("pusher_l", "box_lost", 100, "not seen"))
+    forged = _event("pusher_r", "formation_stalled", 5, "forged")  # source is not the key's
+    monitor.on_event(keys.events("watcher"), forged)
+    stall = Stall(pusher="pusher_l", sim_time_s=22.3, reason=why)
+    assert monitor.stall == stall
+    spec = RunSpec(scenario="paper_static")
+    launch = Launch(spec, "r4", "tcp/127.0.0.1:1", None)
+    for verdict in (SUMMARY, None):
+        report = report_of(dataclasses.replace(outcome(verdict), stall=monitor.stall), launch)
+        assert report.stall == stall
+        line = json.loads(encode_report(report))
+        assert line["stall"] == {"pusher": "pusher_l", "sim_time_s": 22.3, "reason": why}
+        assert decode_report(encode_report(report)) == report
+    assert report_of(outcome(SUMMARY), launch).stall is None

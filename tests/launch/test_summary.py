@@ -77,3 +77,15 @@ def test_the_live_line_shows_how_far_along_the_run_is() -> None:
     assert "dev   1.2 mm" in text
     bar = re.search(r"([━╸╺─]+)", text)
     assert bar is not None and 9 <= sum(c == "━" for c in bar.group(1)) <= 11  # half of 20
+
+
+def test_a_stalled_run_says_when_and_why_the_formation_stopped() -> None:
+    from pushwatch.launch.report import Stall
+
+    why = "avoid_turn_r: no progress for 33 steps (bound 32)"
+    stall = Stall(pusher="pusher_l", sim_time_s=22.3, reason=why)
+    text = text_of(summary(report(success=False, reason="time limit", stall=stall)))
+    rows = {line.split()[0]: line for line in text.splitlines()[1:]}
+    assert "stalled" in rows
+    assert rows["stalled"].split(None, 1)[1].rstrip() == f"at sim 22.3 s (pusher_l): {why}"
+    assert "stalled" not in text_of(summary(report()))
