@@ -97,6 +97,7 @@ from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 DONE_DISTANCE_M = 0.5  # box estimate this close to the destination: stop pushing (sim ends at 1 m)
 DONE_HYSTERESIS_M = 0.3  # leave DONE only if the destination got this much farther
 EQ15_EXIT_FRACTION = 0.5  # a tracking turn ends at |y_vir,D| ≤ this · δ (hysteresis)
+EQ15_REVERSAL_SIGMAS = 4.0  # a reversal clears δ + this many heading σ × distance (hysteresis)
 LEAD_TIME_MAX_S = 30.0  # aim at the moving destination's position this far ahead at most
 TRACK_SWEEP_CHECK = True  # postpone a tracking turn whose sweep would touch a mapped point
 CLEARANCE_TOLERANCE_M = 0.02  # the box may come this much nearer than η margin (issue 12)
@@ -162,6 +163,9 @@ class FormationState:
     shape: ShapeEstimate | None = None  # None until the first step
     progress: Progress | None = None  # the watchdog's view of the current leg
     stall_reason: str = ""  # why the watchdog stopped the formation (mode STALLED)
+    # The side of the last tracking turn, kept through TRACK_FORWARD (and STOP): Eq. (15)'s
+    # reversal hysteresis (eq15_reversal_band_m). None once the formation left tracking.
+    last_track_turn: Turn | None = None
     # Derived from the last perception's points and ``handled``, kept for the next step (most
     # steps see the same points): a cache, so not part of the state's value.
     index: PointIndex | None = field(default=None, repr=False, compare=False)
@@ -387,6 +391,7 @@ class _Scene:
     lookahead_m: float  # η is evaluated this far ahead
     plan_ahead_m: float  # Eq. (10) decides an avoidance this far ahead (see PLAN_AHEAD_M)
     allowance_m: float  # how much nearer the map's edges may still come (map_allowance_m)
+    heading_sigma_rad: float  # the pose heading noise (Eq. (15)'s reversal band)
     turn_step_rad: float  # how far a turn rotates the formation in one step
     params: StrategyParams
     box: BoxSpec
@@ -429,6 +434,7 @@ def _scene(
     box: BoxSpec,
     dt_s: float,
     allowance_m: float = 0.0,
+    heading_sigma_rad: float = 0.0,
 ) -> _Scene:
     vir = virtual_robot(left, right)
     frame = Frame.of(vir)
@@ -463,6 +469,7 @@ def _scene(
         lookahead_m=lookahead,
         plan_ahead_m=lookahead + PLAN_AHEAD_M,
         allowance_m=allowance_m,
+        heading_sigma_rad=heading_sigma_rad,
         turn_step_rad=cruise * dt_s / (radius + state.spacing_m / 2.0 + robot.axle_m / 2.0),
         params=params,
         box=box,
@@ -657,8 +664,24 @@ def _refresh(scene: _Scene, avoidance: Avoidance) -> Avoidance:
     return replace(avoidance, cluster=frozenset(grown))
 
 
-def _track_event(scene: _Scene, mode: Mode) -> Event:
-    """Eq. (15) with hysteresis and the destination-behind rule."""
+def eq15_reversal_band_m(delta_m: float, aim_distance_m: float, heading_sigma_rad: float) -> float:
+    """Eq. (15)'s band for a *reversal*: a tracking turn to the side opposite the last one
+    (directly, or after Forward) needs |y_vir,D| beyond this, not δ.
+
+    *Choice (hysteresis):* y_vir,D is the aim point's lateral offset, so a heading error θ
+    moves it by distance × θ: with noisy_static's 0.3° pose heading noise, ±5 cm at 12 m,
+    on top of the swing of one turn step (0.6° of rotation: 12 cm at 11 m) and the step the
+    decision acts late (tick k−1's snapshot). A turn ending at δ/2 then overshot past −δ on
+    noise and Eq. (15) turned back: 10-60 left/right reversals on straight stretches. A
+    reversal must clear δ plus EQ15_REVERSAL_SIGMAS heading σ at the aim's distance (from
+    the robots' data sheet, AgentView.noise), so noise alone does not flip the turn; without
+    noise the band is δ (the paper's), and near the destination it shrinks to δ too."""
+    return delta_m + EQ15_REVERSAL_SIGMAS * aim_distance_m * heading_sigma_rad
+
+
+def _track_event(scene: _Scene, mode: Mode, last_turn: Turn | None = None) -> Event:
+    """Eq. (15) with hysteresis (exit at δ/2, reversal beyond eq15_reversal_band_m) and the
+    destination-behind rule. ``last_turn``: the side of the last tracking turn."""
     x, y = scene.aim_vir.x_m, scene.aim_vir.y_m
     delta = scene.params.delta_m
     turn: Turn | None
@@ -675,6 +698,9 @@ def _track_event(scene: _Scene, mode: Mode) -> Event:
         turn = Turn.RIGHT if y < -EQ15_EXIT_FRACTION * delta else None
     else:
         turn = eq15_track(y, delta)
+        if turn is not None and last_turn is not None and turn is not last_turn:
+            band = eq15_reversal_band_m(delta, math.hypot(x, y), scene.heading_sigma_rad)
+            turn = turn if abs(y) > band else None
     if turn is None:
         return Event.DEST_AHEAD
     if TRACK_SWEEP_CHECK and scene.points:
@@ -710,7 +736,9 @@ def _observe(
         new = _start_avoidance(scene)
         if new is not None:
             return _avoidance_event(scene, new), new, handled
-        return _track_event(scene, mode if mode in TRACKING else Mode.TRACK_FORWARD), None, handled
+        tracking = mode if mode in TRACKING else Mode.TRACK_FORWARD
+        last_turn = _last_track_turn(state.last_track_turn, mode) if mode in TRACKING else None
+        return _track_event(scene, tracking, last_turn), None, handled
 
     avoidance = _refresh(scene, state.avoidance)
     if mode is Mode.AVOID_APPROACH:
@@ -878,11 +906,15 @@ def formation_step(
     partner_ok: bool = True,
     control_dt_s: float = DEFAULT_CONTROL_DT_S,
     map_allowance_m: float = 0.0,
+    heading_sigma_rad: float = 0.0,
 ) -> FormationState:
     """One decision of the formation from both pushers' poses (of the same tick) and the
     watcher's perception. ``perception`` None (stale or never received) or ``partner_ok``
     False (the partner's state is stale) ⇒ STOP, keeping the avoidance to resume it.
-    ``control_dt_s`` is the time between steps: the progress watchdog counts steps."""
+    ``control_dt_s`` is the time between steps: the progress watchdog counts steps.
+    ``map_allowance_m`` (mapping.map_allowance_m) and ``heading_sigma_rad`` (the pose heading
+    noise) come from the sensors' noise figures: the planner's allowance for the map's edges,
+    and Eq. (15)'s reversal band."""
     index = state.index
     scene: _Scene | None = None
     progress, reason = state.progress, state.stall_reason
@@ -893,7 +925,7 @@ def formation_step(
     else:
         scene = _scene(
             state, left, right, perception, perception.destination, params, robot, box,
-            control_dt_s, map_allowance_m,
+            control_dt_s, map_allowance_m, heading_sigma_rad,
         )  # fmt: skip
         event, avoidance, handled = _observe(state, scene)
         index = scene.index
@@ -922,5 +954,15 @@ def formation_step(
     )
     shape = filter_shape(state.shape, measured)
     return FormationState(
-        mode, previous, state.spacing_m, avoidance, handled, shape, progress, reason, index
-    )
+        mode, previous, state.spacing_m, avoidance, handled, shape, progress, reason,
+        _last_track_turn(state.last_track_turn, mode), index,
+    )  # fmt: skip
+
+
+def _last_track_turn(before: Turn | None, mode: Mode) -> Turn | None:
+    """The side of the last tracking turn after a step into ``mode``."""
+    if mode is Mode.TRACK_TURN_L:
+        return Turn.LEFT
+    if mode is Mode.TRACK_TURN_R:
+        return Turn.RIGHT
+    return before if mode in (Mode.TRACK_FORWARD, Mode.STOP) else None

@@ -57,6 +57,8 @@ class PusherConfig:
     # How much the map's edges may still move, from the sensors' noise (mapping.map_allowance_m):
     # the planner decides pass-or-go-round with it to spare.
     map_allowance_m: float = 0.0
+    # The pose heading noise (NoiseSpec.pose_sigma_rad): Eq. (15)'s reversal hysteresis.
+    heading_sigma_rad: float = 0.0
     # Tests only: False disables the box-lost fail safe, so that the fault hunt has a known
     # failure to find (pushwatch/nodes/test_only.py; no scenario or option can set it).
     box_lost_stop: bool = True
@@ -164,7 +166,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     formation = formation_step(
         memory.formation, left, right, perception, config.params, config.robot, config.box,
         partner_ok=partner_ok, control_dt_s=1.0 / config.control_hz,
-        map_allowance_m=config.map_allowance_m,
+        map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
     )  # fmt: skip
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(

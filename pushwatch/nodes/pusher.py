@@ -89,6 +89,7 @@ class Pusher:
             box=v.box,
             control_hz=v.sim.control_hz,
             map_allowance_m=core.map_allowance_m(v.noise, v.sensors, v.strategy.map_resolution_m),
+            heading_sigma_rad=v.noise.pose_sigma_rad,
             box_lost_stop="box_lost" not in self.weakened,
             agreed_perception="agreement" not in self.weakened,
         )

@@ -199,6 +199,7 @@ def run(
             box=box,
             control_hz=sc.sim.control_hz,
             map_allowance_m=map_allowance_m(sc.noise, sc.sensors, params.map_resolution_m),
+            heading_sigma_rad=sc.noise.pose_sigma_rad,
         )
         for name, side in SIDES
     }

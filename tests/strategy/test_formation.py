@@ -24,6 +24,7 @@ from agents.strategy.formation import (
     eq10_eta_paper,
     eq11_turn,
     eq14_turn_end,
+    eq15_reversal_band_m,
     eq15_track,
     formation_footprint,
     formation_step,
@@ -327,6 +328,69 @@ def test_eq15_bands() -> None:
 )
 def test_eq15_tracking_transitions(mode: Mode, dest: tuple[float, float], expected: Mode) -> None:
     assert step(state(mode), (0, 0, 0), view(Point(x_m=dest[0], y_m=dest[1]))).mode is expected
+
+
+def _track(s: FormationState, dest: tuple[float, float], sigma_rad: float) -> FormationState:
+    left, right = pushers_at(0.0, 0.0, 0.0)
+    perception = view(Point(x_m=dest[0], y_m=dest[1]))
+    return formation_step(
+        s, left, right, perception, PARAMS, ROBOT, BOX, heading_sigma_rad=sigma_rad
+    )
+
+
+def test_eq15_a_reversal_needs_the_band_plus_the_heading_noise_at_the_aims_distance() -> None:
+    """Hysteresis on Eq. (15)'s reversals: after a left tracking turn, a right one needs
+    |y| > δ + 4 σ_θ · distance (noisy_static's 0.3°: 0.57 m at 20 m, 0.19 m at 2 m), not δ;
+    a turn to the same side, and any turn without noise, keeps the paper's δ."""
+    sigma = 0.005236
+    assert eq15_reversal_band_m(0.15, 20.0, sigma) == pytest.approx(0.15 + 4 * 20 * sigma)
+    assert eq15_reversal_band_m(0.15, 20.0, 0.0) == 0.15
+    after_left = state(Mode.TRACK_FORWARD, last_track_turn=Turn.LEFT)
+    assert _track(after_left, (20.0, -0.3), sigma).mode is Mode.TRACK_FORWARD
+    assert _track(after_left, (20.0, -0.6), sigma).mode is Mode.TRACK_TURN_R
+    assert _track(after_left, (20.0, -0.3), 0.0).mode is Mode.TRACK_TURN_R  # the paper's δ
+    assert _track(after_left, (20.0, 0.2), sigma).mode is Mode.TRACK_TURN_L  # same side: δ
+    assert _track(after_left, (2.0, -0.2), sigma).mode is Mode.TRACK_TURN_R  # near: ~δ
+    # Straight from a left turn that overshot: Forward, not a right turn.
+    turning = state(Mode.TRACK_TURN_L)
+    assert _track(turning, (20.0, -0.3), sigma).mode is Mode.TRACK_FORWARD
+    assert _track(state(Mode.TRACK_FORWARD), (20.0, -0.3), sigma).mode is Mode.TRACK_TURN_R
+
+
+def test_eq15_the_last_tracking_turn_is_remembered_through_forward_and_forgotten_after() -> None:
+    s = _track(state(Mode.TRACK_FORWARD), (20.0, 0.3), 0.0)
+    assert (s.mode, s.last_track_turn) == (Mode.TRACK_TURN_L, Turn.LEFT)
+    s = _track(s, (20.0, 0.0), 0.0)
+    assert (s.mode, s.last_track_turn) == (Mode.TRACK_FORWARD, Turn.LEFT)
+    s = _track(s, (20.0, 0.0), 0.0)
+    assert s.last_track_turn is Turn.LEFT
+    stopped = formation_step(s, *pushers_at(0.0, 0.0, 0.0), None, PARAMS, ROBOT, BOX)
+    assert (stopped.mode, stopped.last_track_turn) == (Mode.STOP, Turn.LEFT)
+    avoiding = step(s, (0, 0, 0), view(FAR, Point(x_m=4.0, y_m=0.5)))
+    assert avoiding.mode in DETECTED and avoiding.last_track_turn is None
+
+
+def _reversals(modes: list[str]) -> int:
+    """Tracking turns the other way than the tracking turn before, only tracking between."""
+    count, last = 0, ""
+    for mode in modes:
+        if mode in ("track_turn_l", "track_turn_r"):
+            count += bool(last) and mode != last
+            last = mode
+        elif mode != "track_forward":
+            last = ""
+    return count
+
+
+def test_eq15_hysteresis_keeps_noise_from_reversing_the_tracking_turns() -> None:
+    """The 2.8 m gap with noisy_static's noise, seed 1: before, 64 left/right reversals on
+    the straight route (127 mode switches); the box still delivered, clear of both sides."""
+    from tests.harness.closed_loop import MODERATE_NOISE, run
+    from tests.harness.worlds import gap_scenario
+
+    r = run(gap_scenario(2.8), 1, noise=MODERATE_NOISE, keep_trace=True)
+    assert r.success and r.obstacle_collisions == 0
+    assert _reversals([mode for _, mode, _ in r.trace]) <= 20
 
 
 def test_tracking_turn_waits_while_its_sweep_would_touch_a_point() -> None:
