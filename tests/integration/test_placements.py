@@ -80,10 +80,10 @@ def test_a_composed_run_reports_one_process(run_id: str, endpoint: str) -> None:
     result = run(spec_for("paper_static", run_id, endpoint, placement="composed", record=False))
     assert result.returncode == 0, result.stderr[-3000:]
     report = result.summary
-    # 435 (deterministic): the pushers decide from the perception both announced in their
-    # states of the last tick (agents/strategy/agreement.py), and turn by plan_turn, the
-    # smallest turn to a clear corridor (agents/strategy/formation.py).
-    assert report.success is True and report.ticks == 435
+    # 438 (deterministic): the pushers decide from the perception both announced in their
+    # states of the last tick (agents/strategy/agreement.py), turn by plan_turn, the smallest
+    # turn to a clear corridor, and track the truck in turns of 3.5 m (wheels.py).
+    assert report.success is True and report.ticks == 438
     assert report.mean_deviation_m is not None and report.mean_deviation_m < 0.0316
     assert set(report.peak_rss_mb) == {"composed"} and set(report.cpu_s) == {"composed"}
 
