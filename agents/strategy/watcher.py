@@ -65,6 +65,13 @@ class WatcherMemory:
     destination: DestinationEstimate | None
     tick: int  # tick of the last perceive call, −1 before the first
     dt_s: float  # control period, as given to watcher_perceive
+    # The pose its last decision acted on (measured or dead-reckoned) and that decision's tick
+    # (−1: none yet), the wheels it commanded then, and how many ticks in a row up to it had
+    # no measured pose (watcher_tick.py: a withheld own pose is dead-reckoned, bounded).
+    acted_tick: int = -1
+    acted_pose: Pose | None = None
+    acted_wheels: WheelSpeeds = STOPPED
+    blind_ticks: int = 0
 
 
 def initial_watcher_memory(params: StrategyParams) -> WatcherMemory:

@@ -1,8 +1,15 @@
 """The watcher's whole decision for one control tick: inputs in, wheels, memory and the shared
 perception out.
 
-* **blind tick** (own pose, scan, sighting or clock withheld by a fault) ⇒ stop, memory unchanged;
-  it still shares what it knows (the pushers wait for its perception);
+* **own pose withheld** by a fault (scan, sighting and clock in): the pose it acted on at
+  tick−1, carried on by the wheel speeds it commanded then (dead_reckoning.py, as a pusher
+  does), stands in for at most ``dead_reckoning_ticks`` ticks in a row, and it decides its
+  wheels from that as usual. *Choice:* nothing is mapped or sighted from an estimate: the
+  pushers plan against the map with an allowance for the *measured* pose's noise
+  (mapping.map_allowance_m), which a dead-reckoned pose's drift is not part of; one tick's scan
+  is lost for the map, as it was when the watcher stopped;
+* **blind tick** (scan, sighting or clock withheld, or the pose beyond dead reckoning) ⇒ stop,
+  memory unchanged; it still shares what it knows (the pushers wait for its perception);
 * otherwise it maps and tracks the destination (watcher_perceive), then decides its own wheels
   (Eqs. (6)–(9), (12));
 * **a pusher gone** (liveliness lost) ⇒ it stops: leading the formation on alone would only lose
@@ -11,8 +18,9 @@ perception out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.watcher import (
@@ -37,7 +45,7 @@ class WatcherConfig:
 class WatcherReadings:
     """The watcher's own readings of one tick."""
 
-    pose: Pose
+    pose: Pose | None  # None: a fault withheld the own pose (dead-reckoned, see above)
     scan: LidarScan
     sighting: TargetSighting
     dt_s: float  # the control period
@@ -49,6 +57,20 @@ class WatcherOutput:
     wheels: WheelSpeeds
     perception: PerceptionView  # what it shares at this tick
     mode: str  # what its state message says it is doing
+    pose: Pose | None = None  # the pose the decision acted on (None: it stopped blind)
+
+
+def watcher_pose_estimate(
+    config: WatcherConfig, memory: WatcherMemory, tick: int, dt_s: float
+) -> Pose | None:
+    """Its own pose at ``tick`` dead-reckoned from its decision of tick−1, or None: no decision
+    at tick−1 to carry on (it stopped blind, or restarted), or already ``dead_reckoning_ticks``
+    ticks in a row without a measured pose."""
+    if memory.acted_pose is None or memory.acted_tick != tick - 1:
+        return None
+    if memory.blind_ticks >= config.params.dead_reckoning_ticks:
+        return None
+    return dead_reckoned(memory.acted_pose, memory.acted_wheels, config.robot, dt_s)
 
 
 def watcher_tick(
@@ -61,14 +83,24 @@ def watcher_tick(
     """The watcher's decision at ``tick``; ``readings`` None = a blind tick."""
     if readings is None:
         return WatcherOutput(memory, STOPPED, watcher_perception(memory), str(memory.mode))
-    pose = readings.pose
-    memory = watcher_perceive(
-        memory, pose, readings.scan, readings.sighting, tick, readings.dt_s, config.params
-    )
+    pose, blind_ticks = readings.pose, 0
+    if pose is None:
+        pose = watcher_pose_estimate(config, memory, tick, readings.dt_s)
+        if pose is None:
+            return WatcherOutput(memory, STOPPED, watcher_perception(memory), str(memory.mode))
+        blind_ticks = memory.blind_ticks + 1
+        memory = replace(memory, tick=tick, dt_s=readings.dt_s)  # nothing mapped from it
+    else:
+        memory = watcher_perceive(
+            memory, pose, readings.scan, readings.sighting, tick, readings.dt_s, config.params
+        )
     if pushers_gone:
         wheels = STOPPED
         mode = f"hold ({', '.join(pushers_gone)} gone)"
     else:
         wheels, memory = watcher_step(memory, pose, config.params, config.robot, config.sensors)
         mode = str(memory.mode)
-    return WatcherOutput(memory, wheels, watcher_perception(memory), mode)
+    memory = replace(
+        memory, acted_tick=tick, acted_pose=pose, acted_wheels=wheels, blind_ticks=blind_ticks
+    )
+    return WatcherOutput(memory, wheels, watcher_perception(memory), mode, pose)

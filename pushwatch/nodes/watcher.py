@@ -128,16 +128,24 @@ class Watcher:
             if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
-            self.step(tick, blind=own is Readiness.BLIND)
+            self.step(tick, blind=self._blind(tick, own))
             self.next_tick += 1
+
+    def _blind(self, tick: int, own: Readiness) -> bool:
+        """A fault withheld its scan, sighting or clock of ``tick`` (a withheld pose alone is
+        the tick function's to bridge: it dead-reckons)."""
+        return own is Readiness.BLIND and not (
+            self.scans.has(tick) and self.sightings.has(tick) and self.clocks.has(tick)
+        )
 
     def readings_of(self, tick: int) -> core.WatcherReadings:
         pose, scan, seen, clock = (
             self.poses.get(tick), self.scans.get(tick), self.sightings.get(tick),
             self.clocks.get(tick),
         )  # fmt: skip
-        assert pose and scan and seen and clock
-        return core.WatcherReadings(pose.pose, scan, seen, clock.control_period_ns / 1e9)
+        assert scan and seen and clock
+        own = None if pose is None else pose.pose
+        return core.WatcherReadings(own, scan, seen, clock.control_period_ns / 1e9)
 
     def step(self, tick: int, *, blind: bool) -> None:
         hz = self.view.sim.control_hz
@@ -145,7 +153,7 @@ class Watcher:
         gone = tuple(sorted(self.members.gone & set(PUSHERS)))
         result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
         self.memory = result.memory
-        if readings is None:  # stop, and still share what it knows: pushers wait for it
+        if result.pose is None:  # stop, and still share what it knows: pushers wait for it
             self.publish_perception(tick, tick * (1_000_000_000 // hz), result.perception)
             publish_stop(self.out, self.command_key, WATCHER, tick, hz)  # last, as below
             return
@@ -163,8 +171,8 @@ class Watcher:
                 m.AgentState(
                     header=self.out.header(key, tick, stamp),
                     robot=WATCHER,
-                    pose=readings.pose,
-                    pose_tick=tick,
+                    pose=result.pose,  # measured, or dead-reckoned over a withheld one
+                    pose_tick=self._newest_pose_tick(tick),
                     mode=result.mode,
                     perception_tick=tick,
                 ),
@@ -179,6 +187,12 @@ class Watcher:
                     phi_r_radps=result.wheels.phi_r_radps,
                 ),
             )
+
+    def _newest_pose_tick(self, tick: int) -> int:
+        """The tick of the newest measured own pose at or before ``tick`` (as a pusher's
+        state says it): ``tick`` itself unless that pose was dead-reckoned."""
+        found = self.poses.latest_at_or_before(tick)
+        return tick if found is None else found[0]
 
     def publish_perception(self, tick: int, stamp: int, view: core.PerceptionView) -> None:
         dest = view.destination

@@ -1,5 +1,6 @@
-"""The pusher's fail-safes under sensing faults (issue 13): a withheld own pose is bridged by
-dead reckoning for a bounded number of ticks; the box-lost stop keys on contact, not the fan."""
+"""The agents' fail-safes under sensing faults (issue 13): a withheld own pose is bridged by
+dead reckoning for a bounded number of ticks (the pushers' and the watcher's); the box-lost
+stop keys on contact, not the fan."""
 
 from __future__ import annotations
 
@@ -10,17 +11,23 @@ import msgspec
 
 from agents.strategy import (
     PusherConfig,
+    WatcherOutput,
     initial_pusher_memory,
+    initial_watcher_memory,
     own_pose_estimate,
     pusher_tick,
+    watcher_tick,
 )
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Pose
+from agents.strategy.watcher import WatcherMemory
+from agents.strategy.watcher_tick import watcher_pose_estimate
 from agents.strategy.wheels import STOPPED, WheelSpeeds, body_velocity, forward_wheels
 from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import PARAMS, ROBOT
 from tests.strategy.readings import mk_box
-from tests.strategy.test_ticks import CONFIG, inputs
+from tests.strategy.test_ticks import CONFIG, ORIGIN, WATCHER, inputs
+from tests.strategy.test_ticks import readings as watcher_readings
 
 DT_S = 1.0 / CONFIG.control_hz
 
@@ -129,3 +136,64 @@ def test_a_docking_pusher_at_the_box_again_goes_on_and_says_so() -> None:
     assert [e.kind for e in back.events] == ["box_docked"] and not back.memory.docking
     normal = pusher_tick(CONFIG, inputs(3 + limit), initial_pusher_memory(CONFIG))
     assert back.wheels == normal.wheels
+
+
+# ---------------------------------------------------------------------- the watcher (issue 13)
+
+WATCHER_DT_S = 0.1
+
+
+def _watcher_decided(tick: int = 5):  # type: ignore[no-untyped-def]
+    """The watcher's output after a normal decision at ``tick`` (measured pose)."""
+    return watcher_tick(WATCHER, tick, watcher_readings(), (), initial_watcher_memory(PARAMS))
+
+
+def _withheld(tick: int, memory: WatcherMemory) -> WatcherOutput:
+    return watcher_tick(WATCHER, tick, replace(watcher_readings(), pose=None), (), memory)
+
+
+def test_a_watcher_with_a_withheld_own_pose_dead_reckons_and_drives_on() -> None:
+    first = _watcher_decided()
+    assert first.wheels != STOPPED and first.pose == ORIGIN
+    estimate = watcher_pose_estimate(WATCHER, first.memory, 6, WATCHER_DT_S)
+    assert estimate == dead_reckoned(ORIGIN, first.wheels, ROBOT, WATCHER_DT_S)
+    assert estimate != ORIGIN  # it moved on
+    blind = _withheld(6, first.memory)
+    assert blind.wheels != STOPPED and blind.pose == estimate
+    # The same wheels as the decision from that pose measured ...
+    seen = watcher_tick(WATCHER, 6, replace(watcher_readings(), pose=estimate), (), first.memory)
+    assert blind.wheels == seen.wheels and blind.memory.mode == seen.memory.mode
+    # ... but nothing mapped or sighted from the estimate: the shared map is the last tick's.
+    assert blind.memory.obstacle_map == first.memory.obstacle_map
+    assert blind.memory.destination == first.memory.destination
+    assert blind.memory.tick == 6 and blind.memory.blind_ticks == 1
+
+
+def test_the_watchers_dead_reckoning_is_bounded_then_it_stops() -> None:
+    memory = _watcher_decided().memory
+    limit = PARAMS.dead_reckoning_ticks
+    assert limit >= 1
+    tick = 6
+    for _ in range(limit):
+        out = _withheld(tick, memory)
+        assert out.wheels != STOPPED and out.pose is not None
+        memory, tick = out.memory, tick + 1
+    stopped = _withheld(tick, memory)
+    assert stopped.wheels == STOPPED and stopped.memory is memory and stopped.pose is None
+    assert stopped.perception.obstacle_points  # it still shares what it knows
+    assert watcher_pose_estimate(WATCHER, memory, tick + 1, WATCHER_DT_S) is None  # a gap
+    back = watcher_tick(WATCHER, tick + 1, watcher_readings(), (), memory)
+    assert back.wheels != STOPPED and back.memory.blind_ticks == 0
+    assert _withheld(tick + 2, back.memory).wheels != STOPPED
+
+
+def test_without_dead_reckoning_the_watcher_stops_on_a_withheld_pose_as_before() -> None:
+    config = replace(WATCHER, params=msgspec.structs.replace(PARAMS, dead_reckoning_ticks=0))
+    memory = watcher_tick(config, 5, watcher_readings(), (), initial_watcher_memory(PARAMS)).memory
+    out = watcher_tick(config, 6, replace(watcher_readings(), pose=None), (), memory)
+    assert out.wheels == STOPPED and out.memory is memory
+
+
+def test_a_restarted_watcher_does_not_dead_reckon_its_first_tick() -> None:
+    out = _withheld(5, initial_watcher_memory(PARAMS))
+    assert out.wheels == STOPPED and out.pose is None
