@@ -45,7 +45,7 @@ from pushwatch.hunt.shrink import shrink
 from pushwatch.hunt.space import SHIPPED, Space, SpaceError
 from pushwatch.hunt.space import load as load_space
 from pushwatch.hunt.store import Found, Outcome, Store, StoreError
-from pushwatch.launch.workers import add_pool_arguments, open_pool
+from pushwatch.launch.workers import Interrupted, add_pool_arguments, interrupts_abort, open_pool
 from pushwatch.nodes.test_only import WeakenError, disabled_failsafes
 
 DEFAULT_SPACE = "survivable"
@@ -299,17 +299,19 @@ def main(args: argparse.Namespace) -> int:
     )  # fmt: skip
     started = time.monotonic()
     try:
-        with progress:
+        # SIGTERM as Ctrl-C; either kills the workers first, so that the case threads end now
+        # (their runs raise) and no process of the hunt is left when it returns.
+        with interrupts_abort(hunt.stop.set, hunt.pool.abort), progress:
             outcomes = hunt.run_cases(done, progress)
             hunting_s = time.monotonic() - started
             kept = hunt.keep_failures(outcomes, progress)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         hunt.stop.set()
         print(
             f"pushwatch hunt: interrupted; run it again with --out {args.out} to resume",
             file=sys.stderr,
         )
-        return 130
+        return stop.exit_code if isinstance(stop, Interrupted) else 130
     finally:
         hunt.pool.close()
     return finish(args, hunt, outcomes, kept, hunting_s, time.monotonic() - started)

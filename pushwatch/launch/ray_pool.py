@@ -141,12 +141,16 @@ class RayPool:
                 self._in_flight.discard(ref)
         return land(returned, packed.landing)
 
-    def close(self) -> None:
-        """Cancel what is still in flight (Ctrl-C) and leave the cluster; it keeps running."""
+    def abort(self) -> None:
+        """Cancel what is still in flight (SIGTERM, Ctrl-C)."""
         with self._lock:
             left = list(self._in_flight)
         for ref in left:
             self._ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        """Cancel what is still in flight (Ctrl-C) and leave the cluster; it keeps running."""
+        self.abort()
         self._ray.shutdown()
 
     def __enter__(self) -> RayPool:

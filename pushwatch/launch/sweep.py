@@ -37,7 +37,13 @@ from pushwatch.faults.plan import Delay, Drop, FaultPlan, Rule
 from pushwatch.faults.writer import dumps
 from pushwatch.launch.report import ReportError, RunReport, last_report
 from pushwatch.launch.spec import PLACEMENTS, Clock, Placement, RunSpec, command
-from pushwatch.launch.workers import Pool, add_pool_arguments, open_pool
+from pushwatch.launch.workers import (
+    Interrupted,
+    Pool,
+    add_pool_arguments,
+    interrupts_abort,
+    open_pool,
+)
 from pushwatch.terminal import human_console
 
 DEFAULT_KEYS = ("agent/watcher/perception",)
@@ -462,15 +468,18 @@ def main(args: argparse.Namespace) -> int:
         console=Console(stderr=True),
         disable=args.no_progress,
     )
+    aborts = [runner.kill_all] if warm is None else [warm.abort]
     try:
-        with progress:
+        # SIGTERM as Ctrl-C; either ends the runs in flight first (their threads then end
+        # now), so that no process of the sweep is left when it returns.
+        with interrupts_abort(*aborts), progress:
             records = run_all(
                 jobs, runner.run_spec if warm is None else warm.run, args.jobs, progress
             )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         runner.kill_all()
         print("pushwatch sweep: interrupted", file=sys.stderr)
-        return 130
+        return stop.exit_code if isinstance(stop, Interrupted) else 130
     finally:
         if warm is not None:
             warm.close()

@@ -38,6 +38,9 @@ class StandInPool:
             report = msgspec.structs.replace(report, success=False, reason="time limit reached")
         return 0, encode_report(report) + "\n", "", 0.01
 
+    def abort(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
