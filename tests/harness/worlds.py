@@ -84,3 +84,37 @@ def disc_scenario(
         "robots": ROBOTS,
     }
     return checked(msgspec.convert(data, Scenario), name)
+
+
+PAPER_TRUCK = (5.0, 15.0)  # paper_static's truck; the box starts at the origin
+
+
+def long_wall_scenario(
+    way_round: str, *, length_m: float = 12.0, gap_m: float = 1.0, at_m: float = 7.5
+) -> Scenario:
+    """A ``length_m`` wall (0.3 m thick) across paper_static's route, square to the line from
+    the box's start (0, 0) to the truck (5, 15), ``at_m`` along it; it stands out ``gap_m``
+    beyond the route's line on the ``way_round`` side ("left" or "right" of the route) and
+    reaches ``length_m`` − ``gap_m`` to the other side: the way round is at that one end.
+
+    The wall hides the truck from the start posture, so the watcher searches straight ahead
+    (+x, to the route's right) until it sees the truck past the wall's right end."""
+    tx, ty = PAPER_TRUCK
+    norm = math.hypot(tx, ty)
+    ux, uy = tx / norm, ty / norm
+    nx, ny = -uy, ux  # the route's left
+    side = {"left": 1.0, "right": -1.0}[way_round]
+    offset = side * (gap_m - length_m / 2.0)  # the wall's centre, left of the route's line
+    name = f"long_wall_{way_round}"
+    data = {
+        "name": name,
+        "description": f"a {length_m:g} m wall across paper_static's route, way round {way_round}",
+        "sim": {"max_time_s": 180.0},
+        "truck": {"x_m": tx, "y_m": ty},
+        "obstacles": [{
+            "x_m": ux * at_m + nx * offset, "y_m": uy * at_m + ny * offset,
+            "width_m": 0.3, "height_m": length_m, "theta_rad": math.atan2(uy, ux),
+        }],
+        "robots": ROBOTS,
+    }  # fmt: skip
+    return checked(msgspec.convert(data, Scenario), name)
