@@ -21,6 +21,14 @@ from bus_schemas import scenario_checks
 from bus_schemas.files import ConfigError, ShippedFiles
 from bus_schemas.geometry import box_corners, rectangle_corners
 from bus_schemas.messages import MAX_OBSTACLES, MAX_POLYGON_VERTICES
+from bus_schemas.roles import (
+    MAX_PUSHERS,
+    ROLE_PATTERN,
+    SPARE,
+    WATCHER_ROLE,
+    Capability,
+    pusher_role,
+)
 
 # Bounds. Every field is bounded where the world gives a bound (the reasons are next to each
 # field and in bus_schemas/README.md); the checks that relate several fields (placement, the
@@ -136,9 +144,97 @@ class InitialPose(Spec, frozen=True, kw_only=True):
 
 
 class RobotsSpec(Spec, frozen=True, kw_only=True):
+    """The three fixed robots of the paper, by process name: ``[robots.watcher]`` etc."""
+
     watcher: InitialPose
     pusher_l: InitialPose
     pusher_r: InitialPose
+
+
+# A robot's id is its process name and a key chunk (``agent/<id>/…``): as messages.Name.
+RobotId = Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+RoleName = Annotated[str, Meta(max_length=32, pattern=ROLE_PATTERN)]
+# As many robots as the ground truth carries (messages.GroundTruth.robots).
+MAX_ROBOTS = 16
+
+
+class RobotSpec(Spec, frozen=True, kw_only=True):
+    """One robot of ``[[robots]]``: a generic agent with capabilities, a start pose and,
+    optionally, the role it holds at the start (bus_schemas/roles.py; ``spare``: none, it waits
+    for a role to fall vacant). Roles are assigned at run time (agents/roles)."""
+
+    id: RobotId
+    capabilities: Annotated[list[Capability], Meta(min_length=1, max_length=2)]
+    x_m: Coordinate
+    y_m: Coordinate
+    theta_rad: Angle = 0.0
+    role: RoleName = SPARE
+
+    @property
+    def start(self) -> InitialPose:
+        return InitialPose(x_m=self.x_m, y_m=self.y_m, theta_rad=self.theta_rad)
+
+
+# The robots a table-form scenario (``[robots.watcher]`` …) means: the process of each name
+# holds the role of that name from the start, with the capability it has today (the watcher's
+# lidar and camera; the pushers' box-sensing fans).
+LEGACY_TEAM: tuple[tuple[str, Capability, str], ...] = (
+    ("watcher", "watch", WATCHER_ROLE),
+    ("pusher_l", "push", pusher_role(1)),
+    ("pusher_r", "push", pusher_role(2)),
+)
+
+
+class RolesSpec(Spec, frozen=True, kw_only=True):
+    """The team's roles and how they are re-assigned (agents/roles)."""
+
+    pushers: Annotated[int, Meta(ge=2, le=MAX_PUSHERS)] = 2  # k: pusher_1 … pusher_k
+    # How long a role's holder may be silent (no renewal heard) before the role is auctioned
+    # again. 4 s: longer than every way a robot comes back: a planned restart 2 s out (the
+    # shipped pusher_restart, watcher_restart), an unplanned one (~1.0-1.4 s measured, about 2 s
+    # on a loaded machine, README Reliability), a link cut of 3 s (back 0.18 s after it); short
+    # enough that the team, stopped 2 s after the loss (the stale-perception and partner
+    # limits), waits only 2 s more for a replacement. agents/roles/auction.py.
+    grace_s: Annotated[float, Meta(gt=0.0, le=600.0)] = 4.0
+
+
+RobotsAsWritten = RobotsSpec | Annotated[list[RobotSpec], Meta(max_length=MAX_ROBOTS)]
+
+
+def team_of(robots: RobotsAsWritten) -> tuple[RobotSpec, ...]:
+    """The robots as a list: ``[[robots]]`` as given, or the three a ``[robots.<name>]`` table
+    means (LEGACY_TEAM), in the order watcher, pusher_l, pusher_r."""
+    if not isinstance(robots, RobotsSpec):
+        return tuple(robots)
+    return tuple(
+        RobotSpec(
+            id=name,
+            capabilities=[capability],
+            x_m=pose.x_m,
+            y_m=pose.y_m,
+            theta_rad=pose.theta_rad,
+            role=role,
+        )
+        for (name, capability, role), pose in zip(
+            LEGACY_TEAM, (robots.watcher, robots.pusher_l, robots.pusher_r), strict=True
+        )
+    )
+
+
+def fixed_starts(robots: RobotsAsWritten) -> RobotsSpec:
+    """The start poses of the three fixed processes (what the simulator and the agents run
+    today): the table itself, or from ``[[robots]]`` the robots with the ids watcher, pusher_l
+    and pusher_r. Raises ValueError when the list lacks one (scenario_checks refuses such a
+    file first: the processes do not run other teams yet)."""
+    if isinstance(robots, RobotsSpec):
+        return robots
+    by_id = {robot.id: robot.start for robot in robots}
+    try:
+        return RobotsSpec(
+            watcher=by_id["watcher"], pusher_l=by_id["pusher_l"], pusher_r=by_id["pusher_r"]
+        )
+    except KeyError as missing:
+        raise ValueError(f"no robot with the id {missing} in `$.robots`") from None
 
 
 class SensorSpec(Spec, frozen=True, kw_only=True):
@@ -328,12 +424,25 @@ class Scenario(Spec, frozen=True, kw_only=True):
     truck: TruckSpec
     obstacles: Annotated[list[ObstacleSpec], Meta(max_length=MAX_OBSTACLES)] = []
     robot: RobotParams = RobotParams()
-    robots: RobotsSpec
+    # ``[robots.watcher]``… (the three fixed robots) or ``[[robots]]`` (a team): see .robots
+    # and .team. Stored under its own name so that ``robots`` keeps meaning the fixed three.
+    robots_as_written: RobotsAsWritten = msgspec.field(name="robots")
+    roles: RolesSpec = RolesSpec()
     sensors: SensorSpec = SensorSpec()
     noise: NoiseSpec = NoiseSpec()
     floor: Annotated[list[FloorRegion], Meta(max_length=MAX_FLOOR_REGIONS)] = []
     disturbances: DisturbanceSpec = DisturbanceSpec()
     strategy: StrategyParams = StrategyParams()
+
+    @property
+    def robots(self) -> RobotsSpec:
+        """The start poses of the watcher, pusher_l and pusher_r processes (fixed_starts)."""
+        return fixed_starts(self.robots_as_written)
+
+    @property
+    def team(self) -> tuple[RobotSpec, ...]:
+        """Every robot with its capabilities, start pose and initial role (team_of)."""
+        return team_of(self.robots_as_written)
 
     @property
     def disturbed(self) -> bool:
@@ -352,13 +461,22 @@ class AgentView(msgspec.Struct, frozen=True, kw_only=True):
     name: str
     box: BoxSpec = BoxSpec()
     robot: RobotParams = RobotParams()
-    robots: RobotsSpec
+    robots_as_written: RobotsAsWritten = msgspec.field(name="robots")
+    roles: RolesSpec = RolesSpec()
     sensors: SensorSpec = SensorSpec()
     # The sensors' noise figures, as on a data sheet: the planner sizes its allowance for the
     # map's noisy edges from them (agents/strategy/mapping.map_allowance_m).
     noise: NoiseSpec = NoiseSpec()
     strategy: StrategyParams = StrategyParams()
     sim: SimSpec = SimSpec()
+
+    @property
+    def robots(self) -> RobotsSpec:
+        return fixed_starts(self.robots_as_written)
+
+    @property
+    def team(self) -> tuple[RobotSpec, ...]:
+        return team_of(self.robots_as_written)
 
 
 class ScenarioError(ConfigError):

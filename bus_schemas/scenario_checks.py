@@ -10,6 +10,11 @@ the first, prefixed with the file.
   collision detection: a faster robot passes through a thin obstacle or another robot).
 * **Hardware**: the axle (the distance between the drive wheels) is at most the robot's
   diameter.
+* **Team** (``[[robots]]``): ids unique and none a process's own name (``sim``, ``launcher``,
+  ``view``, ``recorder``); capabilities listed once each; an initial role that is one of the
+  team's (watcher, pusher_1 … pusher_k with k = ``roles.pushers``, or spare), that the robot's
+  capabilities allow, and held by one robot only. The table form (``[robots.watcher]`` …)
+  is the three fixed robots and always passes.
 * **Obstacles**: a rectangle with both sides > 0, or a convex polygon of at least 3 vertices.
   Obstacles may overlap each other: a wall or an L-shaped obstacle is built from pieces (pymunk
   takes only convex polygons), and static shapes do not collide with each other.
@@ -31,6 +36,11 @@ the first, prefixed with the file.
   and changes the lightest box's speed by at most ``MAX_PUSH_DELTA_V_MPS`` (beyond, it is a
   collision, and pymunk has no continuous collision detection).
 
+* **Runnable**: until roles are wired into the agent processes (issue 14), the processes run
+  the three fixed robots only: a ``[[robots]]`` team must be the robots ``watcher``,
+  ``pusher_l`` and ``pusher_r`` holding watcher, pusher_1 and pusher_2 (k = 2), the last check,
+  so that every other problem of a team is reported first.
+
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
 
@@ -40,15 +50,20 @@ import math
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
+from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW
 from bus_schemas.overlap import (
     Point,
     circle_polygon_depth,
     circles_depth,
     polygons_depth,
 )
+from bus_schemas.roles import SPARE, needed_capability, pusher_index, team_roles
 
 if TYPE_CHECKING:
-    from bus_schemas.scenario import FloorRegion, ObstacleSpec, Push, Scenario
+    from bus_schemas.scenario import FloorRegion, ObstacleSpec, Push, RobotSpec, Scenario
+
+# Process names that are not robots: a robot's id is its process's name (alive/<id>, events/<id>).
+RESERVED_IDS = (SIMULATOR, LAUNCHER, VIEW, "recorder")
 
 # Shapes may touch: floating-point arithmetic on the start poses (the pushers at x = -0.55 with
 # radius 0.15 against the box's rear edge at -0.4) leaves overlaps of ~1e-16 m.
@@ -68,11 +83,13 @@ def first_problem(scenario: Scenario) -> str | None:
 def problems(scenario: Scenario) -> Iterator[str]:
     yield from _rates(scenario)
     yield from _hardware(scenario)
+    yield from _team(scenario)
     yield from _obstacle_shapes(scenario.obstacles)
     yield from _placement(scenario)
     yield from _goal(scenario)
     yield from _floor(scenario)
     yield from _disturbances(scenario)
+    yield from _runnable(scenario)
 
 
 # ---------------------------------------------------------------------- rates and hardware
@@ -104,6 +121,88 @@ def _hardware(scenario: Scenario) -> Iterator[str]:
         yield (
             f"`$.robot.axle_m` ({robot.axle_m:g}) must be at most the robot's diameter, "
             f"2 × `$.robot.radius_m` = {2.0 * robot.radius_m:g} m: the wheels are on the robot"
+        )
+
+
+# ---------------------------------------------------------------------- the team
+
+
+def robot_paths(scenario: Scenario) -> list[str]:
+    """Where each robot of ``scenario.team`` is in the file: ``$.robots.pusher_l`` in the table
+    form, ``$.robots[1]`` in a ``[[robots]]`` list."""
+    if _is_table_form(scenario):
+        return [f"$.robots.{robot.id}" for robot in scenario.team]
+    return [f"$.robots[{i}]" for i in range(len(scenario.team))]
+
+
+def _is_table_form(scenario: Scenario) -> bool:
+    return not isinstance(scenario.robots_as_written, list)
+
+
+def _team(scenario: Scenario) -> Iterator[str]:
+    if _is_table_form(scenario):
+        return
+    roles = team_roles(scenario.roles.pushers)
+    first_with_id: dict[str, str] = {}
+    first_with_role: dict[str, str] = {}
+    for robot, at in zip(scenario.team, robot_paths(scenario), strict=True):
+        if robot.id in RESERVED_IDS:
+            yield (
+                f"`{at}.id` ({robot.id!r}) is a process's own name: expected a robot id other "
+                f"than {', '.join(RESERVED_IDS)}"
+            )
+        elif robot.id in first_with_id:
+            yield (
+                f"`{at}.id` ({robot.id!r}) is also `{first_with_id[robot.id]}.id`: expected "
+                f"every robot's id to be unique"
+            )
+        first_with_id.setdefault(robot.id, at)
+        if len(set(robot.capabilities)) != len(robot.capabilities):
+            yield f"`{at}.capabilities` lists a capability twice: expected each once"
+        yield from _initial_role(robot, at, roles, scenario.roles.pushers, first_with_role)
+
+
+def _initial_role(
+    robot: RobotSpec, at: str, roles: tuple[str, ...], pushers: int, first: dict[str, str]
+) -> Iterator[str]:
+    if robot.role == SPARE:
+        return
+    if robot.role not in roles:
+        index = pusher_index(robot.role)
+        yield (
+            f"`{at}.role` ({robot.role!r}) is not a role of this team"
+            + (f" (pusher {index} of `$.roles.pushers` = {pushers})" if index else "")
+            + f": expected one of {', '.join(roles)} or spare"
+        )
+        return
+    needed = needed_capability(robot.role)
+    if needed not in robot.capabilities:
+        yield (
+            f"`{at}.role` ({robot.role!r}) needs the capability {needed!r}, which "
+            f"`{at}.capabilities` ({', '.join(robot.capabilities)}) lacks"
+        )
+    if robot.role in first:
+        yield (
+            f"`{at}.role` ({robot.role!r}) is also `{first[robot.role]}.role`: expected each "
+            f"role held by one robot at the start (the others: spare)"
+        )
+    first.setdefault(robot.role, at)
+
+
+# The team the processes run today (scenario.LEGACY_TEAM): id and initial role.
+_RUNNABLE = {("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2")}
+
+
+def _runnable(scenario: Scenario) -> Iterator[str]:
+    if _is_table_form(scenario):
+        return
+    team = {(robot.id, robot.role) for robot in scenario.team}
+    if team != _RUNNABLE or scenario.roles.pushers != 2:
+        yield (
+            "`$.robots`: the processes run only the robots watcher, pusher_l and pusher_r "
+            "holding the roles watcher, pusher_1 and pusher_2 (`$.roles.pushers` = 2) until "
+            "roles are wired into the agents (issue 14): spares, other ids and k pushers are "
+            "checked but cannot run yet"
         )
 
 
@@ -170,14 +269,10 @@ def depth(a: Body, b: Body) -> float:
 
 
 def _robots(scenario: Scenario) -> list[Body]:
-    starts, radius = scenario.robots, scenario.robot.radius_m
+    radius = scenario.robot.radius_m
     return [
-        Body(f"$.robots.{name}", (pose.x_m, pose.y_m), radius)
-        for name, pose in (
-            ("watcher", starts.watcher),
-            ("pusher_l", starts.pusher_l),
-            ("pusher_r", starts.pusher_r),
-        )
+        Body(at, (robot.x_m, robot.y_m), radius)
+        for robot, at in zip(scenario.team, robot_paths(scenario), strict=True)
     ]
 
 
