@@ -122,6 +122,10 @@ _BY_SUFFIX: dict[tuple[str, ...], type[m.Message]] = {
     ("agent", "*", "cmd"): m.WheelCommand,
     ("agent", "*", "state"): m.AgentState,
     ("agent", "*", "perception"): m.Perception,
+    ("agent", "*", "role", "announce"): m.RoleAnnounce,
+    ("agent", "*", "role", "bid"): m.RoleBid,
+    ("agent", "*", "role", "award"): m.RoleAward,
+    ("agent", "*", "role", "renewal"): m.RoleRenewal,
     ("events", "*"): m.Event,
     ("faults", "*"): m.Event,
 }

@@ -90,6 +90,24 @@ class RunKeys:
     def perception(self) -> str:
         return f"{self.prefix}/agent/{WATCHER}/perception"
 
+    # Role allocation (agents/roles): each robot on its own keys, so an ACL stays one rule per
+    # robot; every robot subscribes to all four of every robot (``agent/*/role/*``).
+    def role_announce(self, robot: str) -> str:
+        return f"{self.prefix}/agent/{robot}/role/announce"
+
+    def role_bid(self, robot: str) -> str:
+        return f"{self.prefix}/agent/{robot}/role/bid"
+
+    def role_award(self, robot: str) -> str:
+        return f"{self.prefix}/agent/{robot}/role/award"
+
+    def role_renewal(self, robot: str) -> str:
+        return f"{self.prefix}/agent/{robot}/role/renewal"
+
+    @property
+    def all_roles(self) -> str:
+        return f"{self.prefix}/agent/*/role/*"
+
     # --- anyone
     def events(self, process: str) -> str:
         return f"{self.prefix}/events/{process}"

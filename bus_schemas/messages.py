@@ -13,6 +13,8 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
+from bus_schemas.roles import ROLE_PATTERN
+
 # Finite, bounded numbers: a decoder built from these rejects NaN/inf (JSON has neither) and
 # absurd magnitudes, so nothing out of range ever reaches the strategy or the physics.
 METRES_MAX = 1.0e6  # no coordinate on the bus is further out than this
@@ -253,6 +255,74 @@ class RunSummary(Message, frozen=True, kw_only=True):
     max_drive_without_box_m: Range = 0.0
 
 
+# ---------------------------------------------------------------- roles (agents/roles)
+# Role allocation by auction (MURDOCH-style, Gerkey & Matarić 2002): a robot that finds a role
+# vacant announces it, free robots bid a cost, the announcer awards, the holder renews every
+# tick. Every step is stamped with ticks, so every robot decides the same from the same
+# messages. Roles are named as in bus_schemas/roles.py.
+RoleName = Annotated[str, Meta(max_length=32, pattern=ROLE_PATTERN)]
+MAX_ROLES = 16  # a team's roles (at most 8 pushers and the watcher) with room
+
+
+class RoleStation(Struct, frozen=True, kw_only=True):
+    """Where a vacant role is done from: its last holder's last pose, or for a role nobody
+    held yet the station the scenario's formation puts it at (agents/roles/stations.py)."""
+
+    role: RoleName
+    station: Pose2
+
+
+class RoleAnnounce(Message, frozen=True, kw_only=True):
+    """An auction for vacant roles, opened by ``header.sender`` at ``auction_tick``; bids are
+    taken until ``close_tick``, when the announcer awards. Of two auctions for one role the one
+    with the smaller (auction_tick, announcer) goes on; the other announcer drops the role."""
+
+    auction_tick: Count
+    close_tick: Count
+    stations: Annotated[list[RoleStation], Meta(min_length=1, max_length=MAX_ROLES)]
+
+
+class RoleCost(Struct, frozen=True, kw_only=True):
+    role: RoleName
+    cost: Range  # fitness as a cost: lower is better (agents/roles/fitness.py)
+
+
+class RoleBid(Message, frozen=True, kw_only=True):
+    """A free robot's bid in the auction ``(announcer, auction_tick)``: its cost for each
+    announced role it is able to hold, from its own pose."""
+
+    robot: Name
+    announcer: Name
+    auction_tick: Count
+    costs: Annotated[list[RoleCost], Meta(max_length=MAX_ROLES)]
+
+
+class RoleGrant(Struct, frozen=True, kw_only=True):
+    role: RoleName
+    robot: Name
+
+
+class RoleAward(Message, frozen=True, kw_only=True):
+    """The announcer's award at ``award_tick`` (its auction's close): each role to the bidder
+    of least cost (ties: the lower robot id), the roles in the order vacancies are filled."""
+
+    announcer: Name
+    auction_tick: Count
+    award_tick: Count
+    grants: Annotated[list[RoleGrant], Meta(max_length=MAX_ROLES)]
+
+
+class RoleRenewal(Message, frozen=True, kw_only=True):
+    """Every robot, every tick: the role it acts in (``spare``: none) and its claim to it —
+    ``claim_tick``, the award tick it holds the role by (0: from the scenario's start). Of two
+    claims to one role the smaller (claim_tick, robot) stands; the other holder steps down."""
+
+    robot: Name
+    role: RoleName
+    claim_tick: Count
+    pose: Pose2  # the robot's newest own pose: a vacated role's station
+
+
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     ClockTick,
     RobotPose,
@@ -267,4 +337,8 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     Event,
     RunSummary,
     Disturbance,
+    RoleAnnounce,
+    RoleBid,
+    RoleAward,
+    RoleRenewal,
 )

@@ -21,6 +21,7 @@ import msgspec
 import msgspec.inspect as mi
 
 from bus_schemas import messages as m
+from bus_schemas.roles import ROLE_PATTERN, SPARE, WATCHER_ROLE
 
 NAME_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"
 NAME_PATTERN = "^[A-Za-z0-9_.-]+$"
@@ -100,6 +101,8 @@ def _valid_str(t: mi.StrType, rng: random.Random) -> str:
         return text[:high] if len(text) >= low else text + "a" * (low - len(text))
     if t.pattern == NAME_PATTERN:
         return "".join(rng.choice(NAME_CHARS) for _ in range(max(n, 1)))
+    if t.pattern == ROLE_PATTERN:
+        return rng.choice([WATCHER_ROLE, SPARE, f"pusher_{rng.randint(1, 99)}"])
     raise NotImplementedError(f"payloads.py knows no strings for pattern {t.pattern!r}")
 
 
