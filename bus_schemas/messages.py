@@ -284,7 +284,7 @@ class RoleAnnounce(Message, frozen=True, kw_only=True):
 
 class RoleCost(Struct, frozen=True, kw_only=True):
     role: RoleName
-    cost: Range  # fitness as a cost: lower is better (agents/roles/fitness.py)
+    cost_m: Range  # fitness as metres of driving: lower is better (agents/roles/fitness.py)
 
 
 class RoleBid(Message, frozen=True, kw_only=True):

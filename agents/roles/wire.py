@@ -25,7 +25,7 @@ def to_message(draft: Draft, header: m.Header) -> RoleMessage:
             robot=draft.sender,
             announcer=draft.announcer,
             auction_tick=draft.auction_tick,
-            costs=[m.RoleCost(role=r, cost=c) for r, c in draft.costs],
+            costs=[m.RoleCost(role=r, cost_m=c) for r, c in draft.costs],
         )
     if isinstance(draft, Award):
         return m.RoleAward(
@@ -51,7 +51,7 @@ def from_message(msg: RoleMessage) -> Draft:
         stations = tuple((s.role, s.station) for s in msg.stations)
         return Announce(sender, tick, msg.auction_tick, msg.close_tick, stations)
     if isinstance(msg, m.RoleBid):
-        costs = tuple((c.role, c.cost) for c in msg.costs)
+        costs = tuple((c.role, c.cost_m) for c in msg.costs)
         return Bid(sender, tick, msg.announcer, msg.auction_tick, costs)
     if isinstance(msg, m.RoleAward):
         grants = tuple((g.role, g.robot) for g in msg.grants)

@@ -31,7 +31,7 @@ SAMPLES: list[m.Message] = [
     m.RunSummary(header=H, success=True, reason="ok", scenario="paper_static", sim_time_s=40.0, final_distance_m=0.9, mean_deviation_m=0.003, max_deviation_m=0.01, obstacle_collisions=0, wheel_limit_violations=0, ticks=800, seed=0, clock="lockstep", deterministic=True),
     m.Disturbance(header=H, sim_time_ns=1, box_mass_kg=12.5, box_com_x_m=0.05, box_com_y_m=-0.1, box_ground_mu=0.3, robots=[m.RobotFloor(name="pusher_l", traction_mu=0.4, wheel_scale_l=0.98, wheel_scale_r=1.01)], pushes=[m.PushRecord(source="scenario", impulse_x_ns=0.0, impulse_y_ns=15.0, duration_s=0.0, point=m.Point(x_m=0.0, y_m=3.0))]),
     m.RoleAnnounce(header=H, auction_tick=7, close_tick=9, stations=[m.RoleStation(role="pusher_2", station=P)]),
-    m.RoleBid(header=H, robot="spare_1", announcer="watcher", auction_tick=7, costs=[m.RoleCost(role="pusher_2", cost=1.25)]),
+    m.RoleBid(header=H, robot="spare_1", announcer="watcher", auction_tick=7, costs=[m.RoleCost(role="pusher_2", cost_m=1.25)]),
     m.RoleAward(header=H, announcer="watcher", auction_tick=7, award_tick=9, grants=[m.RoleGrant(role="pusher_2", robot="spare_1")]),
     m.RoleRenewal(header=H, robot="spare_1", role="pusher_2", claim_tick=9, pose=P),
 ]  # fmt: skip
