@@ -16,6 +16,7 @@ one-process harness calls the same two functions. Modules:
 * ``pusher``    — one pusher's wheels with formation feedback; staleness;
 * ``watcher``   — Eqs. (6)–(9) and (12);
 * ``agreement`` — which perception both pushers decide from, when each may have lost some;
+* ``snapshots`` — which snapshots the formation steps over, also when partner states are late;
 * ``pusher_tick``, ``watcher_tick`` — one agent's whole tick.
 """
 
@@ -61,6 +62,7 @@ from agents.strategy.pusher_tick import (
     own_pose_estimate,
     pusher_tick,
 )
+from agents.strategy.snapshots import STATE_RECORD_TICKS, StateRecord
 from agents.strategy.watcher import (
     WatcherMemory,
     initial_watcher_memory,
@@ -80,6 +82,7 @@ from bus_schemas.geometry import wrap_angle
 __all__ = [
     "HELD_WINDOW_TICKS",
     "NOTHING_HELD",
+    "STATE_RECORD_TICKS",
     "Avoidance",
     "DestinationEstimate",
     "Event",
@@ -96,6 +99,7 @@ __all__ = [
     "PusherMemory",
     "PusherOutput",
     "PusherSide",
+    "StateRecord",
     "TimedPose",
     "Turn",
     "WatcherConfig",

@@ -17,6 +17,11 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   same inputs even when each lost different perceptions (while one both hold is fresh; else
   each its own newest), and nobody waits for a message of its own tick. At tick 0 the start
   postures stand in (the paper's constraint 3: they are known);
+* **partner states late** (delayed or lost): the formation steps over *every* snapshot tick in
+  order, the *confirmed* chain over those whose partner state has come (both pushers step the
+  same pairs in the same order), then a *predicted* chain on to tick k−1 with the partner's
+  pose carried by the own motion, which drives the wheels and is stepped again from the
+  confirmed state at the next tick (snapshots.py). Nothing late: one step, as above;
 * **stale perception** (older than ``perception_stale_ticks``) or a **partner gone or stale**
   ⇒ the formation halts (STOP), keeping its avoidance to resume it;
 * the **wheels**: the mode's law with formation feedback (pusher.py), from its own pose of tick k;
@@ -53,6 +58,14 @@ from agents.strategy.pusher import (
     dock_wheels,
     is_stale,
     pusher_wheels,
+)
+from agents.strategy.snapshots import (
+    PairModel,
+    Snapshot,
+    StateRecord,
+    model_pair,
+    placed,
+    snapshot_plan,
 )
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
@@ -103,6 +116,9 @@ class PusherMemory:
     # It has decided from a perception both pushers held (agreement.py: only then may it fall
     # back to its own newest perception when none both hold is fresh).
     agreed_before: bool = False
+    # The confirmed chain (snapshots.py); ``formation`` and ``agreed_before`` are the predicted
+    # one's, which the wheels follow. None: a fresh memory, confirmed as it is through tick−2.
+    confirmed: Decided | None = None
     # The pose its last decision acted on (measured or dead-reckoned), the wheels it commanded
     # then, and how many of the ticks in a row up to it had no measured pose.
     acted_pose: TimedPose | None = None
@@ -114,6 +130,22 @@ class PusherMemory:
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
     return PusherMemory(formation=config.initial_formation())
+
+
+@dataclass(frozen=True, slots=True)
+class Decided:
+    """The formation after stepping the snapshot of ``tick`` (and every one before)."""
+
+    tick: int
+    formation: FormationState
+    agreed_before: bool = False
+    perception_tick: int | None = None  # the perception the last step decided from
+
+
+# A partner state missing this long after its tick is taken as lost (snapshots.py): longer than
+# the state delays the team is meant to survive (the hunt's survivable space: 3 ticks and
+# jitter), short because each tick until then steps the snapshots since again, predicted.
+LATE_STATE_WAIT_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +169,10 @@ class PusherInputs:
     pusher holds, by the watcher's tick; ``own_held`` what its own state of tick−1 announced
     holding, ``partner_held`` what the partner's state (of ``partner.tick``) announced (None if
     no state). ``joined_tick`` is the first tick this pusher handled (it may start off the box).
+    ``own_states`` and ``partner_states`` are the states of earlier ticks, by tick, as far as
+    held (the partner's: those that came; the newest STATE_RECORD_TICKS are enough): what the
+    formation steps over when the partner's states come late (snapshots.py). The fields of
+    tick−1 above win over them.
     """
 
     tick: int
@@ -152,6 +188,8 @@ class PusherInputs:
     rejoining: bool = False  # the first tick of a restarted (or late) pusher
     partner_returns: int = 0
     partner_new_life: bool = False
+    own_states: Mapping[int, StateRecord] = field(default_factory=dict)
+    partner_states: Mapping[int, StateRecord] = field(default_factory=dict)
 
 
 STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
@@ -194,34 +232,17 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
             return PusherOutput(memory, STOPPED)
         blind_ticks = memory.blind_ticks + 1
     memory = _reformed(config, inputs, memory)
-    left, right, partner_ok = snapshot(config, inputs)
-    choice = perception_tick_to_use(
-        inputs.tick, inputs.own_held, inputs.partner_held, _partner_current(inputs),
-        config.params.perception_stale_ticks, memory.agreed_before,
-    )  # fmt: skip
-    if not config.agreed_perception:  # the test-only weakened team
-        newest = inputs.own_held.newest_tick
-        choice = PerceptionChoice(newest if newest >= 0 else None, False)
-    used_tick = choice.tick
-    perception = usable_perception(config.params, inputs.tick, used_tick, inputs.perceptions)
-    formation = formation_step(
-        memory.formation, left, right, perception, config.params, config.robot, config.box,
-        partner_ok=partner_ok, control_dt_s=1.0 / config.control_hz,
-        map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
-    )  # fmt: skip
-    partner = right if config.side == "left" else left
+    confirmed, acting, partner = decide(config, inputs, memory)
+    formation = acting.formation
     wheels = pusher_wheels(
         formation, config.side, own, partner, inputs.box, config.params, config.robot,
         config.box,
     )  # fmt: skip
-    agreed = memory.agreed_before or choice.agreed
     stalled = _stalled(memory.formation, formation)
-    memory, events = _box_watch(
-        config.params,
-        inputs,
-        inputs.box,
-        replace(memory, formation=formation, agreed_before=agreed),
+    decided = replace(
+        memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
     )
+    memory, events = _box_watch(config.params, inputs, inputs.box, decided)
     events = stalled + events
     memory, wheels, docked = _contact_watch(config, inputs, memory, wheels)
     events = events + docked
@@ -229,12 +250,111 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     wheels = STOPPED if stop else wheels
     acted = TimedPose(inputs.tick, own)
     memory = replace(memory, acted_pose=acted, acted_wheels=wheels, blind_ticks=blind_ticks)
-    return PusherOutput(memory, wheels, events, used_tick)
+    return PusherOutput(memory, wheels, events, acting.perception_tick)
 
 
-def _partner_current(inputs: PusherInputs) -> bool:
-    """Whether the partner's state of tick−1 is the one at hand (not lost, not late)."""
-    return inputs.partner is not None and inputs.partner.tick == inputs.tick - 1
+def decide(
+    config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
+) -> tuple[Decided, Decided, Pose]:
+    """The formation decision at ``inputs.tick`` (snapshots.py): the confirmed chain stepped
+    over the snapshots now settled, the predicted one on from it to tick−1 (the same when
+    nothing is late), and the partner's pose in the last snapshot."""
+    confirmed = memory.confirmed or Decided(inputs.tick - 2, memory.formation, memory.agreed_before)
+    plan = snapshot_plan(
+        inputs.tick, confirmed.tick, own_records(config, inputs), partner_records(config, inputs),
+        wait_ticks=max(1, round(LATE_STATE_WAIT_S * config.control_hz)),
+        stale_ticks=config.params.partner_stale_ticks, partner_gone=inputs.partner_gone,
+    )  # fmt: skip
+    decided, model, partner = confirmed, None, config.partner_start()
+    for index, snap in enumerate(plan.confirm + plan.predict):
+        partner, model = _partner_pose(config, inputs, snap, decided.formation, model)
+        decided = _step(config, decided, snap, partner, inputs.perceptions)
+        if index == len(plan.confirm) - 1:
+            confirmed = decided
+    return confirmed, decided, partner
+
+
+def _partner_pose(
+    config: PusherConfig,
+    inputs: PusherInputs,
+    snap: Snapshot,
+    formation: FormationState,
+    model: PairModel | None,
+) -> tuple[Pose, PairModel | None]:
+    """The partner's pose in ``snap``: its own state's, or predicted by the pair's model from
+    its newest state before (snapshots.model_pair), placed on this pusher's pose; the model as
+    carried on. Nothing heard of it: its start posture (the formation halts anyway)."""
+    if snap.partner is None:
+        return config.partner_start(), None
+    if snap.partner_current:
+        return snap.partner.pose, None
+    if snap.own_then is None:
+        return snap.partner.pose, None  # the own pose of its tick is not known: as it came
+    if model is None or model.since != snap.partner_tick:
+        model = PairModel(snap.partner_tick, snap.partner_tick, snap.own_then, snap.partner.pose)
+    model = model_pair(
+        model, snap.tick, formation, config.side, inputs.box, config.params, config.robot,
+        config.box, 1.0 / config.control_hz,
+    )  # fmt: skip
+    return placed(model, snap.own), model
+
+
+def _step(
+    config: PusherConfig,
+    decided: Decided,
+    snap: Snapshot,
+    partner: Pose,
+    perceptions: Mapping[int, PerceptionView],
+) -> Decided:
+    """One formation step on the snapshot of ``snap.tick``, deciding tick ``snap.tick + 1``."""
+    tick = snap.tick + 1
+    held = None if snap.partner is None else snap.partner.held
+    choice = perception_tick_to_use(
+        tick, snap.own_held, held, snap.partner_current,
+        config.params.perception_stale_ticks, decided.agreed_before,
+    )  # fmt: skip
+    if not config.agreed_perception:  # the test-only weakened team
+        newest = snap.own_held.newest_tick
+        choice = PerceptionChoice(newest if newest >= 0 else None, False)
+    perception = usable_perception(config.params, tick, choice.tick, perceptions)
+    left, right = (snap.own, partner) if config.side == "left" else (partner, snap.own)
+    formation = formation_step(
+        decided.formation, left, right, perception, config.params, config.robot, config.box,
+        partner_ok=snap.partner_ok, control_dt_s=1.0 / config.control_hz,
+        map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
+    )  # fmt: skip
+    agreed = decided.agreed_before or choice.agreed
+    return Decided(snap.tick, formation, agreed, choice.tick)
+
+
+def own_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, StateRecord]:
+    """Its own states by tick: the earlier ones, that of tick−1 (its start posture when it
+    has no pose of its own yet), and at a run's start the start posture as of tick −1."""
+    own = inputs.own_previous if inputs.own_previous is not None else config.own_start()
+    records = dict(inputs.own_states)
+    if _from_the_start(inputs):
+        records[-1] = StateRecord(config.own_start(), NOTHING_HELD)
+    records[inputs.tick - 1] = StateRecord(own, inputs.own_held)
+    return records
+
+
+def partner_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, StateRecord]:
+    """The partner's states by tick: the earlier ones held and its newest; at a run's start,
+    before any has come, its start posture as of tick −1 (the paper's constraint 3: the start
+    postures are known), so that both start at the same tick whatever the delays."""
+    records = dict(inputs.partner_states)
+    if inputs.partner is not None:
+        held = inputs.partner_held if inputs.partner_held is not None else NOTHING_HELD
+        records[inputs.partner.tick] = StateRecord(inputs.partner.pose, held)
+    elif _from_the_start(inputs):
+        records[-1] = StateRecord(config.partner_start(), NOTHING_HELD)
+    return records
+
+
+def _from_the_start(inputs: PusherInputs) -> bool:
+    """Both pushers are where the run started them: this one joined at tick 0, the partner
+    has not restarted."""
+    return inputs.joined_tick == 0 and inputs.partner_returns == 0
 
 
 def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent, ...]:
@@ -242,25 +362,6 @@ def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent
     if after.mode is Mode.STALLED and before.mode is not Mode.STALLED:
         return (PusherEvent(STALLED_EVENT, after.stall_reason),)
     return ()
-
-
-def snapshot(config: PusherConfig, inputs: PusherInputs) -> tuple[Pose, Pose, bool]:
-    """Both pushers' poses of tick−1 (left, right) and whether the partner's is fresh.
-
-    At tick 0 the start postures stand in; a missing own pose of tick−1 too.
-    """
-    own, partner = config.own_start(), config.partner_start()
-    fresh = inputs.tick == 0
-    if inputs.tick > 0:
-        if inputs.own_previous is not None:
-            own = inputs.own_previous
-        if inputs.partner is not None:
-            partner = inputs.partner.pose
-            limit = config.params.partner_stale_ticks
-            fresh = not inputs.partner_gone and not is_stale(
-                inputs.tick - 1, inputs.partner.tick, limit
-            )
-    return (own, partner, fresh) if config.side == "left" else (partner, own, fresh)
 
 
 def usable_perception(
@@ -289,6 +390,7 @@ def _reformed(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) 
         formation=config.initial_formation(),
         synced_returns=inputs.partner_returns,
         agreed_before=False,  # the pair starts again from a perception both hold
+        confirmed=None,  # from the snapshot of tick−1 on, the partner's new life's first
     )
 
 

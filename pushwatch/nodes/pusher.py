@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -76,10 +76,13 @@ class Pusher:
         self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
         # The same perceptions as the strategy takes them, converted once on arrival.
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
-        # What each of its own states announced holding (the next tick decides from it).
-        self.announced: TickBuffer[core.HeldPerceptions] = TickBuffer(keep=4)
-        # The pose each of its own states carried (the partner decides from the same one).
-        self.state_poses: TickBuffer[core.Pose] = TickBuffer(keep=4)
+        # What each of its own states announced holding (the next tick decides from it), and
+        # the pose each carried (the partner decides from the same one); kept as long as the
+        # formation may still step over their snapshots (agents/strategy/snapshots.py).
+        self.announced: TickBuffer[core.HeldPerceptions] = TickBuffer(keep=core.STATE_RECORD_TICKS)
+        self.state_poses: TickBuffer[core.Pose] = TickBuffer(keep=core.STATE_RECORD_TICKS)
+        self.own_records = OwnRecords(self.state_poses, self.announced)
+        self.partner_records = PartnerRecords(self.partner_states)
         self.members = Membership()
         self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
@@ -368,6 +371,8 @@ class Pusher:
             partner_held=None if partner is None else _announced(partner[1]),
             partner_returns=self.members.returns.get(self.partner, 0),
             partner_new_life=self.partner_states.has(tick - 1),
+            own_states=self.own_records,
+            partner_states=self.partner_records,
         )
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
@@ -404,6 +409,51 @@ class Pusher:
 
 def _announced(state: m.AgentState) -> core.HeldPerceptions:
     return core.HeldPerceptions(state.held_perception_tick, state.held_perception_mask)
+
+
+class OwnRecords(Mapping[int, core.StateRecord]):
+    """Its own states by tick, as the strategy reads them: a view of the two buffers its
+    states are kept in (the pose each carried, what each announced holding)."""
+
+    def __init__(
+        self, poses: TickBuffer[core.Pose], announced: TickBuffer[core.HeldPerceptions]
+    ) -> None:
+        self._poses = poses
+        self._announced = announced
+
+    def __getitem__(self, tick: int) -> core.StateRecord:
+        pose, held = self._poses.get(tick), self._announced.get(tick)
+        if pose is None or held is None:
+            raise KeyError(tick)
+        return core.StateRecord(pose, held)
+
+    def __iter__(self) -> Iterator[int]:
+        announced = self._announced
+        return (t for t in sorted(self._poses.as_mapping()) if announced.has(t))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+class PartnerRecords(Mapping[int, core.StateRecord]):
+    """The partner's states held, by tick, as the strategy reads them: a view of the buffer,
+    so that what a restart clears or sets aside is gone from it too (a state without a pose
+    is not in that buffer: it counts as lost)."""
+
+    def __init__(self, states: TickBuffer[m.AgentState]) -> None:
+        self._states = states
+
+    def __getitem__(self, tick: int) -> core.StateRecord:
+        state = self._states.get(tick)
+        if state is None:
+            raise KeyError(tick)
+        return core.StateRecord(state.pose, _announced(state))
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(sorted(self._states.as_mapping()))
+
+    def __len__(self) -> int:
+        return len(self._states.as_mapping())
 
 
 def _start_pose(view: AgentView, robot: str) -> core.Pose:

@@ -12,8 +12,11 @@ truth except the metrics.
 Perception loss is modelled as the bus runtime decides it: at each pusher independently, from a
 fault plan, the seed and the perception message's own header (``faults=``: the very engine the
 bus uses), and each pusher announces in its state what it holds; the two decide from the newest
-perception both announced (agents/strategy/agreement.py). ``faults`` may drop the perception
-only: delays, duplicates and the rest need the bus.
+perception both announced (agents/strategy/agreement.py). The partner states (``agent/*/state``)
+may be dropped or delayed by ticks too, as the lockstep runtime holds them (a state of tick t
+held until tick r reaches its receiver's decision of r + 1, pushwatch/faults/inbox.py), and
+each pusher then steps the snapshots it holds (agents/strategy/snapshots.py). ``faults`` may do
+only that: duplicates, reordering and the rest need the bus.
 
 Run it as a script to print a table: ``.venv/bin/python -m tests.harness.closed_loop [names]``.
 """
@@ -32,12 +35,14 @@ import msgspec
 from agents.strategy import (
     HELD_WINDOW_TICKS,
     NOTHING_HELD,
-    HeldPerceptions,
+    STATE_RECORD_TICKS,
+    FormationState,
     PerceptionView,
     PusherConfig,
     PusherInputs,
     PusherMemory,
     PusherSide,
+    StateRecord,
     TimedPose,
     WatcherConfig,
     WatcherReadings,
@@ -134,22 +139,37 @@ class Readings:
 PERCEPTION_KEY = "agent/watcher/perception"
 
 
-class PerceptionDrops:
-    """Which pusher loses which perception, as the bus runtime's fault layer decides it: the
-    plan's engine at each receiver, on the message's header (the watcher publishes one
-    perception a tick, so its seq is its tick)."""
+class LinkFaults:
+    """Which pusher loses or gets late which perception and partner state, as the bus runtime's
+    fault layer decides it: the plan's engine at each receiver, on the message's header (the
+    watcher publishes one perception a tick and each pusher one state, so the seq is the tick).
+    """
 
     def __init__(self, plan: FaultPlan | str, seed: int) -> None:
         plan = load_plan(plan) if isinstance(plan, str) else plan
         self._engines = {name: FaultEngine(plan, seed, name) for name in PUSHERS}
 
     def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
-        decision = self._engines[receiver].on_message(
-            PERCEPTION_KEY, WATCHER, tick, tick, stamp_ns / 1e9
-        )
-        if decision.action not in (Action.DROP, Action.DELIVER) or decision.copies > 1:
-            raise ValueError("the harness models perception drops only, not " + str(decision))
-        return decision.action is Action.DROP
+        """Whether ``receiver`` loses the perception of ``tick``."""
+        return self.state_due(receiver, WATCHER, tick, stamp_ns, PERCEPTION_KEY) is None
+
+    def state_due(
+        self, receiver: str, sender: str, tick: int, stamp_ns: int, key: str | None = None
+    ) -> int | None:
+        """The decision tick of ``receiver`` at which the message of ``tick`` (by default the
+        partner state of ``sender``) is there; None: dropped."""
+        key = key or f"agent/{sender}/state"
+        decision = self._engines[receiver].on_message(key, sender, tick, tick, stamp_ns / 1e9)
+        plain = decision.copies == 1 and not decision.reorder
+        if decision.action is Action.DROP and plain:
+            return None
+        if decision.action is Action.DELIVER and plain:
+            return tick + 1
+        if decision.action is Action.HOLD and plain and decision.release_tick is not None:
+            if key == PERCEPTION_KEY:
+                raise ValueError("the harness does not delay perceptions")
+            return decision.release_tick + 1  # the consume lag of agent/*/state (faults/inbox)
+        raise ValueError("the harness models drops and tick delays only, not " + str(decision))
 
 
 def run(
@@ -163,8 +183,8 @@ def run(
     faults: FaultPlan | str | None = None,
     on_tick: Callable[[World], None] | None = None,
 ) -> RunResult:
-    """One run. ``faults``: a fault plan (or its name) whose perception drops apply, per pusher,
-    as over the bus. ``on_tick(world)`` sees the world once per tick, before its readings (e.g.
+    """One run. ``faults``: a fault plan (or its name) whose perception drops and partner state
+    drops and delays apply, per pusher, as over the bus. ``on_tick(world)`` sees the world once per tick, before its readings (e.g.
     to record the trajectory)."""
     sc = load(scenario) if isinstance(scenario, str) else scenario
     if strategy is not None:
@@ -205,18 +225,23 @@ def run(
     }
     pushers: dict[str, PusherMemory] = {n: initial_pusher_memory(c) for n, c in configs.items()}
     readings = Readings()
-    drops = None if faults is None else PerceptionDrops(faults, seed)
-    prev_poses: dict[str, m.Pose2] | None = None
+    drops = None if faults is None else LinkFaults(faults, seed)
     prev_perception: PerceptionView | None = None
-    # Each pusher's perceptions by tick, and what its state of the last tick announced.
+    # Each pusher's perceptions by tick.
     views: dict[str, dict[int, PerceptionView]] = {name: {} for name in PUSHERS}
-    announced: dict[str, HeldPerceptions] | None = None
+    # Each pusher's own states by tick, and the partner states it received: (due tick, record).
+    own_states: dict[str, dict[int, StateRecord]] = {name: {} for name in PUSHERS}
+    sent: dict[str, dict[int, tuple[int, StateRecord]]] = {name: {} for name in PUSHERS}
     modes: Counter[str] = Counter()
     trace: list[tuple[int, str, str]] = []
     switches = 0
     eq5_bad = 0
     last_mode = ""
     apart = 0
+    # Each pusher's confirmed formation by snapshot tick (agents/strategy/snapshots.py): the same
+    # for both, unless one had to confirm a snapshot without the partner's state (lost).
+    confirmed: dict[str, dict[int, FormationState]] = {name: {} for name in PUSHERS}
+    gave_up = False
     success = False
     wall0 = time.perf_counter()
     while True:
@@ -263,20 +288,34 @@ def run(
             name: held_perceptions(t for t in views[name] if t >= tick - 1 - HELD_WINDOW_TICKS)
             for name in PUSHERS
         }
+        stamp_ns = tick * (1_000_000_000 // sc.sim.control_hz)
+        for name in PUSHERS:  # each pusher's state of this tick, to its partner (or not)
+            record = StateRecord(poses[name].pose, held_now[name])
+            own_states[name][tick] = record
+            own_states[name].pop(tick - STATE_RECORD_TICKS, None)
+            partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
+            due = tick + 1 if drops is None else drops.state_due(partner, name, tick, stamp_ns)
+            if due is not None:
+                sent[partner][tick] = (due, record)
+            sent[partner].pop(tick - 2 * STATE_RECORD_TICKS, None)
         used: set[int | None] = set()
         for name, config in configs.items():
-            partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
+            received = {t: r for t, (due, r) in sent[name].items() if due <= tick and t < tick}
+            newest = max(received, default=None)
+            own = own_states[name]
             inputs = PusherInputs(
                 tick=tick,
                 own=poses[name].pose,
                 box=boxes[name],
-                own_previous=None if prev_poses is None else prev_poses[name],
-                partner=None if prev_poses is None else TimedPose(tick - 1, prev_poses[partner]),
+                own_previous=None if tick == 0 else own[tick - 1].pose,
+                partner=None if newest is None else TimedPose(newest, received[newest].pose),
                 partner_gone=False,
                 joined_tick=0,
                 perceptions=views[name],
-                own_held=NOTHING_HELD if announced is None else announced[name],
-                partner_held=None if announced is None else announced[partner],
+                own_held=NOTHING_HELD if tick == 0 else own[tick - 1].held,
+                partner_held=None if newest is None else received[newest].held,
+                own_states=own,
+                partner_states=received,
             )
             out = pusher_tick(config, inputs, pushers[name])
             pushers[name] = out.memory
@@ -284,9 +323,11 @@ def run(
             eq5_bad += not satisfies_eq5(out.wheels, robot.phi_max_radps)
             world.set_wheels(name, *out.wheels)
         apart += len(used) > 1
+        gave_up = gave_up or any(_confirmed_without_partner(pushers[n], own_states[n], sent[n])
+                                 for n in PUSHERS)  # fmt: skip
+        if apart == 0 and not gave_up:
+            _check_confirmed(tick, pushers, confirmed)
         formation = pushers[PUSHER_LEFT].formation
-        if apart == 0 and formation != pushers[PUSHER_RIGHT].formation:
-            raise AssertionError(f"tick {tick}: the pushers disagree on the formation state")
         mode = str(formation.mode)
         modes[mode] += 1
         if mode != last_mode:
@@ -294,9 +335,7 @@ def run(
             last_mode = mode
         if keep_trace:
             trace.append((tick, mode, str(memory.mode)))
-        prev_poses = {name: poses[name].pose for name in PUSHERS}
         prev_perception = watched.perception
-        announced = held_now
         world.advance()
 
     return RunResult(
@@ -319,6 +358,35 @@ def run(
         modes=modes,
         trace=trace,
     )
+
+
+def _confirmed_without_partner(
+    memory: PusherMemory,
+    own: dict[int, StateRecord],
+    received: dict[int, tuple[int, StateRecord]],
+) -> bool:
+    """Whether the confirmed chain has stepped a snapshot of a tick whose partner state has not
+    come (it took it as lost): its tick is confirmed, the state is not among those received."""
+    if memory.confirmed is None:
+        return False
+    tick = memory.confirmed.tick
+    return tick >= 0 and tick in own and tick not in received
+
+
+def _check_confirmed(
+    tick: int, pushers: dict[str, PusherMemory], confirmed: dict[str, dict[int, FormationState]]
+) -> None:
+    """The two confirmed chains are one: equal formations after the same snapshot tick."""
+    for name in PUSHERS:
+        decided = pushers[name].confirmed
+        if decided is not None:
+            confirmed[name][decided.tick] = decided.formation
+    left, right = confirmed[PUSHER_LEFT], confirmed[PUSHER_RIGHT]
+    for snapshot_tick in sorted(left.keys() & right.keys()):
+        if left.pop(snapshot_tick) != right.pop(snapshot_tick):
+            raise AssertionError(
+                f"tick {tick}: the pushers' confirmed formations of snapshot {snapshot_tick} differ"
+            )
 
 
 def main(argv: list[str] | None = None) -> int:
