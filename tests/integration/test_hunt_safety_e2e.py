@@ -7,8 +7,8 @@ re-plans (41f25d4: plan_turn, the turn guard, the progress watchdog) neither doe
 keep that so. The dropped commands' cause was the lockstep simulator stopping a robot at every
 lost command (one pusher still for a tick while the other pushes: the box yaws); a driver now
 holds the newest command until it times out (sim/drivers.py), and the deviation test fails
-without that. What the delay still does to the pair (their decisions part) is the last test,
-marked as the known failure it is.
+without that. What the delay did to the pair (their decisions parted) is the last test: both
+now step the same snapshots in order (agents/strategy/snapshots.py).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from pushwatch.analysis.agreement import recorded_agreement
+from pushwatch.analysis.agreement import Agreement, recorded_agreement
 from pushwatch.launch.report import RunReport
 from tests.integration.runs import run, spec_for, wait_until_gone
 
@@ -87,20 +87,47 @@ def test_dropped_wheel_commands_keep_the_box_off_the_obstacle(
     assert summary.mean_deviation_m is not None and summary.mean_deviation_m < 0.002, summary
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known (issue 13): a partner state 3-4 ticks late gives each pusher a snapshot of "
-    "two ticks (its own pose of k-1, the partner's of k-4 or k-5), so their formation "
-    "decisions part: avoid_turn_l 32 ticks apart, one pusher stalled while the other drove, "
-    "not delivered. Safe (0 contacts), not yet survived.",
+# Each pusher loses its own 40 % of the perceptions, on top of the late states.
+PERCEPTION_LOSS_40 = (
+    '[[rule]]\nname = "perception_loss"\nkeys = ["agent/watcher/perception"]\n'
+    "drop = { probability = 0.4 }\n"
 )
+
+
+@pytest.mark.parametrize("seed", [1, 2, 4])
 def test_partner_states_late_with_jitter_the_pair_decides_as_one(
-    run_id: str, endpoint: str, tmp_path: Path
+    seed: int, run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
+    """Before the snapshots were stepped in order (agents/strategy/snapshots.py) each pusher
+    decided from its own pose of k-1 and the partner's of k-4 or k-5: modes up to 3 ticks
+    apart, starts 2 apart (and, before the stall fix, one pusher stalled while the other drove).
+    Now both step the same snapshots, the late ones predicted: as one, as without the delay."""
+    summary, found = _delayed_run(seed, "", run_id, endpoint, tmp_path)
+    assert found.longest_apart_ticks <= 1, found
+    assert found.start_gap_ticks == 0, found
+    # The undelayed run's formation (0.1 mm mean; 21 mm with a rigidly carried partner pose).
+    assert summary.mean_deviation_m is not None and summary.mean_deviation_m < 0.001, summary
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_partner_states_late_and_perceptions_lost_the_pair_stays_formed(
+    seed: int, run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """Both at once: a pusher cannot know which perceptions its partner lost since its last
+    state, so while the states are late each guesses (agreement.py: the partner holds every
+    newer tick) and a wrong guess can put them a few ticks apart, mostly at the start (seed 3:
+    starts 2 ticks apart, as before this change). The formation holds all the same."""
+    summary, found = _delayed_run(seed, PERCEPTION_LOSS_40, run_id, endpoint, tmp_path)
+    assert found.longest_apart_ticks <= 3, found
+    assert summary.mean_deviation_m is not None and summary.mean_deviation_m < 0.001, summary
+
+
+def _delayed_run(
+    seed: int, more: str, run_id: str, endpoint: str, tmp_path: Path
+) -> tuple[RunReport, Agreement]:
     recording = tmp_path / "run.mcap"
-    summary = _run("delay_beside.toml", _state_delay(3, 1), 1, run_id, endpoint, tmp_path,
-                   recording_path=str(recording))  # fmt: skip
+    summary = _run("delay_beside.toml", _state_delay(3, 1) + more, seed, run_id, endpoint,
+                   tmp_path, recording_path=str(recording))  # fmt: skip
     _assert_safe(summary)
-    found = recorded_agreement(recording, run_id)
-    assert found.longest_apart_ticks <= 2, found
     assert summary.success is True, summary.reason
+    return summary, recorded_agreement(recording, run_id)
