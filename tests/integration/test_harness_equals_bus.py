@@ -36,9 +36,23 @@ LOSS_40 = (
 )
 
 
+# The partner states late by 3 +- 1 ticks (the hunt's world 396): the harness holds them as the
+# runtime does, and each pusher steps the snapshots it holds (agents/strategy/snapshots.py).
+STATE_DELAY = (
+    '[[rule]]\nname = "delay1"\nkeys = ["agent/*/state"]\nstart_s = 0.0\nend_s = 30.0\n'
+    "delay = { ticks = 3, jitter_ticks = 1 }\n"
+)
+DELAY_WORLD = str(Path(__file__).parent / "hunt_worlds" / "delay_beside.toml")
+
+
 @pytest.mark.parametrize(
     ("scenario", "seed", "plan"),
-    [("paper_static", 0, None), ("noisy_static", 1, None), ("paper_dynamic", 9, LOSS_40)],
+    [
+        ("paper_static", 0, None),
+        ("noisy_static", 1, None),
+        ("paper_dynamic", 9, LOSS_40),
+        (DELAY_WORLD, 1, STATE_DELAY),
+    ],
 )
 def test_harness_and_bus_run_give_the_same_trajectory(
     scenario: str, seed: int, plan: str | None, run_id: str, endpoint: str, tmp_path: Path
