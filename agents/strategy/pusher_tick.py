@@ -262,7 +262,7 @@ def decide(
     confirmed = memory.confirmed or Decided(inputs.tick - 2, memory.formation, memory.agreed_before)
     plan = snapshot_plan(
         inputs.tick, confirmed.tick, own_records(config, inputs), partner_records(config, inputs),
-        wait_ticks=max(1, round(LATE_STATE_WAIT_S * config.control_hz)),
+        wait_ticks=_wait_ticks(config),
         stale_ticks=config.params.partner_stale_ticks, partner_gone=inputs.partner_gone,
     )  # fmt: skip
     decided, model, partner = confirmed, None, config.partner_start()
@@ -272,6 +272,10 @@ def decide(
         if index == len(plan.confirm) - 1:
             confirmed = decided
     return confirmed, decided, partner
+
+
+def _wait_ticks(config: PusherConfig) -> int:
+    return max(1, round(LATE_STATE_WAIT_S * config.control_hz))
 
 
 def _partner_pose(
@@ -290,6 +294,12 @@ def _partner_pose(
         return snap.partner.pose, None
     if snap.own_then is None:
         return snap.partner.pose, None  # the own pose of its tick is not known: as it came
+    if snap.tick - snap.partner_tick > _wait_ticks(config):
+        # Silent for longer than a late state may be: frozen or cut off, its robot stops at its
+        # drivers' timeout (0.5 s, sim/drivers.py) instead of going on as the law would. As it
+        # last said, then: the formation feedback sees it fall behind and slows this one (a
+        # modelled partner driving on had this one push alone: pusher_freeze 0.8 -> 15 mm).
+        return snap.partner.pose, None
     if model is None or model.since != snap.partner_tick:
         model = PairModel(snap.partner_tick, snap.partner_tick, snap.own_then, snap.partner.pose)
     model = model_pair(
