@@ -17,6 +17,9 @@ one-process harness calls the same two functions. Modules:
 * ``watcher``   — Eqs. (6)–(9) and (12);
 * ``agreement`` — which perception both pushers decide from, when each may have lost some;
 * ``pusher_tick``, ``watcher_tick`` — one agent's whole tick.
+* ``routes``, ``takeover``, ``vacancy``, ``watcher_takeover`` — taking a role over (issue 14):
+  a spare's route and docking at a vacant pusher side, the formation's hold meanwhile, a new
+  watcher that drives ahead and maps again.
 """
 
 from agents.strategy.agreement import (

@@ -27,7 +27,10 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   fan's face within ``box_contact_gap_m``) for longer than ``box_lost_ticks`` *docks*: it steers
   straight at the box at full speed (the partner ahead slows by the formation feedback) until
   at contact again, with an event each way; still off contact after 3 × ``box_lost_ticks`` ⇒
-  stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it).
+  stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it);
+* **held** (issue 14, the marked hook; vacancy.py decides, the shell passes ``inputs.hold``): a
+  pusher role vacant or being taken over ⇒ stop, with an event saying why; the first decision
+  after the hold starts from the initial formation state, as the new pusher does.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from agents.strategy.pusher import (
     is_stale,
     pusher_wheels,
 )
+from agents.strategy.vacancy import HOLD_EVENT, REFORM_EVENT, Hold
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
@@ -110,6 +114,7 @@ class PusherMemory:
     blind_ticks: int = 0
     contact_tick: int | None = None  # the last tick the box was at contact distance
     docking: bool = False
+    held: str = ""  # why it holds the formation for a pusher role's takeover ("": it does not)
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -152,6 +157,7 @@ class PusherInputs:
     rejoining: bool = False  # the first tick of a restarted (or late) pusher
     partner_returns: int = 0
     partner_new_life: bool = False
+    hold: Hold | None = None  # issue 14: hold for a pusher role's takeover (vacancy.py)
 
 
 STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
@@ -159,7 +165,7 @@ STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its 
 
 @dataclass(frozen=True, slots=True)
 class PusherEvent:
-    kind: str  # "box_lost" | "box_found" | STALLED_EVENT
+    kind: str  # "box_lost" | "box_found" | STALLED_EVENT | HOLD_EVENT | REFORM_EVENT | ...
     detail: str
 
 
@@ -193,6 +199,11 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         if own is None:
             return PusherOutput(memory, STOPPED)
         blind_ticks = memory.blind_ticks + 1
+    # --- issue 14 hook: a pusher role vacant or being taken over (vacancy.py) ---
+    if inputs.hold is not None and inputs.hold.holding:
+        return _held(config, inputs, memory, TimedPose(inputs.tick, own), blind_ticks)
+    memory, reformed = _after_hold(config, memory)
+    # --- end of the hook ---
     memory = _reformed(config, inputs, memory)
     left, right, partner_ok = snapshot(config, inputs)
     choice = perception_tick_to_use(
@@ -222,7 +233,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         inputs.box,
         replace(memory, formation=formation, agreed_before=agreed),
     )
-    events = stalled + events
+    events = reformed + stalled + events
     memory, wheels, docked = _contact_watch(config, inputs, memory, wheels)
     events = events + docked
     stop = memory.box_lost and config.box_lost_stop
@@ -290,6 +301,45 @@ def _reformed(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory) 
         synced_returns=inputs.partner_returns,
         agreed_before=False,  # the pair starts again from a perception both hold
     )
+
+
+# ---------------------------------------------------------------------- issue 14: the hold
+
+
+def _held(
+    config: PusherConfig,
+    inputs: PusherInputs,
+    memory: PusherMemory,
+    acted: TimedPose,
+    blind_ticks: int,
+) -> PusherOutput:
+    """Holding the formation (vacancy.py): wheels 0, an event when the hold starts or its reason
+    changes; it keeps watching the box, so that the box-lost and contact watches go on from
+    where it stands when the hold ends."""
+    assert inputs.box is not None and inputs.hold is not None
+    reason = inputs.hold.reason
+    memory, events = _box_watch(config.params, inputs, inputs.box, memory)
+    if at_contact(inputs.box, config.params, config.robot):
+        memory = replace(memory, contact_tick=inputs.tick)
+    if reason != memory.held:
+        events = (PusherEvent(HOLD_EVENT, reason), *events)
+    memory = replace(
+        memory, held=reason, acted_pose=acted, acted_wheels=STOPPED, blind_ticks=blind_ticks
+    )
+    return PusherOutput(memory, STOPPED, events)
+
+
+def _after_hold(
+    config: PusherConfig, memory: PusherMemory
+) -> tuple[PusherMemory, tuple[PusherEvent, ...]]:
+    """The first decision after a hold starts from the initial formation state, as the new
+    pusher does: the pair re-forms as after a partner's restart (_reformed)."""
+    if not memory.held:
+        return memory, ()
+    memory = replace(
+        memory, formation=config.initial_formation(), agreed_before=False, held="", docking=False
+    )
+    return memory, (PusherEvent(REFORM_EVENT, "every pusher role held at the box"),)
 
 
 def _box_watch(
