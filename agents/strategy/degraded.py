@@ -1,0 +1,89 @@
+"""No spare left: may the pushers go on without a watcher? (issue 14, degraded behaviour)
+
+When the watcher is lost for good and no robot can take its role, the pushers hold its last
+perception — the destination (static, or carried on at its estimated velocity) and the mapped
+obstacle points — and their own sensing (pose, box fan). They may push on with the last map only
+while that is *safe*, bounded here by two checks on the corridor the formation sweeps next:
+
+* **clear**: no mapped point in the rectangle ahead of the box's front edge, the box's width plus
+  the η margin (Eq. (10)'s) on each side, as long as the stopping distance plus a look-ahead;
+* **mapped**: that rectangle lies within the lidar's range of the watcher's last pose (its last
+  renewal carries it: the vacated role's station). That disc is what the watcher saw last, so a
+  point there that it did not map is free (the shipped obstacles are static); beyond it, the map
+  says nothing, and the pushers stop.
+
+Otherwise they stop and say why: ``degraded_stall`` gives the ``formation_stalled`` event that
+the run's report keys its ``stall`` on. The verdict is a pure function; the pusher shell (when
+the role core says the watcher role is vacant and no robot can take it) consults it each tick
+and, while it says go, lets the last perception stand beyond the stale limit. That hook touches
+the perception choice in pusher_tick (agreement.py's path) and is left to the wiring.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
+from agents.strategy.mapping import PerceptionView
+from agents.strategy.pusher_tick import STALLED_EVENT, PusherEvent
+from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
+
+LOOKAHEAD_M = 0.5  # beyond the stopping distance: what the next ticks drive into
+LATENCY_TICKS = 2  # a decision reaches the wheels a tick later, and they stop within one
+
+
+@dataclass(frozen=True, slots=True)
+class DegradedVerdict:
+    go: bool
+    reason: str
+
+
+def stopping_distance_m(robot: RobotParams, control_hz: int) -> float:
+    """What the formation drives at top speed between deciding to stop and standing."""
+    return robot.phi_max_radps * robot.wheel_radius_m * LATENCY_TICKS / control_hz
+
+
+def degraded_verdict(
+    perception: PerceptionView | None,
+    left: Pose,
+    right: Pose,
+    watcher_last: Pose | None,
+    lidar_range_m: float,
+    box: BoxSpec,
+    robot: RobotParams,
+    params: StrategyParams,
+    control_hz: int,
+) -> DegradedVerdict:
+    """Whether the pushers may go on with the last perception (see the module docstring)."""
+    if perception is None or perception.destination is None:
+        return DegradedVerdict(False, "no watcher, no spare: no destination to go on to")
+    if watcher_last is None:
+        return DegradedVerdict(False, "no watcher, no spare: what the last map covers is unknown")
+    vir = virtual_robot(left, right)
+    front = robot.radius_m + box.depth_m
+    length = stopping_distance_m(robot, control_hz) + LOOKAHEAD_M
+    half = box.width_m / 2.0 + params.eta_margin_m
+    for p in perception.obstacle_points:
+        q = to_local(vir, p)
+        if front <= q.x_m <= front + length and abs(q.y_m) <= half:
+            return DegradedVerdict(
+                False,
+                f"no watcher, no spare: a mapped obstacle {q.x_m - front:.2f} m ahead of the box",
+            )
+    corners = (
+        to_world(vir, Point(x_m=x, y_m=y)) for x in (front, front + length) for y in (-half, half)
+    )
+    reach = max(math.hypot(c.x_m - watcher_last.x_m, c.y_m - watcher_last.y_m) for c in corners)
+    if reach > lidar_range_m:
+        return DegradedVerdict(
+            False,
+            f"no watcher, no spare: the way ahead is {reach:.1f} m from the watcher's last pose,"
+            f" beyond its lidar's {lidar_range_m:.1f} m (not mapped)",
+        )
+    return DegradedVerdict(True, f"no watcher: last map, {length:.2f} m ahead clear and mapped")
+
+
+def degraded_stall(verdict: DegradedVerdict) -> PusherEvent | None:
+    """The event a stop of the degraded team is reported by (the run's ``stall``)."""
+    return None if verdict.go else PusherEvent(STALLED_EVENT, verdict.reason)
