@@ -13,12 +13,14 @@ robot hears from another, as closed_loop.py):
 * ``run_watcher_takeover``: the watcher's body starts anywhere with an empty map and runs
   ``watcher_takeover_tick`` towards the watcher's station; the pushers run ``pusher_tick``.
 
-Nobody reads ground truth but the metrics.
+Nobody reads ground truth but the metrics. As a script it prints the takeover figures:
+``.venv/bin/python -m tests.harness.takeover_loop``.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field, replace
 
 import msgspec
@@ -60,7 +62,7 @@ from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, WATCHER
 from bus_schemas.scenario import InitialPose, NoiseSpec, Scenario, load
 from sim.metrics import DeviationTracker
 from sim.world import World
-from tests.harness.closed_loop import SIDES, Readings
+from tests.harness.closed_loop import MODERATE_NOISE, SIDES, Readings
 
 SPARE = PUSHER_RIGHT  # the body that plays the spare in run_pusher_takeover
 
@@ -165,12 +167,12 @@ def run_pusher_takeover(
     spare_start: InitialPose,
     seed: int = 0,
     *,
-    scenario: str = "paper_static",
+    scenario: Scenario | str = "paper_static",
     noise: NoiseSpec | None = None,
     max_time_s: float = 150.0,
 ) -> TakeoverResult:
     """The right pusher's role taken over by a spare started at ``spare_start``."""
-    base = load(scenario)
+    base = load(scenario) if isinstance(scenario, str) else scenario
     if noise is not None:
         base = msgspec.structs.replace(base, noise=noise)
     base = msgspec.structs.replace(
@@ -302,13 +304,13 @@ def run_watcher_takeover(
     watcher_start: InitialPose,
     seed: int = 0,
     *,
-    scenario: str = "paper_static",
+    scenario: Scenario | str = "paper_static",
     noise: NoiseSpec | None = None,
     max_time_s: float = 150.0,
 ) -> TakeoverResult:
     """The watcher's role taken over at tick 0 by a robot started at ``watcher_start`` with an
     empty map; its station is the scenario's watcher start (ahead of the box)."""
-    base = load(scenario)
+    base = load(scenario) if isinstance(scenario, str) else scenario
     if noise is not None:
         base = msgspec.structs.replace(base, noise=noise)
     base = msgspec.structs.replace(
@@ -376,3 +378,54 @@ def run_watcher_takeover(
     result.max_deviation_after_m = deviation.max_m
     result.map_points = prev_perception.obstacle_points if prev_perception else ()
     return result
+
+
+def turned(scenario: str, theta_rad: float) -> Scenario:
+    """``scenario`` with the box and its three robots turned by ``theta_rad`` about the box's
+    centre (the truck and obstacles stay): the formation starts facing another way."""
+    sc = load(scenario)
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    bx, by = sc.box.x_m, sc.box.y_m
+
+    def turn(p: InitialPose) -> InitialPose:
+        dx, dy = p.x_m - bx, p.y_m - by
+        return InitialPose(
+            x_m=bx + c * dx - s * dy, y_m=by + s * dx + c * dy, theta_rad=p.theta_rad + theta_rad
+        )
+
+    robots = sc.robots
+    starts = msgspec.structs.replace(
+        robots, watcher=turn(robots.watcher), pusher_l=turn(robots.pusher_l),
+        pusher_r=turn(robots.pusher_r),
+    )  # fmt: skip
+    box = msgspec.structs.replace(sc.box, theta_rad=sc.box.theta_rad + theta_rad)
+    return msgspec.structs.replace(sc, robots_as_written=starts, box=box)
+
+
+def main() -> int:
+    """A table of pusher takeovers: spare start, time to dock, deviation after re-forming."""
+    starts = {
+        "behind-right (-3,-2, 0)": InitialPose(x_m=-3.0, y_m=-2.0, theta_rad=0.0),
+        "behind-left (-3, 2, 0)": InitialPose(x_m=-3.0, y_m=2.0, theta_rad=0.0),
+        "right (0,-3, pi/2)": InitialPose(x_m=0.0, y_m=-3.0, theta_rad=math.pi / 2),
+        "ahead-right (2.5,-2, pi)": InitialPose(x_m=2.5, y_m=-2.0, theta_rad=math.pi),
+        "behind, away (-2, 0, pi)": InitialPose(x_m=-2.0, y_m=0.0, theta_rad=math.pi),
+    }
+    print(f"{'spare start':<26} {'seed':>4} {'dock_s':>6} {'gap_m':>6} {'box_mm':>6} "
+          f"{'dev_mm':>6} {'max_mm':>6} {'ok':>3} {'time_s':>6}")  # fmt: skip
+    for label, start in starts.items():
+        for seed, noise in ((0, None), (1, MODERATE_NOISE)):
+            r = run_pusher_takeover(start, seed, noise=noise)
+            dock = "-" if r.docked_tick is None else f"{r.docked_tick / 10:.1f}"
+            print(
+                f"{label:<26} {seed:>4} {dock:>6} {r.min_partner_gap_m:6.2f} "
+                f"{r.box_moved_m * 1e3:6.1f} {r.mean_deviation_after_m * 1e3:6.1f} "
+                f"{r.max_deviation_after_m * 1e3:6.1f} {'yes' if r.success else 'NO':>3} "
+                f"{r.sim_time_s:6.1f}",
+                flush=True,
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -23,7 +23,7 @@ from agents.strategy.pusher_tick import (
     initial_pusher_memory,
     pusher_tick,
 )
-from agents.strategy.routes import crosses, drive_wheels, plan_route, rectangle
+from agents.strategy.routes import crosses, drive_wheels, inside, plan_route, rectangle
 from agents.strategy.takeover import (
     TakeoverConfig,
     TakeoverEvent,
@@ -44,7 +44,7 @@ from agents.strategy.vacancy import (
 from agents.strategy.wheels import STOPPED, satisfies_eq5
 from bus_schemas.scenario import InitialPose
 from tests.harness.closed_loop import MODERATE_NOISE
-from tests.harness.takeover_loop import run_pusher_takeover, run_watcher_takeover
+from tests.harness.takeover_loop import run_pusher_takeover, run_watcher_takeover, turned
 from tests.strategy.conftest import BOX, PARAMS, PHI_MAX, ROBOT, SPACING, pushers_at
 from tests.strategy.readings import mk_box, mk_pose
 
@@ -76,6 +76,24 @@ def test_driving_wheels_always_satisfy_eq5(
 ) -> None:
     wheels = drive_wheels(mk_pose(x, y, theta), Point(x_m=tx, y_m=ty), ROBOT, fraction)
     assert satisfies_eq5(wheels, PHI_MAX)
+
+
+@given(
+    st.floats(-4, 4), st.floats(-4, 4), st.floats(-4, 4), st.floats(-4, 4),
+    st.floats(-math.pi, math.pi), st.floats(0.1, 1.5), st.floats(0.1, 1.5),
+)  # fmt: skip
+def test_a_route_never_crosses_an_obstacle(
+    sx: float, sy: float, gx: float, gy: float, theta: float, half_d: float, half_w: float
+) -> None:
+    box = rectangle(mk_pose(0.0, 0.0, theta), half_d, half_w)
+    start, goal = Point(x_m=sx, y_m=sy), Point(x_m=gx, y_m=gy)
+    route = plan_route(start, goal, [box])
+    if route is None:
+        return  # the goal inside the box (or the start walled in): nothing to follow
+    legs = list(zip((start, *route[:-1]), route, strict=True))
+    # only a start inside the (grown) obstacle may leave it on the first leg
+    assert inside(start, box) or not crosses(*legs[0], box)
+    assert not any(crosses(a, b, box) for a, b in legs[1:])
 
 
 # ---------------------------------------------------------------------- where it docks
@@ -216,3 +234,21 @@ def test_a_new_watcher_maps_again_from_an_empty_map_and_the_team_delivers(
     assert len(on_obstacle) >= 20 and len(on_obstacle) == len(r.map_points)
     assert r.success and r.obstacle_collisions == 0
     assert r.strategy_eq5_violations == 0 and r.wheel_limit_violations == 0
+
+
+@pytest.mark.parametrize(
+    "start",
+    [
+        pytest.param(InitialPose(x_m=-3.0, y_m=-2.0, theta_rad=0.0), id="behind"),
+        pytest.param(InitialPose(x_m=1.0, y_m=2.0, theta_rad=math.pi), id="far-side-past-partner"),
+    ],
+)
+def test_a_spare_docks_at_a_formation_facing_another_way(start: InitialPose) -> None:
+    """The box and its robots turned 0.8 rad: the dock pose follows the partner's heading."""
+    r = run_pusher_takeover(start, scenario=turned("paper_static", 0.8))
+    assert r.docked_tick is not None and r.docked_tick <= 250
+    assert r.min_partner_gap_m > 0.1 and not r.touched_box_before_dock
+    assert r.box_moved_m < 0.01 and r.left_moved_while_held_m < 0.01
+    assert r.strategy_eq5_violations == 0 and r.wheel_limit_violations == 0
+    assert r.success and r.obstacle_collisions == 0
+    assert r.mean_deviation_after_m < 0.005
