@@ -37,6 +37,7 @@ from agents.strategy.clusters import _cluster_sorted  # noqa: E402
 from benchmarks.bench_run import pushwatch_run  # noqa: E402
 from bus_schemas.keys import PUSHER_LEFT, WATCHER, RunKeys  # noqa: E402
 from bus_schemas.scenario import AgentView, load_agent_view  # noqa: E402
+from pushwatch.nodes.agent_shell import crew_of  # noqa: E402
 from pushwatch.nodes.pusher import Pusher  # noqa: E402
 from pushwatch.nodes.watcher import Watcher  # noqa: E402
 from pushwatch.recording.mcap_reader import RecordedMessage, iter_messages  # noqa: E402
@@ -111,7 +112,7 @@ def pusher_round(
     view: AgentView, run_id: str, messages: list[RecordedMessage]
 ) -> tuple[float, float, int]:
     bus = ReplayBus()
-    node = RecordingPusher(bus, RunKeys(run_id), view, PUSHER_LEFT)  # type: ignore[arg-type]
+    node = RecordingPusher(bus, RunKeys(run_id), view, crew_of(view, PUSHER_LEFT), "left")  # type: ignore[arg-type]
     node.seen = []
     node.wire()
     whole = feed(node, bus, messages)
@@ -129,7 +130,7 @@ def watcher_round(
     view: AgentView, run_id: str, messages: list[RecordedMessage]
 ) -> tuple[float, float, int]:
     bus = ReplayBus()
-    node = RecordingWatcher(bus, RunKeys(run_id), view)  # type: ignore[arg-type]
+    node = RecordingWatcher(bus, RunKeys(run_id), view, crew_of(view, WATCHER))  # type: ignore[arg-type]
     node.seen = []
     node.wire()
     whole = feed(node, bus, messages)

@@ -11,6 +11,8 @@ import re
 ROOT = "pushwatch"
 _CHUNK = re.compile(r"^[A-Za-z0-9_.-]+$")
 
+# The robots of a table-form scenario (``[robots.watcher]`` …: scenario.LEGACY_TEAM). A run's
+# robots are its scenario's team (bus_schemas/team.py): these names are only that team's ids.
 WATCHER = "watcher"
 PUSHER_LEFT = "pusher_l"  # the paper's q2, at +y of the box's rear edge
 PUSHER_RIGHT = "pusher_r"  # the paper's q3, at -y
@@ -86,9 +88,14 @@ class RunKeys:
     def state(self, robot: str) -> str:
         return f"{self.prefix}/agent/{robot}/state"
 
+    def perception_of(self, watcher: str) -> str:
+        """The shared perception the robot ``watcher`` publishes while it watches."""
+        return f"{self.prefix}/agent/{watcher}/perception"
+
     @property
     def perception(self) -> str:
-        return f"{self.prefix}/agent/{WATCHER}/perception"
+        """The table-form team's watcher's (``agent/watcher/perception``)."""
+        return self.perception_of(WATCHER)
 
     # Role allocation (agents/roles): each robot on its own keys, so an ACL stays one rule per
     # robot; every robot subscribes to all four of every robot (``agent/*/role/*``).

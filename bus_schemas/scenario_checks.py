@@ -36,10 +36,11 @@ the first, prefixed with the file.
   and changes the lightest box's speed by at most ``MAX_PUSH_DELTA_V_MPS`` (beyond, it is a
   collision, and pymunk has no continuous collision detection).
 
-* **Runnable**: until roles are wired into the agent processes (issue 14), the processes run
-  the three fixed robots only: a ``[[robots]]`` team must be the robots ``watcher``,
-  ``pusher_l`` and ``pusher_r`` holding watcher, pusher_1 and pusher_2 (k = 2), the last check,
-  so that every other problem of a team is reported first.
+* **Staffed**: until the role auction is wired into the agents (issue 14), a role nobody holds
+  at the start stays vacant for the whole run, and the strategy runs two pushers: a ``[[robots]]``
+  team holds watcher, pusher_1 and pusher_2 at the start (``$.roles.pushers`` = 2); any number
+  of spares and any robot ids may join them (a spare waits, wheels at 0). The last check, so
+  that every other problem of a team is reported first.
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
@@ -89,7 +90,7 @@ def problems(scenario: Scenario) -> Iterator[str]:
     yield from _goal(scenario)
     yield from _floor(scenario)
     yield from _disturbances(scenario)
-    yield from _runnable(scenario)
+    yield from _staffed(scenario)
 
 
 # ---------------------------------------------------------------------- rates and hardware
@@ -189,20 +190,22 @@ def _initial_role(
     first.setdefault(robot.role, at)
 
 
-# The team the processes run today (scenario.LEGACY_TEAM): id and initial role.
-_RUNNABLE = {("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2")}
-
-
-def _runnable(scenario: Scenario) -> Iterator[str]:
+def _staffed(scenario: Scenario) -> Iterator[str]:
     if _is_table_form(scenario):
         return
-    team = {(robot.id, robot.role) for robot in scenario.team}
-    if team != _RUNNABLE or scenario.roles.pushers != 2:
+    if scenario.roles.pushers != 2:
         yield (
-            "`$.robots`: the processes run only the robots watcher, pusher_l and pusher_r "
-            "holding the roles watcher, pusher_1 and pusher_2 (`$.roles.pushers` = 2) until "
-            "roles are wired into the agents (issue 14): spares, other ids and k pushers are "
-            "checked but cannot run yet"
+            f"`$.roles.pushers` ({scenario.roles.pushers}): the agents run two pushers until the "
+            "formation generalises to k pushers (issue 14): expected 2"
+        )
+        return
+    held = {robot.role for robot in scenario.team}
+    vacant = [role for role in team_roles(2) if role not in held]
+    if vacant:
+        yield (
+            f"`$.robots`: no robot holds {', '.join(vacant)} at the start: expected every role "
+            "of the team held at the start (the others: spare) until the role auction is wired "
+            "into the agents (issue 14)"
         )
 
 

@@ -6,8 +6,6 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from bus_schemas.keys import WATCHER
-
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushwatch", description=__doc__)
@@ -110,13 +108,9 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return simulator.main(args)
     if args.command == "agent":
-        if args.robot == WATCHER:
-            from pushwatch.nodes import watcher
+        from pushwatch.nodes import agent
 
-            return watcher.main(args)
-        from pushwatch.nodes import pusher
-
-        return pusher.main(args, args.robot)
+        return agent.main(args)
     if args.command in ("scenarios", "plans"):
         return _list_shipped(args.command)
     if args.command == "record":

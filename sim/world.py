@@ -45,7 +45,6 @@ from pymunk._chipmunk_cffi import ffi as _ffi
 from pymunk._chipmunk_cffi import lib as _chipmunk
 
 from bus_schemas.geometry import wrap_angle
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER
 from bus_schemas.messages import (
     METRES_MAX,
     BoxSensing,
@@ -56,7 +55,14 @@ from bus_schemas.messages import (
     RobotTruth,
     TargetSighting,
 )
-from bus_schemas.scenario import InitialPose, ObstacleSpec, Push, RobotParams, Scenario
+from bus_schemas.scenario import (
+    InitialPose,
+    ObstacleSpec,
+    Push,
+    RobotParams,
+    RobotSpec,
+    Scenario,
+)
 from sim.disturbances import (
     BoxDraw,
     Candidates,
@@ -321,6 +327,14 @@ def _make_fan(angle_min_rad: float, angle_increment_rad: float, count: int) -> _
     )
 
 
+def _collision_class(spec: RobotSpec) -> tuple[int, int]:
+    """A robot that can push meets the box and the other pushers; one that only watches drives
+    through them (it maps ahead and never touches the formation): obstacles stop both."""
+    if "push" in spec.capabilities:
+        return CAT_PUSHER, _PUSHER_MASK
+    return CAT_WATCHER, _WATCHER_MASK
+
+
 class World:
     """The box, three robots, static obstacles and a moving truck, stepped per control tick."""
 
@@ -468,19 +482,16 @@ class World:
         return _Obstacle(shape, vertices, cx, cy, bound)
 
     def _add_robots(self) -> dict[str, _DiffDrive]:
-        starts = self.scenario.robots
+        """One body per robot of the scenario's team, in its order (the table form: watcher,
+        pusher_l, pusher_r, as always: the same groups and collision types)."""
         params = self.scenario.robot
         robots: dict[str, _DiffDrive] = {}
-        order = (
-            (WATCHER, starts.watcher, CAT_WATCHER, _WATCHER_MASK),
-            (PUSHER_LEFT, starts.pusher_l, CAT_PUSHER, _PUSHER_MASK),
-            (PUSHER_RIGHT, starts.pusher_r, CAT_PUSHER, _PUSHER_MASK),
-        )
-        for index, (name, start, category, mask) in enumerate(order):
+        for index, spec in enumerate(self.scenario.team):
+            category, mask = _collision_class(spec)
             # A group of its own per robot: its queries skip its own shape.
             shape_filter = pymunk.ShapeFilter(group=index + 1, categories=category, mask=mask)
-            robots[name] = _DiffDrive(
-                self._space, name, start, params, shape_filter, _TYPE_FIRST_ROBOT + index
+            robots[spec.id] = _DiffDrive(
+                self._space, spec.id, spec.start, params, shape_filter, _TYPE_FIRST_ROBOT + index
             )
         return robots
 

@@ -15,10 +15,10 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Sequence
 from contextlib import AbstractContextManager
 
-from bus_schemas.keys import PUSHERS, RunKeys
+from bus_schemas.keys import RunKeys
 from pushwatch.argtypes import key_chunk
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus
 
@@ -231,22 +231,30 @@ def install_faults(
     receiver: str,
     keys: RunKeys,
     on_withheld: Callable[[], None] | None = None,
+    *,
+    team: Sequence[str],
+    decides_from_previous_tick: bool = False,
 ) -> None:
     """With --faults, every message this process receives passes the plan's decisions first.
 
-    ``on_withheld()`` runs after a message is withheld: a receiver waiting on it can go on."""
+    ``on_withheld()`` runs after a message is withheld: a receiver waiting on it can go on.
+    ``team`` are the robots of the run (a partition or a freeze cuts a process off from every
+    other); ``decides_from_previous_tick``: the receiver (a pusher) acts at tick k on what its
+    peers said at k - 1, so a delay of d ticks is released one tick later (PUSHER_CONSUME_LAG).
+    """
     if not getattr(args, "faults", None):
         return
     from pushwatch.bus.faulting import FaultFilter
     from pushwatch.bus.outbox import Outbox
     from pushwatch.faults.engine import FaultEngine
     from pushwatch.faults.inbox import PUSHER_CONSUME_LAG, FaultInbox
-    from pushwatch.faults.plan import load
+    from pushwatch.faults.plan import NOT_AGENTS, load
 
-    engine = FaultEngine(load(args.faults), args.fault_seed, receiver)
+    processes = (*NOT_AGENTS, *team)
+    engine = FaultEngine(load(args.faults), args.fault_seed, receiver, processes=processes)
     if not engine.active:
         return
-    lag = PUSHER_CONSUME_LAG if receiver in PUSHERS else None
+    lag = PUSHER_CONSUME_LAG if decides_from_previous_tick else None
     inbox: FaultInbox[tuple[Callable[[str, bytes], None], bytes]] = FaultInbox(
         engine, prefix=keys.prefix + "/", clock=args.fault_clock, consume_lag=lag
     )

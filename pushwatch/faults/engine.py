@@ -14,6 +14,7 @@ a reorder holds the message until the next one of its key.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Literal
@@ -273,30 +274,34 @@ def freeze_window(rule: Rule) -> tuple[float, float]:
     return rule.freeze.at_s, rule.freeze.at_s + rule.freeze.for_s
 
 
-def freeze_peers(rule: Rule, receiver: str) -> frozenset[str]:
-    """The senders whose messages ``receiver`` loses while ``rule``'s process is frozen."""
+def freeze_peers(rule: Rule, receiver: str, processes: Sequence[str]) -> frozenset[str]:
+    """The senders whose messages ``receiver`` loses while ``rule``'s process is frozen
+    (``processes``: the run's, the recorder included)."""
     assert rule.freeze is not None
     frozen = rule.freeze.process
     if receiver == RECORDER:
         return frozenset()  # the recording keeps what was really sent, stamps and all
     if receiver == frozen:
-        return frozenset(p for p in PROCESSES if p not in (frozen, RECORDER))
+        return frozenset(p for p in processes if p not in (frozen, RECORDER))
     return frozenset({frozen})
 
 
-def compile_rule(rule: Rule, receiver: str, seed: int, control_hz: int) -> CompiledRule | None:
-    """The rule as ``receiver`` applies it, or None when it can never touch this receiver."""
+def compile_rule(
+    rule: Rule, receiver: str, seed: int, control_hz: int, processes: Sequence[str] = PROCESSES
+) -> CompiledRule | None:
+    """The rule as ``receiver`` applies it, or None when it can never touch this receiver
+    (``processes``: the run's; PROCESSES: those of a table-form scenario)."""
     if rule.freeze is not None:
-        cut = freeze_peers(rule, receiver)
+        cut = freeze_peers(rule, receiver, processes)
         return FreezeRule(rule, receiver, seed, cut) if cut else None
     if rule.kill is not None:
         return None  # liveliness tells everyone; no message is decided by it
     if rule.push is not None:
         return None  # the simulator's world applies it; no message is decided by it
     if rule.partition is not None:
-        cut = partition_peers(rule, receiver)
+        cut = partition_peers(rule, receiver, processes)
         return PartitionRule(rule, receiver, seed, cut) if cut else None
-    if receiver not in rule.receiver_set:
+    if not rule.reaches(receiver):
         return None
     if rule.drop is not None:
         if rule.drop.gilbert_elliott is not None:
@@ -313,14 +318,15 @@ def compile_rule(rule: Rule, receiver: str, seed: int, control_hz: int) -> Compi
     return None
 
 
-def partition_peers(rule: Rule, receiver: str) -> frozenset[str]:
-    """The senders whose messages ``receiver`` loses under this partition (both directions)."""
+def partition_peers(rule: Rule, receiver: str, processes: Sequence[str]) -> frozenset[str]:
+    """The senders whose messages ``receiver`` loses under this partition (both directions);
+    unset ``others``: every one of ``processes`` but the partitioned one and the recorder."""
     p = rule.partition
     assert p is not None
     others = frozenset(
         p.others
         if p.others is not None
-        else (q for q in PROCESSES if q not in (p.process, RECORDER))
+        else (q for q in processes if q not in (p.process, RECORDER))
     )
     if receiver == p.process:
         return others
@@ -363,15 +369,25 @@ class FaultEngine:
     delays given in ms to ticks and back. Holds no clock and no RNG: only caches.
     """
 
-    def __init__(self, plan: FaultPlan, seed: int, receiver: str, *, control_hz: int = 10) -> None:
-        if receiver not in PROCESSES:
-            raise ValueError(f"unknown receiver {receiver!r}; processes: {', '.join(PROCESSES)}")
+    def __init__(
+        self,
+        plan: FaultPlan,
+        seed: int,
+        receiver: str,
+        *,
+        control_hz: int = 10,
+        processes: Sequence[str] = PROCESSES,
+    ) -> None:
+        """``processes`` are the run's: the simulator, the recorder and one agent per robot of
+        the scenario's team (PROCESSES: a table-form scenario's)."""
+        if receiver not in processes:
+            raise ValueError(f"unknown receiver {receiver!r}; processes: {', '.join(processes)}")
         if control_hz <= 0:
             raise ValueError(f"control_hz must be > 0, not {control_hz}")
         self.plan = plan
         self.receiver = receiver
         self.seed = seed + plan.seed_offset
-        compiled = (compile_rule(r, receiver, self.seed, control_hz) for r in plan.rules)
+        compiled = (compile_rule(r, receiver, self.seed, control_hz, processes) for r in plan.rules)
         self._rules = tuple(c for c in compiled if c is not None)
         self._by_key: dict[tuple[str, str], tuple[CompiledRule, ...]] = {}
         self._period_ns = 1_000_000_000 // control_hz

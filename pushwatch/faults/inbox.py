@@ -30,7 +30,7 @@ Clock = Literal["lockstep", "realtime"]
 # The pushers use the perception and the partner's state of tick k-1 at their step k
 # (pushwatch/nodes/pusher.py). Holding such a message until tick t+d would make it only d-1 ticks
 # staler than without the fault; releasing it at t+d+1 makes every delay exactly d ticks.
-PUSHER_CONSUME_LAG: Mapping[str, int] = {"agent/watcher/perception": 1, "agent/*/state": 1}
+PUSHER_CONSUME_LAG: Mapping[str, int] = {"agent/*/perception": 1, "agent/*/state": 1}
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,26 +16,37 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Literal, get_args
+from typing import Annotated, Literal
 
 import msgspec
 from msgspec import Meta
 
 from bus_schemas import scenario_checks
 from bus_schemas.files import ConfigError, ShippedFiles
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, SIMULATOR, WATCHER
+from bus_schemas.keys import LAUNCHER, PUSHER_LEFT, PUSHER_RIGHT, SIMULATOR, WATCHER
 from bus_schemas.scenario import Push, Scenario
 
 RECORDER = "recorder"
+# The processes of a table-form scenario's run. A run's processes are the simulator, the
+# recorder and one agent per robot of its scenario's team (bus_schemas/team.py): a plan names
+# robots by id, and :func:`checked_against` holds its names to the scenario's team.
 PROCESSES = (SIMULATOR, WATCHER, PUSHER_LEFT, PUSHER_RIGHT, RECORDER)
-# The recorder keeps the truth of what was sent: rules reach it only when they name it.
-DEFAULT_RECEIVERS = tuple(p for p in PROCESSES if p != RECORDER)
+NOT_AGENTS = (SIMULATOR, RECORDER)
+# Who else may send (a rule's ``senders``): the launcher's events.
+OTHER_SENDERS = (LAUNCHER,)
 
-ProcessName = Literal["sim", "watcher", "pusher_l", "pusher_r", "recorder"]
+# A process by name: the simulator, the recorder or a robot's id (a key chunk, as RobotId).
+ProcessName = Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
 # Only agents are killed or frozen: the simulator is the run's clock and the recorder its
 # witness; killing either ends what the run is for (a recorder restart would clobber its file).
-AgentName = Literal["watcher", "pusher_l", "pusher_r"]
+AgentName = Annotated[
+    str,
+    Meta(
+        min_length=1, max_length=64, pattern=r"^(?!(sim|recorder|launcher|view)$)[A-Za-z0-9_.-]+$"
+    ),
+]
 Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
 Seconds = Annotated[float, Meta(ge=0.0)]  # inf allowed: "for ever"
 PositiveSeconds = Annotated[float, Meta(gt=0.0, le=1.0e6)]
@@ -168,8 +179,15 @@ class Rule(Spec, frozen=True, kw_only=True):
         return tuple(self.keys) if self.keys is not None else ("**",)
 
     @property
-    def receiver_set(self) -> frozenset[str]:
-        return frozenset(self.receivers if self.receivers is not None else DEFAULT_RECEIVERS)
+    def receiver_set(self) -> frozenset[str] | None:
+        """The receivers it names; None: every process but the recorder (the recorder keeps
+        the truth of what was sent: rules reach it only when they name it)."""
+        return None if self.receivers is None else frozenset(self.receivers)
+
+    def reaches(self, receiver: str) -> bool:
+        """Whether the rule's decisions apply to what ``receiver`` receives."""
+        named = self.receiver_set
+        return receiver != RECORDER if named is None else receiver in named
 
 
 class FaultPlan(Spec, frozen=True, kw_only=True):
@@ -228,10 +246,11 @@ _PROCESS_FIELD = re.compile(r"\.(kill|freeze|partition)\.(process|others)(\[\d+\
 def _with_choices(message: str) -> str:
     """msgspec says a name is not allowed; say which names are."""
     found = _PROCESS_FIELD.search(message)
-    if "Invalid enum value" not in message or found is None:
+    if "matching regex" not in message or found is None:
         return message
-    names = get_args(AgentName) if found.group(1) in PROCESS_ACTIONS else get_args(ProcessName)
-    return f"{message} (expected one of: {', '.join(names)})"
+    if found.group(1) in PROCESS_ACTIONS:
+        return f"{message} (expected a robot's id: only agents are killed or frozen)"
+    return f"{message} (expected sim, recorder or a robot's id)"
 
 
 def _decode(raw: bytes, source: str) -> FaultPlan:
@@ -308,11 +327,43 @@ def _push_rule_problem(rule: Rule, at: str) -> Problem | None:
     return None
 
 
+def checked_against(plan: FaultPlan, scenario: Scenario, source: str | Path) -> FaultPlan:
+    """``plan`` if every process it names is one of the scenario's run (the simulator, the
+    recorder, a robot of its team); FaultPlanError naming the field if not."""
+    robots = tuple(robot.id for robot in scenario.team)
+    known = (*NOT_AGENTS, *OTHER_SENDERS, *robots)
+    for i, rule in enumerate(plan.rules):
+        for at, name in _named_processes(rule, f"$.rule[{i}]"):
+            if name not in known:
+                raise FaultPlanError(
+                    f"{source}: `{at}` ({name!r}) is no process of scenario {scenario.name}: "
+                    f"expected sim, recorder or a robot of its team ({', '.join(robots)})"
+                )
+    return plan
+
+
+def _named_processes(rule: Rule, at: str) -> Iterator[tuple[str, str]]:
+    for j, name in enumerate(rule.senders or ()):
+        yield f"{at}.senders[{j}]", name
+    for j, name in enumerate(rule.receivers or ()):
+        yield f"{at}.receivers[{j}]", name
+    if rule.kill is not None:
+        yield f"{at}.kill.process", rule.kill.process
+    if rule.freeze is not None:
+        yield f"{at}.freeze.process", rule.freeze.process
+    if rule.partition is not None:
+        yield f"{at}.partition.process", rule.partition.process
+        for j, name in enumerate(rule.partition.others or ()):
+            yield f"{at}.partition.others[{j}]", name
+
+
 def plan_pushes_checked(
     plan: FaultPlan, scenario: Scenario, source: str | Path
 ) -> tuple[tuple[str, Push], ...]:
     """The plan's pushes, checked against the scenario they are to act in (a point on its box,
-    a speed it can take, a time inside the run); FaultPlanError naming the plan's rule if not."""
+    a speed it can take, a time inside the run), after the processes it names
+    (:func:`checked_against`); FaultPlanError naming the plan's rule if not."""
+    checked_against(plan, scenario, source)
     for i, rule in enumerate(plan.rules):
         if rule.push is None:
             continue

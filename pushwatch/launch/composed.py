@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from bus_schemas.files import ConfigError
 from pushwatch.bus import process
 from pushwatch.bus.zenoh_bus import Bus, BusError, SharedSession
-from pushwatch.launch.restart_policy import restart_argv
+from pushwatch.launch.restart_policy import agents_of, restart_argv
 from pushwatch.nodes import commands
 
 KILLED = -9  # what a SIGKILLed process's exit status reads as (Popen.returncode)
@@ -129,7 +129,8 @@ class NodeTeam:
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
             running = {c.name for c in self.children}
-            self.start(name, restart_argv(self.argv[name], name, first_tick, running))
+            agents = agents_of(self.argv)
+            self.start(name, restart_argv(self.argv[name], name, first_tick, running, agents))
 
     def freeze(self, name: str) -> None:
         node = self.child(name)

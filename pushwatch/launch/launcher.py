@@ -2,8 +2,9 @@
 
 The launcher works from a :class:`~pushwatch.launch.spec.RunSpec` (the command line's arguments
 made one value) and ends with a :class:`~pushwatch.launch.report.RunReport`. It hosts the router,
-starts the simulator and the three agents as fresh interpreters (never forked after a Zenoh
-session exists), shows progress, and stops everything at the end or on Ctrl-C. Children run in
+starts the simulator and one agent per robot of the scenario's team as fresh interpreters (never
+forked after a Zenoh session exists), shows progress, and stops everything at the end or on
+Ctrl-C. Children run in
 their own sessions so the terminal's Ctrl-C reaches only the launcher, which then stops them in
 order; each child also exits by itself if the launcher dies.
 
@@ -41,13 +42,14 @@ import msgspec
 from agents.strategy.pusher_tick import STALLED_EVENT
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, PUSHERS, ROBOTS, VIEW, WATCHER, RunKeys
+from bus_schemas.keys import LAUNCHER, VIEW, RunKeys
 from bus_schemas.scenario import Scenario, ScenarioError, load
+from bus_schemas.team import robot_ids
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
 from pushwatch.launch.report import RunReport, Stall, UnplannedExit, encode_report
-from pushwatch.launch.restart_policy import GiveUp, describe, restart_argv
+from pushwatch.launch.restart_policy import GiveUp, agents_of, describe, restart_argv
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
 from pushwatch.launch.supervision import Supervisor
 from pushwatch.nodes.recorder import EXIT_RECORDING_FAILED, FAILED_EVENT, RECORDER
@@ -161,7 +163,8 @@ class Team:
     def restart(self, name: str, first_tick: int) -> None:
         if self.child(name) is None:
             running = {c.name for c in self.children}
-            self.start(name, restart_argv(self.argv[name], name, first_tick, running))
+            agents = agents_of(self.argv)
+            self.start(name, restart_argv(self.argv[name], name, first_tick, running, agents))
 
     def freeze(self, name: str) -> None:
         child = self.child(name)
@@ -243,6 +246,7 @@ class Monitor:
 
     keys: RunKeys
     view: ProgressView
+    robots: tuple[str, ...]  # the scenario's team: whose states the progress view shows
     summary: m.RunSummary | None = None
     done: asyncio.Event = field(default_factory=asyncio.Event)
     first_tick_at: float | None = None
@@ -323,7 +327,7 @@ class Monitor:
         bus.subscribe(self.keys.all_events, self.on_event)
         if self.view.enabled:  # only a person watching needs per-tick updates
             bus.subscribe(self.keys.truth, self.on_truth)
-            for robot in ROBOTS:
+            for robot in self.robots:
                 bus.subscribe(self.keys.state(robot), self.on_state)
 
 
@@ -348,12 +352,15 @@ class Launch:
     run_id: str
     endpoint: str
     recording: Path | None
+    robots: tuple[str, ...]  # the scenario's team: one agent per robot, in its order
 
 
-def prepare(spec: RunSpec) -> Launch:
+def prepare(spec: RunSpec, scenario: Scenario) -> Launch:
+    """``scenario`` is the spec's, loaded: its team is the run's agents."""
     run_id = spec.run_id or new_run_id()
     endpoint = spec.listen or free_loopback_endpoint()
-    return Launch(spec, run_id, endpoint, recording_path(spec, run_id))
+    robots = robot_ids(scenario.team)
+    return Launch(spec, run_id, endpoint, recording_path(spec, run_id), robots)
 
 
 def with_fault_plan_checked(spec: RunSpec, scenario: Scenario | None = None) -> RunSpec:
@@ -446,7 +453,7 @@ def child_commands(launch: Launch, sim_endpoint: str) -> dict[str, list[str]]:
     cmds["sim"] = sim
     agent = [*_bus(launch.run_id, sim_endpoint), *faults]
     agent += ["--connect-timeout-s", "60"]  # the simulator's router may not be up yet
-    for robot in (WATCHER, *PUSHERS):
+    for robot in launch.robots:
         cmds[robot] = ["agent", robot, spec.scenario, *agent]
     return cmds
 
@@ -539,7 +546,7 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
         loop.add_signal_handler(sig, stopped_by.append, sig)
     started = time.monotonic()
     monitor = Monitor(
-        keys, view, supervisor=Supervisor(launch.spec.restart),
+        keys, view, launch.robots, supervisor=Supervisor(launch.spec.restart, agents=launch.robots),
         lockstep=launch.spec.clock == "lockstep",
     )  # fmt: skip
     monitor.wire(bus)
@@ -756,7 +763,7 @@ def execute(spec: RunSpec) -> tuple[int, RunReport | None]:
     except (ScenarioError, FaultPlanError) as err:
         print(f"pushwatch run: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT, None
-    launch = prepare(spec)
+    launch = prepare(spec, scenario)
     if spec.view_port:
         problem = _port_taken(spec.view_port)
         if problem is not None:

@@ -21,11 +21,9 @@ the earlier ones, and does what comes back; :func:`restart_argv` is the command 
 from __future__ import annotations
 
 import signal
-from collections.abc import Collection
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, get_args
-
-from bus_schemas.keys import ROBOTS
 
 RestartPolicy = Literal["on-failure", "never"]
 RESTART_POLICIES: tuple[RestartPolicy, ...] = get_args(RestartPolicy)
@@ -100,16 +98,19 @@ def decide(
     exit_: Exit,
     earlier: list[Exit],
     limits: Limits = LIMITS,
+    *,
+    agents: Collection[str],
 ) -> Decision:
     """Start ``exit_.process`` again, or end the run (and why)?
 
     ``earlier`` are the unplanned exits seen before this one, of any process (only those of
-    the same process within ``limits.interval_s`` before this one count toward the limit).
+    the same process within ``limits.interval_s`` before this one count toward the limit);
+    ``agents`` the run's robots (only an agent is restarted).
     """
     what = describe(exit_)
     if policy == "never":
         return GiveUp(f"{what} (--restart never)")
-    if exit_.process not in ROBOTS:
+    if exit_.process not in agents:
         return GiveUp(f"{what}: only agents are restarted, the run cannot go on without it")
     if exit_.returncode == 0:
         return GiveUp(f"{what} before the run was over (stopped on purpose: not restarted)")
@@ -128,8 +129,18 @@ def decide(
     return Restart(limits.delay_s)
 
 
+def agents_of(argv: Mapping[str, Sequence[str]]) -> tuple[str, ...]:
+    """The agents among a run's children (name -> argv after ``pushwatch``): one per robot of
+    the scenario's team, each started as ``agent <id> …``."""
+    return tuple(name for name, args in argv.items() if args and args[0] == "agent")
+
+
 def restart_argv(
-    argv: list[str], name: str, first_tick: int, running: Collection[str]
+    argv: list[str],
+    name: str,
+    first_tick: int,
+    running: Collection[str],
+    agents: Sequence[str],
 ) -> list[str]:
     """The command line that starts agent ``name`` again: its first one, the tick it joins at,
     and the other agents that are down (not ``running``) as it starts.
@@ -139,8 +150,9 @@ def restart_argv(
     (two pushers down at once: the first back waited for its partner's state, and the
     simulator for its word that the second was back). The launcher knows who is down — in a
     planned run, by the plan's steps done so far — so it says so, and the run repeats.
+    ``agents`` are the run's robots, in the team's order (:func:`agents_of`).
     """
-    down = [r for r in ROBOTS if r != name and r not in running]
+    down = [r for r in agents if r != name and r not in running]
     return [*argv, "--first-tick", str(first_tick), *(a for r in down for a in ("--gone", r))]
 
 
@@ -154,6 +166,7 @@ __all__ = [
     "Limits",
     "Restart",
     "RestartPolicy",
+    "agents_of",
     "decide",
     "describe",
     "how_it_ended",

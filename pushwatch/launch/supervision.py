@@ -37,11 +37,13 @@ class Supervisor:
     policy: RestartPolicy
     limits: Limits = LIMITS
     entries: list[_Entry] = field(default_factory=list)
+    agents: tuple[str, ...] = ()  # the run's robots: only an agent is restarted
 
     def on_exit(self, process: str, returncode: int, wall_s: float, sim_time_s: float) -> Decision:
         """An unplanned exit seen at ``wall_s`` (monotonic): restart, or give up (and why)."""
         exit_ = Exit(process, returncode, wall_s, sim_time_s)
-        decision = decide(self.policy, exit_, [e.exit for e in self.entries], self.limits)
+        earlier = [e.exit for e in self.entries]
+        decision = decide(self.policy, exit_, earlier, self.limits, agents=self.agents)
         self.entries.append(_Entry(exit_, restarted=isinstance(decision, Restart)))
         return decision
 

@@ -1,4 +1,8 @@
-"""What the watcher and pusher processes share: options, publishing, message -> core types."""
+"""What the agent processes share: options, the crew, publishing, message -> core types.
+
+An agent is one robot of the scenario's team (``pushwatch agent <id> SCENARIO``); which shell
+runs it — watcher, pusher or spare — follows from the role it holds (:func:`acting_role`).
+"""
 
 from __future__ import annotations
 
@@ -6,11 +10,15 @@ import argparse
 import asyncio
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import Literal, Protocol, TypeVar
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
+from bus_schemas.files import ConfigError
+from bus_schemas.keys import SIMULATOR, RunKeys, check_chunk
+from bus_schemas.roles import SPARE, pusher_role
+from bus_schemas.scenario import AgentView, RobotSpec
+from bus_schemas.team import find, initial_pushers, initial_watcher, robot_ids
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.zenoh_bus import Bus
@@ -36,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gone",
         action="append",
         default=[],
-        choices=ROBOTS,
+        type=robot_id,
         metavar="PEER",
         help="a peer that is down as this agent starts (a restart's: the launcher says who): "
         "gone until its token comes, as if this agent had seen it go; repeatable",
@@ -51,11 +59,86 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def robot_id(text: str) -> str:
+    """A robot id on a command line: one plain key chunk (the scenario's team decides)."""
+    try:
+        return check_chunk(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _tick(text: str) -> int:
     value = int(text)
     if not 0 <= value <= 2**53:
         raise argparse.ArgumentTypeError("must be in 0..2**53")
     return value
+
+
+@dataclass(frozen=True)
+class Crew:
+    """One robot's view of its team, from the scenario (AgentView): who it is, who the others
+    are, and who holds the watcher's and the two pushers' roles at the start (the keys it
+    listens to: the watcher's perception, the partner's state)."""
+
+    me: RobotSpec
+    team: tuple[RobotSpec, ...]  # every robot, in the scenario's order
+    watcher: str
+    left: str  # pusher_1: the paper's q2, at +y of the box's rear edge
+    right: str  # pusher_2: q3, at -y
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        return robot_ids(self.team)
+
+    @property
+    def pushers(self) -> tuple[str, str]:
+        return self.left, self.right
+
+    def spec_of(self, robot: str) -> RobotSpec:
+        spec = find(self.team, robot)
+        if spec is None:
+            raise KeyError(f"no robot {robot!r} in the team")
+        return spec
+
+
+def crew_of(view: AgentView, robot: str, gone: Iterable[str] = ()) -> Crew:
+    """``robot``'s crew; ConfigError (one line) when the scenario has no such robot, when a
+    ``--gone`` peer is none of its team, or a role nobody holds at the start (the scenario's
+    checks refuse that first, where the launcher or the simulator loaded it)."""
+    team = view.team
+    me = find(team, robot)
+    if me is None:
+        ids = ", ".join(robot_ids(team))
+        raise ConfigError(f"scenario {view.name}: no robot {robot!r} in its team (robots: {ids})")
+    for peer in gone:
+        if find(team, peer) is None:
+            raise ConfigError(f"--gone {peer}: no robot of scenario {view.name}'s team")
+    watcher, (left, right) = initial_watcher(team), initial_pushers(team)
+    if watcher is None or left is None or right is None:
+        raise ConfigError(
+            f"scenario {view.name}: the watcher, pusher_1 and pusher_2 must be held at the start"
+        )
+    return Crew(me, team, watcher, left, right)
+
+
+def acting_role(crew: Crew, tick: int | None = None) -> str:
+    """The role ``crew.me`` acts in (at ``tick``): the one place an agent's role is decided.
+
+    Today the scenario's initial role, for the whole run: the role auction (agents/roles,
+    issue 14) is not wired in yet. Wiring it replaces this with the auction's ``acting`` role
+    of each tick (None: a spare), fed the role drafts of tick - 1 as the partner's state is.
+    """
+    del tick  # the initial role holds at every tick until the auction decides per tick
+    return crew.me.role
+
+
+def side_of(role: str) -> Literal["left", "right"]:
+    """The strategy's side of a pusher role: pusher_1 is the left (+y), pusher_2 the right."""
+    return "left" if role == pusher_role(1) else "right"
+
+
+def is_spare(role: str) -> bool:
+    return role == SPARE
 
 
 PEER_LOST, PEER_BACK = "peer_lost", "peer_back"
@@ -290,16 +373,18 @@ def track_peer(
     tick: int,
     control_hz: int,
     run_over: bool,
+    robots: tuple[str, ...],
 ) -> str | None:
-    """A token change: into ``members``, and an event when a robot went or came back while the
-    run goes on (at its end everyone leaves: not news). Returns the change, if any.
+    """A token change: into ``members``, and an event when a robot of the team (``robots``)
+    went or came back while the run goes on (at its end everyone leaves: not news). Returns the
+    change, if any.
 
     Its own token is no peer: seen to vanish, it only says that this agent's link is down."""
     peer = key.rsplit("/", 1)[-1]
     if peer == sender:
         return None
     change = members.on_alive(key, alive, tick)
-    if change is not None and peer in ROBOTS and not run_over:
+    if change is not None and peer in robots and not run_over:
         report_membership(out, keys, sender, change, peer, tick, control_hz)
     return change
 
@@ -337,6 +422,10 @@ class AgentNode(Protocol):
     inbound: Inbound
     control: RunControl
     step_ready: OneAtATime
+    crew: Crew
+    # It acts at tick k on what its peers said at k - 1 (a pusher: the partner's state, the
+    # perception): a fault's delay is released a tick later (faults/inbox.PUSHER_CONSUME_LAG).
+    decides_from_previous_tick: bool
 
     def wire(self) -> None: ...
 
@@ -344,7 +433,10 @@ class AgentNode(Protocol):
 async def live(agent: AgentNode, bus: Bus, args: argparse.Namespace, name: str) -> None:
     """An agent's life on its bus: faults and link notices installed, wired, until the run is
     over for it; then its last fault events and rejection count leave before the bus closes."""
-    process.install_faults(bus, args, name, agent.keys, on_withheld=agent.step_ready)
+    process.install_faults(
+        bus, args, name, agent.keys, on_withheld=agent.step_ready, team=agent.crew.robots,
+        decides_from_previous_tick=agent.decides_from_previous_tick,
+    )  # fmt: skip
     link = process.LinkNotice(name)
     bus.watch_link(link)
     agent.wire()

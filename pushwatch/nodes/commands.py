@@ -12,17 +12,19 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from bus_schemas.keys import PUSHERS, VIEW, WATCHER
+from bus_schemas.keys import VIEW
 from pushwatch.bus import process
-from pushwatch.nodes import agent_shell, pusher, recorder, simulator, view, watcher
+from pushwatch.nodes import agent, agent_shell, recorder, simulator, view
 
 
 def add_node_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """The `sim`, `agent`, `record` and `view` sub-commands."""
     simulator.add_arguments(sub.add_parser("sim", help="the simulator process alone"))
-    agent = sub.add_parser("agent", help="one robot's agent process alone")
-    agent.add_argument("robot", choices=(WATCHER, *PUSHERS))
-    agent_shell.add_arguments(agent)
+    one = sub.add_parser("agent", help="one robot's agent process alone")
+    one.add_argument(
+        "robot", type=agent_shell.robot_id, help="the robot's id in the scenario's team"
+    )
+    agent_shell.add_arguments(one)
     recorder.add_arguments(sub.add_parser("record", help="record a run's messages to MCAP"))
     view.add_arguments(
         sub.add_parser("view", help="serve a run live to Foxglove (WebSocket, ws://localhost:8765)")
@@ -44,9 +46,7 @@ def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) 
         return recorder.body(args, opener)
     if args.command == "view":
         return view.body(args, opener)
-    if args.robot == WATCHER:
-        return watcher.body(args, opener)
-    return pusher.body(args, args.robot, opener)
+    return agent.body(args, opener)
 
 
 def name_of(args: argparse.Namespace) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, ROBOTS, RunKeys
+from bus_schemas.keys import LAUNCHER, RunKeys
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.faults.schedule import ProcessStep, ProcessTimeline
 
@@ -41,6 +41,7 @@ class Acknowledgements:
     ``peer_back`` stamped with the tick it waits for, the very tick the simulator holds back.
     """
 
+    team: tuple[str, ...]  # the robots' ids: whose word counts
     done: set[str] = field(default_factory=set)
     noticed: set[tuple[str, str, str, int]] = field(default_factory=set)
 
@@ -51,7 +52,7 @@ class Acknowledgements:
             return
         if event.source == LAUNCHER and event.kind == DONE_KIND:
             self.done.add(event.detail)
-        elif event.kind in ("peer_lost", "peer_back") and event.source in ROBOTS:
+        elif event.kind in ("peer_lost", "peer_back") and event.source in self.team:
             peer = event.detail.split(" ", 1)[0]
             self.noticed.add((event.source, event.kind, peer, event.header.tick))
 
@@ -79,6 +80,7 @@ class ProcessFaults:
         emit: Emit,
         ended: set[str] | None = None,
         returned: set[str] | None = None,
+        team: tuple[str, ...],
     ) -> None:
         self.bus = bus
         self.keys = keys
@@ -89,7 +91,7 @@ class ProcessFaults:
         self.emit = emit
         self.ended = set() if ended is None else ended
         self.returned = set() if returned is None else returned
-        self.acks = Acknowledgements()
+        self.acks = Acknowledgements(team)
         self.fired: list[ProcessStep] = []
         self.frozen: set[str] = set()
 
@@ -123,7 +125,9 @@ class ProcessFaults:
 
         def everyone_knows() -> bool:
             listeners = [
-                r for r in ROBOTS if r != step.process and r in self.alive and r not in self.frozen
+                r
+                for r in self.acks.team
+                if r != step.process and r in self.alive and r not in self.frozen
             ]
             return all((r, kind, step.process, tick) in self.acks.noticed for r in listeners)
 

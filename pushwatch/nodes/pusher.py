@@ -1,4 +1,5 @@
-"""A pusher process (``pusher_l`` = the paper's q2, ``pusher_r`` = q3).
+"""The pusher shell: the agent of a robot that holds pusher_1 (the paper's q2, the left: the
+process ``pusher_l`` of a table-form scenario) or pusher_2 (q3, the right: ``pusher_r``).
 
 It never sees obstacles or the destination except through the watcher's shared perception.
 
@@ -17,16 +18,14 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
 from bus_schemas import messages as m
-from bus_schemas.files import ConfigError
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, WATCHER, RunKeys, partner_of
-from bus_schemas.scenario import AgentView, load_agent_view
+from bus_schemas.keys import RunKeys
+from bus_schemas.scenario import AgentView
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
@@ -35,6 +34,7 @@ from pushwatch.nodes.agent_shell import (
     PEER_BACK,
     PEER_RESTARTED,
     UNSEEN_LIMIT_S,
+    Crew,
     Inbound,
     Membership,
     OneAtATime,
@@ -54,13 +54,21 @@ class Pusher:
     bus: Bus
     keys: RunKeys
     view: AgentView
-    name: str
+    crew: Crew  # its robot is crew.me, holding pusher_1 or pusher_2
+    side: core.PusherSide  # "left" (pusher_1) or "right" (pusher_2): agent_shell.side_of
     first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
 
+    decides_from_previous_tick = True  # see agent_shell.AgentNode
+
     def __post_init__(self) -> None:
-        self.partner = partner_of(self.name)
+        crew = self.crew
+        self.name = crew.me.id
+        # The partner and the watcher are the robots that hold those roles at the start: the
+        # role auction (issue 14) is what will change them during a run.
+        self.partner = crew.right if self.side == "left" else crew.left
+        self.watcher = crew.watcher
         self.out = Outbox(self.bus, self.name)
         self.inbound = Inbound()
         self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
@@ -73,7 +81,7 @@ class Pusher:
         # The partner's states that carry no pose (it has read none yet): they settle the wait
         # for their tick, and are otherwise as lost.
         self.partner_blank: TickBuffer[m.AgentState] = TickBuffer(keep=4)
-        self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception)
+        self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception_of(self.watcher))
         # The same perceptions as the strategy takes them, converted once on arrival.
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
         # What each of its own states announced holding (the next tick decides from it).
@@ -88,9 +96,9 @@ class Pusher:
         self.weakened = disabled_failsafes()
         warn_if_weakened(self.name, self.weakened)
         self.config = core.PusherConfig(
-            side="left" if self.name == PUSHER_LEFT else "right",
-            start_left=_start_pose(v, PUSHER_LEFT),
-            start_right=_start_pose(v, PUSHER_RIGHT),
+            side=self.side,
+            start_left=_start_pose(crew, crew.left),
+            start_right=_start_pose(crew, crew.right),
             params=v.strategy,
             robot=v.robot,
             box=v.box,
@@ -116,7 +124,9 @@ class Pusher:
         )
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.subscribe(k.state(self.partner), i.handler(m.AgentState, self._on_partner_state))
-        self.bus.subscribe(k.perception, i.handler(m.Perception, self._on_perception))
+        self.bus.subscribe(
+            k.perception_of(self.watcher), i.handler(m.Perception, self._on_perception)
+        )
         self.bus.watch_alive(k.all_alive, self._on_alive)
         self.control.wire(self.bus, k, i, self.name)
         self.bus.declare_alive(k.alive(self.name))
@@ -136,7 +146,7 @@ class Pusher:
         change = track_peer(
             self.members, key, alive, out=self.out, keys=self.keys, sender=self.name,
             tick=self.next_tick, control_hz=self.view.sim.control_hz,
-            run_over=self.control.finished.is_set(),
+            run_over=self.control.finished.is_set(), robots=self.crew.robots,
         )  # fmt: skip
         partner = self.partner
         back = change == PEER_BACK and key.rsplit("/", 1)[-1] == partner
@@ -173,7 +183,7 @@ class Pusher:
     def _on_perception(self, perception: m.Perception) -> None:
         # A restarted watcher maps again; until it shares a perception, the last one stands in
         # (stale after perception_stale_ticks) either way: telling them apart is for the record.
-        self._heard(WATCHER, perception.header.seq, perception.header.tick)
+        self._heard(self.watcher, perception.header.seq, perception.header.tick)
         self.perceptions.put(perception.header.tick, perception)
         self.views.put(perception.header.tick, self._view(perception))
         self.step_ready()
@@ -234,7 +244,7 @@ class Pusher:
         return (
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
-            or self.members.was_gone_at(WATCHER, tick - 1)
+            or self.members.was_gone_at(self.watcher, tick - 1)
             or self.perceptions.withheld(tick - 1)
         )
 
@@ -406,38 +416,36 @@ def _announced(state: m.AgentState) -> core.HeldPerceptions:
     return core.HeldPerceptions(state.held_perception_tick, state.held_perception_mask)
 
 
-def _start_pose(view: AgentView, robot: str) -> core.Pose:
-    start = getattr(view.robots, robot)
+def _start_pose(crew: Crew, robot: str) -> core.Pose:
+    start = crew.spec_of(robot)
     return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
 
 
 async def serve(
-    args: argparse.Namespace, view: AgentView, name: str, opener: process.BusOpener
+    args: argparse.Namespace,
+    view: AgentView,
+    crew: Crew,
+    side: core.PusherSide,
+    opener: process.BusOpener,
 ) -> None:
     loop = asyncio.get_running_loop()
     with opener(args, loop) as bus:
         pusher = Pusher(
-            bus, RunKeys(args.run_id), view, name, first_tick=args.first_tick,
+            bus, RunKeys(args.run_id), view, crew, side, first_tick=args.first_tick,
             unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
-        await live(pusher, bus, args, name)
+        await live(pusher, bus, args, crew.me.id)
 
 
 def body(
-    args: argparse.Namespace, name: str, opener: process.BusOpener = process.own_bus
+    args: argparse.Namespace,
+    view: AgentView,
+    crew: Crew,
+    side: core.PusherSide,
+    opener: process.BusOpener,
 ) -> process.Body:
-    """The pusher's life for these arguments; ConfigError (one line) if they are unusable."""
-    view = load_agent_view(args.scenario)
-    return lambda: serve(args, view, name, opener)
+    """The pusher's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
+    return lambda: serve(args, view, crew, side, opener)
 
 
-def main(args: argparse.Namespace, name: str) -> int:
-    try:
-        life = body(args, name)
-    except ConfigError as err:
-        print(f"pushwatch {name}: {err}", file=sys.stderr)
-        return 2
-    return process.run(life, args.parent_pid)
-
-
-__all__ = ["main"]
+__all__ = ["Pusher", "body"]

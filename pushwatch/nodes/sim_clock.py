@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
+from bus_schemas.keys import SIMULATOR, RunKeys
 from pushwatch.bus.ticks import TickInputs
 from sim.drivers import command_drives, command_timeout_ticks
 
@@ -39,8 +39,9 @@ Report = Callable[[str, str], None]  # kind, detail: an event of the simulator
 
 @dataclass
 class Commands:
-    """The latest wheel command per robot, and which tick it answers."""
+    """The latest wheel command per robot of the team (``robots``), and which tick it answers."""
 
+    robots: tuple[str, ...]  # the team's ids, in the scenario's order
     latest: dict[str, m.WheelCommand] = field(default_factory=dict)
     arrived: asyncio.Event = field(default_factory=asyncio.Event)
     rejected: int = 0
@@ -53,7 +54,7 @@ class Commands:
             self.rejected += 1
             return
         robot = key.split("/")[-2]
-        if cmd.robot != robot or robot not in ROBOTS or cmd.header.tick > self.current_tick:
+        if cmd.robot != robot or robot not in self.robots or cmd.header.tick > self.current_tick:
             self.rejected += 1  # someone else's robot, or an answer to a tick not yet asked
             return
         previous = self.latest.get(robot)
@@ -76,9 +77,11 @@ class Liveness:
     until it restarts them. ``returned`` the agents back in sight after a loss that have not
     answered a tick since (the lockstep clock asks them again); ``unplanned_losses`` counts the
     losses of agents not known to end (a cut link, a crash): the run's path then depended on
-    when they happened. ``lost`` and ``back`` wait to be reported as events.
+    when they happened. ``lost`` and ``back`` wait to be reported as events. ``robots`` is the
+    team (its ids): other tokens (the recorder, a view) are tracked but are no agents.
     """
 
+    robots: tuple[str, ...]  # the team's ids, in the scenario's order
     alive: set[str] = field(default_factory=set)
     changed: asyncio.Event = field(default_factory=asyncio.Event)
     lost: list[str] = field(default_factory=list)
@@ -97,14 +100,14 @@ class Liveness:
             if name in self.out_of_sight:
                 self.out_of_sight.discard(name)
                 self.back.append(name)
-                if name in ROBOTS:
+                if name in self.robots:
                     self.returned.add(name)
             self.alive.add(name)
         elif name in self.alive:
             self.alive.discard(name)
             self.out_of_sight.add(name)
             self.lost.append(name)
-            if name in ROBOTS and name not in self.ended:
+            if name in self.robots and name not in self.ended:
                 self.unplanned_losses += 1
         if self.in_sight():
             self.nobody_since = None
@@ -114,14 +117,14 @@ class Liveness:
 
     def in_sight(self) -> bool:
         """Whether any agent's token is in sight."""
-        return not self.alive.isdisjoint(ROBOTS)
+        return not self.alive.isdisjoint(self.robots)
 
     def out_of_sight_s(self) -> float:
         """How long no agent at all has been in sight (0 while one is)."""
         return 0.0 if self.nobody_since is None else time.monotonic() - self.nobody_since
 
     def all_ended(self) -> bool:
-        return self.ended.issuperset(ROBOTS)
+        return self.ended.issuperset(self.robots)
 
 
 class LockstepClock:
@@ -142,6 +145,7 @@ class LockstepClock:
         control_period_ns: int = 100_000_000,
     ) -> None:
         self.commands = commands
+        self.team = commands.robots  # in the scenario's order, as a deadline's event names them
         self.timeout_ticks = command_timeout_ticks(control_period_ns)
         self.liveness = liveness
         self.inputs = inputs
@@ -235,7 +239,7 @@ class LockstepClock:
         a fault withheld is settled (the robot stops for the tick)."""
         return [
             r
-            for r in ROBOTS
+            for r in self.team
             if r not in self.liveness.ended
             and r not in self.unresponsive
             and not self.commands.answered(r, tick)

@@ -12,8 +12,9 @@ import math
 from typing import Literal
 
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.keys import RunKeys
 from bus_schemas.scenario import Scenario
+from bus_schemas.team import formation_pushers, robot_ids, with_capability
 from pushwatch.bus.outbox import Outbox
 from sim.metrics import ClearanceTracker, DeviationTracker, DriveWithoutBoxTracker
 from sim.world import AppliedPush, World
@@ -40,11 +41,18 @@ class SimPublisher:
         self.disturbed = disturbed
         self._last_disturbance: tuple[object, ...] | None = None
         self.pushes_now: list[AppliedPush] = []
+        # Every robot's pose; a lidar and a camera for each that can watch, the box fan for each
+        # that can push (the table form: the watcher's, then pusher_l's and pusher_r's).
+        team = scenario.team
+        self.robots = robot_ids(team)
+        self.watchers = with_capability(team, "watch")
+        self.pushers = with_capability(team, "push")
+        # The formation's figures (deviation, drive without the box) are the pushers'.
+        self.formation = formation_pushers(team)
         self.sensor_keys = (
-            *(keys.pose(robot) for robot in ROBOTS),
-            keys.lidar(WATCHER),
-            keys.target(WATCHER),
-            *(keys.box_sensing(robot) for robot in PUSHERS),
+            *(keys.pose(robot) for robot in self.robots),
+            *(key for robot in self.watchers for key in (keys.lidar(robot), keys.target(robot))),
+            *(keys.box_sensing(robot) for robot in self.pushers),
         )
 
     def world_description(self) -> None:
@@ -98,14 +106,15 @@ class SimPublisher:
 
     def _sensors(self, tick: int, stamp: int) -> None:
         world, keys, out = self.world, self.keys, self.out
-        for robot in ROBOTS:
+        for robot in self.robots:
             key = keys.pose(robot)
             out.put(key, world.robot_pose(robot, out.header(key, tick, stamp)))
-        key = keys.lidar(WATCHER)
-        out.put(key, world.lidar(WATCHER, out.header(key, tick, stamp)))
-        key = keys.target(WATCHER)
-        out.put(key, world.target(WATCHER, out.header(key, tick, stamp)))
-        for robot in PUSHERS:
+        for robot in self.watchers:
+            key = keys.lidar(robot)
+            out.put(key, world.lidar(robot, out.header(key, tick, stamp)))
+            key = keys.target(robot)
+            out.put(key, world.target(robot, out.header(key, tick, stamp)))
+        for robot in self.pushers:
             key = keys.box_sensing(robot)
             out.put(key, world.box_sensing(robot, out.header(key, tick, stamp)))
 
@@ -124,13 +133,14 @@ class SimPublisher:
     def _truth(self, tick: int, stamp: int) -> None:
         truth = self.world.truth()
         robots = {r.name: r for r in truth.robots}
-        left, right = robots[PUSHERS[0]].pose, robots[PUSHERS[1]].pose
+        left_id, right_id = self.formation
+        left, right = robots[left_id].pose, robots[right_id].pose
         self.deviation.update(
             (truth.box.x_m, truth.box.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m)
         )
         b, pushers = (
             truth.box,
-            {PUSHERS[0]: (left.x_m, left.y_m), PUSHERS[1]: (right.x_m, right.y_m)},
+            {left_id: (left.x_m, left.y_m), right_id: (right.x_m, right.y_m)},
         )
         self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
         self.without_box.update(b.x_m, b.y_m, b.theta_rad, pushers)
@@ -160,7 +170,7 @@ class SimPublisher:
                 wheel_scale_l=state.wheel_scales[name][0],
                 wheel_scale_r=state.wheel_scales[name][1],
             )
-            for name in ROBOTS
+            for name in self.robots
         ]
         what = (state.box_ground_mu, tuple(robots))
         if not state.pushes and what == self._last_disturbance:

@@ -26,8 +26,9 @@ from typing import Literal
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
-from bus_schemas.keys import ROBOTS, SIMULATOR, RunKeys
+from bus_schemas.keys import SIMULATOR, RunKeys
 from bus_schemas.scenario import Push, Scenario, load
+from bus_schemas.team import robot_ids
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickInputs
@@ -72,6 +73,7 @@ class Simulator:
         self.bus = bus
         self.opts = opts
         self.keys = opts.keys
+        self.robots = robot_ids(opts.scenario.team)  # one agent per robot, in the team's order
         self.world = World(opts.scenario, opts.seed, opts.pushes)
         self.pub = Outbox(bus, SIMULATOR)
         disturbed = opts.scenario.disturbed or bool(opts.pushes)
@@ -81,8 +83,8 @@ class Simulator:
         self.inputs = TickInputs(bus)
         # A command arriving and a liveliness change wake the same waiter (the lockstep clock).
         wake = asyncio.Event()
-        self.commands = Commands(arrived=wake)
-        self.liveness = Liveness(changed=wake)
+        self.commands = Commands(robots=self.robots, arrived=wake)
+        self.liveness = Liveness(robots=self.robots, changed=wake)
         self.clock: LockstepClock | RealtimeClock
         if opts.clock == "lockstep":
             self.clock = LockstepClock(
@@ -107,11 +109,12 @@ class Simulator:
                 emit=self.process_fault_event,
                 ended=self.liveness.ended,
                 returned=self.liveness.returned,
+                team=self.robots,
             )
 
     # ---- bus wiring
     def wire(self) -> None:
-        for robot in ROBOTS:
+        for robot in self.robots:
             self.bus.subscribe(self.keys.command(robot), self.commands.on_message)
         self.bus.watch_alive(self.keys.all_alive, self.liveness.on_change)
         if self.nemesis is not None:
@@ -124,7 +127,7 @@ class Simulator:
         The subscription reports tokens as they come; a query every second as well, because a
         token declared while the subscription's history was being fetched could be missed.
         """
-        needed = set(ROBOTS) | set(self.opts.wait_for)
+        needed = set(self.robots) | set(self.opts.wait_for)
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while not needed <= self.liveness.alive:
             remaining = deadline - time.monotonic()
@@ -154,7 +157,7 @@ class Simulator:
         """The run is over, to each agent on a key of its own (``sim/<robot>/end``): an agent
         ends on it, or on the verdict, never on the simulator's token out of sight (a link may
         only be down). Where the ACL keeps ``truth/**`` from the agents this is all they get."""
-        for robot in ROBOTS:
+        for robot in self.robots:
             key = self.keys.end(robot)
             self.pub.event(key, self.world.tick, self.stamp_ns, RUN_OVER, "the run is over")
 
@@ -182,7 +185,7 @@ class Simulator:
         An agent out of sight (its link may be down) is no different: its newest command drives
         until it is older than the drivers' timeout (sim/drivers.py), in either clock.
         """
-        for robot in ROBOTS:
+        for robot in self.robots:
             cmd = self.commands.latest.get(robot)
             if robot in self.liveness.ended or cmd is None or not self.clock.drives(cmd, tick):
                 self.world.stop(robot)
@@ -291,8 +294,9 @@ async def serve(
     with opener(args, loop) as bus:
         sim = Simulator(bus, opts)
         process.install_faults(
-            bus, args, SIMULATOR, opts.keys, on_withheld=sim.commands.arrived.set
-        )
+            bus, args, SIMULATOR, opts.keys, on_withheld=sim.commands.arrived.set,
+            team=sim.robots,
+        )  # fmt: skip
         link = process.LinkNotice(SIMULATOR)
         bus.watch_link(link)
         sim.wire()

@@ -1,4 +1,6 @@
-"""The watcher process: maps obstacles with its lidar, sees the truck, shares both, drives itself.
+"""The watcher shell: the agent of the robot that holds the watcher role (``pushwatch agent
+<id>``, ``watcher`` in a table-form scenario). It maps obstacles with its lidar, sees the truck,
+shares both, drives itself.
 
 Per tick k, once its own pose, scan, sighting and the clock of tick k are in, it updates its map,
 publishes the shared perception of tick k, and its wheel command of tick k.
@@ -8,22 +10,21 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
 from bus_schemas import messages as m
-from bus_schemas.files import ConfigError
-from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
-from bus_schemas.scenario import AgentView, load_agent_view
+from bus_schemas.keys import RunKeys
+from bus_schemas.scenario import AgentView
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.nodes.agent_shell import (
     UNSEEN_LIMIT_S,
+    Crew,
     Inbound,
     Membership,
     OneAtATime,
@@ -34,7 +35,7 @@ from pushwatch.nodes.agent_shell import (
     track_peer,
 )
 
-__all__ = ["add_arguments", "main"]
+__all__ = ["Watcher", "add_arguments", "body"]
 
 M = TypeVar("M", bound=m.Message)
 
@@ -47,19 +48,24 @@ class Watcher:
     bus: Bus
     keys: RunKeys
     view: AgentView
+    crew: Crew  # its robot is crew.me; the pushers are crew.pushers
     first_tick: int | None = None  # --first-tick: a restarted watcher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
 
+    decides_from_previous_tick = False  # see agent_shell.AgentNode
+
     def __post_init__(self) -> None:
-        self.out = Outbox(self.bus, WATCHER)
+        self.name = name = self.crew.me.id
+        self.pushers = frozenset(self.crew.pushers)
+        self.out = Outbox(self.bus, name)
         self.inbound = Inbound()
         self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
         k, inputs = self.keys, TickInputs(self.bus)
         self.inputs = inputs
-        self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(WATCHER))
-        self.scans: TickBuffer[m.LidarScan] = inputs.buffer(k.lidar(WATCHER))
-        self.sightings: TickBuffer[m.TargetSighting] = inputs.buffer(k.target(WATCHER))
+        self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(name))
+        self.scans: TickBuffer[m.LidarScan] = inputs.buffer(k.lidar(name))
+        self.sightings: TickBuffer[m.TargetSighting] = inputs.buffer(k.target(name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         v = self.view
         self.config = core.WatcherConfig(params=v.strategy, robot=v.robot, sensors=v.sensors)
@@ -69,30 +75,28 @@ class Watcher:
         self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         # Per-tick constants, made once: the keys.
-        self.command_key = self.keys.command(WATCHER)
-        self.state_key = self.keys.state(WATCHER)
-        self.perception_key = self.keys.perception
+        self.command_key = self.keys.command(name)
+        self.state_key = self.keys.state(name)
+        self.perception_key = self.keys.perception_of(name)
         # What it says each tick, in the order it says it (the command last): sent again as it
         # was when the simulator asks for a tick again (see _on_clock).
         self.answer_keys = (self.perception_key, self.state_key, self.command_key)
 
     def wire(self) -> None:
-        k, i = self.keys, self.inbound
-        self.bus.subscribe(k.pose(WATCHER), i.handler(m.RobotPose, self._store(self.poses)))
-        self.bus.subscribe(k.lidar(WATCHER), i.handler(m.LidarScan, self._store(self.scans)))
-        self.bus.subscribe(
-            k.target(WATCHER), i.handler(m.TargetSighting, self._store(self.sightings))
-        )
+        k, i, name = self.keys, self.inbound, self.name
+        self.bus.subscribe(k.pose(name), i.handler(m.RobotPose, self._store(self.poses)))
+        self.bus.subscribe(k.lidar(name), i.handler(m.LidarScan, self._store(self.scans)))
+        self.bus.subscribe(k.target(name), i.handler(m.TargetSighting, self._store(self.sightings)))
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.control.wire(self.bus, k, i, WATCHER)
-        self.bus.declare_alive(k.alive(WATCHER))  # last: everything above is ready to receive
+        self.control.wire(self.bus, k, i, name)
+        self.bus.declare_alive(k.alive(name))  # last: everything above is ready to receive
 
     def _on_alive(self, key: str, alive: bool) -> None:
         track_peer(
-            self.members, key, alive, out=self.out, keys=self.keys, sender=WATCHER,
+            self.members, key, alive, out=self.out, keys=self.keys, sender=self.name,
             tick=self.next_tick, control_hz=self.view.sim.control_hz,
-            run_over=self.control.finished.is_set(),
+            run_over=self.control.finished.is_set(), robots=self.crew.robots,
         )  # fmt: skip
         self.step_ready()
 
@@ -150,12 +154,12 @@ class Watcher:
     def step(self, tick: int, *, blind: bool) -> None:
         hz = self.view.sim.control_hz
         readings = None if blind else self.readings_of(tick)
-        gone = tuple(sorted(self.members.gone & set(PUSHERS)))
+        gone = tuple(sorted(self.members.gone & self.pushers))
         result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
         self.memory = result.memory
         if result.pose is None:  # stop, and still share what it knows: pushers wait for it
             self.publish_perception(tick, tick * (1_000_000_000 // hz), result.perception)
-            publish_stop(self.out, self.command_key, WATCHER, tick, hz)  # last, as below
+            publish_stop(self.out, self.command_key, self.name, tick, hz)  # last, as below
             return
         clock = self.clocks.get(tick)
         assert clock is not None
@@ -170,7 +174,7 @@ class Watcher:
                 key,
                 m.AgentState(
                     header=self.out.header(key, tick, stamp),
-                    robot=WATCHER,
+                    robot=self.name,
                     pose=result.pose,  # measured, or dead-reckoned over a withheld one
                     pose_tick=self._newest_pose_tick(tick),
                     mode=result.mode,
@@ -182,7 +186,7 @@ class Watcher:
                 key,
                 m.WheelCommand(
                     header=self.out.header(key, tick, stamp),
-                    robot=WATCHER,
+                    robot=self.name,
                     phi_l_radps=result.wheels.phi_l_radps,
                     phi_r_radps=result.wheels.phi_r_radps,
                 ),
@@ -211,26 +215,20 @@ class Watcher:
         )
 
 
-async def serve(args: argparse.Namespace, view: AgentView, opener: process.BusOpener) -> None:
+async def serve(
+    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+) -> None:
     loop = asyncio.get_running_loop()
     with opener(args, loop) as bus:
         watcher = Watcher(
-            bus, RunKeys(args.run_id), view, first_tick=args.first_tick,
+            bus, RunKeys(args.run_id), view, crew, first_tick=args.first_tick,
             unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
-        await live(watcher, bus, args, WATCHER)
+        await live(watcher, bus, args, crew.me.id)
 
 
-def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) -> process.Body:
-    """The watcher's life for these arguments; ConfigError (one line) if they are unusable."""
-    view = load_agent_view(args.scenario)
-    return lambda: serve(args, view, opener)
-
-
-def main(args: argparse.Namespace) -> int:
-    try:
-        life = body(args)
-    except ConfigError as err:
-        print(f"pushwatch watcher: {err}", file=sys.stderr)
-        return 2
-    return process.run(life, args.parent_pid)
+def body(
+    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+) -> process.Body:
+    """The watcher's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
+    return lambda: serve(args, view, crew, opener)

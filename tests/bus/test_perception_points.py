@@ -14,8 +14,9 @@ import msgspec
 from agents import strategy as core
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHER_LEFT, RunKeys
+from bus_schemas.keys import PUSHER_LEFT, WATCHER, RunKeys
 from bus_schemas.scenario import load_agent_view
+from pushwatch.nodes.agent_shell import crew_of
 from pushwatch.nodes.pusher import Pusher
 from pushwatch.nodes.watcher import Watcher
 
@@ -53,7 +54,8 @@ def test_a_recorded_perception_decodes_and_encodes_to_the_same_bytes() -> None:
 def test_the_watcher_publishes_its_maps_points_as_they_are() -> None:
     bus = Puts()
     keys = RunKeys("test")
-    watcher = Watcher(bus, keys, load_agent_view("paper_static"))  # type: ignore[arg-type]
+    agent_view = load_agent_view("paper_static")
+    watcher = Watcher(bus, keys, agent_view, crew_of(agent_view, WATCHER))  # type: ignore[arg-type]
     view = core.PerceptionView(core.Point(x_m=5.0, y_m=15.0), 0.1, 0.0, POINTS)
     watcher.publish_perception(7, 350_000_000, view)
     sent = codec.decode(m.Perception, bus.payloads[keys.perception])
@@ -65,7 +67,9 @@ def test_the_watcher_publishes_its_maps_points_as_they_are() -> None:
 
 
 def test_the_pusher_hands_the_decoded_points_to_the_strategy() -> None:
-    pusher = Pusher(Puts(), RunKeys("test"), load_agent_view("paper_static"), PUSHER_LEFT)  # type: ignore[arg-type]
+    agent_view = load_agent_view("paper_static")
+    crew = crew_of(agent_view, PUSHER_LEFT)
+    pusher = Pusher(Puts(), RunKeys("test"), agent_view, crew, "left")  # type: ignore[arg-type]
     perception = codec.decode(m.Perception, RECORDED)
     view = pusher._view(perception)
     assert view.obstacle_points is perception.obstacle_points  # no copy, no translation

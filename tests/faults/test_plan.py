@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from bus_schemas.scenario import load as load_scenario
 from pushwatch.faults import (
     FaultPlan,
     FaultPlanError,
@@ -17,6 +18,7 @@ from pushwatch.faults import (
     process_faults,
     resolve,
 )
+from pushwatch.faults.plan import checked_against
 from tests.faults.helpers import load_file, plan_file
 
 SHIPPED = [
@@ -126,7 +128,8 @@ def test_a_complete_plan_decodes_every_field(tmp_path: Path) -> None:
     ]  # fmt: skip
     loss = plan.rules[0]
     assert loss.window == (5.0, 60.0) and loss.scope == "sender"
-    assert loss.receiver_set == {"pusher_l", "pusher_r"}
+    assert loss.receiver_set == frozenset({"pusher_l", "pusher_r"})
+    assert loss.reaches("pusher_l") and not loss.reaches("watcher")
     ge = plan.rules[1].drop.gilbert_elliott  # type: ignore[union-attr]
     assert ge is not None and (ge.loss_good, ge.loss_bad) == (0.0, 1.0)
     assert plan.rules[5].window == (10.0, math.inf) and plan.rules[5].key_exprs == ("**",)
@@ -135,7 +138,10 @@ def test_a_complete_plan_decodes_every_field(tmp_path: Path) -> None:
 
 def test_unset_receivers_leave_the_recorder_out() -> None:
     rule = loads('[[rule]]\nname = "x"\nkeys = ["**"]\ndrop = { probability = 1 }').rules[0]
-    assert rule.receiver_set == {"sim", "watcher", "pusher_l", "pusher_r"}
+    assert rule.receiver_set is None
+    assert all(rule.reaches(p) for p in ("sim", "watcher", "spare_1")) and not rule.reaches(
+        "recorder"
+    )
 
 
 def test_an_empty_file_is_the_empty_plan() -> None:
@@ -191,7 +197,6 @@ BAD: list[tuple[str, str, str]] = [
         "not a key expression",
     ),
     (RULE + 'keys = ["alive/*"]\ndrop = { probability = 0.1 }', "$.rule[0].keys[0]", "liveliness"),
-    (DROP + 'senders = ["pusher"]\ndrop = { probability = 0.1 }', "$.rule[0].senders[0]", "pusher"),
     (DROP + "receivers = []\ndrop = { probability = 0.1 }", "$.rule[0].receivers", "length"),
     (DROP + 'scope = "everyone"\ndrop = { probability = 0.1 }', "$.rule[0].scope", "everyone"),
     (
@@ -242,7 +247,7 @@ BAD: list[tuple[str, str, str]] = [
         "$.rule[0].reorder.max_hold_ticks",
         ">= 1",
     ),
-    (RULE + 'partition = { process = "boss" }', "$.rule[0].partition.process", "boss"),
+    (RULE + 'partition = { process = "bo ss" }', "$.rule[0].partition.process", "a robot's id"),
     (
         RULE + 'partition = { process = "watcher", others = ["sim", "watcher"] }',
         "$.rule[0].partition.others",
@@ -282,11 +287,11 @@ BAD: list[tuple[str, str, str]] = [
         "overlaps `$.rule[1]`",
     ),
     # The clock and the witness of a run are not killed: only agents.
-    (RULE + 'kill = { process = "sim", at_s = 4 }', "$.rule[0].kill.process", "watcher"),
+    (RULE + 'kill = { process = "sim", at_s = 4 }', "$.rule[0].kill.process", "only agents"),
     (
         RULE + 'freeze = { process = "recorder", at_s = 4, for_s = 1 }',
         "$.rule[0].freeze.process",
-        "pusher_l",
+        "only agents",
     ),
     ("seed_offset = 1.5", "$.seed_offset", "int"),
     ("rule = 3", "$.rule", "array"),
@@ -308,6 +313,40 @@ def test_a_bad_field_is_named_with_the_file(
     assert field in message, message
     assert word in message, message
     assert "\n" not in message and "Traceback" not in message
+
+
+# A plan names robots by id; which ids there are is the scenario's (its team).
+NAMES = [
+    (RULE + 'partition = { process = "boss" }', "$.rule[0].partition.process", "'boss'"),
+    (DROP + 'senders = ["pusher"]\ndrop = { probability = 0.1 }', "$.rule[0].senders[0]", "pusher"),
+    (DROP + 'receivers = ["spare_1"]\ndrop = { probability = 0.1 }', "$.rule[0].receivers[0]", ""),
+    (RULE + 'kill = { process = "spare_1", at_s = 4 }', "$.rule[0].kill.process", "spare_1"),
+    (
+        RULE + 'partition = { process = "watcher", others = ["spare_2"] }',
+        "$.rule[0].partition.others[0]",
+        "spare_2",
+    ),
+]
+
+
+@pytest.mark.parametrize(("text", "field", "word"), NAMES)
+def test_a_process_the_scenario_has_not_is_named_with_the_file(
+    tmp_path: Path, text: str, field: str, word: str
+) -> None:
+    path = plan_file(tmp_path, text)
+    plan = load(path)  # any robot id is a name a plan may use
+    with pytest.raises(FaultPlanError) as err:
+        checked_against(plan, load_scenario("paper_static"), path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: `{field}` "), message
+    assert word in message and "no process of scenario paper_static" in message
+    assert "expected sim, recorder or a robot of its team (watcher, pusher_l, pusher_r)" in message
+
+
+def test_a_plan_may_name_the_spare_of_a_team_that_has_one(tmp_path: Path) -> None:
+    text = RULE + 'kill = { process = "spare_1", at_s = 4, restart_after_s = 2 }'
+    plan = load(plan_file(tmp_path, text))
+    assert checked_against(plan, load_scenario("paper_static_spare"), "p.toml") is plan
 
 
 def test_different_plans_may_fault_the_same_process_at_different_times(tmp_path: Path) -> None:

@@ -233,6 +233,7 @@ def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
     team = Team(program=[sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         team.start("x", ["agent", "pusher_l"])
+        team.start("y", ["agent", "spare_1"])
         first = team.child("x")
         assert first is not None
         team.freeze("x")
@@ -245,6 +246,7 @@ def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
         team.freeze("x")
         team.kill("x")  # a frozen child dies too
         assert team.child("x") is None and first.popen.returncode == -9
+        team.kill("y")
         assert team.exited() == []  # a planned death is not the run's failure
         team.restart("x", first_tick=120)
         second = team.child("x")
@@ -252,11 +254,11 @@ def test_the_team_kills_restarts_freezes_and_resumes_real_processes() -> None:
         args = list(second.popen.args)  # type: ignore[arg-type]
         at = args.index("--first-tick")
         assert args[at : at + 2] == ["--first-tick", "120"]
-        # No agent of the team runs here: each is said to be down as it starts.
+        # The other agent the team started (any robot id) is down too: said so as it starts.
         gone = [args[i + 1] for i, a in enumerate(args) if a == "--gone"]
-        assert gone == ["watcher", "pusher_l", "pusher_r"]
+        assert gone == ["y"]
         team.freeze("x")
     finally:
         team.stop(grace_s=0.0)  # resumes the frozen one so that SIGTERM reaches it
     assert all(c.poll() is not None for c in team.children)
-    assert set(team.cpu_s()) == {"x"} and all(v is not None for v in team.cpu_s().values())
+    assert set(team.cpu_s()) == {"x", "y"} and all(v is not None for v in team.cpu_s().values())

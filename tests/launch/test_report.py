@@ -10,6 +10,7 @@ import msgspec
 import pytest
 
 from bus_schemas import messages as m
+from bus_schemas.keys import ROBOTS
 from pushwatch.launch.launcher import Launch, Outcome, report_of
 from pushwatch.launch.report import (
     ReportError,
@@ -131,7 +132,7 @@ def outcome(summary: m.RunSummary | None, reason: str = "finished") -> Outcome:
 
 def test_the_launcher_reports_the_verdict_and_its_own_figures() -> None:
     spec = RunSpec(scenario="scenarios/paper_static.toml", seed=7)
-    launch = Launch(spec, "r1", "tcp/127.0.0.1:1", Path("runs/x.mcap"))
+    launch = Launch(spec, "r1", "tcp/127.0.0.1:1", Path("runs/x.mcap"), ROBOTS)
     report = report_of(outcome(SUMMARY), launch)
     assert report == RunReport(
         success=True, reason="box delivered to the truck", sim_time_s=45.0, wall_time_s=3.0,
@@ -148,7 +149,7 @@ def test_the_launcher_reports_the_verdict_and_its_own_figures() -> None:
 
 def test_a_failed_recording_is_reported_beside_the_verdict() -> None:
     spec = RunSpec(scenario="paper_static")
-    launch = Launch(spec, "r1", "tcp/127.0.0.1:1", Path("runs/x.mcap"))
+    launch = Launch(spec, "r1", "tcp/127.0.0.1:1", Path("runs/x.mcap"), ROBOTS)
     failed = dataclasses.replace(outcome(SUMMARY), recording_error="No space left (ENOSPC)")
     report = report_of(failed, launch)
     assert report.success is True and report.recording == "runs/x.mcap"
@@ -158,7 +159,7 @@ def test_a_failed_recording_is_reported_beside_the_verdict() -> None:
 
 def test_without_a_verdict_the_run_failed_and_every_key_is_still_there() -> None:
     spec = RunSpec(scenario="scenarios/wall.toml", seed=3, clock="realtime", record=False)
-    launch = Launch(spec, "r2", "tcp/127.0.0.1:1", None)
+    launch = Launch(spec, "r2", "tcp/127.0.0.1:1", None, ROBOTS)
     report = report_of(outcome(None, "interrupted by the user"), launch)
     assert (report.success, report.reason, report.sim_time_s) == (
         False, "interrupted by the user", 0.0
@@ -176,7 +177,7 @@ def test_without_a_verdict_the_time_reached_and_the_unplanned_exits_are_the_laun
     from pushwatch.launch.report import UnplannedExit
 
     spec = RunSpec(scenario="paper_static", restart="never")
-    launch = Launch(spec, "r3", "tcp/127.0.0.1:1", None)
+    launch = Launch(spec, "r3", "tcp/127.0.0.1:1", None, ROBOTS)
     killed = UnplannedExit(
         process="pusher_l", signal="SIGKILL", exit_code=None, sim_time_s=8.6, restarted=False
     )
@@ -211,7 +212,7 @@ def test_a_stall_heard_on_the_pushers_events_is_reported_with_its_time_and_reaso
     from pushwatch.launch.report import Stall
 
     keys = RunKeys("r4")
-    monitor = Monitor(keys, ProgressView("paper_static", enabled=False))
+    monitor = Monitor(keys, ProgressView("paper_static", enabled=False), ROBOTS)
     why = "avoid_turn_r: no progress for 33 steps (bound 32)"
     monitor.on_event(keys.events("pusher_r"), _event("pusher_r", "formation_stalled", 224, why))
     monitor.on_event(keys.events("pusher_l"), _event("pusher_l", "formation_stalled", 223, why))
@@ -221,7 +222,7 @@ def test_a_stall_heard_on_the_pushers_events_is_reported_with_its_time_and_reaso
     stall = Stall(pusher="pusher_l", sim_time_s=22.3, reason=why)
     assert monitor.stall == stall
     spec = RunSpec(scenario="paper_static")
-    launch = Launch(spec, "r4", "tcp/127.0.0.1:1", None)
+    launch = Launch(spec, "r4", "tcp/127.0.0.1:1", None, ROBOTS)
     for verdict in (SUMMARY, None):
         report = report_of(dataclasses.replace(outcome(verdict), stall=monitor.stall), launch)
         assert report.stall == stall

@@ -10,6 +10,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from bus_schemas.keys import ROBOTS
+from bus_schemas.scenario import load
 from pushwatch.cli import build_parser
 from pushwatch.launch.launcher import Launch, child_commands, prepare, recording_path
 from pushwatch.launch.spec import RunSpec, RunSpecError, command, from_args, to_argv
@@ -164,12 +166,24 @@ def test_the_command_line_refuses_bad_values(
 
 
 def test_the_launcher_fills_in_what_the_spec_leaves_open() -> None:
-    launch = prepare(RunSpec(scenario="scenarios/wall.toml"))
+    launch = prepare(RunSpec(scenario="scenarios/wall.toml"), load("wall"))
     assert launch.run_id.startswith("run-") and launch.endpoint.startswith("tcp/127.0.0.1:")
     assert launch.recording == Path("runs") / f"wall-{launch.run_id}.mcap"
-    given_ = prepare(RunSpec(scenario="wall", run_id="r1", listen="tcp/h:1", record=False))
+    given_ = prepare(
+        RunSpec(scenario="wall", run_id="r1", listen="tcp/h:1", record=False), load("wall")
+    )
     assert (given_.run_id, given_.endpoint, given_.recording) == ("r1", "tcp/h:1", None)
     assert recording_path(RunSpec(scenario="wall", recording_path="a.mcap"), "r") == Path("a.mcap")
+
+
+def test_the_launcher_starts_one_agent_per_robot_of_the_team() -> None:
+    spec = RunSpec(scenario="paper_static_spare", record=False)
+    launch = prepare(spec, load("paper_static_spare"))
+    assert launch.robots == ("watcher", "pusher_l", "pusher_r", "spare_1")
+    cmds = child_commands(launch, "tcp/127.0.0.1:2")
+    agents = {name: argv[:3] for name, argv in cmds.items() if argv[0] == "agent"}
+    assert agents == {robot: ["agent", robot, "paper_static_spare"] for robot in launch.robots}
+    assert list(cmds) == ["sim", *launch.robots]  # the agents after the simulator, in order
 
 
 # What the children received before the spec existed (from `git show 262b6d6`'s launcher): a
@@ -217,16 +231,16 @@ def test_the_children_receive_what_they_always_did() -> None:
         ["run", "paper_static", "--seed", "3", "--clock", "realtime", "--rate", "2.5",
          "--faults", "/abs/plan.toml", "--record", "runs/x.mcap"]
     )  # fmt: skip
-    faulted = Launch(spec, "r1", "tcp/127.0.0.1:1111", Path("runs/x.mcap"))
+    faulted = Launch(spec, "r1", "tcp/127.0.0.1:1111", Path("runs/x.mcap"), ROBOTS)
     cmds = child_commands(faulted, "tcp/127.0.0.1:2222")
     assert cmds == FAULTED_CHILDREN
     assert list(cmds) == ["recorder", "sim", "watcher", "pusher_l", "pusher_r"]  # start order
-    plain = Launch(parsed(["run", "paper_static"]), "r1", "tcp/127.0.0.1:1111", None)
+    plain = Launch(parsed(["run", "paper_static"]), "r1", "tcp/127.0.0.1:1111", None, ROBOTS)
     cmds = child_commands(plain, "tcp/127.0.0.1:2222")
     assert cmds == PLAIN_CHILDREN and list(cmds) == ["sim", "watcher", "pusher_l", "pusher_r"]
 
 
 def test_an_integer_rate_reaches_the_simulator_as_the_cli_would_write_it() -> None:
-    launch = Launch(RunSpec(scenario="wall", rate=2), "r1", "tcp/127.0.0.1:1", None)
+    launch = Launch(RunSpec(scenario="wall", rate=2), "r1", "tcp/127.0.0.1:1", None, ROBOTS)
     sim = child_commands(launch, "tcp/127.0.0.1:2")["sim"]
     assert sim[sim.index("--rate") + 1] == "2.0"

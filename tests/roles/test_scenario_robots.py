@@ -87,8 +87,22 @@ def every_problem(text: str) -> list[str]:
 # ---------------------------------------------------------------- today's scenarios unchanged
 
 
-@pytest.mark.parametrize("name", builtin_names())
-def test_every_shipped_scenario_means_the_three_fixed_robots(name: str) -> None:
+TABLE_FORM = [
+    n for n in builtin_names() if isinstance(tomllib.loads(resolve(n).read_text())["robots"], dict)
+]
+
+
+def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenario() -> None:
+    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == ["paper_static_spare"]
+    team = load("paper_static_spare").team
+    assert [(r.id, r.role) for r in team] == [
+        ("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2"),
+        ("spare_1", "spare"),
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", TABLE_FORM)
+def test_every_shipped_table_form_scenario_means_the_three_fixed_robots(name: str) -> None:
     scenario = load(name)
     raw = tomllib.loads(resolve(name).read_text())["robots"]
     starts = scenario.robots
@@ -134,15 +148,17 @@ def test_a_robot_without_a_role_is_a_spare() -> None:
 # ---------------------------------------------------------------- what a team may say
 
 
-def test_a_valid_team_with_a_spare_is_only_not_runnable_yet() -> None:
-    problems = every_problem(WORLD + THREE + SPARE)
-    assert len(problems) == 1
-    assert problems[0].startswith("`$.robots`: the processes run only the robots watcher")
+def test_a_valid_team_with_a_spare_passes_every_check() -> None:
+    assert every_problem(WORLD + THREE + SPARE) == []
 
 
-def test_a_team_with_a_spare_is_refused_at_load_until_it_is_wired(tmp_path: Path) -> None:
-    message = refusal(tmp_path, WORLD + THREE + SPARE)
-    assert "spares, other ids and k pushers are checked but cannot run yet" in message
+def test_a_team_leaving_a_role_vacant_is_refused_until_the_auction_is_wired(
+    tmp_path: Path,
+) -> None:
+    text = WORLD + THREE.replace('role = "pusher_2"\n', "") + SPARE
+    message = refusal(tmp_path, text)
+    assert "`$.robots`: no robot holds pusher_2 at the start" in message
+    assert "until the role auction is wired into the agents (issue 14)" in message
 
 
 @pytest.mark.parametrize(
@@ -212,4 +228,5 @@ def test_k_pushers_open_more_pusher_roles() -> None:
     text = WORLD + "[roles]\npushers = 3\n" + THREE + robot("r4", '"push"', -0.55, 0.0, "pusher_3")
     problems = every_problem(text)
     # Valid as a team of three pushers (0.3 m apart on the rear edge), not runnable yet.
-    assert len(problems) == 1 and "cannot run yet" in problems[0]
+    assert len(problems) == 1
+    assert problems[0].startswith("`$.roles.pushers` (3): the agents run two pushers")

@@ -8,7 +8,7 @@ import asyncio
 
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
-from bus_schemas.keys import RunKeys
+from bus_schemas.keys import ROBOTS, RunKeys
 from pushwatch.bus.ticks import TickInputs
 from pushwatch.nodes.sim_clock import Commands, Liveness, LockstepClock, RealtimeClock
 from sim.drivers import COMMAND_TIMEOUT_S, command_drives, command_timeout_ticks
@@ -24,7 +24,7 @@ def _command(tick: int) -> m.WheelCommand:
 def _lockstep() -> LockstepClock:
     wake = asyncio.Event()
     return LockstepClock(
-        Commands(arrived=wake), Liveness(changed=wake), TickInputs(None),  # type: ignore[arg-type]
+        Commands(ROBOTS, arrived=wake), Liveness(ROBOTS, changed=wake), TickInputs(None),  # type: ignore[arg-type]
         RunKeys("r"), lambda _kind, _detail: None, wake, control_period_ns=TEN_HZ_NS,
     )  # fmt: skip
 

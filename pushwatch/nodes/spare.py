@@ -1,0 +1,185 @@
+"""The spare shell: the agent of a robot that holds no role (``role = "spare"``).
+
+A spare waits where it stands, wheels at 0, and answers every tick as the other agents do, so
+a lockstep run never waits for it: per tick k, once its own pose and the clock of tick k are
+in, its state (pose of tick k, mode ``spare``) and a zero wheel command leave in one burst. It
+watches its team's tokens like every agent (the simulator waits for each agent's word that it
+saw a planned kill or restart).
+
+What it does not do yet is bid for a vacant role: the role auction (agents/roles) is wired by
+the next layer of issue 14, at the one place an agent's role is decided
+(agent_shell.acting_role), which this shell asks every tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TypeVar
+
+from bus_schemas import messages as m
+from bus_schemas.keys import RunKeys
+from bus_schemas.roles import SPARE
+from bus_schemas.scenario import AgentView
+from pushwatch.bus import process
+from pushwatch.bus.outbox import Outbox
+from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
+from pushwatch.bus.zenoh_bus import Bus
+from pushwatch.nodes.agent_shell import (
+    UNSEEN_LIMIT_S,
+    Crew,
+    Inbound,
+    Membership,
+    OneAtATime,
+    RunControl,
+    acting_role,
+    is_spare,
+    live,
+    track_peer,
+)
+
+M = TypeVar("M", bound=m.Message)
+
+SPARE_MODE = SPARE  # the mode its state says: no role, waiting
+
+
+@dataclass
+class Spare:
+    bus: Bus
+    keys: RunKeys
+    view: AgentView
+    crew: Crew  # its robot is crew.me
+    first_tick: int | None = None  # --first-tick: a restarted spare joins the run there
+    unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
+    gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
+
+    decides_from_previous_tick = False  # see agent_shell.AgentNode
+
+    def __post_init__(self) -> None:
+        self.name = name = self.crew.me.id
+        self.out = Outbox(self.bus, name)
+        self.inbound = Inbound()
+        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
+        k, inputs = self.keys, TickInputs(self.bus)
+        self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(name))
+        self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
+        self.inputs = inputs
+        self.members = Membership()
+        self.members.start_gone(self.gone_at_start)
+        self.step_ready = OneAtATime(self._step_ready)
+        self.next_tick = self.first_tick or 0
+        self.period_ns = 1_000_000_000 // self.view.sim.control_hz
+        self.command_key = k.command(name)
+        self.state_key = k.state(name)
+        self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
+
+    def wire(self) -> None:
+        k, i = self.keys, self.inbound
+        self.bus.subscribe(k.pose(self.name), i.handler(m.RobotPose, self._store(self.poses)))
+        self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
+        self.bus.watch_alive(k.all_alive, self._on_alive)
+        self.control.wire(self.bus, k, i, self.name)
+        self.bus.declare_alive(k.alive(self.name))  # last: everything above is ready to receive
+
+    def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
+        def put(msg: M) -> None:
+            buffer.put(msg.header.tick, msg)
+            self.step_ready()
+
+        return put
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        track_peer(
+            self.members, key, alive, out=self.out, keys=self.keys, sender=self.name,
+            tick=self.next_tick, control_hz=self.view.sim.control_hz,
+            run_over=self.control.finished.is_set(), robots=self.crew.robots,
+        )  # fmt: skip
+        self.step_ready()
+
+    def _on_clock(self, clock: m.ClockTick) -> None:
+        """A clock tick; one of a tick already answered, numbered anew, is the simulator asking
+        again (a link was cut, the answer may be lost): the same answer again, as it was."""
+        tick = clock.header.tick
+        known = self.clocks.get(tick)
+        self.clocks.put(tick, clock)
+        if known is not None and known.header.seq != clock.header.seq and tick < self.next_tick:
+            self.out.resend(self.answer_keys)
+        self.step_ready()
+
+    def _step_ready(self) -> None:
+        newest = self.clocks.latest()
+        if newest and newest.clock == "realtime" and newest.header.tick > self.next_tick:
+            self.next_tick = newest.header.tick  # realtime: the newest tick, skip the backlog
+        while True:
+            self.next_tick = self.members.next_tick(self.next_tick, self.clocks.latest_tick)
+            tick = self.next_tick
+            if not self.clocks.has(tick) and not self.inputs.settles_unarrived:
+                return  # nothing settles a tick before its clock arrives
+            self.inputs.begin(tick, self.clocks.latest_tick)
+            if readiness(tick, (self.poses, self.clocks)) is Readiness.WAIT:
+                return
+            self.members.handled(tick)
+            self.step(tick)
+            self.next_tick += 1
+
+    def step(self, tick: int) -> None:
+        # The seam for the role auction: today a spare stays a spare for the whole run.
+        assert is_spare(acting_role(self.crew, tick))
+        stamp = tick * self.period_ns
+        with self.out.burst():  # the command last, as every agent sends it
+            self.publish_state(tick, stamp)
+            key = self.command_key
+            self.out.put(
+                key,
+                m.WheelCommand(
+                    header=self.out.header(key, tick, stamp),
+                    robot=self.name,
+                    phi_l_radps=0.0,
+                    phi_r_radps=0.0,
+                ),
+            )
+
+    def publish_state(self, tick: int, stamp: int) -> None:
+        """Its pose of the tick; a withheld one: the newest known; none yet: the start posture,
+        said as no pose (``has_pose``), as a pusher says it."""
+        found = self.poses.latest_at_or_before(tick)
+        me = self.crew.me
+        start = m.Pose2(x_m=me.x_m, y_m=me.y_m, theta_rad=me.theta_rad)
+        pose_tick, pose = (0, start) if found is None else (found[0], found[1].pose)
+        key = self.state_key
+        self.out.put(
+            key,
+            m.AgentState(
+                header=self.out.header(key, tick, stamp),
+                robot=self.name,
+                pose=pose,
+                pose_tick=pose_tick,
+                mode=SPARE_MODE,
+                perception_tick=-1,
+                has_pose=found is not None,
+            ),
+        )
+
+
+async def serve(
+    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+) -> None:
+    loop = asyncio.get_running_loop()
+    with opener(args, loop) as bus:
+        spare = Spare(
+            bus, RunKeys(args.run_id), view, crew, first_tick=args.first_tick,
+            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
+        )  # fmt: skip
+        await live(spare, bus, args, crew.me.id)
+
+
+def body(
+    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+) -> process.Body:
+    """The spare's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
+    return lambda: serve(args, view, crew, opener)
+
+
+__all__ = ["SPARE_MODE", "Spare", "body"]
