@@ -15,8 +15,8 @@ from pathlib import Path
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT
-from pushwatch.recording.mcap_reader import iter_messages
+from pushwatch.analysis.timeline import recording_pushers
+from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from pushwatch.recording.topics import read_run_topics
 
 STOP_MODE = "stop"
@@ -32,10 +32,12 @@ class Agreement:
 
 
 def pusher_states(path: str | Path, run_id: str) -> dict[str, dict[int, m.AgentState]]:
-    """Each pusher's states in a recording of run ``run_id``, by tick (a re-sent duplicate
-    counts once). Files of either topic form (``/agent/pusher_l/state``, or older files'
+    """Each of the formation's pushers' states in a recording of run ``run_id``, by tick (a
+    re-sent duplicate counts once), left first (timeline.recording_pushers). Files of either
+    topic form (``/agent/pusher_l/state``, or older files'
     ``pushwatch/<run-id>/agent/pusher_l/state``)."""
-    states = {f"agent/{robot}/state": robot for robot in (PUSHER_LEFT, PUSHER_RIGHT)}
+    pushers = recording_pushers(read_metadata(path))
+    states = {f"agent/{robot}/state": robot for robot in pushers}
     keys = read_run_topics(path, run_id).keys
     topics = {topic: states[rel] for topic, rel in keys.items() if rel in states}
     found: dict[str, dict[int, m.AgentState]] = {robot: {} for robot in states.values()}
@@ -75,8 +77,8 @@ def _first_move(modes: dict[int, str]) -> int | None:
 
 
 def recorded_agreement(path: str | Path, run_id: str) -> Agreement:
-    states = pusher_states(path, run_id)
-    return agreement(states[PUSHER_LEFT].values(), states[PUSHER_RIGHT].values())
+    left, right = pusher_states(path, run_id).values()
+    return agreement(left.values(), right.values())
 
 
 __all__ = ["Agreement", "agreement", "pusher_states", "recorded_agreement"]

@@ -23,7 +23,6 @@ import msgspec
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
-from bus_schemas.keys import ROBOTS
 from bus_schemas.scenario import Push, Scenario, load, loads
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
@@ -111,7 +110,7 @@ def resimulate(rec: Recorded) -> ResimReport:
                 first_divergent = tick
         if tick == last:
             break
-        for robot in ROBOTS:  # as the simulator applies them: the newest until it times out
+        for robot in world.robot_names:  # as the simulator does: the newest until its timeout
             cmd = rec.commands.get((robot, tick))
             if cmd is not None:
                 driving[robot] = cmd

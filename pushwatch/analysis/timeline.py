@@ -23,6 +23,8 @@ import numpy.typing as npt
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS
+from bus_schemas.scenario import ScenarioError, loads
+from bus_schemas.team import formation_pushers
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import (
     RecordedMessage,
@@ -164,10 +166,9 @@ class Timeline:
     robots: tuple[str, ...]
     undecodable: int = 0  # messages that failed validation (skipped, counted)
     topics: list[str] = field(default_factory=list)
-
-    @property
-    def pushers(self) -> tuple[str, str]:
-        return PUSHERS
+    # The formation's two pushers (left, right): the recorded scenario's initial holders of
+    # pusher_1 and pusher_2 (recording_pushers); pusher_l and pusher_r of a table-form one.
+    pushers: tuple[str, str] = PUSHERS
 
     @property
     def end_tick(self) -> int:
@@ -296,6 +297,19 @@ def _in_order(found: Iterable[str], robots: Sequence[str]) -> list[str]:
     return [r for r in robots if r in names] + sorted(names - set(robots))
 
 
+def recording_pushers(metadata: dict[str, dict[str, str]]) -> tuple[str, str]:
+    """The formation's pushers of a recorded run: its scenario's initial holders of pusher_1
+    and pusher_2 (a team's ids); pusher_l and pusher_r for a recording without its scenario
+    (or one this version cannot read), as every such recording was of the table-form team."""
+    text = metadata.get("scenario", {}).get("toml")
+    if not text:
+        return PUSHERS
+    try:
+        return formation_pushers(loads(text, "the recording's scenario").team)
+    except (ScenarioError, ValueError):
+        return PUSHERS
+
+
 def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     """Read a recording into a :class:`Timeline`.
 
@@ -358,8 +372,9 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         raise AnalysisError(f"{name}: no ground truth (truth/state) in the recording")
     names = [r.name for r in truths[0].robots]
     robots = tuple(r for r in ROBOTS if r in names) + tuple(r for r in names if r not in ROBOTS)
-    if not set(PUSHERS) <= set(robots):
-        raise AnalysisError(f"{name}: the ground truth has no pushers {', '.join(PUSHERS)}")
+    pushers = recording_pushers(metadata)
+    if not set(pushers) <= set(robots):
+        raise AnalysisError(f"{name}: the ground truth has no pushers {', '.join(pushers)}")
     if world is not None:
         period_ns = world.control_period_ns
     truth = _truth_series(truths, robots)
@@ -382,4 +397,5 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         robots=robots,
         undecodable=decoder.failed,
         topics=wanted,
+        pushers=pushers,
     )

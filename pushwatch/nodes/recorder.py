@@ -46,7 +46,7 @@ from typing import IO
 import msgspec
 
 from bus_schemas.files import ConfigError
-from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW, RunKeys
+from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW, WATCHER, RunKeys
 from bus_schemas.messages import ClockTick, Count
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
@@ -401,6 +401,23 @@ def _meta_value(args: argparse.Namespace, name: str) -> str:
     return values[-1] if values else ""
 
 
+def _scene_stream(keys: RunKeys, args: argparse.Namespace) -> SceneStream:
+    """The derived scene of the run: of its scenario's team, if the recorder was told the
+    scenario (the launcher tells it), else of the table-form team's ids."""
+    if not args.scenario:
+        return SceneStream(keys)
+    from bus_schemas.scenario import ScenarioError, load
+    from bus_schemas.team import formation_pushers, initial_watcher
+
+    try:
+        team = load(args.scenario).team
+        watcher = initial_watcher(team)
+        pushers = formation_pushers(team)
+    except (ScenarioError, ValueError):
+        return SceneStream(keys)  # the recording still goes on; the metadata says why not
+    return SceneStream(keys, watcher=watcher or WATCHER, pushers=pushers)
+
+
 def _read_scenario(name_or_path: str) -> str:
     from bus_schemas.scenario import ScenarioError, resolve
 
@@ -452,7 +469,7 @@ async def serve(
         recorder = Recorder(
             writer,
             keys.summary,
-            scene=SceneStream(keys),
+            scene=_scene_stream(keys, args),
             loop=loop,
             clock_key=keys.clock,
             clock_mode=_meta_value(args, "clock"),

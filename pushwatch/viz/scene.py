@@ -35,7 +35,7 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, RunKeys
+from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
 
 __all__ = [
     "FRAME_ID",
@@ -303,11 +303,13 @@ def scene_update(
     truth: m.GroundTruth,
     perception: m.Perception | None = None,
     fragments: Fragments | None = None,
+    pushers: tuple[str, str] = PUSHERS,
 ) -> Json:
     """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object.
 
     With ``fragments``, the rarely changing parts come from there (as encoded JSON): the
-    encoded scene is the same bytes, built in a fraction of the time.
+    encoded scene is the same bytes, built in a fraction of the time. ``pushers`` (left,
+    right) are the formation's, whose midpoint is the virtual robot.
     """
     part: Fragments | _Afresh = fragments if fragments is not None else _Afresh()
     stamp = truth.sim_time_ns
@@ -325,8 +327,8 @@ def scene_update(
     ]
     entities += [_robot_entity(robot, world.robot_radius_m, stamp) for robot in truth.robots]
     poses = {r.name: r.pose for r in truth.robots}
-    if all(p in poses for p in PUSHERS):
-        left, right = (poses[p] for p in PUSHERS)
+    if all(p in poses for p in pushers):
+        left, right = (poses[p] for p in pushers)
         entities.append(_virtual_robot_entity(left, right, truth))
     cells_key = b"" if perception is None else _ENCODER.encode(
         (perception.map_resolution_m, perception.obstacle_points)
@@ -383,13 +385,18 @@ class SceneStream:
         *,
         interval_ns: int = SCENE_INTERVAL_NS,
         lag_ticks: int = SCENE_LAG_TICKS,
+        watcher: str = WATCHER,
+        pushers: tuple[str, str] = PUSHERS,
     ) -> None:
+        """``watcher`` and ``pushers`` are the team's (bus_schemas/team.py): whose perception
+        is drawn, whose midpoint is the virtual robot; the table-form team's by default."""
         self._world_key = keys.world
         self._truth_key = keys.truth
-        self._perception_key = keys.perception
+        self._perception_key = keys.perception_of(watcher)
+        self._pushers = pushers
         self._summary_key = keys.summary
         # The only keys feed() looks at: a caller may skip every other message.
-        self.keys = frozenset((keys.world, keys.truth, keys.perception, keys.summary))
+        self.keys = frozenset((keys.world, keys.truth, self._perception_key, keys.summary))
         self._interval_ns = max(int(interval_ns), 0)
         self._lag = max(int(lag_ticks), 0)
         self._world: m.WorldDescription | None = None
@@ -480,5 +487,5 @@ class SceneStream:
         assert self._world is not None
         self.emitted += 1
         perception = self._perception_before(truth.header.tick)
-        scene = scene_update(self._world, truth, perception, self._fragments)
+        scene = scene_update(self._world, truth, perception, self._fragments, self._pushers)
         return Scene(truth.sim_time_ns, _ENCODER.encode(scene))
