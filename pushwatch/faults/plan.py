@@ -38,15 +38,12 @@ NOT_AGENTS = (SIMULATOR, RECORDER)
 OTHER_SENDERS = (LAUNCHER,)
 
 # A process by name: the simulator, the recorder or a robot's id (a key chunk, as RobotId).
-ProcessName = Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
 # Only agents are killed or frozen: the simulator is the run's clock and the recorder its
 # witness; killing either ends what the run is for (a recorder restart would clobber its file).
-AgentName = Annotated[
-    str,
-    Meta(
-        min_length=1, max_length=64, pattern=r"^(?!(sim|recorder|launcher|view)$)[A-Za-z0-9_.-]+$"
-    ),
-]
+_PROCESS_PATTERN = r"^[A-Za-z0-9_.-]+$"
+_AGENT_PATTERN = r"^(?!(sim|recorder|launcher|view)$)[A-Za-z0-9_.-]+$"
+ProcessName = Annotated[str, Meta(min_length=1, max_length=64, pattern=_PROCESS_PATTERN)]
+AgentName = Annotated[str, Meta(min_length=1, max_length=64, pattern=_AGENT_PATTERN)]
 Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
 Seconds = Annotated[float, Meta(ge=0.0)]  # inf allowed: "for ever"
 PositiveSeconds = Annotated[float, Meta(gt=0.0, le=1.0e6)]
@@ -240,21 +237,30 @@ def loads(text: str, source: str = "<fault plan>") -> FaultPlan:
     return _decode(text.encode(), source)
 
 
-_PROCESS_FIELD = re.compile(r"\.(kill|freeze|partition)\.(process|others)(\[\d+\])?`$")
+_NAME_FIELD = re.compile(r"\.(process|others|senders|receivers|processes)(\[\d+\])?`$")
+_NAMES_EXPECTED = {
+    f"Expected `str` matching regex {_AGENT_PATTERN!r}": (
+        "Expected a robot's id (only agents are killed or frozen: not sim, recorder, launcher "
+        "or view)"
+    ),
+    f"Expected `str` matching regex {_PROCESS_PATTERN!r}": (
+        "Expected sim, recorder or a robot's id (letters, digits, '_', '.', '-')"
+    ),
+}
 
 
-def _with_choices(message: str) -> str:
-    """msgspec says a name is not allowed; say which names are."""
-    found = _PROCESS_FIELD.search(message)
-    if "matching regex" not in message or found is None:
+def explain_names(message: str) -> str:
+    """msgspec's message for a process name that is not one, in words (not its regex); for
+    every file that names processes (plans, hunt spaces)."""
+    if _NAME_FIELD.search(message) is None:
         return message
-    if found.group(1) in PROCESS_ACTIONS:
-        return f"{message} (expected a robot's id: only agents are killed or frozen)"
-    return f"{message} (expected sim, recorder or a robot's id)"
+    for regex, words in _NAMES_EXPECTED.items():
+        message = message.replace(regex, words)
+    return message
 
 
 def _decode(raw: bytes, source: str) -> FaultPlan:
-    plan = SHIPPED.decode(raw, source, FaultPlan, _with_choices)
+    plan = SHIPPED.decode(raw, source, FaultPlan, explain_names)
     problem = _first_problem(plan)
     if problem is not None:
         field, what = problem

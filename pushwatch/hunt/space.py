@@ -20,7 +20,7 @@ import msgspec
 from msgspec import Meta
 
 from bus_schemas.files import ConfigError, ShippedFiles
-from pushwatch.faults.plan import AgentName, KeyExpr, ProcessName, key_problem
+from pushwatch.faults.plan import AgentName, KeyExpr, ProcessName, explain_names, key_problem
 
 Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
 Seconds = Annotated[float, Meta(ge=0.0, le=86400.0)]
@@ -219,7 +219,7 @@ def load(name_or_path: str | Path) -> Space:
 
 
 def loads(text: str, source: str = "<space>") -> Space:
-    space = SHIPPED.decode(text.encode(), source, Space)
+    space = SHIPPED.decode(text.encode(), source, Space, explain_names)
     problem = next(_problems(space), None)
     if problem is not None:
         field, what = problem

@@ -43,7 +43,8 @@ def test_a_minimal_space_loads() -> None:
         (GOOD.replace('"agent/watcher/perception"', '"pushwatch/x/agent"'),
          "mine.toml: `$.faults.drop.keys[0]` ('pushwatch/x/agent') is relative to pushwatch/<run-id>/: leave the prefix out"),
         ("[faults.kill]\nprocesses = [\"sim\"]\nat_s = [1.0, 2.0]\nrestart_after_s = [1.0, 2.0]\n",
-         "mine.toml: Invalid enum value 'sim' - at `$.faults.kill.processes[0]`"),
+         "mine.toml: Expected a robot's id (only agents are killed or frozen: not sim, recorder, "
+         "launcher or view) - at `$.faults.kill.processes[0]`"),
         ("[faults]\ncount = [1, 2]\n",
          "mine.toml: `$.faults` names no fault kind with weight > 0 (drop, burst, delay, ...)"),
         (GOOD + "[worlds]\nobstacles = [0, 1]\ngates = [0, 2]\n",
