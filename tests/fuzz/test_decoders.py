@@ -231,16 +231,22 @@ async def flood(run_id: str, endpoint: str, launcher: subprocess.Popen[bytes]) -
         bystander.subscribe(f"{keys.prefix}/**", on_echo)
         # Only now may the run start (it waits for this token): the flood covers it from tick 0.
         bus.declare_alive(keys.alive(FLOODER))
-        deadline = time.monotonic() + LIVE_TIMEOUT_S
+        # The first share leaves at once, before this loop can sleep: the run cannot have
+        # started yet (it waits for the token above), so the flood covers it from tick 0
+        # however late a loaded machine wakes this loop up afterwards.
+        seen["first_tick"] = seen["tick"]  # -1: no tick yet
         i = 0
+        while i < LIVE_PER_TICK:
+            key, payload = pool[i]
+            bus.put(key, payload)
+            i += 1
+        deadline = time.monotonic() + LIVE_TIMEOUT_S
         while not seen["summary"] and launcher.poll() is None and time.monotonic() < deadline:
             tick_event.clear()
             try:
                 await asyncio.wait_for(tick_event.wait(), 0.5)
             except TimeoutError:
                 continue
-            if seen["first_tick"] < 0:
-                seen["first_tick"] = seen["tick"]
             # LIVE_PER_TICK for every tick so far, however late this loop wakes up.
             while i < (seen["tick"] - seen["first_tick"] + 1) * LIVE_PER_TICK:
                 key, payload = pool[i % len(pool)]
@@ -293,7 +299,7 @@ def test_a_live_lockstep_run_survives_thousands_of_malformed_payloads(
     assert summary.deterministic is True, "a lockstep deadline tripped"
     assert seen["sent"] >= LIVE_MIN_SENT, seen
     assert summary.ticks is not None
-    assert seen["first_tick"] <= 5 and seen["last_tick"] >= summary.ticks - 20, seen
+    assert seen["first_tick"] == -1 and seen["last_tick"] >= summary.ticks - 20, seen
     # The router really delivered them: a bystander on the same keys got nearly all.
     assert seen["echoed"] >= 0.9 * seen["sent"], seen
     assert summary.mean_deviation_m is not None and math.isfinite(summary.mean_deviation_m)
