@@ -144,8 +144,12 @@ class RobotsSpec(Spec, frozen=True, kw_only=True):
 class SensorSpec(Spec, frozen=True, kw_only=True):
     lidar_rays: Annotated[int, Meta(ge=4, le=4096)] = 72
     lidar_range_m: Length = 5.0
-    box_rays: Annotated[int, Meta(ge=1, le=64)] = 5
-    box_fov_rad: Annotated[float, Meta(gt=0.0, le=2 * math.pi)] = math.pi / 3
+    # The pushers' front fan: 41 rays over 2.5 rad (143°, 3.5° apart). Its front ±30° is what
+    # the contact rules read; its outer rays find where the box's face ends, 0.2 m beyond a
+    # pusher, to 2.5 cm (agents/strategy/box_edge.py). The former 5 rays over 60° saw a box
+    # slid sideways only beyond 0.11 m.
+    box_rays: Annotated[int, Meta(ge=1, le=64)] = 41
+    box_fov_rad: Annotated[float, Meta(gt=0.0, le=2 * math.pi)] = 2.5
     box_range_m: Length = 1.0
     target_range_m: Annotated[float, Meta(gt=0.0, le=1.0e5)] = 100.0  # vision sees the truck
 
@@ -303,6 +307,11 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     watcher_standoff_m: NonNegative = 0.5  # the watcher stops this close to the destination
     map_resolution_m: Positive = 0.05
     formation_gain: NonNegative = 1.0  # box-contact heading feedback in Forward (0 = paper)
+    # Re-centring (agents/strategy/pusher.py): a box whose centre a pusher's fan puts surely
+    # more than recentre_offset_m to one side of the pushers' midpoint is slid back by a turn
+    # of recentre_radius_m about the virtual robot toward that side (the box slides outward).
+    recentre_offset_m: NonNegative = 0.02
+    recentre_radius_m: Positive = 1.5
     # A pusher stops when the newest perception / partner state is older than this (2 s at 10 Hz).
     perception_stale_ticks: Annotated[int, Meta(ge=1, le=100000)] = 20
     partner_stale_ticks: Annotated[int, Meta(ge=1, le=100000)] = 20

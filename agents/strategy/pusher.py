@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 
+from agents.strategy.box_edge import Interval, box_offset_m, front_rays, is_hit, ray_angle_rad
 from agents.strategy.formation import FormationState, measure_shape
 from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
@@ -28,6 +29,7 @@ from agents.strategy.wheels import (
     Turn,
     WheelSpeeds,
     clamp_eq5,
+    common_centre_turn_wheels,
     forward_wheels,
     side_sign,
     turn_wheels,
@@ -61,8 +63,9 @@ def partner_stale(tick: int, last_tick: int | None, params: StrategyParams) -> b
 
 
 def box_seen(view: BoxSensing) -> bool:
-    """Some ray of the fan hits the box."""
-    return any(0.0 <= rng < view.range_max_m for rng in view.ranges_m)
+    """Some ray of the fan's front (box_edge.FRONT_HALF_ANGLE_RAD) hits the box: a box seen
+    only far to the side is not in front of the pusher any more."""
+    return any(is_hit(view, k) for k in front_rays(view))
 
 
 def box_lost(tick: int, last_seen_tick: int | None, params: StrategyParams) -> bool:
@@ -91,24 +94,21 @@ def mode_wheels(
 def box_gap_m(view: BoxSensing, robot_radius_m: float) -> float | None:
     """Mean distance from the robot's front to the box face, assuming the face square to the
     heading (each ray at angle a with surface range ρ meets it at x = (ρ + r)·cos a); None if
-    no ray sees the box."""
+    no ray of the fan's front sees the box (the outer rays would weigh a yawed face's far
+    end)."""
     gaps = [
-        (rng + robot_radius_m) * math.cos(view.angle_min_rad + k * view.angle_increment_rad)
-        - robot_radius_m
-        for k, rng in enumerate(view.ranges_m)
-        if 0.0 <= rng < view.range_max_m
+        (view.ranges_m[k] + robot_radius_m) * math.cos(ray_angle_rad(view, k)) - robot_radius_m
+        for k in front_rays(view)
+        if is_hit(view, k)
     ]
     return sum(gaps) / len(gaps) if gaps else None
 
 
 def dock_wheels(view: BoxSensing, robot: RobotParams) -> WheelSpeeds:
-    """Full speed at the box: the wheel on the side of the fan's hits slows by the mean hit
-    angle (never below 0, never above the law's speed: Eq. (5) holds)."""
-    angles = [
-        view.angle_min_rad + k * view.angle_increment_rad
-        for k, rng in enumerate(view.ranges_m)
-        if 0.0 <= rng < view.range_max_m
-    ]
+    """Full speed at the box: the wheel on the side of the front's hits slows by the mean hit
+    angle (never below 0, never above the law's speed: Eq. (5) holds). Only the front: a wide
+    fan behind a wide box sees more of it on the inner side, which is not where to steer."""
+    angles = [ray_angle_rad(view, k) for k in front_rays(view) if is_hit(view, k)]
     base = forward_wheels(robot.phi_max_radps)
     if not angles:
         return base
@@ -117,6 +117,68 @@ def dock_wheels(view: BoxSensing, robot: RobotParams) -> WheelSpeeds:
     if bearing > 0.0:
         return WheelSpeeds(base.phi_l_radps * (1.0 - slow), base.phi_r_radps)
     return WheelSpeeds(base.phi_l_radps, base.phi_r_radps * (1.0 - slow))
+
+
+# A re-centring turn against the tracking turn under way undoes some of Eq. (15)'s heading
+# and the two can take turns for long (the box slides back out in each tracking turn): against
+# a turn it needs this many times recentre_offset_m. Harness, seeds 0-4, worst (factor 1 → 2):
+# paper_static_heavy 49.0 → 44.0 s, paper_dynamic_disturbed 58.9 → 55.3 s, paper_static with
+# 3 m tracking turns 52.3 → 43.9 s; mean deviation 0.6-1.4 mm → 0.4-1.8 mm.
+AGAINST_TURN_FACTOR = 2.0
+
+# Tracking modes a re-centring turn may act in, and the turn each already drives (None: none).
+_RECENTRE_MODES: dict[Mode, Turn | None] = {
+    Mode.TRACK_FORWARD: None,
+    Mode.TRACK_TURN_L: Turn.LEFT,
+    Mode.TRACK_TURN_R: Turn.RIGHT,
+}
+
+
+def recentre_turn(mode: Mode, offset: Interval | None, params: StrategyParams) -> Turn | None:
+    """The re-centring turn, if any: toward the side the box has slid to.
+
+    In a common-centre turn the box's centre, ahead of the pushers, moves off their heading
+    toward the outside of the turn, and the floor's drag slides it outward along their front:
+    a turn toward the offset side slides the box back (measured: 0.34 m per radian turned at
+    1.5 m, 0.05 m/rad at the tracking turns' 3.5 m, for the 10 kg box). Eq. (15) then turns the
+    heading back at its wider radius, which slides it far less. Only while tracking (an
+    avoidance manoeuvre keeps its planned geometry), and in a tracking turn only toward the
+    side it turns already (it then turns tighter); only when the fan puts the offset beyond
+    ``recentre_offset_m`` for sure (box_edge.py: the whole interval), so a coarse or noisy fan
+    never turns the wrong way, and a fan that cannot see the edge never turns at all.
+    """
+    if offset is None or mode not in _RECENTRE_MODES:
+        return None
+    driving = _RECENTRE_MODES[mode]
+    for turn, beyond_m in ((Turn.LEFT, offset.lo_m), (Turn.RIGHT, -offset.hi_m)):
+        against = driving is not None and driving is not turn
+        limit_m = params.recentre_offset_m * (AGAINST_TURN_FACTOR if against else 1.0)
+        if beyond_m > limit_m:
+            return turn
+    return None
+
+
+def base_wheels(
+    state: FormationState,
+    side: PusherSide,
+    box_view: BoxSensing | None,
+    params: StrategyParams,
+    robot: RobotParams,
+    box: BoxSpec,
+) -> WheelSpeeds:
+    """The mode's law, or the re-centring turn (recentre_turn) when the fan asks for one."""
+    offset = (
+        None
+        if box_view is None
+        else box_offset_m(box_view, side, robot.radius_m, box.width_m, state.spacing_m)
+    )
+    turn = recentre_turn(state.mode, offset, params)
+    if turn is None:
+        return mode_wheels(state.mode, side, params, robot, state.spacing_m)
+    wheels = common_centre_turn_wheels(
+        turn, side, params.recentre_radius_m, state.spacing_m, robot.axle_m, robot.phi_max_radps
+    )
+    return clamp_eq5(wheels, robot.phi_max_radps)
 
 
 def pusher_wheels(
@@ -129,14 +191,13 @@ def pusher_wheels(
     robot: RobotParams,
     box: BoxSpec,
 ) -> WheelSpeeds:
-    """This pusher's wheel speeds for the formation's mode, with formation feedback.
-
-    ``box`` is unused by the current feedback (kept so the feedback may use the box's size).
-    """
-    del box
-    base = mode_wheels(state.mode, side, params, robot, state.spacing_m)
+    """This pusher's wheel speeds for the formation's mode, with formation feedback (the
+    re-centring turn among it: none with ``formation_gain`` 0, the paper's open loop)."""
     gain = params.formation_gain
-    if base == STOPPED or gain <= 0.0:
+    if gain <= 0.0:
+        return mode_wheels(state.mode, side, params, robot, state.spacing_m)
+    base = base_wheels(state, side, box_view, params, robot, box)
+    if base == STOPPED:
         return base
     left, right = (own, partner) if side == "left" else (partner, own)
     shape = state.shape if state.shape is not None else measure_shape(left, right)

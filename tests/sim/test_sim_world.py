@@ -18,7 +18,7 @@ import pytest
 
 import sim.world as world_module
 from bus_schemas import messages as m
-from bus_schemas.scenario import Scenario, ScenarioError, checked, load
+from bus_schemas.scenario import Scenario, ScenarioError, SensorSpec, checked, load
 from sim.world import World
 
 # The readings are the contract's messages; what the simulator stamps on them means nothing here.
@@ -428,25 +428,36 @@ def pusher_behind_box(gap_m: float, theta_rad: float = 0.0, **tables: Any) -> Wo
 
 def test_box_sensing_sees_the_box_ahead_at_its_surface_distance() -> None:
     reading = pusher_behind_box(0.5).box_sensing("pusher_l", H)
-    assert len(reading.ranges_m) == 5
-    assert reading.angle_min_rad == pytest.approx(-math.pi / 6 + math.pi / 30)
+    fan = SensorSpec()
+    assert len(reading.ranges_m) == fan.box_rays
+    increment = fan.box_fov_rad / fan.box_rays
+    assert reading.angle_min_rad == pytest.approx(-fan.box_fov_rad / 2 + increment / 2)
+    hits = 0
     for k, r in enumerate(reading.ranges_m):
         angle = reading.angle_min_rad + k * reading.angle_increment_rad
-        assert r == pytest.approx((0.5 + 0.15) / math.cos(angle) - 0.15, abs=1e-6)
+        to_face = (0.5 + 0.15) / math.cos(angle) - 0.15  # the face is 0.65 m from the centre
+        on_face = abs((0.5 + 0.15) * math.tan(angle)) <= 0.8  # the box is 1.6 m wide
+        if on_face and to_face < fan.box_range_m:
+            hits += 1
+            assert r == pytest.approx(to_face, abs=1e-6)
+        else:  # past the box's edge, or beyond the range: no return
+            assert r == fan.box_range_m
+    assert hits >= 5  # at least the front ±30°
     assert not reading.in_contact
 
 
 def test_box_sensing_sees_nothing_when_turned_away_or_too_far() -> None:
     turned = pusher_behind_box(0.5, theta_rad=math.pi).box_sensing("pusher_l", H)
-    assert turned.ranges_m == [1.0] * 5
+    rays = SensorSpec().box_rays
+    assert turned.ranges_m == [1.0] * rays
     too_far = pusher_behind_box(1.2).box_sensing("pusher_l", H)
-    assert too_far.ranges_m == [1.0] * 5
+    assert too_far.ranges_m == [1.0] * rays
 
 
 def test_an_obstacle_occludes_the_box() -> None:
     blocking = {"x_m": -0.7, "y_m": 0.0, "width_m": 0.1, "height_m": 2.0}
     reading = pusher_behind_box(0.5, obstacles=[blocking]).box_sensing("pusher_l", H)
-    assert reading.ranges_m == [1.0] * 5
+    assert reading.ranges_m == [1.0] * SensorSpec().box_rays
 
 
 def test_box_sensing_reports_contact_when_pushing() -> None:
@@ -455,7 +466,8 @@ def test_box_sensing_reports_contact_when_pushing() -> None:
     run(world, 1.0)
     reading = world.box_sensing("pusher_r", H)
     assert reading.in_contact
-    assert reading.ranges_m[2] == pytest.approx(0.0, abs=0.003)
+    straight_ahead = len(reading.ranges_m) // 2  # the fan's middle ray (an odd count)
+    assert reading.ranges_m[straight_ahead] == pytest.approx(0.0, abs=0.003)
 
 
 # ---------------------------------------------------------------------- target

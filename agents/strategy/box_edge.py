@@ -1,0 +1,95 @@
+"""Where the box sits across a pusher's front: its outer edge, read from the fan's range profile.
+
+A push, an off-centre mass or a turn can slide the box sideways along the pushers' front. The
+pushers' contact and docking rules read only the front of the fan (``FRONT_HALF_ANGLE_RAD``),
+which meets the face at most r·tan 30° ≈ 9 cm to the side of a touching pusher, while the box's
+edge is (W − D)/2 = 0.2 m beyond it: an offset is invisible there until it exceeds ~0.11 m. A
+wide fan does see it: rays on the pusher's outer side hit the face up to its edge and miss
+beyond, so the last hit and the first miss bracket the edge. Each pusher sees its own outer edge
+(the left pusher the box's left edge, the right pusher its right one).
+
+What comes out is an interval, not a guess: ``lo`` is where the face was seen (the last hit's
+lateral position), ``hi`` where a ray at the face's depth found nothing (the first miss), so a
+decision taken only when the whole interval is beyond a threshold is never wrong by more than
+the sensor's noise, however coarse the fan. The fan's geometry is read from the message itself
+(angle_min_rad, angle_increment_rad): no scenario setting is assumed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from agents.strategy.wheels import PusherSide, side_sign
+from bus_schemas.messages import BoxSensing
+
+FRONT_HALF_ANGLE_RAD = math.pi / 6  # the ±30° front the contact and docking rules read
+
+
+class Interval(NamedTuple):
+    lo_m: float
+    hi_m: float  # math.inf: the face reaches beyond the fan's last ray
+
+
+def ray_angle_rad(view: BoxSensing, k: int) -> float:
+    return view.angle_min_rad + k * view.angle_increment_rad
+
+
+def is_hit(view: BoxSensing, k: int) -> bool:
+    return 0.0 <= view.ranges_m[k] < view.range_max_m
+
+
+def front_rays(view: BoxSensing) -> list[int]:
+    """The rays within ±FRONT_HALF_ANGLE_RAD of the heading (a little slack for rounding)."""
+    limit = FRONT_HALF_ANGLE_RAD + 1e-9
+    return [k for k in range(len(view.ranges_m)) if abs(ray_angle_rad(view, k)) <= limit]
+
+
+def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> Interval | None:
+    """The box's outer edge (the one on this pusher's own side), as its lateral distance from
+    the pusher's centre, outward positive, in the pusher's frame.
+
+    Walks the rays from straight ahead outward: the face is the run of hits from the innermost
+    outer ray; at the face's depth (the run's mean) the last of them gives ``lo``, the first
+    miss after them ``hi``. None when the innermost outer ray does not see the box (the pusher
+    is not behind the face: nothing to bracket).
+    """
+    s = side_sign(side)
+    outer = sorted(
+        (s * ray_angle_rad(view, k), k)
+        for k in range(len(view.ranges_m))
+        if s * ray_angle_rad(view, k) >= -1e-9
+    )
+    if not outer or not is_hit(view, outer[0][1]):
+        return None
+    depths_m: list[float] = []
+    last_hit, first_miss = outer[0][0], math.inf
+    for angle, k in outer:
+        if not is_hit(view, k):
+            first_miss = angle
+            break
+        depths_m.append((view.ranges_m[k] + robot_radius_m) * math.cos(angle))  # from the centre
+        last_hit = angle
+    # The face's depth, averaged over the run (a ray's range noise would move one hit's lateral
+    # position by σ·sin a; the mean of n rays by σ/√n): both bounds are taken at that depth.
+    depth_m = sum(depths_m) / len(depths_m)
+    hi_m = math.inf if first_miss == math.inf else depth_m * math.tan(first_miss)
+    return Interval(depth_m * math.tan(last_hit), hi_m)
+
+
+def box_offset_m(
+    view: BoxSensing, side: PusherSide, robot_radius_m: float, box_width_m: float, spacing_m: float
+) -> Interval | None:
+    """How far the box's centre sits to the left of where it belongs (midway between the
+    pushers), as the interval this pusher's fan allows, in the formation's frame (+ = left).
+
+    Nominally the outer edge is (W − D)/2 beyond the pusher's centre; an edge found ε further
+    out on the left pusher's side means the box moved ε to the left, on the right pusher's side
+    ε to the right.
+    """
+    edge = outer_edge_m(view, side, robot_radius_m)
+    if edge is None:
+        return None
+    nominal_m = (box_width_m - spacing_m) / 2.0
+    lo_m, hi_m = edge.lo_m - nominal_m, edge.hi_m - nominal_m
+    return Interval(lo_m, hi_m) if side == "left" else Interval(-hi_m, -lo_m)
