@@ -115,3 +115,20 @@ def test_closed_loop_is_deterministic() -> None:
         run("paper_dynamic", seed=3, noise=MODERATE_NOISE),
     )
     assert dataclasses.replace(a, wall_time_s=0.0) == dataclasses.replace(b, wall_time_s=0.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "goal_m"), [("paper_static_pushed", 0.005), ("paper_dynamic_disturbed", 0.003)]
+)
+def test_a_box_slid_along_the_pushers_is_recentred(name: str, goal_m: float) -> None:
+    """Issue 12's goals (mean deviation ≤ 5 mm static, ≤ 3 mm moving) with pushes, a drawn
+    box and wheel slip, seeds 0-4: the pushers see the box slid along their front (the wide
+    fan) and turn it back into the middle. Without re-centring (no offset is ever sure beyond
+    1 m) the same runs miss the goals: pushes and turns leave the box 9-15 cm off centre."""
+    sc = load(name)
+    for seed in range(5):
+        r = run(sc, seed)
+        _ok(r, mean_m=goal_m, max_m=0.08)  # the max is the pushes themselves
+        assert r.min_box_clearance_m >= sc.strategy.eta_margin_m - 0.02
+    off = msgspec.structs.replace(sc.strategy, recentre_offset_m=1.0)
+    assert max(run(sc, seed, strategy=off).mean_deviation_m for seed in range(5)) > goal_m

@@ -9,10 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agents.strategy.box_edge import Interval
 from agents.strategy.formation import FormationState, ShapeEstimate
 from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
+    AGAINST_TURN_FACTOR,
+    base_wheels,
     box_gap_m,
     box_lost,
     box_seen,
@@ -21,11 +24,20 @@ from agents.strategy.pusher import (
     partner_stale,
     perception_stale,
     pusher_wheels,
+    recentre_turn,
 )
-from agents.strategy.wheels import Turn, WheelSpeeds, common_centre_turn_wheels, satisfies_eq5
+from agents.strategy.wheels import (
+    PusherSide,
+    Turn,
+    WheelSpeeds,
+    body_velocity,
+    common_centre_turn_wheels,
+    satisfies_eq5,
+)
 from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import AXLE, BOX, PARAMS, PHI_MAX, ROBOT, SPACING, pushers_at
 from tests.strategy.readings import mk_box, mk_pose
+from tests.strategy.test_box_edge import face
 
 OPEN_LOOP = msgspec.structs.replace(PARAMS, formation_gain=0.0)
 FAN = (-math.radians(24.0), math.radians(12.0), 1.0)
@@ -215,3 +227,69 @@ def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
     for _ in range(60):  # a real 3 cm lead is followed within 3 s
         est = filter_shape(est, measure_shape(mk_pose(left.x_m + 0.03, left.y_m, 0.0), right))
     assert est is not None and est.ahead_m == pytest.approx(0.03, abs=1e-3)
+
+
+# ---------------------------------------------------------------------- re-centring
+
+
+def test_recentre_turns_toward_the_side_the_box_surely_slid_to() -> None:
+    thr = PARAMS.recentre_offset_m
+    left, right = Interval(thr + 0.01, thr + 0.03), Interval(-thr - 0.03, -thr - 0.01)
+    assert recentre_turn(Mode.TRACK_FORWARD, left, PARAMS) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_FORWARD, right, PARAMS) is Turn.RIGHT
+    # Not sure enough: the bracket reaches inside the threshold (or straddles the centre).
+    assert recentre_turn(Mode.TRACK_FORWARD, Interval(thr - 0.005, thr + 0.05), PARAMS) is None
+    assert recentre_turn(Mode.TRACK_FORWARD, Interval(-0.05, 0.05), PARAMS) is None
+    assert recentre_turn(Mode.TRACK_FORWARD, None, PARAMS) is None  # no edge seen
+
+
+def test_recentre_tightens_a_tracking_turn_and_needs_more_to_turn_against_one() -> None:
+    thr = PARAMS.recentre_offset_m
+    a_little_left = Interval(1.5 * thr, 1.8 * thr)
+    assert recentre_turn(Mode.TRACK_TURN_L, a_little_left, PARAMS) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, a_little_left, PARAMS) is None
+    far_left = Interval(AGAINST_TURN_FACTOR * thr + 0.001, 0.1)
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS) is Turn.LEFT
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R, Mode.AVOID_PASS, Mode.STOP,
+     Mode.DONE, Mode.STALLED],
+)  # fmt: skip
+def test_recentre_never_acts_outside_tracking(mode: Mode) -> None:
+    """An avoidance keeps its planned geometry; a stopped formation stays stopped."""
+    assert recentre_turn(mode, Interval(0.1, 0.2), PARAMS) is None
+
+
+def _slid_box(side: PusherSide, slid_m: float) -> BoxSensing:
+    """The wide fan of a touching pusher when the box slid ``slid_m`` to the left."""
+    edge = (BOX.width_m - SPACING) / 2.0 + (slid_m if side == "left" else -slid_m)
+    return face(side, edge)
+
+
+def test_a_slid_box_turns_the_pair_as_one_about_the_recentring_centre() -> None:
+    """Both pushers see the box 8 cm to the right: both drive the common-centre turn of
+    recentre_radius_m to the right (the same ω), inside Eq. (5)."""
+    state = FormationState(Mode.TRACK_FORWARD, Mode.TRACK_FORWARD, SPACING)
+    sides: tuple[PusherSide, ...] = ("left", "right")
+    got = {
+        side: base_wheels(state, side, _slid_box(side, -0.08), PARAMS, ROBOT, BOX) for side in sides
+    }
+    for side, w in got.items():
+        radius = PARAMS.recentre_radius_m
+        expected = common_centre_turn_wheels(Turn.RIGHT, side, radius, SPACING, AXLE, PHI_MAX)
+        assert w == pytest.approx(expected) and satisfies_eq5(w, PHI_MAX)
+    omegas = {round(body_velocity(w, ROBOT)[1], 9) for w in got.values()}
+    assert len(omegas) == 1 and omegas.pop() < 0.0  # one rigid turn, clockwise
+    centred = base_wheels(state, "left", _slid_box("left", 0.0), PARAMS, ROBOT, BOX)
+    assert centred == mode_wheels(Mode.TRACK_FORWARD, "left", PARAMS, ROBOT, SPACING)
+
+
+def test_no_recentring_in_the_papers_open_loop() -> None:
+    own, partner = pushers_at(0.0, 0.0, 0.0)
+    view = _slid_box("left", 0.1)
+    assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view, OPEN_LOOP) == WheelSpeeds(
+        PHI_MAX, PHI_MAX
+    )
+    assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view)[0] < PHI_MAX / 2  # turns left
