@@ -18,12 +18,15 @@ the sensor's noise, however coarse the fan. The fan's geometry is read from the 
 from __future__ import annotations
 
 import math
+import statistics
 from typing import NamedTuple
 
 from agents.strategy.wheels import PusherSide, side_sign
 from bus_schemas.messages import BoxSensing
 
 FRONT_HALF_ANGLE_RAD = math.pi / 6  # the ±30° front the contact and docking rules read
+DEPTH_ERRORS = 3.0  # how many standard errors of the face's depth the bracket allows for
+MEDIAN_ERROR_FACTOR = 1.25  # a median's standard error over a mean's (√(π/2)), Gaussian noise
 
 
 class Interval(NamedTuple):
@@ -50,8 +53,9 @@ def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> I
     the pusher's centre, outward positive, in the pusher's frame.
 
     Walks the rays from straight ahead outward: the face is the run of hits from the innermost
-    outer ray; at the face's depth (the run's mean) the last of them gives ``lo``, the first
-    miss after them ``hi``. None when the innermost outer ray does not see the box (the pusher
+    outer ray; at the face's depth (the run's median, less DEPTH_ERRORS of its standard errors
+    for ``lo``, more for ``hi``) the last of them gives ``lo``, the first miss after them
+    ``hi``. None when the innermost outer ray does not see the box (the pusher
     is not behind the face: nothing to bracket).
     """
     s = side_sign(side)
@@ -70,11 +74,18 @@ def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> I
             break
         depths_m.append((view.ranges_m[k] + robot_radius_m) * math.cos(angle))  # from the centre
         last_hit = angle
-    # The face's depth, averaged over the run (a ray's range noise would move one hit's lateral
-    # position by σ·sin a; the mean of n rays by σ/√n): both bounds are taken at that depth.
-    depth_m = sum(depths_m) / len(depths_m)
-    hi_m = math.inf if first_miss == math.inf else depth_m * math.tan(first_miss)
-    return Interval(depth_m * math.tan(last_hit), hi_m)
+    # The face's depth, the run's median (a ray's range noise would move one hit's lateral
+    # position by σ·sin a; the median of n rays by ~1.25·σ/√n): both bounds are taken at that
+    # depth. Not the mean: a touching pusher's noisy ranges are clamped at 0, so their mean
+    # lies σ·0.4 behind the face, and both pushers would see the box slid outward.
+    depth_m = statistics.median(depths_m)
+    # How far that depth may be off: DEPTH_ERRORS standard errors of the median, from the
+    # run's own spread (range noise, a face not square to the pusher). Exact ranges: none.
+    spread_m = statistics.pstdev(depths_m) if len(depths_m) > 1 else 0.0
+    slack_m = DEPTH_ERRORS * MEDIAN_ERROR_FACTOR * spread_m / math.sqrt(len(depths_m))
+    lo_m = (depth_m - slack_m) * math.tan(last_hit)
+    hi_m = math.inf if first_miss == math.inf else (depth_m + slack_m) * math.tan(first_miss)
+    return Interval(lo_m, hi_m)
 
 
 def box_offset_m(

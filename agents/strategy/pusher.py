@@ -125,6 +125,7 @@ def dock_wheels(view: BoxSensing, robot: RobotParams) -> WheelSpeeds:
 # paper_static_heavy 49.0 → 44.0 s, paper_dynamic_disturbed 58.9 → 55.3 s, paper_static with
 # 3 m tracking turns 52.3 → 43.9 s; mean deviation 0.6-1.4 mm → 0.4-1.8 mm.
 AGAINST_TURN_FACTOR = 2.0
+AGAINST_TURN_STALL_S = 5.0  # a tracking leg this long without progress: no turn against it
 
 # Tracking modes a re-centring turn may act in, and the turn each already drives (None: none).
 _RECENTRE_MODES: dict[Mode, Turn | None] = {
@@ -134,7 +135,9 @@ _RECENTRE_MODES: dict[Mode, Turn | None] = {
 }
 
 
-def recentre_turn(mode: Mode, offset: Interval | None, params: StrategyParams) -> Turn | None:
+def recentre_turn(
+    mode: Mode, offset: Interval | None, params: StrategyParams, stalled_s: float = 0.0
+) -> Turn | None:
     """The re-centring turn, if any: toward the side the box has slid to.
 
     In a common-centre turn the box's centre, ahead of the pushers, moves off their heading
@@ -146,12 +149,19 @@ def recentre_turn(mode: Mode, offset: Interval | None, params: StrategyParams) -
     side it turns already (it then turns tighter); only when the fan puts the offset beyond
     ``recentre_offset_m`` for sure (box_edge.py: the whole interval), so a coarse or noisy fan
     never turns the wrong way, and a fan that cannot see the edge never turns at all.
+
+    Against a tracking turn it needs AGAINST_TURN_FACTOR times the offset, and it yields once
+    the tracking leg has gone ``stalled_s`` (the progress watchdog's count, the same in both
+    pushers) for AGAINST_TURN_STALL_S without coming nearer its aim: a tracking turn that
+    slides the box out as fast as the re-centring slides it back would otherwise never end.
     """
     if offset is None or mode not in _RECENTRE_MODES:
         return None
     driving = _RECENTRE_MODES[mode]
     for turn, beyond_m in ((Turn.LEFT, offset.lo_m), (Turn.RIGHT, -offset.hi_m)):
         against = driving is not None and driving is not turn
+        if against and stalled_s >= AGAINST_TURN_STALL_S:
+            continue
         limit_m = params.recentre_offset_m * (AGAINST_TURN_FACTOR if against else 1.0)
         if beyond_m > limit_m:
             return turn
@@ -165,6 +175,7 @@ def base_wheels(
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
+    control_hz: int = 10,
 ) -> WheelSpeeds:
     """The mode's law, or the re-centring turn (recentre_turn) when the fan asks for one."""
     offset = (
@@ -172,7 +183,8 @@ def base_wheels(
         if box_view is None
         else box_offset_m(box_view, side, robot.radius_m, box.width_m, state.spacing_m)
     )
-    turn = recentre_turn(state.mode, offset, params)
+    stalled_s = 0.0 if state.progress is None else state.progress.stalled_steps / control_hz
+    turn = recentre_turn(state.mode, offset, params, stalled_s)
     if turn is None:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
     wheels = common_centre_turn_wheels(
@@ -190,13 +202,15 @@ def pusher_wheels(
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
+    control_hz: int = 10,
 ) -> WheelSpeeds:
     """This pusher's wheel speeds for the formation's mode, with formation feedback (the
-    re-centring turn among it: none with ``formation_gain`` 0, the paper's open loop)."""
+    re-centring turn among it: none with ``formation_gain`` 0, the paper's open loop).
+    ``control_hz``: the run's control rate (the progress watchdog counts steps)."""
     gain = params.formation_gain
     if gain <= 0.0:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
-    base = base_wheels(state, side, box_view, params, robot, box)
+    base = base_wheels(state, side, box_view, params, robot, box, control_hz)
     if base == STOPPED:
         return base
     left, right = (own, partner) if side == "left" else (partner, own)

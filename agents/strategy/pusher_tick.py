@@ -212,7 +212,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     partner = right if config.side == "left" else left
     wheels = pusher_wheels(
         formation, config.side, own, partner, inputs.box, config.params, config.robot,
-        config.box,
+        config.box, config.control_hz,
     )  # fmt: skip
     agreed = memory.agreed_before or choice.agreed
     stalled = _stalled(memory.formation, formation)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agents.strategy import box_edge
 from agents.strategy.box_edge import (
     FRONT_HALF_ANGLE_RAD,
     box_offset_m,
@@ -76,17 +78,6 @@ def test_the_interval_always_holds_the_edge(side: PusherSide, edge_m: float, dep
     assert edge is not None and edge.lo_m <= edge_m + 1e-9 and edge_m <= edge.hi_m + 1e-9
 
 
-def test_noisy_ranges_move_the_bracket_by_a_fraction_of_the_noise() -> None:
-    """2 cm of range noise on every ray: the depth is the run's mean, so the bounds move by
-    well under the noise (one ray's hit point alone would move by σ·sin a ≈ 1.6 cm)."""
-    noise = tuple(0.02 * (1 if k % 2 else -1) for k in range(WIDE.box_rays))
-    depth = ROBOT.radius_m + 0.03  # 3 cm off the face: no noisy range clamped at 0
-    edge = outer_edge_m(face("left", 0.2, depth, noise=noise), "left", ROBOT.radius_m)
-    exact = outer_edge_m(face("left", 0.2, depth), "left", ROBOT.radius_m)
-    assert edge is not None and exact is not None
-    assert abs(edge.lo_m - exact.lo_m) < 0.01 and abs(edge.hi_m - exact.hi_m) < 0.01
-
-
 def test_a_face_past_the_fan_has_no_upper_bound_and_no_face_no_edge() -> None:
     beyond = outer_edge_m(face("left", 5.0), "left", ROBOT.radius_m)
     assert beyond is not None and beyond.hi_m == math.inf and beyond.lo_m > 0.3
@@ -126,3 +117,31 @@ def test_the_front_is_the_rays_within_30_degrees() -> None:
         assert (k in front) == (abs(angle) <= FRONT_HALF_ANGLE_RAD)
     narrow = face("left", 0.2, rays=5, fov_rad=math.pi / 3)
     assert front_rays(narrow) == [0, 1, 2, 3, 4]  # the former fan is all front
+
+
+def _misses(depth_m: float) -> int:
+    """Of 600 noisy readings (noisy_static's 2 cm range noise, seeded), how many brackets do
+    not hold the true edge."""
+    rng = random.Random(12)
+    misses = 0
+    for _ in range(300):
+        noise = tuple(rng.gauss(0.0, 0.02) for _ in range(WIDE.box_rays))
+        sides: tuple[tuple[PusherSide, float], ...] = (("left", 0.2), ("right", 0.26))
+        for side, edge_m in sides:
+            edge = outer_edge_m(face(side, edge_m, depth_m, noise=noise), side, ROBOT.radius_m)
+            assert edge is not None
+            misses += not edge.lo_m - 1e-9 <= edge_m <= edge.hi_m + 1e-9
+    return misses
+
+
+@pytest.mark.parametrize("depth_m", [ROBOT.radius_m, ROBOT.radius_m + 0.05])
+def test_under_noise_the_bracket_widens_enough_to_keep_the_edge(
+    depth_m: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Touching (noisy ranges clamped at 0) or 5 cm off: the slack of DEPTH_ERRORS standard
+    errors of the face's depth keeps the true edge inside the bracket, where the bare median
+    depth does not in a quarter to a third of the readings (the lateral bounds scale with
+    the depth by tan a ≈ 1.4 near the edge)."""
+    assert _misses(depth_m) == 0
+    monkeypatch.setattr(box_edge, "DEPTH_ERRORS", 0.0)
+    assert _misses(depth_m) > 100
