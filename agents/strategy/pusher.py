@@ -125,7 +125,10 @@ def dock_wheels(view: BoxSensing, robot: RobotParams) -> WheelSpeeds:
 # paper_static_heavy 49.0 → 44.0 s, paper_dynamic_disturbed 58.9 → 55.3 s, paper_static with
 # 3 m tracking turns 52.3 → 43.9 s; mean deviation 0.6-1.4 mm → 0.4-1.8 mm.
 AGAINST_TURN_FACTOR = 2.0
-AGAINST_TURN_STALL_S = 5.0  # a tracking leg this long without progress: no turn against it
+# At most this long per tracking turn against it (counted by pusher_tick): where the box does
+# not slide back (at a wider recentre_radius_m, with wheel slip), turning against Eq. (15) for
+# as long as the offset lasts kept the formation from ever turning to the truck.
+AGAINST_TURN_BUDGET_S = 3.0
 
 # Tracking modes a re-centring turn may act in, and the turn each already drives (None: none).
 _RECENTRE_MODES: dict[Mode, Turn | None] = {
@@ -136,7 +139,7 @@ _RECENTRE_MODES: dict[Mode, Turn | None] = {
 
 
 def recentre_turn(
-    mode: Mode, offset: Interval | None, params: StrategyParams, stalled_s: float = 0.0
+    mode: Mode, offset: Interval | None, params: StrategyParams, against_ok: bool = True
 ) -> Turn | None:
     """The re-centring turn, if any: toward the side the box has slid to.
 
@@ -150,22 +153,51 @@ def recentre_turn(
     ``recentre_offset_m`` for sure (box_edge.py: the whole interval), so a coarse or noisy fan
     never turns the wrong way, and a fan that cannot see the edge never turns at all.
 
-    Against a tracking turn it needs AGAINST_TURN_FACTOR times the offset, and it yields once
-    the tracking leg has gone ``stalled_s`` (the progress watchdog's count, the same in both
-    pushers) for AGAINST_TURN_STALL_S without coming nearer its aim: a tracking turn that
-    slides the box out as fast as the re-centring slides it back would otherwise never end.
+    Against a tracking turn it needs AGAINST_TURN_FACTOR times the offset, and only while
+    ``against_ok`` (the turn's budget of AGAINST_TURN_BUDGET_S is not spent): a tracking turn
+    that slides the box out as fast as the re-centring slides it back would otherwise never
+    end, and one whose box does not slide back would never turn.
     """
     if offset is None or mode not in _RECENTRE_MODES:
         return None
     driving = _RECENTRE_MODES[mode]
     for turn, beyond_m in ((Turn.LEFT, offset.lo_m), (Turn.RIGHT, -offset.hi_m)):
         against = driving is not None and driving is not turn
-        if against and stalled_s >= AGAINST_TURN_STALL_S:
+        if against and not against_ok:
             continue
         limit_m = params.recentre_offset_m * (AGAINST_TURN_FACTOR if against else 1.0)
         if beyond_m > limit_m:
             return turn
     return None
+
+
+def _offset(
+    state: FormationState,
+    side: PusherSide,
+    box_view: BoxSensing | None,
+    robot: RobotParams,
+    box: BoxSpec,
+) -> Interval | None:
+    if box_view is None:
+        return None
+    return box_offset_m(box_view, side, robot.radius_m, box.width_m, state.spacing_m)
+
+
+def turns_against(
+    state: FormationState,
+    side: PusherSide,
+    box_view: BoxSensing | None,
+    params: StrategyParams,
+    robot: RobotParams,
+    box: BoxSpec,
+) -> bool:
+    """Whether the re-centring rule, budget allowing, turns against the tracking turn under
+    way (what pusher_tick counts against AGAINST_TURN_BUDGET_S)."""
+    if params.formation_gain <= 0.0:
+        return False
+    driving = _RECENTRE_MODES.get(state.mode)
+    turn = recentre_turn(state.mode, _offset(state, side, box_view, robot, box), params)
+    return driving is not None and turn is not None and turn is not driving
 
 
 def base_wheels(
@@ -175,16 +207,10 @@ def base_wheels(
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
-    control_hz: int = 10,
+    against_ok: bool = True,
 ) -> WheelSpeeds:
     """The mode's law, or the re-centring turn (recentre_turn) when the fan asks for one."""
-    offset = (
-        None
-        if box_view is None
-        else box_offset_m(box_view, side, robot.radius_m, box.width_m, state.spacing_m)
-    )
-    stalled_s = 0.0 if state.progress is None else state.progress.stalled_steps / control_hz
-    turn = recentre_turn(state.mode, offset, params, stalled_s)
+    turn = recentre_turn(state.mode, _offset(state, side, box_view, robot, box), params, against_ok)
     if turn is None:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
     wheels = common_centre_turn_wheels(
@@ -202,15 +228,15 @@ def pusher_wheels(
     params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
-    control_hz: int = 10,
+    against_ok: bool = True,
 ) -> WheelSpeeds:
     """This pusher's wheel speeds for the formation's mode, with formation feedback (the
     re-centring turn among it: none with ``formation_gain`` 0, the paper's open loop).
-    ``control_hz``: the run's control rate (the progress watchdog counts steps)."""
+    ``against_ok``: a re-centring turn against a tracking turn is still allowed."""
     gain = params.formation_gain
     if gain <= 0.0:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
-    base = base_wheels(state, side, box_view, params, robot, box, control_hz)
+    base = base_wheels(state, side, box_view, params, robot, box, against_ok)
     if base == STOPPED:
         return base
     left, right = (own, partner) if side == "left" else (partner, own)

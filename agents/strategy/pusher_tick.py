@@ -47,12 +47,14 @@ from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
+    AGAINST_TURN_BUDGET_S,
     box_gap_m,
     box_lost,
     box_seen,
     dock_wheels,
     is_stale,
     pusher_wheels,
+    turns_against,
 )
 from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
 from bus_schemas.messages import BoxSensing
@@ -110,6 +112,9 @@ class PusherMemory:
     blind_ticks: int = 0
     contact_tick: int | None = None  # the last tick the box was at contact distance
     docking: bool = False
+    # Ticks of the current mode in which a re-centring turn went against its tracking turn
+    # (pusher.AGAINST_TURN_BUDGET_S).
+    against_ticks: int = 0
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -210,10 +215,16 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
     )  # fmt: skip
     partner = right if config.side == "left" else left
+    # The re-centring turn's budget against a tracking turn: counted afresh in each mode.
+    against_ticks = memory.against_ticks if formation.mode is memory.formation.mode else 0
+    against_ok = against_ticks < AGAINST_TURN_BUDGET_S * config.control_hz
     wheels = pusher_wheels(
         formation, config.side, own, partner, inputs.box, config.params, config.robot,
-        config.box, config.control_hz,
+        config.box, against_ok,
     )  # fmt: skip
+    against_ticks += against_ok and turns_against(
+        formation, config.side, inputs.box, config.params, config.robot, config.box
+    )
     agreed = memory.agreed_before or choice.agreed
     stalled = _stalled(memory.formation, formation)
     memory, events = _box_watch(
@@ -228,7 +239,13 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     stop = memory.box_lost and config.box_lost_stop
     wheels = STOPPED if stop else wheels
     acted = TimedPose(inputs.tick, own)
-    memory = replace(memory, acted_pose=acted, acted_wheels=wheels, blind_ticks=blind_ticks)
+    memory = replace(
+        memory,
+        acted_pose=acted,
+        acted_wheels=wheels,
+        blind_ticks=blind_ticks,
+        against_ticks=against_ticks,
+    )
     return PusherOutput(memory, wheels, events, used_tick)
 
 

@@ -10,12 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agents.strategy.box_edge import Interval
-from agents.strategy.formation import FormationState, Progress, ShapeEstimate
+from agents.strategy.formation import FormationState, ShapeEstimate
 from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
     AGAINST_TURN_FACTOR,
-    AGAINST_TURN_STALL_S,
     base_wheels,
     box_gap_m,
     box_lost,
@@ -26,6 +25,7 @@ from agents.strategy.pusher import (
     perception_stale,
     pusher_wheels,
     recentre_turn,
+    turns_against,
 )
 from agents.strategy.wheels import (
     PusherSide,
@@ -253,27 +253,30 @@ def test_recentre_tightens_a_tracking_turn_and_needs_more_to_turn_against_one() 
     assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS) is Turn.LEFT
 
 
-def test_recentre_yields_to_a_tracking_turn_that_makes_no_progress() -> None:
-    """Once the tracking leg has gone AGAINST_TURN_STALL_S without coming nearer its aim, no
-    turn against it (it could take turns with the tracking turn for ever); tightening the
-    turn, which only speeds it up, and re-centring while driving straight go on."""
+def test_recentre_against_a_tracking_turn_only_while_its_budget_lasts() -> None:
+    """``against_ok`` False (pusher_tick: the turn's budget spent): no turn against the
+    tracking turn; tightening it, which only speeds it up, and re-centring while driving
+    straight go on."""
     far_left = Interval(0.1, 0.2)
-    late = AGAINST_TURN_STALL_S
-    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, late - 0.1) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, late) is None
-    assert recentre_turn(Mode.TRACK_TURN_L, far_left, PARAMS, late) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_FORWARD, far_left, PARAMS, late) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, against_ok=True) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, against_ok=False) is None
+    assert recentre_turn(Mode.TRACK_TURN_L, far_left, PARAMS, against_ok=False) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_FORWARD, far_left, PARAMS, against_ok=False) is Turn.LEFT
 
 
-def test_the_stall_count_reaches_the_rule_in_seconds_of_the_run_s_control_rate() -> None:
-    """base_wheels reads the watchdog's stalled steps at the run's control rate."""
-    view = _slid_box("left", 0.12)  # surely left, beyond the against-turn threshold
-    steps = int(AGAINST_TURN_STALL_S * 20)  # 5 s at 20 Hz, 10 s at 10 Hz
-    progress = Progress("track", 1.0, steps, 0.0, 0.0)
-    state = FormationState(Mode.TRACK_TURN_R, Mode.TRACK_TURN_R, SPACING, progress=progress)
-    turning_r = mode_wheels(Mode.TRACK_TURN_R, "left", PARAMS, ROBOT, SPACING)
-    assert base_wheels(state, "left", view, PARAMS, ROBOT, BOX, control_hz=20) == turning_r
-    assert base_wheels(state, "left", view, PARAMS, ROBOT, BOX, control_hz=40) != turning_r
+def test_turns_against_says_when_the_budget_is_being_spent() -> None:
+    view = _slid_box("left", 0.12)
+    for mode, against in (
+        (Mode.TRACK_TURN_R, True),
+        (Mode.TRACK_TURN_L, False),  # tightening
+        (Mode.TRACK_FORWARD, False),
+        (Mode.AVOID_TURN_R, False),  # no re-centring there at all
+    ):
+        state = FormationState(mode, mode, SPACING)
+        assert turns_against(state, "left", view, PARAMS, ROBOT, BOX) is against
+    centred = FormationState(Mode.TRACK_TURN_R, Mode.TRACK_TURN_R, SPACING)
+    assert not turns_against(centred, "left", _slid_box("left", 0.0), PARAMS, ROBOT, BOX)
+    assert not turns_against(centred, "left", view, OPEN_LOOP, ROBOT, BOX)
 
 
 @pytest.mark.parametrize(

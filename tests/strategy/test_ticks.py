@@ -22,10 +22,12 @@ from agents.strategy import (
 )
 from agents.strategy.formation import initial_formation_state
 from agents.strategy.geometry import Point
+from agents.strategy.pusher import AGAINST_TURN_BUDGET_S
 from agents.strategy.wheels import WheelSpeeds
 from bus_schemas.messages import BoxSensing
-from tests.strategy.conftest import BOX, PARAMS, ROBOT, SENSORS, pushers_at, view
+from tests.strategy.conftest import BOX, PARAMS, ROBOT, SENSORS, SPACING, pushers_at, view
 from tests.strategy.readings import mk_box, mk_pose, mk_scan, mk_sighting
+from tests.strategy.test_box_edge import face
 
 LEFT, RIGHT = pushers_at(0.0, 0.0, math.pi / 2)
 CONFIG = PusherConfig(
@@ -208,3 +210,24 @@ def test_the_watcher_holds_while_a_pusher_is_gone_and_keeps_mapping() -> None:
     assert out.wheels == STOP
     assert out.mode == "hold (pusher_l gone)"
     assert out.perception.obstacle_points  # it mapped this tick all the same
+
+
+def test_a_recentring_turn_against_a_tracking_turn_has_a_budget_per_turn() -> None:
+    """The truck to the right (Eq. (15): TurnR) and the box slid 12 cm to the left: the pair
+    turns left to slide it back for AGAINST_TURN_BUDGET_S of the tracking turn, then turns
+    right as Eq. (15) says however long the offset lasts (a box that will not slide back must
+    not keep the formation from the truck)."""
+    truck_right = view(Point(x_m=8.0, y_m=2.0))
+    slid_left = face("left", (BOX.width_m - SPACING) / 2.0 + 0.12)
+    memory = initial_pusher_memory(CONFIG)
+    turned_left: list[bool] = []
+    for tick in range(5, 85):
+        out = pusher_tick(
+            CONFIG, inputs(tick, box=slid_left, **both_hold(tick - 2, truck_right)), memory
+        )
+        memory = out.memory
+        if memory.formation.mode is Mode.TRACK_TURN_R:
+            turned_left.append(out.wheels.phi_r_radps > out.wheels.phi_l_radps)
+    budget = int(AGAINST_TURN_BUDGET_S * CONFIG.control_hz)
+    assert len(turned_left) > budget + 20
+    assert turned_left == [True] * budget + [False] * (len(turned_left) - budget)
