@@ -26,6 +26,9 @@ from bus_schemas.messages import BoxSensing
 
 FRONT_HALF_ANGLE_RAD = math.pi / 6  # the ±30° front the contact and docking rules read
 DEPTH_ERRORS = 3.0  # how many standard errors of the face's depth the bracket allows for
+# Beyond this the face is not square to the pusher and no edge is read (face_square). The
+# fan's slope over its ~30 hits has a standard error of ~0.9° under 2 cm range noise.
+MAX_FACE_YAW_RAD = math.radians(2.0)
 MEDIAN_ERROR_FACTOR = 1.25  # a median's standard error over a mean's (√(π/2)), Gaussian noise
 
 
@@ -48,6 +51,31 @@ def front_rays(view: BoxSensing) -> list[int]:
     return [k for k in range(len(view.ranges_m)) if abs(ray_angle_rad(view, k)) <= limit]
 
 
+def face_yaw_rad(view: BoxSensing, robot_radius_m: float) -> float | None:
+    """The box face's angle to the pusher's heading (0: square), from a straight line through
+    every hit of the fan (depth against lateral position); None with fewer than 3 hits."""
+    points = [
+        (reach * math.sin(angle), reach * math.cos(angle))
+        for k in range(len(view.ranges_m))
+        if is_hit(view, k)
+        for angle, reach in ((ray_angle_rad(view, k), view.ranges_m[k] + robot_radius_m),)
+    ]
+    if len(points) < 3 or len({y for y, _ in points}) < 2:
+        return None
+    lateral, depth = zip(*points, strict=True)
+    slope, _ = statistics.linear_regression(lateral, depth)
+    return math.atan(slope)
+
+
+def face_square(view: BoxSensing, robot_radius_m: float) -> bool:
+    """The face within MAX_FACE_YAW_RAD of square: only then is an edge further out a box slid
+    sideways. A box yawed by a push at its corner shows an edge moved too, but turning the
+    pair toward it turns the pushers with the box's spin (a push at a corner, with a tighter
+    turn on top, turned the box 52° and out of the pushers' grip)."""
+    yaw = face_yaw_rad(view, robot_radius_m)
+    return yaw is not None and abs(yaw) <= MAX_FACE_YAW_RAD
+
+
 def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> Interval | None:
     """The box's outer edge (the one on this pusher's own side), as its lateral distance from
     the pusher's centre, outward positive, in the pusher's frame.
@@ -64,7 +92,7 @@ def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> I
         for k in range(len(view.ranges_m))
         if s * ray_angle_rad(view, k) >= -1e-9
     )
-    if not outer or not is_hit(view, outer[0][1]):
+    if not outer or not is_hit(view, outer[0][1]) or not face_square(view, robot_radius_m):
         return None
     depths_m: list[float] = []
     last_hit, first_miss = outer[0][0], math.inf

@@ -158,7 +158,7 @@ def recentre_turn(
     that slides the box out as fast as the re-centring slides it back would otherwise never
     end, and one whose box does not slide back would never turn.
     """
-    if offset is None or mode not in _RECENTRE_MODES:
+    if not params.recentre or offset is None or mode not in _RECENTRE_MODES:
         return None
     driving = _RECENTRE_MODES[mode]
     for turn, beyond_m in ((Turn.LEFT, offset.lo_m), (Turn.RIGHT, -offset.hi_m)):

@@ -119,19 +119,22 @@ def test_the_front_is_the_rays_within_30_degrees() -> None:
     assert front_rays(narrow) == [0, 1, 2, 3, 4]  # the former fan is all front
 
 
-def _misses(depth_m: float) -> int:
-    """Of 600 noisy readings (noisy_static's 2 cm range noise, seeded), how many brackets do
-    not hold the true edge."""
+def _misses(depth_m: float) -> tuple[int, int]:
+    """Of 600 noisy readings (noisy_static's 2 cm range noise, seeded): how many brackets do
+    not hold the true edge, and how many readings give none (face_square: the noise made
+    the face look turned)."""
     rng = random.Random(12)
-    misses = 0
+    misses = unread = 0
     for _ in range(300):
         noise = tuple(rng.gauss(0.0, 0.02) for _ in range(WIDE.box_rays))
         sides: tuple[tuple[PusherSide, float], ...] = (("left", 0.2), ("right", 0.26))
         for side, edge_m in sides:
             edge = outer_edge_m(face(side, edge_m, depth_m, noise=noise), side, ROBOT.radius_m)
-            assert edge is not None
+            if edge is None:
+                unread += 1
+                continue
             misses += not edge.lo_m - 1e-9 <= edge_m <= edge.hi_m + 1e-9
-    return misses
+    return misses, unread
 
 
 @pytest.mark.parametrize("depth_m", [ROBOT.radius_m, ROBOT.radius_m + 0.05])
@@ -142,6 +145,31 @@ def test_under_noise_the_bracket_widens_enough_to_keep_the_edge(
     errors of the face's depth keeps the true edge inside the bracket, where the bare median
     depth does not in a quarter to a third of the readings (the lateral bounds scale with
     the depth by tan a ≈ 1.4 near the edge)."""
-    assert _misses(depth_m) == 0
+    misses, unread = _misses(depth_m)
+    assert misses == 0 and unread < 60  # most readings are read, none wrongly
     monkeypatch.setattr(box_edge, "DEPTH_ERRORS", 0.0)
-    assert _misses(depth_m) > 100
+    assert _misses(depth_m)[0] > 100
+
+
+def test_a_turned_face_gives_no_edge() -> None:
+    """A face 5° off square (a box spun by a push at its corner): its edge is not a slide, so
+    none is read; 1° off, it is. (The fan reads the angle to a fraction of a degree.)"""
+
+    def turned(yaw_rad: float) -> BoxSensing:
+        view = face("left", 0.2)
+        ranges = []
+        for k, r in enumerate(view.ranges_m):
+            angle = view.angle_min_rad + k * view.angle_increment_rad
+            if r >= view.range_max_m:
+                ranges.append(r)
+                continue
+            lateral = (r + ROBOT.radius_m) * math.sin(angle)
+            depth = ROBOT.radius_m + 0.02 + lateral * math.tan(yaw_rad)  # the face's line
+            ranges.append(depth / math.cos(angle) - ROBOT.radius_m)
+        return mk_box(view.angle_min_rad, view.angle_increment_rad, view.range_max_m, ranges, True)
+
+    assert box_edge.face_yaw_rad(turned(math.radians(5.0)), ROBOT.radius_m) == pytest.approx(
+        math.radians(5.0), abs=math.radians(0.5)
+    )
+    assert outer_edge_m(turned(math.radians(5.0)), "left", ROBOT.radius_m) is None
+    assert outer_edge_m(turned(math.radians(1.0)), "left", ROBOT.radius_m) is not None

@@ -123,12 +123,13 @@ def test_closed_loop_is_deterministic() -> None:
 def test_a_box_slid_along_the_pushers_is_recentred(name: str, goal_m: float) -> None:
     """Issue 12's goals (mean deviation ≤ 5 mm static, ≤ 3 mm moving) with pushes, a drawn
     box and wheel slip, seeds 0-4: the pushers see the box slid along their front (the wide
-    fan) and turn it back into the middle. Without re-centring (no offset is ever sure beyond
-    1 m) the same runs miss the goals: pushes and turns leave the box 9-15 cm off centre."""
+    fan) and turn it back into the middle (``recentre``, on in these scenarios). Without it the
+    same runs miss the goals: pushes and turns leave the box 9-15 cm off centre."""
     sc = load(name)
     for seed in range(5):
         r = run(sc, seed)
         _ok(r, mean_m=goal_m, max_m=0.08)  # the max is the pushes themselves
         assert r.min_box_clearance_m >= sc.strategy.eta_margin_m - 0.02
-    off = msgspec.structs.replace(sc.strategy, recentre_offset_m=1.0)
+    assert sc.strategy.recentre
+    off = msgspec.structs.replace(sc.strategy, recentre=False)
     assert max(run(sc, seed, strategy=off).mean_deviation_m for seed in range(5)) > goal_m

@@ -41,6 +41,7 @@ from tests.strategy.readings import mk_box, mk_pose
 from tests.strategy.test_box_edge import face
 
 OPEN_LOOP = msgspec.structs.replace(PARAMS, formation_gain=0.0)
+RC = msgspec.structs.replace(PARAMS, recentre=True)  # re-centring on (off by default)
 FAN = (-math.radians(24.0), math.radians(12.0), 1.0)
 
 
@@ -234,23 +235,24 @@ def test_shape_filter_smooths_pose_noise_and_follows_a_real_change() -> None:
 
 
 def test_recentre_turns_toward_the_side_the_box_surely_slid_to() -> None:
-    thr = PARAMS.recentre_offset_m
+    thr = RC.recentre_offset_m
     left, right = Interval(thr + 0.01, thr + 0.03), Interval(-thr - 0.03, -thr - 0.01)
-    assert recentre_turn(Mode.TRACK_FORWARD, left, PARAMS) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_FORWARD, right, PARAMS) is Turn.RIGHT
+    assert recentre_turn(Mode.TRACK_FORWARD, left, RC) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_FORWARD, right, RC) is Turn.RIGHT
     # Not sure enough: the bracket reaches inside the threshold (or straddles the centre).
-    assert recentre_turn(Mode.TRACK_FORWARD, Interval(thr - 0.005, thr + 0.05), PARAMS) is None
-    assert recentre_turn(Mode.TRACK_FORWARD, Interval(-0.05, 0.05), PARAMS) is None
-    assert recentre_turn(Mode.TRACK_FORWARD, None, PARAMS) is None  # no edge seen
+    assert recentre_turn(Mode.TRACK_FORWARD, Interval(thr - 0.005, thr + 0.05), RC) is None
+    assert recentre_turn(Mode.TRACK_FORWARD, Interval(-0.05, 0.05), RC) is None
+    assert recentre_turn(Mode.TRACK_FORWARD, None, RC) is None  # no edge seen
+    assert recentre_turn(Mode.TRACK_FORWARD, left, PARAMS) is None  # off by default
 
 
 def test_recentre_tightens_a_tracking_turn_and_needs_more_to_turn_against_one() -> None:
-    thr = PARAMS.recentre_offset_m
+    thr = RC.recentre_offset_m
     a_little_left = Interval(1.5 * thr, 1.8 * thr)
-    assert recentre_turn(Mode.TRACK_TURN_L, a_little_left, PARAMS) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_TURN_R, a_little_left, PARAMS) is None
+    assert recentre_turn(Mode.TRACK_TURN_L, a_little_left, RC) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, a_little_left, RC) is None
     far_left = Interval(AGAINST_TURN_FACTOR * thr + 0.001, 0.1)
-    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, RC) is Turn.LEFT
 
 
 def test_recentre_against_a_tracking_turn_only_while_its_budget_lasts() -> None:
@@ -258,10 +260,10 @@ def test_recentre_against_a_tracking_turn_only_while_its_budget_lasts() -> None:
     tracking turn; tightening it, which only speeds it up, and re-centring while driving
     straight go on."""
     far_left = Interval(0.1, 0.2)
-    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, against_ok=True) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_TURN_R, far_left, PARAMS, against_ok=False) is None
-    assert recentre_turn(Mode.TRACK_TURN_L, far_left, PARAMS, against_ok=False) is Turn.LEFT
-    assert recentre_turn(Mode.TRACK_FORWARD, far_left, PARAMS, against_ok=False) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, RC, against_ok=True) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_TURN_R, far_left, RC, against_ok=False) is None
+    assert recentre_turn(Mode.TRACK_TURN_L, far_left, RC, against_ok=False) is Turn.LEFT
+    assert recentre_turn(Mode.TRACK_FORWARD, far_left, RC, against_ok=False) is Turn.LEFT
 
 
 def test_turns_against_says_when_the_budget_is_being_spent() -> None:
@@ -273,10 +275,11 @@ def test_turns_against_says_when_the_budget_is_being_spent() -> None:
         (Mode.AVOID_TURN_R, False),  # no re-centring there at all
     ):
         state = FormationState(mode, mode, SPACING)
-        assert turns_against(state, "left", view, PARAMS, ROBOT, BOX) is against
+        assert turns_against(state, "left", view, RC, ROBOT, BOX) is against
     centred = FormationState(Mode.TRACK_TURN_R, Mode.TRACK_TURN_R, SPACING)
-    assert not turns_against(centred, "left", _slid_box("left", 0.0), PARAMS, ROBOT, BOX)
+    assert not turns_against(centred, "left", _slid_box("left", 0.0), RC, ROBOT, BOX)
     assert not turns_against(centred, "left", view, OPEN_LOOP, ROBOT, BOX)
+    assert not turns_against(centred, "left", view, PARAMS, ROBOT, BOX)  # off by default
 
 
 @pytest.mark.parametrize(
@@ -286,7 +289,7 @@ def test_turns_against_says_when_the_budget_is_being_spent() -> None:
 )  # fmt: skip
 def test_recentre_never_acts_outside_tracking(mode: Mode) -> None:
     """An avoidance keeps its planned geometry; a stopped formation stays stopped."""
-    assert recentre_turn(mode, Interval(0.1, 0.2), PARAMS) is None
+    assert recentre_turn(mode, Interval(0.1, 0.2), RC) is None
 
 
 def _slid_box(side: PusherSide, slid_m: float) -> BoxSensing:
@@ -300,17 +303,15 @@ def test_a_slid_box_turns_the_pair_as_one_about_the_recentring_centre() -> None:
     recentre_radius_m to the right (the same ω), inside Eq. (5)."""
     state = FormationState(Mode.TRACK_FORWARD, Mode.TRACK_FORWARD, SPACING)
     sides: tuple[PusherSide, ...] = ("left", "right")
-    got = {
-        side: base_wheels(state, side, _slid_box(side, -0.08), PARAMS, ROBOT, BOX) for side in sides
-    }
+    got = {side: base_wheels(state, side, _slid_box(side, -0.08), RC, ROBOT, BOX) for side in sides}
     for side, w in got.items():
-        radius = PARAMS.recentre_radius_m
+        radius = RC.recentre_radius_m
         expected = common_centre_turn_wheels(Turn.RIGHT, side, radius, SPACING, AXLE, PHI_MAX)
         assert w == pytest.approx(expected) and satisfies_eq5(w, PHI_MAX)
     omegas = {round(body_velocity(w, ROBOT)[1], 9) for w in got.values()}
     assert len(omegas) == 1 and omegas.pop() < 0.0  # one rigid turn, clockwise
-    centred = base_wheels(state, "left", _slid_box("left", 0.0), PARAMS, ROBOT, BOX)
-    assert centred == mode_wheels(Mode.TRACK_FORWARD, "left", PARAMS, ROBOT, SPACING)
+    centred = base_wheels(state, "left", _slid_box("left", 0.0), RC, ROBOT, BOX)
+    assert centred == mode_wheels(Mode.TRACK_FORWARD, "left", RC, ROBOT, SPACING)
 
 
 def test_no_recentring_in_the_papers_open_loop() -> None:
@@ -319,4 +320,6 @@ def test_no_recentring_in_the_papers_open_loop() -> None:
     assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view, OPEN_LOOP) == WheelSpeeds(
         PHI_MAX, PHI_MAX
     )
-    assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view)[0] < PHI_MAX / 2  # turns left
+    assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view, RC)[0] < PHI_MAX / 2  # left
+    by_default = wheels(Mode.TRACK_FORWARD, "left", own, partner, view, PARAMS)
+    assert by_default.phi_l_radps == by_default.phi_r_radps  # off by default: straight on

@@ -7,6 +7,8 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import msgspec
+
 from agents.strategy import (
     HeldPerceptions,
     Mode,
@@ -219,11 +221,12 @@ def test_a_recentring_turn_against_a_tracking_turn_has_a_budget_per_turn() -> No
     not keep the formation from the truck)."""
     truck_right = view(Point(x_m=8.0, y_m=2.0))
     slid_left = face("left", (BOX.width_m - SPACING) / 2.0 + 0.12)
-    memory = initial_pusher_memory(CONFIG)
+    config = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=True))
+    memory = initial_pusher_memory(config)
     turned_left: list[bool] = []
     for tick in range(5, 85):
         out = pusher_tick(
-            CONFIG, inputs(tick, box=slid_left, **both_hold(tick - 2, truck_right)), memory
+            config, inputs(tick, box=slid_left, **both_hold(tick - 2, truck_right)), memory
         )
         memory = out.memory
         if memory.formation.mode is Mode.TRACK_TURN_R:
