@@ -311,8 +311,8 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # more than recentre_offset_m to one side of the pushers' midpoint is slid back by a turn
     # of recentre_radius_m about the virtual robot toward that side (the box slides outward).
     # Off by default: on paper_static with the box_shoved plan, a box kept centred is knocked
-    # out of the pushers' grip by the 20 N·s corner push (README, Disturbances); the shipped
-    # disturbance scenarios turn it on.
+    # out of the pushers' grip by the 20 N·s corner push (README, "Re-centring");
+    # paper_static_pushed and paper_dynamic_disturbed turn it on.
     recentre: bool = False
     recentre_offset_m: NonNegative = 0.02
     recentre_radius_m: Positive = 1.5
