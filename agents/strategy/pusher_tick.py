@@ -55,12 +55,14 @@ from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
+    AGAINST_TURN_BUDGET_S,
     box_gap_m,
     box_lost,
     box_seen,
     dock_wheels,
     is_stale,
     pusher_wheels,
+    turns_against,
 )
 from agents.strategy.snapshots import (
     PairModel,
@@ -131,6 +133,9 @@ class PusherMemory:
     contact_tick: int | None = None  # the last tick the box was at contact distance
     docking: bool = False
     held: str = ""  # why it holds the formation for a pusher role's takeover ("": it does not)
+    # Ticks of the current mode in which a re-centring turn went against its tracking turn
+    # (pusher.AGAINST_TURN_BUDGET_S).
+    against_ticks: int = 0
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -245,10 +250,16 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     memory = _reformed(config, inputs, memory)
     confirmed, acting, partner = decide(config, inputs, memory)
     formation = acting.formation
+    # The re-centring turn's budget against a tracking turn: counted afresh in each mode.
+    against_ticks = memory.against_ticks if formation.mode is memory.formation.mode else 0
+    against_ok = against_ticks < AGAINST_TURN_BUDGET_S * config.control_hz
     wheels = pusher_wheels(
         formation, config.side, own, partner, inputs.box, config.params, config.robot,
-        config.box,
+        config.box, against_ok,
     )  # fmt: skip
+    against_ticks += against_ok and turns_against(
+        formation, config.side, inputs.box, config.params, config.robot, config.box
+    )
     stalled = _stalled(memory.formation, formation)
     decided = replace(
         memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
@@ -260,7 +271,13 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     stop = memory.box_lost and config.box_lost_stop
     wheels = STOPPED if stop else wheels
     acted = TimedPose(inputs.tick, own)
-    memory = replace(memory, acted_pose=acted, acted_wheels=wheels, blind_ticks=blind_ticks)
+    memory = replace(
+        memory,
+        acted_pose=acted,
+        acted_wheels=wheels,
+        blind_ticks=blind_ticks,
+        against_ticks=against_ticks,
+    )
     return PusherOutput(memory, wheels, events, acting.perception_tick)
 
 
