@@ -109,8 +109,14 @@ def figures(report: RunReport, volatile: set[str]) -> dict[str, Any]:
     return {key: value for key, value in values.items() if key not in volatile}
 
 
-def pushwatch(*argv: str, timeout_s: float = RUN_TIMEOUT_S, cwd: Path | None = None) -> RunResult:
-    """Run the CLI in a fresh interpreter; on timeout or failure the whole process group dies."""
+def pushwatch(
+    *argv: str,
+    timeout_s: float = RUN_TIMEOUT_S,
+    cwd: Path | None = None,
+    env: dict[str, str] | None = None,
+) -> RunResult:
+    """Run the CLI in a fresh interpreter (in ``cwd``, with ``env``: by default this process's);
+    on timeout or failure the whole process group dies."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "pushwatch", *argv],
         stdout=subprocess.PIPE,
@@ -119,6 +125,7 @@ def pushwatch(*argv: str, timeout_s: float = RUN_TIMEOUT_S, cwd: Path | None = N
         text=True,
         start_new_session=True,
         cwd=cwd,
+        env=env,
     )
     try:
         out, err = proc.communicate(timeout=timeout_s)
