@@ -25,6 +25,7 @@ from typing import TypeVar
 from agents import strategy as core
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
+from bus_schemas.roles import WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import AgentView
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
@@ -44,6 +45,7 @@ from pushwatch.nodes.agent_shell import (
     report_membership,
     track_peer,
 )
+from pushwatch.nodes.role_seat import RoleSeat
 from pushwatch.nodes.test_only import disabled_failsafes, warn_if_weakened
 
 M = TypeVar("M", bound=m.Message)
@@ -117,6 +119,11 @@ class Pusher:
         self.command_key = self.keys.command(self.name)
         self.state_key = self.keys.state(self.name)
         self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
+        self.role = pusher_role(1 if self.side == "left" else 2)
+        self.seat = RoleSeat(
+            self.bus, k, inputs, self.out, self.inbound, v, crew, self.members,
+            on_heard=self.step_ready,
+        )  # fmt: skip
 
     # ---- wiring
     def wire(self) -> None:
@@ -131,6 +138,7 @@ class Pusher:
             k.perception_of(self.watcher), i.handler(m.Perception, self._on_perception)
         )
         self.bus.watch_alive(k.all_alive, self._on_alive)
+        self.seat.wire()
         self.control.wire(self.bus, k, i, self.name)
         self.bus.declare_alive(k.alive(self.name))
 
@@ -199,7 +207,7 @@ class Pusher:
         self.clocks.put(tick, clock)
         if known is not None and known.header.seq != clock.header.seq:
             if tick < self.next_tick:
-                self.out.resend(self.answer_keys)
+                self.out.resend(self.seat.said_keys + self.answer_keys)
             elif tick <= self.states_published:  # its state is out, its decision waits
                 self.out.resend((self.state_key,))
         self.step_ready()
@@ -248,6 +256,7 @@ class Pusher:
             self.perceptions.has(tick - 1)
             or self.perceptions.latest_tick >= tick
             or self.members.was_gone_at(self.watcher, tick - 1)
+            or not self.seat.acted_in(self.watcher, WATCHER_ROLE, tick - 1)
             or self.perceptions.withheld(tick - 1)
         )
 
@@ -266,12 +275,18 @@ class Pusher:
             if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
+            if not self.seat.ready(tick, lockstep=self._lockstep()):
+                return  # the team's role drafts of tick - 1 first
+            pose = self.poses.get(tick)
+            acting = self.seat.decide(tick, None if pose is None else pose.pose) == self.role
             if not self._perception_settled(tick):
                 return  # the state says what this pusher holds up to tick-1: settled first
             # Blind (beyond a withheld own pose: the tick function dead-reckons that), or the
             # first tick of a restarted pusher: it stops; the partner may be waiting for this
             # state, so it leaves now.
-            if self._blind(tick, own) or self.members.rejoining(tick):
+            # Not acting in its role (another's claim stands, a restart still listening): the
+            # same, it stands still.
+            if self._blind(tick, own) or self.members.rejoining(tick) or not acting:
                 self.publish_state(tick)
                 publish_stop(self.out, self.command_key, self.name, tick, self.view.sim.control_hz)
                 self.next_tick += 1

@@ -34,11 +34,10 @@ from pushwatch.nodes.agent_shell import (
     Membership,
     OneAtATime,
     RunControl,
-    acting_role,
-    is_spare,
     live,
     track_peer,
 )
+from pushwatch.nodes.role_seat import RoleSeat
 
 M = TypeVar("M", bound=m.Message)
 
@@ -74,12 +73,17 @@ class Spare:
         self.command_key = k.command(name)
         self.state_key = k.state(name)
         self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
+        self.seat = RoleSeat(
+            self.bus, k, inputs, self.out, self.inbound, self.view, self.crew, self.members,
+            on_heard=self.step_ready,
+        )  # fmt: skip
 
     def wire(self) -> None:
         k, i = self.keys, self.inbound
         self.bus.subscribe(k.pose(self.name), i.handler(m.RobotPose, self._store(self.poses)))
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
+        self.seat.wire()
         self.control.wire(self.bus, k, i, self.name)
         self.bus.declare_alive(k.alive(self.name))  # last: everything above is ready to receive
 
@@ -105,7 +109,7 @@ class Spare:
         known = self.clocks.get(tick)
         self.clocks.put(tick, clock)
         if known is not None and known.header.seq != clock.header.seq and tick < self.next_tick:
-            self.out.resend(self.answer_keys)
+            self.out.resend(self.seat.said_keys + self.answer_keys)
         self.step_ready()
 
     def _step_ready(self) -> None:
@@ -121,12 +125,18 @@ class Spare:
             if readiness(tick, (self.poses, self.clocks)) is Readiness.WAIT:
                 return
             self.members.handled(tick)
+            if not self.seat.ready(tick, lockstep=self._lockstep()):
+                return  # the team's role drafts of tick - 1 first
             self.step(tick)
             self.next_tick += 1
 
+    def _lockstep(self) -> bool:
+        clock = self.clocks.latest()
+        return clock is None or clock.clock == "lockstep"
+
     def step(self, tick: int) -> None:
-        # The seam for the role auction: today a spare stays a spare for the whole run.
-        assert is_spare(acting_role(self.crew, tick))
+        pose = self.poses.get(tick)
+        self.seat.decide(tick, None if pose is None else pose.pose)
         stamp = tick * self.period_ns
         with self.out.burst():  # the command last, as every agent sends it
             self.publish_state(tick, stamp)

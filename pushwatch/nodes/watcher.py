@@ -17,6 +17,7 @@ from typing import TypeVar
 from agents import strategy as core
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
+from bus_schemas.roles import SPARE, WATCHER_ROLE
 from bus_schemas.scenario import AgentView
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
@@ -34,6 +35,7 @@ from pushwatch.nodes.agent_shell import (
     publish_stop,
     track_peer,
 )
+from pushwatch.nodes.role_seat import RoleSeat
 
 __all__ = ["Watcher", "add_arguments", "body"]
 
@@ -81,6 +83,10 @@ class Watcher:
         # What it says each tick, in the order it says it (the command last): sent again as it
         # was when the simulator asks for a tick again (see _on_clock).
         self.answer_keys = (self.perception_key, self.state_key, self.command_key)
+        self.seat = RoleSeat(
+            self.bus, k, inputs, self.out, self.inbound, v, self.crew, self.members,
+            on_heard=self.step_ready,
+        )  # fmt: skip
 
     def wire(self) -> None:
         k, i, name = self.keys, self.inbound, self.name
@@ -89,6 +95,7 @@ class Watcher:
         self.bus.subscribe(k.target(name), i.handler(m.TargetSighting, self._store(self.sightings)))
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
+        self.seat.wire()
         self.control.wire(self.bus, k, i, name)
         self.bus.declare_alive(k.alive(name))  # last: everything above is ready to receive
 
@@ -107,7 +114,7 @@ class Watcher:
         known = self.clocks.get(tick)
         self.clocks.put(tick, clock)
         if known is not None and known.header.seq != clock.header.seq and tick < self.next_tick:
-            self.out.resend(self.answer_keys)
+            self.out.resend(self.seat.said_keys + self.answer_keys)
         self.step_ready()
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
@@ -132,8 +139,14 @@ class Watcher:
             if own is Readiness.WAIT:
                 return
             self.members.handled(tick)
+            if not self.seat.ready(tick, lockstep=self._lockstep()):
+                return  # the team's role drafts of tick - 1 first
             self.step(tick, blind=self._blind(tick, own))
             self.next_tick += 1
+
+    def _lockstep(self) -> bool:
+        clock = self.clocks.latest()
+        return clock is None or clock.clock == "lockstep"
 
     def _blind(self, tick: int, own: Readiness) -> bool:
         """A fault withheld its scan, sighting or clock of ``tick`` (a withheld pose alone is
@@ -153,6 +166,10 @@ class Watcher:
 
     def step(self, tick: int, *, blind: bool) -> None:
         hz = self.view.sim.control_hz
+        pose = self.poses.get(tick)
+        if self.seat.decide(tick, None if pose is None else pose.pose) != WATCHER_ROLE:
+            self.stand_down(tick)
+            return
         readings = None if blind else self.readings_of(tick)
         gone = tuple(sorted(self.members.gone & self.pushers))
         result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
@@ -191,6 +208,34 @@ class Watcher:
                     phi_r_radps=result.wheels.phi_r_radps,
                 ),
             )
+
+    def stand_down(self, tick: int) -> None:
+        """Not the watcher at ``tick`` (another robot's claim stands, or a restart still
+        listening): it shares no perception, says so in its state and stands still."""
+        hz = self.view.sim.control_hz
+        stamp = tick * (1_000_000_000 // hz)
+        found = self.poses.latest_at_or_before(tick)
+        me = self.crew.me
+        pose = (
+            m.Pose2(x_m=me.x_m, y_m=me.y_m, theta_rad=me.theta_rad)
+            if found is None
+            else (found[1].pose)
+        )
+        with self.out.burst():
+            key = self.state_key
+            self.out.put(
+                key,
+                m.AgentState(
+                    header=self.out.header(key, tick, stamp),
+                    robot=self.name,
+                    pose=pose,
+                    pose_tick=0 if found is None else found[0],
+                    mode=SPARE,
+                    perception_tick=-1,
+                    has_pose=found is not None,
+                ),
+            )
+            publish_stop(self.out, self.command_key, self.name, tick, hz)
 
     def _newest_pose_tick(self, tick: int) -> int:
         """The tick of the newest measured own pose at or before ``tick`` (as a pusher's

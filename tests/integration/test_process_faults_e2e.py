@@ -10,6 +10,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, TypeVar
 
+from agents.roles.auction import LISTEN_TICKS
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load_agent_view
@@ -196,7 +197,13 @@ def test_a_restarted_watcher_maps_again_and_the_pushers_never_wait_for_its_lost_
     ticks = [p.header.tick for p in perceptions]
     assert not any(100 <= t < 120 for t in ticks)
     restarted = [p for p in perceptions if p.header.seq == 0]
-    assert [p.header.tick for p in restarted] == [0, 120]  # two lives
+    # Two lives; the second back at 120 listens LISTEN_TICKS for a renewal of its role by
+    # another robot (agents/roles), hears none, and takes it: only then it shares again.
+    assert [p.header.tick for p in restarted] == [0, 120 + LISTEN_TICKS]
+    taken = [e for e in rec.events("events/watcher") if e.kind == "role_taken"]
+    assert [(e.header.tick, e.detail.split(":")[0]) for e in taken] == [
+        (120 + LISTEN_TICKS, "watcher")
+    ]
     # The pushers went on with the last perception (2 s is within perception_stale_ticks):
     # every tick of the outage has its command, so nobody waited for what was never sent.
     for robot in ("pusher_l", "pusher_r"):
