@@ -158,7 +158,7 @@ class RobotTruth(Struct, frozen=True, kw_only=True):
     box_contact: bool
 
 
-class GroundTruth(Message, frozen=True, kw_only=True):
+class GroundTruth(Message, frozen=True, kw_only=True, omit_defaults=True):
     """The world as it is. For the recorder and offline analysis only: no agent reads it."""
 
     sim_time_ns: Count
@@ -167,6 +167,10 @@ class GroundTruth(Message, frozen=True, kw_only=True):
     robots: Annotated[list[RobotTruth], Meta(max_length=16)]
     deviation_m: Range
     distance_to_goal_m: Range
+    # Robots lost for good whose role went to another robot: taken out of the world (their
+    # pose in ``robots`` stays where they were). Left out while empty (omit_defaults), so the
+    # payloads of runs without are what they always were.
+    carried_off: Annotated[list[Name], Meta(max_length=16)] = []
 
 
 class PushRecord(Struct, frozen=True, kw_only=True):

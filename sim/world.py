@@ -356,6 +356,7 @@ class World:
         self._wheel_limit_violations = 0
         self._collision_events: list[ObstacleContact] = []
         self._box_contacts: set[str] = set()
+        self._carried_off: list[str] = []
         self._noise = SensorNoise(scenario.noise, seed)
         self._floor = FloorMap(scenario.floor)
         self.box_draw: BoxDraw = draw_box(scenario.box, scenario, seed)
@@ -567,9 +568,29 @@ class World:
         except KeyError:
             raise KeyError(f"unknown robot {robot!r}; robots: {', '.join(self._robots)}") from None
 
+    @property
+    def carried_off(self) -> tuple[str, ...]:
+        """The robots taken out of the world (:meth:`carry_off`), in the order they went."""
+        return tuple(self._carried_off)
+
+    def carry_off(self, robot: str) -> bool:
+        """Take a dead robot's body out of the world: it no longer collides, blocks or shows
+        in a scan; its pose stays where it was. A simplification (README: "carried off"): a
+        real team would have to push it aside or drive round it. False if already gone."""
+        drive = self._drive(robot)
+        if robot in self._carried_off:
+            return False
+        drive.command(0.0, 0.0)
+        self._space.remove(*drive.body.constraints, drive.shape, drive.body, drive.ctrl)
+        self._box_contacts.discard(robot)
+        self._carried_off.append(robot)
+        return True
+
     def set_wheels(self, robot: str, phi_l_radps: float, phi_r_radps: float) -> None:
         """Drive a robot's wheels, clamped to [0, φ̇_MAX] as the motor hardware would."""
         drive = self._drive(robot)
+        if robot in self._carried_off:
+            return  # nothing left to drive
         left, left_violated = _clamp_wheel(phi_l_radps, drive.phi_max_radps)
         right, right_violated = _clamp_wheel(phi_r_radps, drive.phi_max_radps)
         if left_violated or right_violated:

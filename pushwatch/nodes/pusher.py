@@ -23,10 +23,18 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
+from agents.strategy.takeover import (
+    TakeoverConfig,
+    TakeoverInputs,
+    TakeoverMemory,
+    takeover_tick,
+)
+from agents.strategy.vacancy import Hold, PusherRoleStatus, formation_hold
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from bus_schemas.roles import WATCHER_ROLE, pusher_role
+from bus_schemas.roles import SPARE, WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import AgentView
+from bus_schemas.team import with_capability
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
@@ -45,7 +53,7 @@ from pushwatch.nodes.agent_shell import (
     report_membership,
     track_peer,
 )
-from pushwatch.nodes.role_seat import RoleSeat
+from pushwatch.nodes.role_seat import RoleSeat, Shared
 from pushwatch.nodes.test_only import disabled_failsafes, warn_if_weakened
 
 M = TypeVar("M", bound=m.Message)
@@ -61,29 +69,49 @@ class Pusher:
     first_tick: int | None = None  # --first-tick: a restarted pusher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
+    shared: Shared | None = None  # a shell of the robot's process (robot.py): its parts
+    taking_over: bool = False  # it won the role: it docks at the vacant side first
 
     decides_from_previous_tick = True  # see agent_shell.AgentNode
 
     def __post_init__(self) -> None:
         crew = self.crew
         self.name = crew.me.id
-        # The partner and the watcher are the robots that hold those roles at the start: the
-        # role auction (issue 14) is what will change them during a run.
+        # The partner and the watcher: the robots that hold the other pusher role and the
+        # watcher's, as the role auction says each tick (_follow_roles); at first the start's.
+        self.role = pusher_role(1 if self.side == "left" else 2)
+        self.other_role = pusher_role(2 if self.side == "left" else 1)
         self.partner = crew.right if self.side == "left" else crew.left
         self.watcher = crew.watcher
-        self.out = Outbox(self.bus, self.name)
-        self.inbound = Inbound()
-        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
+        self.out = self.shared.out if self.shared else Outbox(self.bus, self.name)
+        self.inbound = self.shared.inbound if self.shared else Inbound()
+        self.control = (
+            self.shared.control if self.shared else RunControl(unseen_limit_s=self.unseen_limit_s)
+        )
         k, inputs = self.keys, TickInputs(self.bus)
         self.inputs = inputs
         self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(self.name))
         self.boxes: TickBuffer[m.BoxSensing] = inputs.buffer(k.box_sensing(self.name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
-        self.partner_states: TickBuffer[m.AgentState] = inputs.buffer(k.state(self.partner))
-        # The partner's states that carry no pose (it has read none yet): they settle the wait
-        # for their tick, and are otherwise as lost.
-        self.partner_blank: TickBuffer[m.AgentState] = TickBuffer(keep=4)
-        self.perceptions: TickBuffer[m.Perception] = inputs.buffer(k.perception_of(self.watcher))
+        # Every other robot's states (any may become the partner; the others are kept clear
+        # of while docking); those that carry no pose (it has read none yet) apart: they
+        # settle the wait for their tick, and are otherwise as lost.
+        others = [robot for robot in crew.robots if robot != self.name]
+        self.states_of: dict[str, TickBuffer[m.AgentState]] = {
+            robot: inputs.buffer(k.state(robot)) for robot in others
+        }
+        self.blanks_of: dict[str, TickBuffer[m.AgentState]] = {
+            robot: TickBuffer(keep=4) for robot in others
+        }
+        self.partner_states = self.states_of[self.partner]
+        self.partner_blank = self.blanks_of[self.partner]
+        # The perceptions of every robot that can watch, by sender: the watcher's are used.
+        self.perceptions_of: dict[str, TickBuffer[m.Perception]] = {
+            robot: inputs.buffer(k.perception_of(robot))
+            for robot in with_capability(crew.team, "watch")
+            if robot != self.name
+        }
+        self.perceptions = self.perceptions_of[self.watcher]
         # The same perceptions as the strategy takes them, converted once on arrival.
         self.views: TickBuffer[core.PerceptionView] = TickBuffer()
         # What each of its own states announced holding (the next tick decides from it), and
@@ -93,8 +121,16 @@ class Pusher:
         self.state_poses: TickBuffer[core.Pose] = TickBuffer(keep=core.STATE_RECORD_TICKS)
         self.own_records = OwnRecords(self.state_poses, self.announced)
         self.partner_records = PartnerRecords(self.partner_states)
-        self.members = Membership()
-        self.members.start_gone(self.gone_at_start)
+        self.taking: TakeoverMemory | None = TakeoverMemory() if self.taking_over else None
+        self.take_config = TakeoverConfig.for_pair(
+            self.side, 0.0, self.view.robot, self.view.box
+        )  # the spacing is the formation's, set below with the config
+        self.own_joined: int | None = None  # the tick after it docked (a takeover)
+        if self.shared is not None:
+            self.members = self.shared.members
+        else:
+            self.members = Membership()
+            self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
         v = self.view
@@ -114,13 +150,14 @@ class Pusher:
             agreed_perception="agreement" not in self.weakened,
         )
         self.memory = core.initial_pusher_memory(self.config)
+        spacing = self.config.initial_formation().spacing_m
+        self.take_config = TakeoverConfig.for_pair(self.side, spacing, v.robot, v.box)
         self.next_tick = self.first_tick or 0
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
         self.state_key = self.keys.state(self.name)
         self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
-        self.role = pusher_role(1 if self.side == "left" else 2)
-        self.seat = RoleSeat(
+        self.seat = self.shared.seat if self.shared else RoleSeat(
             self.bus, k, inputs, self.out, self.inbound, v, crew, self.members,
             on_heard=self.step_ready,
         )  # fmt: skip
@@ -133,14 +170,15 @@ class Pusher:
             k.box_sensing(self.name), i.handler(m.BoxSensing, self._store(self.boxes))
         )
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
-        self.bus.subscribe(k.state(self.partner), i.handler(m.AgentState, self._on_partner_state))
-        self.bus.subscribe(
-            k.perception_of(self.watcher), i.handler(m.Perception, self._on_perception)
-        )
+        for robot in self.states_of:
+            self.bus.subscribe(k.state(robot), i.handler(m.AgentState, self._on_state))
+        for robot in self.perceptions_of:
+            self.bus.subscribe(k.perception_of(robot), i.handler(m.Perception, self._on_perception))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.seat.wire()
-        self.control.wire(self.bus, k, i, self.name)
-        self.bus.declare_alive(k.alive(self.name))
+        if self.shared is None:  # else the robot's process (robot.py) wires them, once
+            self.seat.wire()
+            self.control.wire(self.bus, k, i, self.name)
+            self.bus.declare_alive(k.alive(self.name))
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
         def put(msg: M) -> None:
@@ -178,26 +216,56 @@ class Pusher:
             )
         return change
 
-    def _on_partner_state(self, state: m.AgentState) -> None:
-        change = self._heard(self.partner, state.header.seq, state.header.tick)
-        if change == PEER_RESTARTED:
-            self.partner_states.clear()  # the poses of its previous life are nobody's now
-            self.partner_blank.clear()
-        elif change is not None:
-            self.partner_states.take_back()  # the same life: its history stands
+    def _on_state(self, state: m.AgentState) -> None:
+        robot = state.header.sender
+        states, blank = self.states_of.get(robot), self.blanks_of.get(robot)
+        if states is None or blank is None:
+            return  # not of its team (its own key carries its own sender)
+        if robot == self.partner:  # how a lost partner came back: its numbers say
+            change = self._heard(robot, state.header.seq, state.header.tick)
+            if change == PEER_RESTARTED:
+                states.clear()  # the poses of its previous life are nobody's now
+                blank.clear()
+            elif change is not None:
+                states.take_back()  # the same life: its history stands
         if state.has_pose:
-            self.partner_states.put(state.header.tick, state)
+            states.put(state.header.tick, state)
         else:
-            self.partner_blank.put(state.header.tick, state)
+            blank.put(state.header.tick, state)
         self.step_ready()
 
     def _on_perception(self, perception: m.Perception) -> None:
         # A restarted watcher maps again; until it shares a perception, the last one stands in
         # (stale after perception_stale_ticks) either way: telling them apart is for the record.
-        self._heard(self.watcher, perception.header.seq, perception.header.tick)
-        self.perceptions.put(perception.header.tick, perception)
-        self.views.put(perception.header.tick, self._view(perception))
+        robot, tick = perception.header.sender, perception.header.tick
+        buffer = self.perceptions_of.get(robot)
+        if buffer is None:
+            return
+        if robot == self.watcher:
+            self._heard(robot, perception.header.seq, tick)
+        buffer.put(tick, perception)
+        # Only the watcher's: a robot that said (its renewal of that tick, which left before)
+        # it acted in another role shares none; one whose renewal has not come is taken at
+        # its word while it is the watcher this pusher knows.
+        if self.seat.acted_in(robot, WATCHER_ROLE, tick) and (
+            robot == self.watcher or self.seat.said(robot, tick) == WATCHER_ROLE
+        ):
+            self.views.put(tick, self._view(perception))
         self.step_ready()
+
+    def _follow_roles(self) -> None:
+        """The partner and the watcher as the role auction says after this tick's decision
+        (a vacant role: the last holder stands, gone, until one is awarded)."""
+        partner = self.seat.holder(self.other_role)
+        if partner is not None and partner != self.partner and partner in self.states_of:
+            self.partner = partner
+            self.partner_states = self.states_of[partner]
+            self.partner_blank = self.blanks_of[partner]
+            self.partner_records = PartnerRecords(self.partner_states)
+        watcher = self.seat.holder(WATCHER_ROLE)
+        if watcher is not None and watcher != self.watcher and watcher in self.perceptions_of:
+            self.watcher = watcher
+            self.perceptions = self.perceptions_of[watcher]
 
     def _on_clock(self, clock: m.ClockTick) -> None:
         """A clock tick; one of a tick already answered, numbered anew, is the simulator asking
@@ -278,7 +346,12 @@ class Pusher:
             if not self.seat.ready(tick, lockstep=self._lockstep()):
                 return  # the team's role drafts of tick - 1 first
             pose = self.poses.get(tick)
-            acting = self.seat.decide(tick, None if pose is None else pose.pose) == self.role
+            role = self.seat.decide(tick, None if pose is None else pose.pose)
+            if role not in (self.role, None) and self.shared is not None:
+                self.shared.hand_over(role, tick)  # its new shell acts from this tick
+                return
+            acting = role == self.role
+            self._follow_roles()
             if not self._perception_settled(tick):
                 return  # the state says what this pusher holds up to tick-1: settled first
             # Blind (beyond a withheld own pose: the tick function dead-reckons that), or the
@@ -334,7 +407,7 @@ class Pusher:
                 robot=self.name,
                 pose=pose,
                 pose_tick=pose_tick,
-                mode=str(self.memory.formation.mode),
+                mode=self._mode(),
                 # The perception its last decision used, not the newest that has arrived: that
                 # one depends on timing, and recorded payloads must not.
                 perception_tick=self.used_perception_tick,
@@ -357,7 +430,7 @@ class Pusher:
             robot=self.name,
             pose=self.config.own_start(),
             pose_tick=0,
-            mode=str(self.memory.formation.mode),
+            mode=self._mode(),
             perception_tick=self.used_perception_tick,
             held_perception_tick=held.newest_tick,
             held_perception_mask=held.mask,
@@ -365,10 +438,21 @@ class Pusher:
         )
         self.out.put(key, state)
 
+    def _mode(self) -> str:
+        """What its state says: taking the role over, else the formation's mode."""
+        if self.taking is not None:
+            return str(self.taking.mode)
+        return str(self.memory.formation.mode)
+
+    def _joined(self) -> int | None:
+        """The first tick it pushes from: the tick after it docked (a takeover), else the
+        first tick it handled."""
+        return self.own_joined if self.own_joined is not None else self.members.joined_tick
+
     def held_up_to(self, tick: int) -> core.HeldPerceptions:
         """The perception ticks held up to ``tick``, since this pusher joined: the ones before
         may or may not have reached a pusher started (or restarted) late, depending on timing."""
-        joined = self.members.joined_tick
+        joined = self._joined()
         low = max(0 if joined is None else joined, tick - core.HELD_WINDOW_TICKS)
         return core.held_perceptions(t for t in range(tick, low - 1, -1) if self.views.has(t))
 
@@ -381,7 +465,7 @@ class Pusher:
             newest = self.poses.latest_at_or_before(tick - 1)
             own_previous = None if newest is None else newest[1].pose
         partner = self.partner_states.latest_at_or_before(tick - 1)
-        joined = self.members.joined_tick
+        joined = self._joined()
         assert joined is not None  # handled() came first
         return core.PusherInputs(
             tick=tick,
@@ -396,9 +480,27 @@ class Pusher:
             partner_held=None if partner is None else _announced(partner[1]),
             partner_returns=self.members.returns.get(self.partner, 0),
             partner_new_life=self.partner_states.has(tick - 1),
+            hold=self._hold(tick),
             own_states=self.own_records,
             partner_states=self.partner_records,
         )
+
+    def _hold(self, tick: int) -> Hold | None:
+        """Whether the formation holds for the other pusher role (vacancy.py): vacant, or its
+        holder awarded it and not at the box yet — its newest state since the award says it
+        is taking the role over, or none has come. None while the role's holder is the one
+        of the start (claim 0): today's runs, bit for bit."""
+        holder = self.seat.holder(self.other_role)
+        claim = self.seat.claim_of(self.other_role)
+        if holder is not None and claim == 0:
+            return None
+        mode = None
+        if holder is not None:
+            states = self.states_of.get(holder)
+            found = None if states is None else states.latest_at_or_before(tick - 1)
+            if found is not None and found[0] >= claim and found[1].mode != SPARE:
+                mode = found[1].mode
+        return formation_hold(True, (PusherRoleStatus(self.other_role, holder, mode),))
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
         # The message's own points, as decoded: the strategy's Point is the contract's, and its
@@ -410,9 +512,59 @@ class Pusher:
             obstacle_points=p.obstacle_points,
         )
 
+    def _take_over(self, tick: int) -> core.WheelSpeeds:
+        """A tick of docking at the vacant side (takeover.py): beside the partner at the
+        formation's spacing, or at the role's station with no partner; from the tick after it
+        docked, a pusher from the initial formation state."""
+        taking = self.taking
+        assert taking is not None
+        pose_msg, box_msg = self.poses.get(tick), self.boxes.get(tick)
+        partner = self.partner_states.latest_at_or_before(tick - 1)
+        partner_pose = None if partner is None or self.partner in self.gone else partner[1].pose
+        others: list[core.Pose] = []
+        for robot, states in self.states_of.items():
+            found = states.latest_at_or_before(tick - 1)
+            if robot != self.partner and robot not in self.gone and found is not None:
+                others.append(found[1].pose)
+        newest = self.views.latest()
+        out = takeover_tick(
+            self.take_config,
+            TakeoverInputs(
+                tick=tick,
+                own=None if pose_msg is None else pose_msg.pose,
+                fan=box_msg,
+                partner=partner_pose,
+                station=self.seat.station(self.role),
+                obstacle_points=() if newest is None else newest.obstacle_points,
+                others=tuple(others),
+            ),
+            taking,
+        )
+        stamp = tick * (1_000_000_000 // self.view.sim.control_hz)
+        for note in out.events:
+            self.out.event(self.keys.events(self.name), tick, stamp, note.kind, note.detail)
+        self.taking = out.memory
+        if out.memory.docked_tick is not None:  # a pusher from the next tick on
+            self.taking, self.own_joined = None, tick + 1
+            self.memory = core.initial_pusher_memory(self.config)
+        return out.wheels
+
     def step(self, tick: int) -> None:
         clock = self.clocks.get(tick)
         assert clock is not None
+        if self.taking is not None:
+            wheels = self._take_over(tick)
+            key = self.command_key
+            self.out.put(
+                key,
+                m.WheelCommand(
+                    header=self.out.header(key, tick, clock.sim_time_ns),
+                    robot=self.name,
+                    phi_l_radps=wheels.phi_l_radps,
+                    phi_r_radps=wheels.phi_r_radps,
+                ),
+            )
+            return
         inputs = self.inputs_of(tick)
         result = core.pusher_tick(self.config, inputs, self.memory)
         self.memory = result.memory

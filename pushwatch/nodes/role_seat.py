@@ -41,7 +41,7 @@ from bus_schemas.scenario import AgentView
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickBuffer, TickInputs
 from pushwatch.bus.zenoh_bus import Bus
-from pushwatch.nodes.agent_shell import Crew, Inbound, Membership
+from pushwatch.nodes.agent_shell import Crew, Inbound, Membership, RunControl
 
 # The Event kinds of the role core's events (agents/roles/auction.RoleEvent.kind).
 EVENT_KINDS = {
@@ -198,6 +198,22 @@ class RoleSeat:
             self.out.event(key, tick, tick * self.period_ns, kind, f"{event.role}: {event.detail}")
 
     # ---- what the robot knows of its team
+    @property
+    def claim_tick(self) -> int:
+        """The award tick this robot holds its role by (0: the scenario's start, or none)."""
+        held = None if self.memory is None else self.memory.held
+        return 0 if held is None else held.claim_tick
+
+    def claim_of(self, role: str) -> int:
+        """The claim tick of ``role``'s holder as this robot knows it."""
+        view = None if self.memory is None else self.memory.views.get(role)
+        return 0 if view is None else view.claim_tick
+
+    def station(self, role: str) -> m.Pose2:
+        """Where ``role`` is done from as this robot knows it: its holder's newest pose."""
+        view = None if self.memory is None else self.memory.views.get(role)
+        return self.stations[role] if view is None else view.station
+
     def holder(self, role: str) -> str | None:
         """Who holds ``role`` as this robot knows it after its last tick (None: vacant)."""
         memory = self.memory
@@ -211,6 +227,12 @@ class RoleSeat:
     def holds(self, robot: str, role: str) -> bool:
         return self.holder(role) == robot
 
+    def said(self, robot: str, tick: int) -> str | None:
+        """The role ``robot``'s renewal of ``tick`` said it acted in (None: none heard)."""
+        buffer = self.renewals.get(robot)
+        renewal = None if buffer is None else buffer.get(tick)
+        return None if renewal is None else renewal.role
+
     def acted_in(self, robot: str, role: str, tick: int) -> bool:
         """Whether ``robot`` said it acted in ``role`` at ``tick``; True when its renewal of
         that tick has not come (a fault withheld it, it is gone, realtime): nothing then says
@@ -220,3 +242,18 @@ class RoleSeat:
         buffer = self.renewals.get(robot)
         renewal = None if buffer is None else buffer.get(tick)
         return renewal is None or renewal.role == role
+
+
+@dataclass
+class Shared:
+    """What one robot's shells share when its process changes shell with its role
+    (pushwatch/nodes/robot.py): one outbox (every key's sequence goes on: a partner would take
+    numbers starting again for a restart), one membership, one run control, one seat, and the
+    way to the next shell: ``hand_over(role, tick)``, the role acted in from ``tick`` on."""
+
+    out: Outbox
+    inbound: Inbound
+    control: RunControl
+    members: Membership
+    seat: RoleSeat
+    hand_over: Callable[[str | None, int], None]

@@ -49,6 +49,7 @@ class SimPublisher:
         self.pushers = with_capability(team, "push")
         # The formation's figures (deviation, drive without the box) are the pushers'.
         self.formation = formation_pushers(team)
+        self.joining: str | None = None  # a pusher role's new holder not at the box yet
         self.sensor_keys = (
             *(keys.pose(robot) for robot in self.robots),
             *(key for robot in self.watchers for key in (keys.lidar(robot), keys.target(robot))),
@@ -130,20 +131,26 @@ class SimPublisher:
             ),
         )
 
+    def replaced(self, gone: str, robot: str) -> None:
+        """``gone``'s pusher role went to ``robot``: the formation's figures are taken from
+        it, once it touches the box (until then there is no formation to measure)."""
+        if gone in self.formation:
+            self.formation = tuple(robot if r == gone else r for r in self.formation)  # type: ignore[assignment]
+            self.joining = robot
+
     def _truth(self, tick: int, stamp: int) -> None:
         truth = self.world.truth()
         robots = {r.name: r for r in truth.robots}
         left_id, right_id = self.formation
         left, right = robots[left_id].pose, robots[right_id].pose
-        self.deviation.update(
-            (truth.box.x_m, truth.box.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m)
-        )
-        b, pushers = (
-            truth.box,
-            {left_id: (left.x_m, left.y_m), right_id: (right.x_m, right.y_m)},
-        )
+        if self.joining is not None and robots[self.joining].box_contact:
+            self.joining = None
+        b = truth.box
+        if self.joining is None:
+            self.deviation.update((b.x_m, b.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m))
+            pushers = {left_id: (left.x_m, left.y_m), right_id: (right.x_m, right.y_m)}
+            self.without_box.update(b.x_m, b.y_m, b.theta_rad, pushers)
         self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
-        self.without_box.update(b.x_m, b.y_m, b.theta_rad, pushers)
         key = self.keys.truth
         distance = self.world.distance_to_goal_m()
         self.out.put(
@@ -156,6 +163,7 @@ class SimPublisher:
                 robots=truth.robots,
                 deviation_m=self.deviation.current_m,
                 distance_to_goal_m=distance,
+                carried_off=list(self.world.carried_off),
             ),
         )
         self.distance_to_goal_m = distance

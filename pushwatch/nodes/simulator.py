@@ -44,6 +44,7 @@ from pushwatch.nodes.sim_clock import (
     RealtimeClock,
 )
 from pushwatch.nodes.sim_publish import SimPublisher
+from pushwatch.nodes.sim_roles import RoleBook
 from sim.disturbances import SCENARIO_SOURCE
 from sim.world import World
 
@@ -94,6 +95,7 @@ class Simulator:
             )  # fmt: skip
         else:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
+        self.roles = RoleBook.of_team(opts.scenario.team)
         self.collisions_reported = 0
         self.agents_lost: list[str] = []
         self.gave_up: str | None = None  # the run ended on --unseen-limit-s
@@ -117,6 +119,7 @@ class Simulator:
         for robot in self.robots:
             self.bus.subscribe(self.keys.command(robot), self.commands.on_message)
         self.bus.watch_alive(self.keys.all_alive, self.liveness.on_change)
+        self.roles.wire(self.bus.subscribe, self.keys, self.robots)
         if self.nemesis is not None:
             self.nemesis.wire()
         self.bus.declare_alive(self.keys.alive(SIMULATOR))
@@ -192,6 +195,20 @@ class Simulator:
             else:
                 self.world.set_wheels(robot, cmd.phi_l_radps, cmd.phi_r_radps)
 
+    def carry_off_replaced(self, tick: int) -> None:
+        """Each robot that ended for good and whose role an award of a tick up to ``tick``
+        gave to another: out of the world (sim_roles.py), with an event."""
+        for role, robot, before in self.roles.due(tick):
+            if before is None or before not in self.liveness.ended:
+                continue
+            if self.world.carry_off(before):
+                self.publish.replaced(before, robot)
+                self.event(
+                    "robot_carried_off",
+                    f"{before}: lost for good, its role {role} went to {robot}; its body is "
+                    "taken out of the world (a simplification: carried off)",
+                )
+
     def report_losses(self) -> None:
         """Tokens lost and back, as events (the order they went and came in)."""
         while self.liveness.lost:
@@ -259,6 +276,7 @@ class Simulator:
             if (why := self.over()) is not None:
                 reason = why
                 break
+            self.carry_off_replaced(tick)
             self.apply_commands(tick)
             self.world.advance()
             self.report_collisions()

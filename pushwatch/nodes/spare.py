@@ -6,9 +6,10 @@ in, its state (pose of tick k, mode ``spare``) and a zero wheel command leave in
 watches its team's tokens like every agent (the simulator waits for each agent's word that it
 saw a planned kill or restart).
 
-What it does not do yet is bid for a vacant role: the role auction (agents/roles) is wired by
-the next layer of issue 14, at the one place an agent's role is decided
-(agent_shell.acting_role), which this shell asks every tick.
+Its seat in the role auction (role_seat.py) bids for vacant roles it is able to hold; the tick
+it is awarded one, its process hands over to the shell of that role (robot.py), which takes
+the role over from where the spare stands. Started on its own (no process around it) it stays
+a spare.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from pushwatch.nodes.agent_shell import (
     live,
     track_peer,
 )
-from pushwatch.nodes.role_seat import RoleSeat
+from pushwatch.nodes.role_seat import RoleSeat, Shared
 
 M = TypeVar("M", bound=m.Message)
 
@@ -53,27 +54,33 @@ class Spare:
     first_tick: int | None = None  # --first-tick: a restarted spare joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
+    shared: Shared | None = None  # a shell of the robot's process (robot.py): its parts
 
     decides_from_previous_tick = False  # see agent_shell.AgentNode
 
     def __post_init__(self) -> None:
         self.name = name = self.crew.me.id
-        self.out = Outbox(self.bus, name)
-        self.inbound = Inbound()
-        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
+        self.out = self.shared.out if self.shared else Outbox(self.bus, name)
+        self.inbound = self.shared.inbound if self.shared else Inbound()
+        self.control = (
+            self.shared.control if self.shared else RunControl(unseen_limit_s=self.unseen_limit_s)
+        )
         k, inputs = self.keys, TickInputs(self.bus)
         self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         self.inputs = inputs
-        self.members = Membership()
-        self.members.start_gone(self.gone_at_start)
+        if self.shared is not None:
+            self.members = self.shared.members
+        else:
+            self.members = Membership()
+            self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         self.next_tick = self.first_tick or 0
         self.period_ns = 1_000_000_000 // self.view.sim.control_hz
         self.command_key = k.command(name)
         self.state_key = k.state(name)
         self.answer_keys = (self.state_key, self.command_key)  # sent again when asked again
-        self.seat = RoleSeat(
+        self.seat = self.shared.seat if self.shared else RoleSeat(
             self.bus, k, inputs, self.out, self.inbound, self.view, self.crew, self.members,
             on_heard=self.step_ready,
         )  # fmt: skip
@@ -83,9 +90,10 @@ class Spare:
         self.bus.subscribe(k.pose(self.name), i.handler(m.RobotPose, self._store(self.poses)))
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.seat.wire()
-        self.control.wire(self.bus, k, i, self.name)
-        self.bus.declare_alive(k.alive(self.name))  # last: everything above is ready to receive
+        if self.shared is None:  # else the robot's process (robot.py) wires them, once
+            self.seat.wire()
+            self.control.wire(self.bus, k, i, self.name)
+            self.bus.declare_alive(k.alive(self.name))  # last: everything above is ready to receive
 
     def _store(self, buffer: TickBuffer[M]) -> Callable[[M], None]:
         def put(msg: M) -> None:
@@ -127,6 +135,11 @@ class Spare:
             self.members.handled(tick)
             if not self.seat.ready(tick, lockstep=self._lockstep()):
                 return  # the team's role drafts of tick - 1 first
+            pose = self.poses.get(tick)
+            acting = self.seat.decide(tick, None if pose is None else pose.pose)
+            if acting is not None and self.shared is not None:
+                self.shared.hand_over(acting, tick)  # its new shell acts from this tick
+                return
             self.step(tick)
             self.next_tick += 1
 
@@ -135,8 +148,6 @@ class Spare:
         return clock is None or clock.clock == "lockstep"
 
     def step(self, tick: int) -> None:
-        pose = self.poses.get(tick)
-        self.seat.decide(tick, None if pose is None else pose.pose)
         stamp = tick * self.period_ns
         with self.out.burst():  # the command last, as every agent sends it
             self.publish_state(tick, stamp)

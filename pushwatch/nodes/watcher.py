@@ -15,10 +15,17 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
+from agents.strategy.vacancy import announces_docked
+from agents.strategy.watcher_takeover import (
+    initial_watcher_takeover_memory,
+    watcher_station,
+    watcher_takeover_tick,
+)
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from bus_schemas.roles import SPARE, WATCHER_ROLE
+from bus_schemas.roles import SPARE, WATCHER_ROLE, team_roles
 from bus_schemas.scenario import AgentView
+from bus_schemas.team import with_capability
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
@@ -35,7 +42,7 @@ from pushwatch.nodes.agent_shell import (
     publish_stop,
     track_peer,
 )
-from pushwatch.nodes.role_seat import RoleSeat
+from pushwatch.nodes.role_seat import RoleSeat, Shared
 
 __all__ = ["Watcher", "add_arguments", "body"]
 
@@ -54,15 +61,18 @@ class Watcher:
     first_tick: int | None = None  # --first-tick: a restarted watcher joins the run there
     unseen_limit_s: float = UNSEEN_LIMIT_S  # --unseen-limit-s: see RunControl
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
+    shared: Shared | None = None  # a shell of the robot's process (robot.py): its parts
+    taking_over: bool = False  # it won the role: it drives to the station and maps again first
 
     decides_from_previous_tick = False  # see agent_shell.AgentNode
 
     def __post_init__(self) -> None:
         self.name = name = self.crew.me.id
-        self.pushers = frozenset(self.crew.pushers)
-        self.out = Outbox(self.bus, name)
-        self.inbound = Inbound()
-        self.control = RunControl(unseen_limit_s=self.unseen_limit_s)
+        self.out = self.shared.out if self.shared else Outbox(self.bus, name)
+        self.inbound = self.shared.inbound if self.shared else Inbound()
+        self.control = (
+            self.shared.control if self.shared else RunControl(unseen_limit_s=self.unseen_limit_s)
+        )
         k, inputs = self.keys, TickInputs(self.bus)
         self.inputs = inputs
         self.poses: TickBuffer[m.RobotPose] = inputs.buffer(k.pose(name))
@@ -72,9 +82,22 @@ class Watcher:
         v = self.view
         self.config = core.WatcherConfig(params=v.strategy, robot=v.robot, sensors=v.sensors)
         self.memory = core.initial_watcher_memory(v.strategy)
+        self.takeover = initial_watcher_takeover_memory(v.strategy) if self.taking_over else None
+        # The pushers' states: whether a pusher role's new holder is at the box yet, and (a
+        # new watcher) where the formation is. Read only when a pusher role was awarded.
+        self.pusher_states: dict[str, TickBuffer[m.AgentState]] = {
+            robot: inputs.buffer(k.state(robot), keep=8)
+            for robot in with_capability(self.crew.team, "push")
+            if robot != name
+        }
+        self.docked: set[tuple[str, int]] = set()  # (holder, claim tick) seen at the box
+        self.pusher_roles = tuple(r for r in team_roles(v.roles.pushers) if r != WATCHER_ROLE)
         self.next_tick = self.first_tick or 0
-        self.members = Membership()
-        self.members.start_gone(self.gone_at_start)
+        if self.shared is not None:
+            self.members = self.shared.members
+        else:
+            self.members = Membership()
+            self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         # Per-tick constants, made once: the keys.
         self.command_key = self.keys.command(name)
@@ -83,7 +106,7 @@ class Watcher:
         # What it says each tick, in the order it says it (the command last): sent again as it
         # was when the simulator asks for a tick again (see _on_clock).
         self.answer_keys = (self.perception_key, self.state_key, self.command_key)
-        self.seat = RoleSeat(
+        self.seat = self.shared.seat if self.shared else RoleSeat(
             self.bus, k, inputs, self.out, self.inbound, v, self.crew, self.members,
             on_heard=self.step_ready,
         )  # fmt: skip
@@ -94,10 +117,13 @@ class Watcher:
         self.bus.subscribe(k.lidar(name), i.handler(m.LidarScan, self._store(self.scans)))
         self.bus.subscribe(k.target(name), i.handler(m.TargetSighting, self._store(self.sightings)))
         self.bus.subscribe(k.clock, i.handler(m.ClockTick, self._on_clock))
+        for robot, buffer in self.pusher_states.items():
+            self.bus.subscribe(k.state(robot), i.handler(m.AgentState, self._store(buffer)))
         self.bus.watch_alive(k.all_alive, self._on_alive)
-        self.seat.wire()
-        self.control.wire(self.bus, k, i, name)
-        self.bus.declare_alive(k.alive(name))  # last: everything above is ready to receive
+        if self.shared is None:  # else the robot's process (robot.py) wires them, once
+            self.seat.wire()
+            self.control.wire(self.bus, k, i, name)
+            self.bus.declare_alive(k.alive(name))  # last: everything above is ready to receive
 
     def _on_alive(self, key: str, alive: bool) -> None:
         track_peer(
@@ -141,7 +167,14 @@ class Watcher:
             self.members.handled(tick)
             if not self.seat.ready(tick, lockstep=self._lockstep()):
                 return  # the team's role drafts of tick - 1 first
-            self.step(tick, blind=self._blind(tick, own))
+            pose = self.poses.get(tick)
+            acting = self.seat.decide(tick, None if pose is None else pose.pose)
+            if acting != WATCHER_ROLE and acting is not None and self.shared is not None:
+                self.shared.hand_over(acting, tick)  # its new shell acts from this tick
+                return
+            if acting == WATCHER_ROLE and not self._pushers_settled(tick):
+                return  # a pusher role's new holder: its state of tick - 1 first
+            self.step(tick, blind=self._blind(tick, own), acting=acting == WATCHER_ROLE)
             self.next_tick += 1
 
     def _lockstep(self) -> bool:
@@ -164,16 +197,106 @@ class Watcher:
         own = None if pose is None else pose.pose
         return core.WatcherReadings(own, scan, seen, clock.control_period_ns / 1e9)
 
-    def step(self, tick: int, *, blind: bool) -> None:
+    # ---- the pushers, as the role auction says who they are
+    def _awaited(self) -> list[str]:
+        """The pusher roles' holders whose state of the tick before this one is read: each
+        awarded its role (a claim after tick 0) and not yet seen at the box; all of them for
+        a new watcher (it drives round them)."""
+        awaited = []
+        for role in self.pusher_roles:
+            holder = self.seat.holder(role)
+            if holder is None or holder not in self.pusher_states:
+                continue
+            claim = self.seat.claim_of(role)
+            if self.takeover is not None or (claim > 0 and (holder, claim) not in self.docked):
+                awaited.append(holder)
+        return awaited
+
+    def _pushers_settled(self, tick: int) -> bool:
+        """Lockstep: the awaited holders' states of tick-1 are in or will not come (each left
+        before its command of tick-1: nothing of this tick waits for it)."""
+        if tick == 0 or not self._lockstep():
+            return True
+        return all(
+            self.pusher_states[robot].has(tick - 1)
+            or self.pusher_states[robot].latest_tick >= tick
+            or self.members.was_gone_at(robot, tick - 1)
+            or self.pusher_states[robot].withheld(tick - 1)
+            for robot in self._awaited()
+        )
+
+    def _pushers_gone(self, tick: int) -> tuple[str, ...]:
+        """What the watcher holds for (watcher_tick's ``pushers_gone``): a pusher role's holder
+        that is gone, a vacant role (by its name), and a new holder not at the box yet."""
+        gone: list[str] = []
+        for role in self.pusher_roles:
+            holder = self.seat.holder(role)
+            if holder is None:
+                gone.append(role)
+            elif holder in self.members.gone or (
+                self.seat.claim_of(role) > 0 and not self._at_box(holder, role, tick)
+            ):
+                gone.append(holder)
+        return tuple(sorted(gone))
+
+    def _at_box(self, holder: str, role: str, tick: int) -> bool:
+        """Whether ``holder`` is at the box in ``role``: held from the start, or its state of
+        tick-1 (or the newest before) since its award says a pusher's mode."""
+        claim = self.seat.claim_of(role)
+        if claim == 0 or (holder, claim) in self.docked:
+            return True
+        buffer = self.pusher_states.get(holder)
+        found = None if buffer is None else buffer.latest_at_or_before(tick - 1)
+        if found is None or found[0] < claim or not announces_docked(found[1].mode):
+            return False
+        if found[1].mode == SPARE:
+            return False
+        self.docked.add((holder, claim))
+        return True
+
+    def _pusher_poses(self, tick: int) -> tuple[core.Pose, ...]:
+        poses = []
+        for role in self.pusher_roles:
+            holder = self.seat.holder(role)
+            buffer = None if holder is None else self.pusher_states.get(holder)
+            found = None if buffer is None else buffer.latest_at_or_before(tick - 1)
+            if found is not None:
+                poses.append(found[1].pose)
+        return tuple(poses)
+
+    def _take_over(self, tick: int, readings: core.WatcherReadings | None) -> core.WatcherOutput:
+        """A new watcher's tick: to its station ahead of the formation, mapping from an empty
+        map; from the tick it is there, the watcher's own ticks with the map it made."""
+        takeover = self.takeover
+        assert takeover is not None
+        pushers = self._pusher_poses(tick)
+        v = self.view
+        station = (
+            watcher_station(pushers, v.box, v.robot.radius_m)
+            if len(pushers) == 2
+            else self.seat.station(WATCHER_ROLE)
+        )
+        out = watcher_takeover_tick(self.config, v.box, tick, readings, station, pushers, takeover)
+        stamp = tick * (1_000_000_000 // v.sim.control_hz)
+        for kind, detail in out.events:
+            self.out.event(self.keys.events(self.name), tick, stamp, kind, detail)
+        self.takeover = out.memory
+        if out.memory.ready_tick is not None:  # the watcher from now on
+            self.memory, self.takeover = out.memory.watcher, None
+        return out.output
+
+    def step(self, tick: int, *, blind: bool, acting: bool = True) -> None:
         hz = self.view.sim.control_hz
-        pose = self.poses.get(tick)
-        if self.seat.decide(tick, None if pose is None else pose.pose) != WATCHER_ROLE:
+        if not acting:
             self.stand_down(tick)
             return
         readings = None if blind else self.readings_of(tick)
-        gone = tuple(sorted(self.members.gone & self.pushers))
-        result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
-        self.memory = result.memory
+        if self.takeover is not None:
+            result = self._take_over(tick, readings)
+        else:
+            gone = self._pushers_gone(tick)
+            result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
+            self.memory = result.memory
         if result.pose is None:  # stop, and still share what it knows: pushers wait for it
             self.publish_perception(tick, tick * (1_000_000_000 // hz), result.perception)
             publish_stop(self.out, self.command_key, self.name, tick, hz)  # last, as below

@@ -32,6 +32,8 @@ SHIPPED = [
     "perception_loss_50",
     "pusher_freeze",
     "pusher_restart",
+    "spare_takes_pusher",
+    "spare_takes_watcher",
     "watcher_killed",
     "watcher_partition_3s",
     "watcher_restart",
