@@ -24,42 +24,75 @@ from bus_schemas.roles import SPARE
 from bus_schemas.scenario import RobotSpec
 
 
+@dataclass(frozen=True, slots=True)
+class Claim:
+    """That ``robot`` holds ``role`` by the award of ``claim_tick``, as said at ``tick``."""
+
+    tick: int
+    role: str
+    claim_tick: int
+    robot: str
+
+
 @dataclass
 class RoleBook:
-    """Who holds which role as the awards say, and the awards not applied yet."""
+    """Who holds which role as the awards and renewals say, by the auction's own rule: a newer
+    award fills the role anew (its holder was lost), and of two claims by one award tick the
+    lower robot id stands (agents/roles/claims.py), as every robot decides after a partition."""
 
-    holders: dict[str, str]  # role → robot
-    pending: list[m.RoleAward] = field(default_factory=list)
+    holders: dict[str, tuple[int, str]]  # role → (claim tick, robot)
+    pending: list[Claim] = field(default_factory=list)
     rejected: int = 0
 
     @classmethod
     def of_team(cls, team: Iterable[RobotSpec]) -> RoleBook:
-        return cls({robot.role: robot.id for robot in team if robot.role != SPARE})
+        return cls({robot.role: (0, robot.id) for robot in team if robot.role != SPARE})
 
     def wire(self, subscribe: Callable[[str, Callable[[str, bytes], None]], None], keys: RunKeys,
              robots: Iterable[str]) -> None:  # fmt: skip
         for robot in robots:
             subscribe(keys.role_award(robot), self._on_award)
+            subscribe(keys.role_renewal(robot), self._on_renewal)
 
     def _on_award(self, _key: str, payload: bytes) -> None:
         try:
-            self.pending.append(codec.decode(m.RoleAward, payload))
+            award = codec.decode(m.RoleAward, payload)
         except codec.DecodeError:
             self.rejected += 1
+            return
+        for grant in award.grants:
+            self.pending.append(Claim(award.award_tick, grant.role, award.award_tick, grant.robot))
+
+    def _on_renewal(self, _key: str, payload: bytes) -> None:
+        try:
+            renewal = codec.decode(m.RoleRenewal, payload)
+        except codec.DecodeError:
+            self.rejected += 1
+            return
+        if renewal.role != SPARE and renewal.claim_tick > 0:  # the start's claims are known
+            self.pending.append(
+                Claim(renewal.header.tick, renewal.role, renewal.claim_tick, renewal.robot)
+            )
 
     def due(self, tick: int) -> list[tuple[str, str, str | None]]:
-        """The grants of the awards of ticks up to ``tick``, in a canonical order, applied to
-        the book: (role, new holder, previous holder)."""
+        """The claims said at ticks up to ``tick``, in a canonical order, applied to the book:
+        each change as (role, new holder, previous holder)."""
         due = sorted(
-            (a for a in self.pending if a.award_tick <= tick),
-            key=lambda a: (a.award_tick, a.announcer, a.auction_tick),
+            (c for c in self.pending if c.tick <= tick),
+            key=lambda c: (c.tick, c.role, c.claim_tick, c.robot),
         )
-        self.pending = [a for a in self.pending if a.award_tick > tick]
+        self.pending = [c for c in self.pending if c.tick > tick]
         changes = []
-        for award in due:
-            for grant in award.grants:
-                before = self.holders.get(grant.role)
-                if before != grant.robot:
-                    self.holders[grant.role] = grant.robot
-                    changes.append((grant.role, grant.robot, before))
+        for claim in due:
+            before = self.holders.get(claim.role)
+            if before is not None and not _replaces((claim.claim_tick, claim.robot), before):
+                continue
+            self.holders[claim.role] = (claim.claim_tick, claim.robot)
+            if before is None or before[1] != claim.robot:
+                changes.append((claim.role, claim.robot, None if before is None else before[1]))
         return changes
+
+
+def _replaces(new: tuple[int, str], old: tuple[int, str]) -> bool:
+    """A newer award fills the role anew; of one award tick, the lower robot id stands."""
+    return new[0] > old[0] or (new[0] == old[0] and new[1] < old[1])

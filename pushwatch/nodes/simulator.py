@@ -196,13 +196,14 @@ class Simulator:
                 self.world.set_wheels(robot, cmd.phi_l_radps, cmd.phi_r_radps)
 
     def carry_off_replaced(self, tick: int) -> None:
-        """Each robot that ended for good and whose role an award of a tick up to ``tick``
-        gave to another: out of the world (sim_roles.py), with an event."""
+        """The roles' holders as said up to ``tick`` (sim_roles.py): the formation's figures
+        follow them, and a robot that ended for good and whose role went to another is taken
+        out of the world, with an event."""
         for role, robot, before in self.roles.due(tick):
-            if before is None or before not in self.liveness.ended:
+            if before is None:
                 continue
-            if self.world.carry_off(before):
-                self.publish.replaced(before, robot)
+            self.publish.replaced(before, robot)  # the formation's figures follow the holder
+            if before in self.liveness.ended and self.world.carry_off(before):
                 self.event(
                     "robot_carried_off",
                     f"{before}: lost for good, its role {role} went to {robot}; its body is "

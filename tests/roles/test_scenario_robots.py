@@ -92,13 +92,16 @@ TABLE_FORM = [
 ]
 
 
-def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenario() -> None:
-    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == ["paper_static_spare"]
+def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenarios() -> None:
+    spares = ["paper_static_spare", "paper_static_two_spares"]
+    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == spares
     team = load("paper_static_spare").team
     assert [(r.id, r.role) for r in team] == [
         ("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2"),
         ("spare_1", "spare"),
     ]  # fmt: skip
+    two = load("paper_static_two_spares").team
+    assert [(r.id, r.role) for r in two] == [*((r.id, r.role) for r in team), ("spare_2", "spare")]
 
 
 @pytest.mark.parametrize("name", TABLE_FORM)
