@@ -1,14 +1,18 @@
 """A role taken over, from a recording: when the robot was lost, when its role was awarded,
 when the new holder was at work, when the team re-formed, and how well it pushed after.
 
-From the bus as recorded (nobody's word but the messages'): the loss is the simulator's
-``fault_kill`` (or ``process_lost``) of the robot; the award and the taking are the role
-events (``role_awarded``, ``role_taken``); at work is the new pusher's ``docked`` or the new
-watcher's ``watcher_ready``; re-formed is the remaining pusher's ``formation_reformed`` (a
-pusher role) or the watcher's ready tick (the watcher's role: the pushers go on from its first
-perception with a destination). The deviation after re-forming is |d − d0| of the box to the
-midpoint of the robots that hold pusher_1 and pusher_2 then, d0 the distance at tick 0 (of the
-pushers of the start), over every ground-truth tick from the re-forming on.
+From the bus as recorded (nobody's word but the messages'):
+
+* the loss: the simulator's ``fault_kill`` (else ``process_lost``) of the robot;
+* the new holder: the robot whose renewals say it holds the role at the end (after a
+  partition two may have been awarded it); the award: the first ``role_awarded`` after the
+  loss that names it; taken: its ``role_taken``;
+* at work: the new pusher's ``docked``, or the new watcher's ``watcher_ready``;
+* re-formed: the remaining pusher's ``formation_reformed`` (a pusher role), or the watcher's
+  ready tick (the pushers go on from its first perception with a destination);
+* the deviation after re-forming: |d − d0| of the box to the midpoint of the robots that
+  renew pusher_1 and pusher_2 at the re-forming, d0 the distance at tick 0 (of the pushers
+  of the start), over every ground-truth tick from the re-forming on.
 """
 
 from __future__ import annotations
@@ -60,7 +64,9 @@ def takeover(
     messages = list(recorded)
     events = _events(messages)
 
-    def first(kind: str, where: str | None = None, detail: str = "") -> m.Event | None:
+    def first(
+        kind: str, where: str | None = None, detail: str = "", after: int = -1
+    ) -> m.Event | None:
         return next(
             (
                 e
@@ -68,34 +74,49 @@ def takeover(
                 if e.kind == kind
                 and (where is None or key == where)
                 and e.detail.startswith(detail)
+                and e.header.tick > after
             ),
             None,
         )
 
     loss = first("fault_kill", "faults/sim") or first("process_lost", "events/sim", lost)
+    since = -1 if loss is None else loss.header.tick
+    # The holder that stands at the end (after a partition two may have been awarded it), and
+    # the award it holds the role by.
+    holders = _holders(messages)
+    final = [robot for tick, robot in holders.get(role, []) if tick > since]
+    holder = final[-1] if final else None
     awarded = next(
-        (e for _, e in events if e.kind == "role_awarded" and f"{role} to " in e.detail),
+        (
+            e
+            for _, e in events
+            if e.kind == "role_awarded"
+            and f"{role} to {holder}" in e.detail
+            and e.header.tick > since
+        ),
         None,
     )
-    holder = None
     if awarded is not None:
-        holder = awarded.detail.split(f"{role} to ", 1)[1].split(",")[0].strip()
-    taken = None if holder is None else first("role_taken", f"events/{holder}", role)
+        since = awarded.header.tick
+    taken = None if holder is None else first("role_taken", f"events/{holder}", role, since)
     at_work: m.Event | None = None
     reformed: m.Event | None = None
     if holder is not None and role.startswith("pusher_"):
-        at_work = first("docked", f"events/{holder}")
+        at_work = first("docked", f"events/{holder}", after=since)
         reformed = next(
             (
                 e
-                for key, e in events
-                if e.kind == "formation_reformed" and key != f"events/{holder}"
+                for k, e in events
+                if e.kind == "formation_reformed"
+                and k != f"events/{holder}"
+                and e.header.tick > since
             ),
             None,
         )
     elif holder is not None:
-        at_work = reformed = first("watcher_ready", f"events/{holder}")
-    mean, peak = _deviation_after(messages, reformed, pushers, lost, holder)
+        at_work = reformed = first("watcher_ready", f"events/{holder}", after=since)
+    after = (_holder_at(holders, "pusher_1", reformed), _holder_at(holders, "pusher_2", reformed))
+    mean, peak = _deviation_after(messages, reformed, pushers, after)
     return Takeover(
         lost=lost,
         role=role,
@@ -111,20 +132,42 @@ def takeover(
     )
 
 
+def _holders(messages: list[tuple[str, bytes]]) -> dict[str, list[tuple[int, str]]]:
+    """role → (tick, robot) of every renewal that says it acted in the role, in tick order."""
+    said: dict[str, list[tuple[int, str]]] = {}
+    for key, payload in messages:
+        if key.endswith("/role/renewal"):
+            renewal = codec.decode(m.RoleRenewal, payload)
+            said.setdefault(renewal.role, []).append((renewal.header.tick, renewal.robot))
+    return {role: sorted(ticks) for role, ticks in said.items()}
+
+
+def _holder_at(
+    holders: dict[str, list[tuple[int, str]]], role: str, event: m.Event | None
+) -> str | None:
+    """The robot that said it acted in ``role`` at the event's tick (the last of them)."""
+    if event is None:
+        return None
+    at = [robot for tick, robot in holders.get(role, []) if tick == event.header.tick]
+    return at[-1] if at else None
+
+
 def _deviation_after(
     messages: list[tuple[str, bytes]],
     reformed: m.Event | None,
     pushers: tuple[str, str],
-    lost: str,
-    holder: str | None,
+    after: tuple[str | None, str | None],
 ) -> tuple[float | None, float | None]:
+    """|d − d0| from the re-forming on, of the pushers then (d0: of those at the start)."""
     truths = [codec.decode(m.GroundTruth, p) for key, p in messages if key == "truth/state"]
-    if reformed is None or not truths:
+    left, right = after
+    if reformed is None or not truths or left is None or right is None:
         return None, None
     d0 = _distance(truths[0], list(pushers))
-    after = [p if p != lost else (holder or p) for p in pushers]
     samples = [
-        abs(_distance(t, after) - d0) for t in truths if t.header.tick >= reformed.header.tick
+        abs(_distance(t, [left, right]) - d0)
+        for t in truths
+        if t.header.tick >= reformed.header.tick
     ]
     if not samples:
         return None, None

@@ -1,0 +1,92 @@
+"""Taking a role over, over the bus: how long from a robot's loss to its role awarded, to the
+new holder at work (docked / at the watcher's station), to the team re-formed, and how well
+the formation pushes after; the same scenario without a fault as the baseline, in the same run.
+
+    .venv/bin/python -m benchmarks.bench_takeover [--seed 0] [--placement composed]
+
+Lockstep runs (deterministic: one per case suffices for a seed); figures from the recordings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import tempfile
+from pathlib import Path
+
+from pushwatch.analysis.takeover import takeover
+from pushwatch.launch.spec import RunSpec
+from tests.conftest import free_port
+from tests.integration.runs import recorded_messages, run, spec_for
+
+# (scenario, plan, lost robot, its role); plan None: the baseline
+CASES: tuple[tuple[str, str | None, str, str], ...] = (
+    ("paper_static_spare", None, "", ""),
+    ("paper_static_spare", "spare_takes_watcher", "watcher", "watcher"),
+    ("paper_static_spare", "spare_takes_pusher", "pusher_r", "pusher_2"),
+    ("paper_static_two_spares", "two_deaths", "pusher_r", "pusher_2"),
+    ("paper_static_two_spares", "spare_killed_docking", "spare_1", "pusher_2"),
+    ("paper_static_two_spares", "partition_in_auction", "pusher_r", "pusher_2"),
+)
+
+
+def _s(value: float | None) -> str:
+    return "–" if value is None else f"{value:.1f}"
+
+
+def _mm(value: float | None) -> str:
+    return "–" if value is None else f"{value * 1000:.1f}"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--placement", default="processes", choices=("processes", "composed"))
+    args = parser.parse_args()
+    print(
+        "| scenario | plan | delivered | time to goal [s] | lost → awarded [s] | → at work [s] "
+        "| → re-formed [s] | deviation after re-forming, mean / max [mm] | collisions |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as folder:
+        for scenario, plan, lost, role in CASES:
+            run_id = f"bench-takeover-{secrets.token_hex(3)}"
+            path = Path(folder) / f"{run_id}.mcap"
+            fields: dict[str, object] = {"seed": args.seed, "placement": args.placement}
+            if plan is not None:
+                fields["faults"] = plan
+            spec: RunSpec = spec_for(
+                scenario, run_id, f"tcp/127.0.0.1:{free_port()}", recording_path=str(path),
+                **fields,
+            )  # fmt: skip
+            report = run(spec).summary
+            row = [scenario, plan or "(none)", "yes" if report.success else "no"]
+            row.append(_s(report.sim_time_s))
+            if plan is None:
+                row += ["–", "–", "–", f"{_mm(report.mean_deviation_m)} / "
+                        f"{_mm(report.max_deviation_m)} (whole run)"]  # fmt: skip
+            else:
+                messages = [(k, msg.payload) for k, msg in recorded_messages(path, run_id)]
+                hz = 10
+                if plan == "two_deaths":  # the second loss: the pusher's
+                    messages = [
+                        (k, p) for k, p in messages if not (k == "faults/sim" and b"watcher" in p)
+                    ]
+                if plan == "spare_killed_docking":  # the spare's loss: the second kill
+                    messages = [
+                        (k, p) for k, p in messages if not (k == "faults/sim" and b"pusher_" in p)
+                    ]
+                f = takeover(messages, lost, role, hz, ("pusher_l", "pusher_r"))
+                row += [
+                    _s(f.seconds(f.loss_tick, f.award_tick)),
+                    _s(f.seconds(f.loss_tick, f.at_work_tick)),
+                    _s(f.seconds(f.loss_tick, f.reformed_tick)),
+                    f"{_mm(f.mean_deviation_after_m)} / {_mm(f.max_deviation_after_m)}",
+                ]
+            row.append(str(report.obstacle_collisions))
+            print("| " + " | ".join(row) + " |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
