@@ -3,7 +3,8 @@
 The router runs the shipped secured config (installed with fresh passwords) on a free loopback
 port, multicast scouting off. A rogue is either someone without valid credentials, who cannot
 even connect, or a *valid* identity publishing keys it does not own: another robot's wheel
-commands, the simulator's world (``sim/**``) or ground truth (``truth/**``). The same procedure
+commands or role claims (``agent/<robot>/role/*``: the auction), the simulator's world
+(``sim/**``) or ground truth (``truth/**``). The same procedure
 against the plain router delivers every forged message, so the secured result is no accident of
 timing: there, legitimate subscribers never receive a single one.
 """
@@ -90,6 +91,10 @@ def catalogue(keys: RunKeys) -> dict[str, type[m.Message]]:
         found[keys.pose(robot)] = m.RobotPose
         found[keys.command(robot)] = m.WheelCommand
         found[keys.state(robot)] = m.AgentState
+        found[keys.role_announce(robot)] = m.RoleAnnounce
+        found[keys.role_bid(robot)] = m.RoleBid
+        found[keys.role_award(robot)] = m.RoleAward
+        found[keys.role_renewal(robot)] = m.RoleRenewal
     for pusher in PUSHERS:
         found[keys.box_sensing(pusher)] = m.BoxSensing
     for process in PROCESSES:
@@ -106,7 +111,7 @@ def owns(identity: str, key: str, keys: RunKeys) -> bool:
         own = {f"agent/{identity}/cmd", f"agent/{identity}/state", f"events/{identity}"}
         if identity == WATCHER:
             own.add("agent/watcher/perception")
-        return rest in own
+        return rest in own or rest.startswith(f"agent/{identity}/role/")
     return False  # recorder, viewer: nothing
 
 
@@ -170,8 +175,13 @@ def test_a_valid_identity_cannot_forge_commands_world_or_truth(
         "pusher_l": [
             keys.pose("pusher_l"), keys.box_sensing("pusher_l"), keys.clock,
             keys.state(partner_of("pusher_l")), keys.perception, keys.summary,
+            *(keys.role_renewal(r) for r in ROBOTS if r != "pusher_l"),
+            *(keys.role_award(r) for r in ROBOTS if r != "pusher_l"),
         ],
-        "watcher": [keys.pose(WATCHER), keys.lidar(WATCHER), keys.target(WATCHER), keys.clock],
+        "watcher": [
+            keys.pose(WATCHER), keys.lidar(WATCHER), keys.target(WATCHER), keys.clock,
+            *(keys.role_renewal(r) for r in ROBOTS if r != WATCHER),
+        ],
     }  # fmt: skip
     inboxes = {name: Inbox() for name in victims}
 
