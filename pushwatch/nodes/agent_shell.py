@@ -1,7 +1,8 @@
 """What the agent processes share: options, the crew, publishing, message -> core types.
 
 An agent is one robot of the scenario's team (``pushwatch agent <id> SCENARIO``); which shell
-runs it — watcher, pusher or spare — follows from the role it holds (:func:`acting_role`).
+runs it — watcher, pusher or spare — follows from the role it acts in, as the role auction
+decides each tick (role_seat.py, robot.py).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
 from bus_schemas.keys import SIMULATOR, RunKeys, check_chunk
-from bus_schemas.roles import SPARE, pusher_role
+from bus_schemas.roles import pusher_role
 from bus_schemas.scenario import AgentView, RobotSpec
 from bus_schemas.team import find, initial_pushers, initial_watcher, robot_ids
 from pushwatch.bus import process
@@ -77,8 +78,8 @@ def _tick(text: str) -> int:
 @dataclass(frozen=True)
 class Crew:
     """One robot's view of its team, from the scenario (AgentView): who it is, who the others
-    are, and who holds the watcher's and the two pushers' roles at the start (the keys it
-    listens to: the watcher's perception, the partner's state)."""
+    are, and who holds the watcher's and the two pushers' roles at the start (who holds them
+    later is the role auction's: role_seat.py)."""
 
     me: RobotSpec
     team: tuple[RobotSpec, ...]  # every robot, in the scenario's order
@@ -121,24 +122,9 @@ def crew_of(view: AgentView, robot: str, gone: Iterable[str] = ()) -> Crew:
     return Crew(me, team, watcher, left, right)
 
 
-def acting_role(crew: Crew, tick: int | None = None) -> str:
-    """The role ``crew.me`` acts in (at ``tick``): the one place an agent's role is decided.
-
-    Today the scenario's initial role, for the whole run: the role auction (agents/roles,
-    issue 14) is not wired in yet. Wiring it replaces this with the auction's ``acting`` role
-    of each tick (None: a spare), fed the role drafts of tick - 1 as the partner's state is.
-    """
-    del tick  # the initial role holds at every tick until the auction decides per tick
-    return crew.me.role
-
-
 def side_of(role: str) -> Literal["left", "right"]:
     """The strategy's side of a pusher role: pusher_1 is the left (+y), pusher_2 the right."""
     return "left" if role == pusher_role(1) else "right"
-
-
-def is_spare(role: str) -> bool:
-    return role == SPARE
 
 
 PEER_LOST, PEER_BACK = "peer_lost", "peer_back"

@@ -17,7 +17,7 @@ from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.scenario import load, load_agent_view
 from bus_schemas.team import formation_pushers, robot_ids, with_capability
-from pushwatch.nodes.agent_shell import acting_role, crew_of, side_of
+from pushwatch.nodes.agent_shell import crew_of, side_of
 from sim.world import World
 
 TEAM = """
@@ -95,9 +95,9 @@ def test_each_robot_finds_its_crew_by_role(team_file: str) -> None:
     view = load_agent_view(team_file)
     left = crew_of(view, "left")
     assert (left.watcher, left.left, left.right) == ("q1", "left", "right")
-    assert acting_role(left, tick=7) == "pusher_1" and side_of("pusher_1") == "left"
-    assert side_of(acting_role(crew_of(view, "right"))) == "right"
-    assert acting_role(crew_of(view, "s1")) == "spare"
+    assert left.me.role == "pusher_1" and side_of("pusher_1") == "left"
+    assert side_of(crew_of(view, "right").me.role) == "right"
+    assert crew_of(view, "s1").me.role == "spare"
     assert crew_of(view, "q1").robots == ("q1", "right", "left", "s1")
     assert crew_of(view, "right").spec_of("left").y_m == 0.6
 
