@@ -16,8 +16,6 @@ before the simulator released tick k.
 
 from __future__ import annotations
 
-import argparse
-import asyncio
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import TypeVar
@@ -35,7 +33,6 @@ from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE, WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import AgentView
 from bus_schemas.team import with_capability
-from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
@@ -48,7 +45,6 @@ from pushwatch.nodes.agent_shell import (
     Membership,
     OneAtATime,
     RunControl,
-    live,
     publish_stop,
     report_membership,
     track_peer,
@@ -638,31 +634,4 @@ def _start_pose(crew: Crew, robot: str) -> core.Pose:
     return core.Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad)
 
 
-async def serve(
-    args: argparse.Namespace,
-    view: AgentView,
-    crew: Crew,
-    side: core.PusherSide,
-    opener: process.BusOpener,
-) -> None:
-    loop = asyncio.get_running_loop()
-    with opener(args, loop) as bus:
-        pusher = Pusher(
-            bus, RunKeys(args.run_id), view, crew, side, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
-        )  # fmt: skip
-        await live(pusher, bus, args, crew.me.id)
-
-
-def body(
-    args: argparse.Namespace,
-    view: AgentView,
-    crew: Crew,
-    side: core.PusherSide,
-    opener: process.BusOpener,
-) -> process.Body:
-    """The pusher's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
-    return lambda: serve(args, view, crew, side, opener)
-
-
-__all__ = ["Pusher", "body"]
+__all__ = ["Pusher"]

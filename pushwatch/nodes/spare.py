@@ -14,8 +14,6 @@ a spare.
 
 from __future__ import annotations
 
-import argparse
-import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -24,7 +22,6 @@ from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE
 from bus_schemas.scenario import AgentView
-from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
@@ -35,7 +32,6 @@ from pushwatch.nodes.agent_shell import (
     Membership,
     OneAtATime,
     RunControl,
-    live,
     track_peer,
 )
 from pushwatch.nodes.role_seat import RoleSeat, Shared
@@ -184,23 +180,4 @@ class Spare:
         )
 
 
-async def serve(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
-) -> None:
-    loop = asyncio.get_running_loop()
-    with opener(args, loop) as bus:
-        spare = Spare(
-            bus, RunKeys(args.run_id), view, crew, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
-        )  # fmt: skip
-        await live(spare, bus, args, crew.me.id)
-
-
-def body(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
-) -> process.Body:
-    """The spare's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
-    return lambda: serve(args, view, crew, opener)
-
-
-__all__ = ["SPARE_MODE", "Spare", "body"]
+__all__ = ["SPARE_MODE", "Spare"]

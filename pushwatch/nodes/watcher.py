@@ -8,8 +8,6 @@ publishes the shared perception of tick k, and its wheel command of tick k.
 
 from __future__ import annotations
 
-import argparse
-import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -26,7 +24,6 @@ from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE, WATCHER_ROLE, team_roles
 from bus_schemas.scenario import AgentView
 from bus_schemas.team import with_capability
-from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
@@ -38,13 +35,12 @@ from pushwatch.nodes.agent_shell import (
     OneAtATime,
     RunControl,
     add_arguments,
-    live,
     publish_stop,
     track_peer,
 )
 from pushwatch.nodes.role_seat import RoleSeat, Shared
 
-__all__ = ["Watcher", "add_arguments", "body"]
+__all__ = ["Watcher", "add_arguments"]
 
 M = TypeVar("M", bound=m.Message)
 
@@ -381,22 +377,3 @@ class Watcher:
                 map_resolution_m=self.view.strategy.map_resolution_m,
             ),
         )
-
-
-async def serve(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
-) -> None:
-    loop = asyncio.get_running_loop()
-    with opener(args, loop) as bus:
-        watcher = Watcher(
-            bus, RunKeys(args.run_id), view, crew, first_tick=args.first_tick,
-            unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
-        )  # fmt: skip
-        await live(watcher, bus, args, crew.me.id)
-
-
-def body(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
-) -> process.Body:
-    """The watcher's life for these arguments (the agent's, pushwatch/nodes/agent.py)."""
-    return lambda: serve(args, view, crew, opener)
