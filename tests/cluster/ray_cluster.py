@@ -30,7 +30,6 @@ from tests.deploy.procs import REPO, Proc, Processes
 RAY = str(Path(sys.executable).with_name("ray"))
 HEAD, NODE = "head", "node"
 GCS_PORT = 6380  # every namespace has its own ports
-CLIENT_PORT = 10001  # the Ray Client server on the head (ray://), Ray's default
 START_TIMEOUT_S = 120.0  # a loaded 2-core machine takes 10-25 s per node
 STARTED = "Ray runtime started"
 OBJECT_STORE_BYTES = 100 * 1024 * 1024  # small: a run's recording is a few MB
@@ -52,11 +51,6 @@ class RayCluster:
     @property
     def address(self) -> str:
         return f"{self.lab.ip_of(HEAD)}:{GCS_PORT}"
-
-    @property
-    def client_address(self) -> str:
-        """``ray://HEAD:PORT``: the Ray Client, for a driver that is on no node of the cluster."""
-        return f"ray://{self.lab.ip_of(HEAD)}:{CLIENT_PORT}"
 
     @property
     def token_path(self) -> Path:
@@ -87,8 +81,7 @@ class RayCluster:
             f"--object-store-memory={OBJECT_STORE_BYTES}", "--block",
         ]  # fmt: skip
         head_args = [
-            "--head", f"--port={GCS_PORT}", f"--ray-client-server-port={CLIENT_PORT}",
-            "--include-dashboard=false",
+            "--head", f"--port={GCS_PORT}", "--include-dashboard=false",
             f"--node-ip-address={self.lab.ip_of(HEAD)}", f"--temp-dir={self.root / HEAD}",
         ]  # fmt: skip
         self._start_node(HEAD, head_args + common)

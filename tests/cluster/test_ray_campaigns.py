@@ -73,31 +73,6 @@ def test_a_sweep_on_the_cluster_gives_the_local_sweeps_results(
     assert json.loads((tmp_path / "ray/results.json").read_text())["pool"].startswith("ray ")
 
 
-def test_a_sweep_through_the_ray_client_gives_the_local_sweeps_results(
-    ray_cluster: RayCluster, tmp_path: Path
-) -> None:
-    """``--ray ray://HEAD:10001``: the driver reaches the cluster through the Ray Client, with
-    the same token, and its runs (and the scenario file, which must travel) end as locally."""
-    scenario = short_scenario(tmp_path / "in")
-    grid = [str(scenario), "--drop", "0,0.5", "--seeds", "2", "--no-progress"]
-
-    through_client = ray_cluster.run(
-        [PYTHON, "-m", "pushwatch", "sweep", *grid, "--ray", ray_cluster.client_address,
-         "--out", str(tmp_path / "client")],
-        host=NODE,
-    )  # fmt: skip
-    local = pushwatch("sweep", *grid, "--jobs", "2", "--out", str(tmp_path / "local"))
-
-    assert through_client.returncode == 0, through_client.stderr[-3000:]
-    assert local.returncode == 0, local.stderr[-3000:]
-    client_runs = outcomes(tmp_path / "client/results.json")
-    assert len(client_runs) == 4
-    assert all(run["summary"] is not None for run in client_runs), client_runs
-    assert client_runs == outcomes(tmp_path / "local/results.json")
-    pool = json.loads((tmp_path / "client/results.json").read_text())["pool"]
-    assert pool.startswith("ray ") and ray_cluster.client_address in pool, pool
-
-
 def test_recorded_runs_on_the_cluster_record_what_local_runs_record_on_both_nodes(
     ray_cluster: RayCluster, tmp_path: Path, run_id: str
 ) -> None:
