@@ -1,7 +1,8 @@
 """pushwatch beside the peer a user would pick instead: whole processes, timed from outside.
 
-For the same 45 simulated seconds of the paper's static-target scenario, side by side in one
-run, alternating, medians:
+For the same simulated seconds of the paper's static-target scenario (as long as the team
+takes to deliver, learnt from one harness run before timing), side by side in one run,
+alternating, medians:
 
 * ``pushwatch run paper_static`` as a user types it (recording on), in both placements:
   ``processes`` (five OS processes, the default) and ``composed`` (every node in one process
@@ -14,7 +15,8 @@ run, alternating, medians:
   obstacle, the scenario's control step (0.1 s), no display.
 
 Wall time is the whole process (interpreter start, imports, start-up, the run, shutdown) —
-what a user waits for. The pushwatch rows also give the real-time factor while stepping, from
+what a user waits for, with the project's bytecode cached as on a user's second run
+(benchmarks/bytecode.py). The pushwatch rows also give the real-time factor while stepping, from
 their own ``--json`` report.
 
     .venv/bin/python benchmarks/bench_peer.py [--repeat N]
@@ -35,12 +37,26 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from benchmarks.bytecode import compile_tree
 from bus_schemas.scenario import load
 from pushwatch.launch.report import last_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = "paper_static"
-SIM_S = 45.0  # what paper_static takes to deliver (450 ticks): every row simulates this long
+
+
+def delivery_time_s() -> float:
+    """How long paper_static takes to deliver (seed 0): every row simulates this long.
+
+    Learnt from the strategy itself (one harness run, the same tick functions as the bus run)
+    rather than written down, so a change of the strategy's pace cannot leave the peer
+    simulating other seconds than pushwatch does.
+    """
+    from tests.harness.closed_loop import run
+
+    result = run(load(SCENARIO), 0)
+    assert result.success, result.row()
+    return result.sim_time_s
 
 
 @dataclass
@@ -123,8 +139,8 @@ obstacle:
     return path
 
 
-def irsim(world: Path) -> list[str]:
-    steps = round(SIM_S * load(SCENARIO).sim.control_hz)
+def irsim(world: Path, sim_s: float) -> list[str]:
+    steps = round(sim_s * load(SCENARIO).sim.control_hz)
     script = (
         "import irsim\n"
         f"env = irsim.make({str(world)!r}, display=False, log_level='ERROR')\n"
@@ -135,7 +151,7 @@ def irsim(world: Path) -> list[str]:
     return [sys.executable, "-c", script]
 
 
-def timed(row: Row) -> None:
+def timed(row: Row, sim_s: float) -> None:
     started = time.perf_counter()
     out = subprocess.run(row.command, capture_output=True, text=True, cwd=ROOT, check=False)
     wall = time.perf_counter() - started
@@ -144,7 +160,7 @@ def timed(row: Row) -> None:
     row.walls.append(wall)
     if "--json" in row.command:
         report = last_report(out.stdout)
-        assert report.sim_time_s == SIM_S, report
+        assert abs(report.sim_time_s - sim_s) < 1e-9, report  # the same seconds as the peer
         if report.real_time_factor is not None:
             row.rtfs.append(report.real_time_factor)
 
@@ -153,6 +169,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
+    compile_tree()  # every row reads cached bytecode, as a user's second run does
+    sim_s = delivery_time_s()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         rows = [
@@ -163,11 +181,11 @@ def main() -> int:
         ]
         peer = importlib.util.find_spec("irsim") is not None
         if peer:
-            rows.append(Row("ir-sim 3 robots, lidar (peer)", irsim(irsim_world(folder))))
+            rows.append(Row("ir-sim 3 robots, lidar (peer)", irsim(irsim_world(folder), sim_s)))
         for _ in range(args.repeat):  # alternating: a noisy minute hurts every row alike
             for row in rows:
-                timed(row)
-    table = Table(title=f"{SCENARIO}: {SIM_S:.0f} simulated seconds, median of {args.repeat}")
+                timed(row, sim_s)
+    table = Table(title=f"{SCENARIO}: {sim_s:.1f} simulated seconds, median of {args.repeat}")
     table.add_column("whole process")
     table.add_column("wall s", justify="right")
     table.add_column("min–max", justify="right")

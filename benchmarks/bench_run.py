@@ -27,6 +27,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.bytecode import compile_tree  # noqa: E402
 from pushwatch.launch.report import RunReport, last_report  # noqa: E402
 from pushwatch.launch.spec import RunSpec, command  # noqa: E402
 
@@ -87,7 +88,7 @@ def main() -> int:
     parser.add_argument("--scenario", default="paper_static")
     parser.add_argument("--record", action="store_true", help="with the recorder running")
     args = parser.parse_args()
-
+    compile_tree()  # start-up as a user's second run: bytecode cached (benchmarks/bytecode.py)
     runs = [distributed(args.scenario, args.record) for _ in range(args.repeat)]
     bases = [baseline(args.scenario) for _ in range(args.repeat)]
     table = Table(title=f"{args.scenario}, lockstep, median of {args.repeat}")
