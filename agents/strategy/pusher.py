@@ -175,10 +175,14 @@ def _offset(
     state: FormationState,
     side: PusherSide,
     box_view: BoxSensing | None,
+    params: StrategyParams,
     robot: RobotParams,
     box: BoxSpec,
 ) -> Interval | None:
-    if box_view is None:
+    """The box's offset as recentre_turn reads it; not measured where that rule would not
+    look at it (re-centring off, not tracking): the fan's edge fit is a third of a pusher's
+    tick (cProfile, paper_static)."""
+    if box_view is None or not params.recentre or state.mode not in _RECENTRE_MODES:
         return None
     return box_offset_m(box_view, side, robot.radius_m, box.width_m, state.spacing_m)
 
@@ -196,7 +200,7 @@ def turns_against(
     if params.formation_gain <= 0.0:
         return False
     driving = _RECENTRE_MODES.get(state.mode)
-    turn = recentre_turn(state.mode, _offset(state, side, box_view, robot, box), params)
+    turn = recentre_turn(state.mode, _offset(state, side, box_view, params, robot, box), params)
     return driving is not None and turn is not None and turn is not driving
 
 
@@ -210,7 +214,8 @@ def base_wheels(
     against_ok: bool = True,
 ) -> WheelSpeeds:
     """The mode's law, or the re-centring turn (recentre_turn) when the fan asks for one."""
-    turn = recentre_turn(state.mode, _offset(state, side, box_view, robot, box), params, against_ok)
+    offset = _offset(state, side, box_view, params, robot, box)
+    turn = recentre_turn(state.mode, offset, params, against_ok)
     if turn is None:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
     wheels = common_centre_turn_wheels(

@@ -40,7 +40,7 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 
 from agents.strategy.agreement import (
@@ -369,24 +369,49 @@ def own_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, Stat
     """Its own states by tick: the earlier ones, that of tick−1 (its start posture when it
     has no pose of its own yet), and at a run's start the start posture as of tick −1."""
     own = inputs.own_previous if inputs.own_previous is not None else config.own_start()
-    records = dict(inputs.own_states)
+    newest: dict[int, StateRecord] = {}
     if _from_the_start(inputs):
-        records[-1] = StateRecord(config.own_start(), NOTHING_HELD)
-    records[inputs.tick - 1] = StateRecord(own, inputs.own_held)
-    return records
+        newest[-1] = StateRecord(config.own_start(), NOTHING_HELD)
+    newest[inputs.tick - 1] = StateRecord(own, inputs.own_held)  # tick 0: over the start's
+    return RecordsWith(inputs.own_states, newest)
 
 
 def partner_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, StateRecord]:
     """The partner's states by tick: the earlier ones held and its newest; at a run's start,
     before any has come, its start posture as of tick −1 (the paper's constraint 3: the start
     postures are known), so that both start at the same tick whatever the delays."""
-    records = dict(inputs.partner_states)
+    newest: dict[int, StateRecord] = {}
     if inputs.partner is not None:
         held = inputs.partner_held if inputs.partner_held is not None else NOTHING_HELD
-        records[inputs.partner.tick] = StateRecord(inputs.partner.pose, held)
+        newest[inputs.partner.tick] = StateRecord(inputs.partner.pose, held)
     elif _from_the_start(inputs):
-        records[-1] = StateRecord(config.partner_start(), NOTHING_HELD)
-    return records
+        newest[-1] = StateRecord(config.partner_start(), NOTHING_HELD)
+    return RecordsWith(inputs.partner_states, newest)
+
+
+class RecordsWith(Mapping[int, StateRecord]):
+    """``earlier`` with ``newest`` laid over it, without copying ``earlier``.
+
+    The snapshots read a few ticks by ``get``; a shell's buffers hold a few seconds of states,
+    and copying them into a dict every tick cost a pusher more than its whole formation step
+    (cProfile, composed paper_static: 0.25 s of a 2.2 s run, 60 look-ups per tick).
+    """
+
+    __slots__ = ("_earlier", "_newest")
+
+    def __init__(self, earlier: Mapping[int, StateRecord], newest: dict[int, StateRecord]) -> None:
+        self._earlier = earlier
+        self._newest = newest
+
+    def __getitem__(self, tick: int) -> StateRecord:
+        found = self._newest.get(tick)
+        return self._earlier[tick] if found is None else found
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(sorted(set(self._earlier) | set(self._newest)))
+
+    def __len__(self) -> int:
+        return len(set(self._earlier) | set(self._newest))
 
 
 def _from_the_start(inputs: PusherInputs) -> bool:
