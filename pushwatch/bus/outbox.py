@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -10,9 +11,18 @@ from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from pushwatch.bus.zenoh_bus import Bus
 
+# Every Outbox of one bus numbers a (sender, key) from one Sequencer: the simulator puts its
+# process-fault steps and pushes on faults/sim through its own Outbox, and its fault layer puts
+# what it withheld there through another (pushwatch/bus/process.py); with a counter each, the
+# key carried two runs of seq 0, 1, 2, ... and `pushwatch info` showed gaps that were not there.
+_SEQUENCES: weakref.WeakKeyDictionary[Bus, dict[tuple[str, str], Sequencer]] = (
+    weakref.WeakKeyDictionary()
+)
+
 
 class Outbox:
-    """Headers and puts for one sender; every key's ``seq`` runs 0, 1, 2, ... without gaps.
+    """Headers and puts for one sender; every key's ``seq`` runs 0, 1, 2, ... without gaps,
+    whichever of the bus's Outboxes of that sender puts on it.
 
     It keeps the last payload it put on each key, so that a message lost with a cut link can
     be sent again as it was (:meth:`resend`): the same bytes, the same ``seq``; a receiver that
@@ -22,14 +32,14 @@ class Outbox:
     def __init__(self, bus: Bus, sender: str) -> None:
         self._bus = bus
         self._sender = sender
-        self._seq: dict[str, Sequencer] = {}
+        self._seq = _SEQUENCES.setdefault(bus, {})
         self._burst: list[tuple[str, bytes]] | None = None
         self._last: dict[str, bytes] = {}
 
     def header(self, key: str, tick: int, stamp_ns: int) -> m.Header:
-        seq = self._seq.get(key)
+        seq = self._seq.get((self._sender, key))
         if seq is None:
-            seq = self._seq[key] = Sequencer(self._sender)
+            seq = self._seq[(self._sender, key)] = Sequencer(self._sender)
         return seq.header(tick, stamp_ns)
 
     def event(self, key: str, tick: int, stamp_ns: int, kind: str, detail: str) -> None:

@@ -6,6 +6,7 @@ pusher frozen for 1.5 s. Beyond them — the watcher killed for good — the tea
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 from typing import Any, TypeVar
@@ -18,6 +19,7 @@ from pushwatch.launch.report import RunReport
 from tests.integration.runs import (
     RunResult,
     figures,
+    pushwatch,
     recorded_payloads,
     run,
     spec_for,
@@ -25,6 +27,7 @@ from tests.integration.runs import (
 )
 
 M = TypeVar("M", bound=m.Message)
+PLANS = Path(__file__).resolve().parents[2] / "pushwatch" / "faults" / "plans"
 
 VOLATILE = {
     "wall_time_s", "real_time_factor", "run_id", "startup_s", "peak_rss_mb", "cpu_s",
@@ -210,3 +213,26 @@ def test_a_restarted_watcher_maps_again_and_the_pushers_never_wait_for_its_lost_
         outage = [c for c in rec.commands(robot) if 100 <= c.header.tick <= 121]
         assert [c.header.tick for c in outage] == list(range(100, 122)), robot
         assert any(moving(c) for c in outage), robot
+
+
+def test_the_simulators_fault_events_are_one_gap_free_sequence(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """faults/sim carries the plan's kill/restart steps (the simulator's own outbox) and the
+    commands its fault layer dropped (another outbox of the same bus): one seq 0, 1, 2, ...
+    for both, so `pushwatch info` shows no gap where nothing was lost (it showed two runs of
+    seq from 0 as gaps)."""
+    plan = tmp_path / "kill_and_loss.toml"
+    plan.write_text(
+        (PLANS / "command_loss.toml").read_text()
+        + "\n"
+        + (PLANS / "pusher_restart.toml").read_text().replace("description =", "# was:", 1)
+    )
+    rec = delivered(str(plan), run_id, endpoint, tmp_path)
+    events = rec.events("faults/sim")
+    kinds = {e.kind for e in events}
+    assert {"fault_kill", "fault_restart", "fault_drop"} <= kinds, kinds
+    assert [e.header.seq for e in events] == list(range(len(events)))
+    info = json.loads(pushwatch("info", str(tmp_path / "run.mcap"), "--json").stdout)
+    channel = next(c for c in info["channels"] if c["topic"] == "/faults/sim")
+    assert channel["gaps"] == [] and channel["missing"] == 0, channel
