@@ -174,7 +174,7 @@ def mark_events(ax: Axes, timeline: Timeline, *, label: bool, text: bool) -> Non
                 label=name if label and i == 0 else None,
             )
             if text and kind == "process_lost":
-                who = e.detail.split()[0] if e.detail else e.source
+                who = _process_of(e)
                 ax.annotate(
                     f"{who} lost",
                     (e.t_s, 0.5),
@@ -187,8 +187,35 @@ def mark_events(ax: Axes, timeline: Timeline, *, label: bool, text: bool) -> Non
                     color=colour,
                 )
         if kind == "process_lost":
-            for e in hits:  # after a loss the robot is stopped: shade the rest of the run
-                ax.axvspan(e.t_s, timeline.end_s, color="#000000", alpha=0.05, lw=0, zorder=0)
+            for start, end in lost_spans(timeline.events, timeline.end_s):
+                ax.axvspan(start, end, color="#000000", alpha=0.05, lw=0, zorder=0)
+
+
+def lost_spans(events: Sequence[TimedEvent], end_s: float) -> list[tuple[float, float]]:
+    """When each lost process was out of sight: from its ``process_lost`` to its next
+    ``process_back`` (a link blip, a restart), or to the run's end if it never came back.
+    The team holds still meanwhile; shading to the run's end made a 0.5 s blip look like a
+    robot lost for good."""
+    spans: list[tuple[float, float]] = []
+    for i, e in enumerate(events):
+        if e.kind != "process_lost":
+            continue
+        who = _process_of(e)
+        back = next(
+            (
+                later.t_s
+                for later in events[i + 1 :]
+                if later.kind == "process_back" and _process_of(later) == who
+            ),
+            end_s,
+        )
+        spans.append((e.t_s, back))
+    return spans
+
+
+def _process_of(event: TimedEvent) -> str:
+    """The process an event of the simulator's liveness names first (``pusher_l lost ...``)."""
+    return event.detail.split()[0] if event.detail else event.source
 
 
 def nice_step(span: float, target: int) -> float:

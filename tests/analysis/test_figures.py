@@ -75,3 +75,19 @@ def test_long_runs_are_downsampled(recording: Path) -> None:
     tl = load_timeline(recording)
     picks = frame_indices(tl, frames_per_sim_s=100.0, max_frames=5)
     assert len(picks) <= 6 and picks[0] == 0 and picks[-1] == syn.TICKS
+
+
+def _liveness(t_s: float, kind: str, detail: str) -> TimedEvent:
+    return TimedEvent("events/sim", round(t_s * 10), round(t_s * 1e9), kind, "sim", detail)
+
+
+def test_a_lost_process_is_shaded_until_it_is_back_not_to_the_runs_end() -> None:
+    events = [
+        _liveness(3.0, "process_lost", "watcher lost its liveliness token"),
+        _liveness(3.5, "process_back", "pusher_l is back in sight"),  # another process
+        _liveness(3.6, "process_back", "watcher is back in sight"),  # a 0.6 s blip
+        _liveness(10.0, "process_lost", "pusher_r lost its liveliness token"),  # for good
+        _liveness(12.0, "process_lost", "watcher lost its liveliness token"),
+        _liveness(14.0, "process_back", "watcher is back in sight"),  # restarted
+    ]
+    assert style.lost_spans(events, 40.0) == [(3.0, 3.6), (10.0, 40.0), (12.0, 14.0)]
