@@ -519,6 +519,16 @@ def loads(text: str, source: str) -> Scenario:
     return checked(SHIPPED.decode(text.encode(), source, Scenario), source)
 
 
+def loads_as_recorded(text: str, source: str) -> tuple[Scenario, str | None]:
+    """A scenario a recording carries, decoded as strictly as any (field bounds, unknown
+    fields), but with the checks that relate fields reported, not raised: ``(scenario,
+    problem)``. A world recorded before a check was added is still the world that ran, and
+    re-simulating it is how one sees what the check would have caught."""
+    scenario = SHIPPED.decode(text.encode(), source, Scenario)
+    problem = scenario_checks.first_problem(scenario)
+    return scenario, None if problem is None else f"{source}: {problem}"
+
+
 def load_agent_view(name_or_path: str) -> AgentView:
     return SHIPPED.decode(*SHIPPED.read(name_or_path), AgentView)
 

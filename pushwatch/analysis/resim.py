@@ -23,7 +23,7 @@ import msgspec
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
-from bus_schemas.scenario import Push, Scenario, load, loads
+from bus_schemas.scenario import Push, Scenario, load, loads_as_recorded
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from pushwatch.recording.topics import read_run_topics
@@ -57,7 +57,10 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
         text = meta.get("scenario", {}).get("toml")
         if not text:
             raise RecordingError(f"{path} carries no scenario; pass --scenario")
-        scenario = loads(text, f"{path}#scenario")
+        scenario, problem = loads_as_recorded(text, f"{path}#scenario")
+        if problem is not None:  # recorded before today's checks: re-run what ran
+            print(f"pushwatch resim: note: {problem} (today's checks would refuse it; "
+                  "re-simulated as recorded)", file=sys.stderr)  # fmt: skip
     seed = int(meta.get("run", {}).get("seed", "0"))
     pushes: tuple[tuple[str, Push], ...] = ()
     plan_text = meta.get("faults", {}).get("toml")

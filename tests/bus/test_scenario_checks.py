@@ -12,7 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from bus_schemas.scenario import ScenarioError, builtin_names, load, load_agent_view
+from bus_schemas.scenario import (
+    ScenarioError,
+    builtin_names,
+    load,
+    load_agent_view,
+    loads_as_recorded,
+)
 
 # The paper's start: box at the origin (x ∈ [-0.4, 0.4], y ∈ [-0.8, 0.8]), pushers touching its
 # rear edge, the watcher ahead, the truck (4 m along x, 2 m across) at (5, 15).
@@ -185,3 +191,16 @@ def test_touching_is_not_overlapping(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", builtin_names())
 def test_every_shipped_scenario_passes_the_checks(name: str) -> None:
     assert load(name).name == name
+
+
+def test_a_recorded_world_that_todays_checks_refuse_is_still_read_as_recorded() -> None:
+    """resim re-runs a recording's own scenario; one recorded before a check was added gives
+    that check's words as a note, not a refusal (and field bounds still hold)."""
+    text = moved(VALID, "truck", 0.0, 3.0) + "\n[sim]\ngoal_distance_m = 4.0\n"
+    scenario, problem = loads_as_recorded(text, "old.mcap#scenario")
+    assert scenario.sim.goal_distance_m == 4.0
+    assert problem is not None and problem.startswith("old.mcap#scenario: ")
+    assert "expected it to start outside the goal radius" in problem
+    assert loads_as_recorded(VALID, "new.mcap#scenario")[1] is None
+    with pytest.raises(ScenarioError):
+        loads_as_recorded(VALID + "\n[box]\nmass_kg = 1e-300\n", "bad.mcap#scenario")
