@@ -6,62 +6,119 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+NODE_COMMANDS = ("sim", "agent", "record", "view")  # pushwatch/nodes/commands.py builds these
 
-def build_parser() -> argparse.ArgumentParser:
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line, or with ``only`` the one sub-command it names (and
+    ``--version``): a process started as ``pushwatch agent pusher_l ...`` then imports its
+    own node's modules, not every command's (the recorder's MCAP, the hunt, the analysis):
+    ≈ 0.1 s of CPU less in each of a run's processes."""
     parser = argparse.ArgumentParser(prog="pushwatch", description=__doc__)
-    parser.add_argument("--version", action="version", version=f"pushwatch {_version()}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from pushwatch.launch import launcher
+    def wanted(*names: str) -> bool:
+        return only is None or only in names
 
-    launcher.add_arguments(sub.add_parser("run", help="run a scenario as separate processes"))
+    if wanted("run"):
+        from pushwatch.launch import launcher
 
-    from pushwatch.nodes.commands import add_node_commands
+        launcher.add_arguments(sub.add_parser("run", help="run a scenario as separate processes"))
+    if wanted(*NODE_COMMANDS):
+        from pushwatch.nodes.commands import add_node_commands
 
-    add_node_commands(sub)
-    sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
-    sub.add_parser("plans", help="list the shipped fault plans, one line each")
-    info = sub.add_parser("info", help="per-channel counts, rates and gaps of a recording")
-    info.add_argument("file", metavar="FILE.mcap")
-    info.add_argument("--json", action="store_true")
-    from pushwatch.recording import replay
+        add_node_commands(sub, only=only)
+    if wanted("scenarios"):
+        sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
+    if wanted("plans"):
+        sub.add_parser("plans", help="list the shipped fault plans, one line each")
+    if wanted("info"):
+        info = sub.add_parser("info", help="per-channel counts, rates and gaps of a recording")
+        info.add_argument("file", metavar="FILE.mcap")
+        info.add_argument("--json", action="store_true")
+    if wanted("replay"):
+        from pushwatch.recording import replay
 
-    replay.add_arguments(sub.add_parser("replay", help="republish a recording onto Zenoh"))
-    analyze = sub.add_parser("analyze", help="figures, metrics and animation from a recording")
-    analyze.add_argument("file", metavar="FILE.mcap")
-    analyze.add_argument("--out", metavar="DIR", help="default: <recording stem>_analysis/")
-    analyze.add_argument("--json", action="store_true", help="one JSON object as the last line")
-    analyze.add_argument("--no-animation", action="store_true", help="skip the GIF")
+        replay.add_arguments(sub.add_parser("replay", help="republish a recording onto Zenoh"))
+    if wanted("analyze"):
+        analyze = sub.add_parser("analyze", help="figures, metrics and animation from a recording")
+        analyze.add_argument("file", metavar="FILE.mcap")
+        analyze.add_argument("--out", metavar="DIR", help="default: <recording stem>_analysis/")
+        analyze.add_argument("--json", action="store_true", help="one JSON object as the last line")
+        analyze.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    if wanted("sweep"):
+        from pushwatch.launch import sweep
 
-    from pushwatch.launch import sweep
+        sweep.add_arguments(
+            sub.add_parser("sweep", help="robustness sweep over fault levels and seeds")
+        )
+    if wanted("hunt"):
+        from pushwatch.hunt import command as hunt
 
-    sweep.add_arguments(
-        sub.add_parser("sweep", help="robustness sweep over fault levels and seeds")
-    )
+        hunt.add_arguments(
+            sub.add_parser("hunt", help="random fault plans (and worlds), invariants, shrinking")
+        )
+    if wanted("resim"):
+        from pushwatch.analysis import resim
 
-    from pushwatch.hunt import command as hunt
-
-    hunt.add_arguments(
-        sub.add_parser("hunt", help="random fault plans (and worlds), invariants, shrinking")
-    )
-
-    from pushwatch.analysis import resim
-
-    resim.add_arguments(sub.add_parser("resim", help="re-run a recording's world and compare"))
-    recover = sub.add_parser("recover", help="rebuild a recording whose writer was killed")
-    recover.add_argument("file", metavar="FILE.mcap")
-    recover.add_argument("-o", "--output", metavar="DST.mcap")
-
-    deploy = sub.add_parser("deploy", help="the deployment assets (router profiles, units, ...)")
-    deploy_sub = deploy.add_subparsers(dest="deploy_command", required=True)
-    deploy_init = deploy_sub.add_parser("init", help="copy deploy/ (as in the repository) to DIR")
-    deploy_init.add_argument("dir", metavar="DIR")
-    deploy_init.add_argument("--force", action="store_true", help="overwrite files in DIR")
-
-    router = sub.add_parser("router", help="run Zenoh's router in this process (no zenohd needed)")
-    router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    router.add_argument("--zenoh-config", metavar="FILE")
+        resim.add_arguments(sub.add_parser("resim", help="re-run a recording's world and compare"))
+    if wanted("recover"):
+        recover = sub.add_parser("recover", help="rebuild a recording whose writer was killed")
+        recover.add_argument("file", metavar="FILE.mcap")
+        recover.add_argument("-o", "--output", metavar="DST.mcap")
+    if wanted("deploy"):
+        deploy = sub.add_parser(
+            "deploy", help="the deployment assets (router profiles, units, ...)"
+        )
+        deploy_sub = deploy.add_subparsers(dest="deploy_command", required=True)
+        deploy_init = deploy_sub.add_parser(
+            "init", help="copy deploy/ (as in the repository) to DIR"
+        )
+        deploy_init.add_argument("dir", metavar="DIR")
+        deploy_init.add_argument("--force", action="store_true", help="overwrite files in DIR")
+    if wanted("router"):
+        router = sub.add_parser(
+            "router", help="run Zenoh's router in this process (no zenohd needed)"
+        )
+        router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+        router.add_argument("--zenoh-config", metavar="FILE")
     return parser
+
+
+class _VersionAction(argparse.Action):
+    """``--version``, looked up only when asked: importlib.metadata costs ≈ 80 ms of start-up
+    (it parses the installed packages' metadata), and every process of a run parses a command
+    line."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(
+            option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+            help="show the program's version number and exit",
+        )  # fmt: skip
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        print(f"pushwatch {_version()}")  # stdout, as argparse's own version action
+        parser.exit()
+
+
+def _command_named(argv: Sequence[str]) -> str | None:
+    """The sub-command ``argv`` names, if it is one we have (else the whole parser is built, so
+    that errors and help list every command)."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in _COMMANDS else None
+
+
+_COMMANDS = (
+    "run", *NODE_COMMANDS, "scenarios", "plans", "info", "replay", "analyze", "sweep", "hunt",
+    "resim", "recover", "deploy", "router",
+)  # fmt: skip
 
 
 def _version() -> str:
@@ -88,7 +145,8 @@ def _list_shipped(kind: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(_command_named(given)).parse_args(given)
     from pushwatch.launch.workers import PoolError
 
     try:

@@ -61,3 +61,33 @@ def test_a_piped_table_keeps_long_names_whole(run_id: str, tmp_path: Path) -> No
     lines = result.stdout.splitlines()
     assert any("/agent/pusher_l/cmd" in line for line in lines)
     assert any(long_id in line for line in lines)  # the run id whole, once, in the title
+
+
+def _modules_loaded_by(code: str) -> set[str]:
+    import subprocess
+    import sys
+
+    probe = f"import sys\n{code}\nprint('\\n'.join(sorted(sys.modules)))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return set(done.stdout.split())
+
+
+def test_a_node_process_loads_its_own_command_not_every_commands() -> None:
+    """`pushwatch agent ...` (each robot's process) parses its command line without the
+    recorder's MCAP, the hunt, the analysis, the launcher or the version's metadata lookup."""
+    loaded = _modules_loaded_by("from pushwatch import cli\ncli.build_parser('agent')")
+    heavy = ("mcap", "pushwatch.nodes.recorder", "pushwatch.hunt", "pushwatch.analysis",
+             "pushwatch.launch", "importlib.metadata", "matplotlib")  # fmt: skip
+    assert {m for m in loaded if m.startswith(heavy)} == set()
+    assert "pushwatch.nodes.agent_shell" in loaded
+
+
+def test_every_command_is_still_offered_when_none_is_named() -> None:
+    from pushwatch import cli
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert sorted(sub.choices or ()) == sorted(cli._COMMANDS)
+    assert cli._command_named(["--version"]) is None
+    assert cli._command_named(["agent", "pusher_l"]) == "agent"
+    assert cli._command_named(["nonsense"]) is None
