@@ -12,11 +12,18 @@ while that is *safe*, bounded here by two checks on the corridor the formation s
   point there that it did not map is free (the shipped obstacles are static); beyond it, the map
   says nothing, and the pushers stop.
 
-Otherwise they stop and say why: ``degraded_stall`` gives the ``formation_stalled`` event that
-the run's report keys its ``stall`` on. The verdict is a pure function; the pusher shell (when
-the role core says the watcher role is vacant and no robot can take it) consults it each tick
-and, while it says go, lets the last perception stand beyond the stale limit. That hook touches
-the perception choice in pusher_tick (agreement.py's path) and is left to the wiring.
+and on what the last perception can still be trusted for:
+
+* **static target**: its destination carries no velocity. A moving truck's last estimate is
+  where it was, not where it will be: carried on blind, the box would be pushed at a guess;
+* **not too old**: the perception is at most ``MAP_MAX_AGE_S`` old. The shipped worlds never
+  move an obstacle, but a map is a snapshot; beyond this age the team no longer claims it holds.
+
+Otherwise they stop and say why: pusher_tick turns a stop into the ``formation_stalled`` event
+that the run's report keys its ``stall`` on. The verdict is a pure function; pusher_tick consults
+it each tick while ``PusherInputs.no_watcher`` says the watcher role is unfilled (no holder, no
+spare able to take it: agents/roles/unfilled.py, the shell's to tell) and, while it says go, lets
+the last perception stand beyond the stale limit.
 """
 
 from __future__ import annotations
@@ -26,11 +33,26 @@ from dataclasses import dataclass
 
 from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
 from agents.strategy.mapping import PerceptionView
-from agents.strategy.pusher_tick import STALLED_EVENT, PusherEvent
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
 LOOKAHEAD_M = 0.5  # beyond the stopping distance: what the next ticks drive into
 LATENCY_TICKS = 2  # a decision reaches the wheels a tick later, and they stop within one
+# The oldest last map the pushers go on with. The shipped worlds are static, and paper_static's
+# rest of the way after a loss at 15 s takes ~30 s: this leaves that twice over, no more.
+MAP_MAX_AGE_S = 60.0
+# A destination slower than this counts as static (the watcher's estimate of a parked truck
+# is 0 exactly; anything it measured moving is not).
+STATIC_TARGET_MPS = 1e-3
+PREFIX = "no watcher, no spare"
+
+
+@dataclass(frozen=True, slots=True)
+class LastWatch:
+    """What the lost watcher left besides its perceptions: its last pose (its role's station,
+    from its last renewal) and the range of its lidar (the scenario's)."""
+
+    pose: Pose
+    lidar_range_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,12 +76,24 @@ def degraded_verdict(
     robot: RobotParams,
     params: StrategyParams,
     control_hz: int,
+    age_ticks: int = 0,
 ) -> DegradedVerdict:
-    """Whether the pushers may go on with the last perception (see the module docstring)."""
+    """Whether the pushers may go on with the last perception (see the module docstring);
+    ``age_ticks``: how old it is, in ticks of ``control_hz``."""
     if perception is None or perception.destination is None:
-        return DegradedVerdict(False, "no watcher, no spare: no destination to go on to")
+        return DegradedVerdict(False, f"{PREFIX}: no destination to go on to")
     if watcher_last is None:
-        return DegradedVerdict(False, "no watcher, no spare: what the last map covers is unknown")
+        return DegradedVerdict(False, f"{PREFIX}: what the last map covers is unknown")
+    speed = math.hypot(perception.destination_vx_mps, perception.destination_vy_mps)
+    if speed > STATIC_TARGET_MPS:
+        return DegradedVerdict(
+            False, f"{PREFIX}: the target moves ({speed:.2f} m/s), the last map cannot follow it"
+        )
+    if age_ticks > MAP_MAX_AGE_S * control_hz:
+        return DegradedVerdict(
+            False, f"{PREFIX}: the last map is {age_ticks / control_hz:.0f} s old"
+            f" (at most {MAP_MAX_AGE_S:.0f} s)"
+        )  # fmt: skip
     vir = virtual_robot(left, right)
     front = robot.radius_m + box.depth_m
     length = stopping_distance_m(robot, control_hz) + LOOKAHEAD_M
@@ -69,7 +103,7 @@ def degraded_verdict(
         if front <= q.x_m <= front + length and abs(q.y_m) <= half:
             return DegradedVerdict(
                 False,
-                f"no watcher, no spare: a mapped obstacle {q.x_m - front:.2f} m ahead of the box",
+                f"{PREFIX}: a mapped obstacle {q.x_m - front:.2f} m ahead of the box",
             )
     corners = (
         to_world(vir, Point(x_m=x, y_m=y)) for x in (front, front + length) for y in (-half, half)
@@ -78,12 +112,7 @@ def degraded_verdict(
     if reach > lidar_range_m:
         return DegradedVerdict(
             False,
-            f"no watcher, no spare: the way ahead is {reach:.1f} m from the watcher's last pose,"
+            f"{PREFIX}: the way ahead is {reach:.1f} m from the watcher's last pose,"
             f" beyond its lidar's {lidar_range_m:.1f} m (not mapped)",
         )
     return DegradedVerdict(True, f"no watcher: last map, {length:.2f} m ahead clear and mapped")
-
-
-def degraded_stall(verdict: DegradedVerdict) -> PusherEvent | None:
-    """The event a stop of the degraded team is reported by (the run's ``stall``)."""
-    return None if verdict.go else PusherEvent(STALLED_EVENT, verdict.reason)

@@ -35,7 +35,12 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it);
 * **held** (issue 14, the marked hook; vacancy.py decides, the shell passes ``inputs.hold``): a
   pusher role vacant or being taken over ⇒ stop, with an event saying why; the first decision
-  after the hold starts from the initial formation state, as the new pusher does.
+  after the hold starts from the initial formation state, as the new pusher does;
+* **no watcher, no spare** (issue 14; the shell passes ``inputs.no_watcher`` while the watcher
+  role is unfilled: agents/roles/unfilled.py): the last perception both hold stands beyond the
+  stale limit while degraded.py's verdict says the way ahead is clear, mapped, the target
+  static and the map young enough; else the formation halts, with a ``formation_stalled``
+  event saying why (the run's ``stall``), and a ``degraded_go`` event when it may go on again.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ from agents.strategy.agreement import (
     perception_tick_to_use,
 )
 from agents.strategy.dead_reckoning import dead_reckoned
+from agents.strategy.degraded import DegradedVerdict, LastWatch, degraded_verdict
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.mapping import PerceptionView
@@ -136,6 +142,8 @@ class PusherMemory:
     # Ticks of the current mode in which a re-centring turn went against its tracking turn
     # (pusher.AGAINST_TURN_BUDGET_S).
     against_ticks: int = 0
+    # No watcher, no spare: whether the last verdict let it go on (None: not degraded).
+    degraded_go: bool | None = None
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -150,6 +158,7 @@ class Decided:
     formation: FormationState
     agreed_before: bool = False
     perception_tick: int | None = None  # the perception the last step decided from
+    verdict: DegradedVerdict | None = None  # no watcher, no spare: the last step's verdict
 
 
 # A partner state missing this long after its tick is taken as lost (snapshots.py): longer than
@@ -201,9 +210,15 @@ class PusherInputs:
     own_states: Mapping[int, StateRecord] = field(default_factory=dict)
     partner_states: Mapping[int, StateRecord] = field(default_factory=dict)
     hold: Hold | None = None  # issue 14: hold for a pusher role's takeover (vacancy.py)
+    # issue 14: the watcher role is unfilled (no holder, no spare able to take it): what the
+    # lost watcher left (degraded.py). None: a watcher acts, or one may come.
+    no_watcher: LastWatch | None = None
 
 
 STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
+DEGRADED_GO_EVENT = "degraded_go"  # no watcher, no spare: going on with the last map
+# No watcher: a perception is never too old to be *chosen* (degraded.py bounds its age itself).
+_NEVER_STALE = 1 << 40
 
 
 @dataclass(frozen=True, slots=True)
@@ -261,6 +276,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         formation, config.side, inputs.box, config.params, config.robot, config.box
     )
     stalled = _stalled(memory.formation, formation)
+    stalled += _degraded_events(memory, acting.verdict)
+    degraded = None if acting.verdict is None else acting.verdict.go
     decided = replace(
         memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
     )
@@ -277,6 +294,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         acted_wheels=wheels,
         blind_ticks=blind_ticks,
         against_ticks=against_ticks,
+        degraded_go=degraded,
     )
     return PusherOutput(memory, wheels, events, acting.perception_tick)
 
@@ -296,7 +314,7 @@ def decide(
     decided, model, partner = confirmed, None, config.partner_start()
     for index, snap in enumerate(plan.confirm + plan.predict):
         partner, model = _partner_pose(config, inputs, snap, decided.formation, model)
-        decided = _step(config, decided, snap, partner, inputs.perceptions)
+        decided = _step(config, decided, snap, partner, inputs.perceptions, inputs.no_watcher)
         if index == len(plan.confirm) - 1:
             confirmed = decided
     return confirmed, decided, partner
@@ -343,26 +361,37 @@ def _step(
     snap: Snapshot,
     partner: Pose,
     perceptions: Mapping[int, PerceptionView],
+    no_watcher: LastWatch | None = None,
 ) -> Decided:
     """One formation step on the snapshot of ``snap.tick``, deciding tick ``snap.tick + 1``."""
     tick = snap.tick + 1
     held = None if snap.partner is None else snap.partner.held
+    stale = config.params.perception_stale_ticks if no_watcher is None else _NEVER_STALE
     choice = perception_tick_to_use(
-        tick, snap.own_held, held, snap.partner_current,
-        config.params.perception_stale_ticks, decided.agreed_before,
+        tick, snap.own_held, held, snap.partner_current, stale, decided.agreed_before,
     )  # fmt: skip
     if not config.agreed_perception:  # the test-only weakened team
         newest = snap.own_held.newest_tick
         choice = PerceptionChoice(newest if newest >= 0 else None, False)
-    perception = usable_perception(config.params, tick, choice.tick, perceptions)
+    if no_watcher is not None and choice.tick is None:
+        choice = PerceptionChoice(_newest_held(perceptions, snap.tick), False)
+    perception = usable_perception(config.params, tick, choice.tick, perceptions, stale)
     left, right = (snap.own, partner) if config.side == "left" else (partner, snap.own)
+    verdict = None
+    if no_watcher is not None:
+        age = 0 if choice.tick is None else tick - 1 - choice.tick
+        verdict = degraded_verdict(
+            perception, left, right, no_watcher.pose, no_watcher.lidar_range_m, config.box,
+            config.robot, config.params, config.control_hz, age_ticks=age,
+        )  # fmt: skip
+        perception = perception if verdict.go else None  # halts, keeping its avoidance
     formation = formation_step(
         decided.formation, left, right, perception, config.params, config.robot, config.box,
         partner_ok=snap.partner_ok, control_dt_s=1.0 / config.control_hz,
         map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
     )  # fmt: skip
     agreed = decided.agreed_before or choice.agreed
-    return Decided(snap.tick, formation, agreed, choice.tick)
+    return Decided(snap.tick, formation, agreed, choice.tick, verdict)
 
 
 def own_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, StateRecord]:
@@ -402,17 +431,40 @@ def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent
     return ()
 
 
+def _newest_held(perceptions: Mapping[int, PerceptionView], tick: int) -> int | None:
+    """No watcher: the newest perception held up to ``tick``, when no announcement names one
+    both hold (the first degraded tick: the states of tick−1 announced only the last 3.2 s)."""
+    return max((t for t in perceptions if t <= tick), default=None)
+
+
+def _degraded_events(
+    memory: PusherMemory, verdict: DegradedVerdict | None
+) -> tuple[PusherEvent, ...]:
+    """No watcher, no spare: an event each time the verdict turns (not each tick: its reason
+    carries distances that change as the box moves)."""
+    if verdict is None or verdict.go == memory.degraded_go:
+        return ()
+    return (degraded_event(verdict),)
+
+
+def degraded_event(verdict: DegradedVerdict) -> PusherEvent:
+    """The event a degraded verdict is reported by: a stop is ``formation_stalled`` (the run's
+    ``stall`` says why), going on ``degraded_go``."""
+    return PusherEvent(DEGRADED_GO_EVENT if verdict.go else STALLED_EVENT, verdict.reason)
+
+
 def usable_perception(
     params: StrategyParams,
     tick: int,
     perception_tick: int | None,
     perceptions: Mapping[int, PerceptionView],
+    stale_ticks: int | None = None,
 ) -> PerceptionView | None:
     """The perception of ``perception_tick`` if it is held, fresh enough at ``tick`` (counted
-    from tick−1, the snapshot's) and has a destination, else None (halt)."""
-    if perception_tick is None or is_stale(
-        tick - 1, perception_tick, params.perception_stale_ticks
-    ):
+    from tick−1, the snapshot's; ``stale_ticks``, by default the parameters') and has a
+    destination, else None (halt)."""
+    limit = params.perception_stale_ticks if stale_ticks is None else stale_ticks
+    if perception_tick is None or is_stale(tick - 1, perception_tick, limit):
         return None
     view = perceptions.get(perception_tick)
     return view if view is not None and view.destination is not None else None

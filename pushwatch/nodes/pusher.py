@@ -2,6 +2,10 @@
 process ``pusher_l`` of a table-form scenario) or pusher_2 (q3, the right: ``pusher_r``).
 
 It never sees obstacles or the destination except through the watcher's shared perception.
+With the watcher role unfilled — its holder silent for the grace and no spare able to take it
+(agents/roles/unfilled.py, from the renewals its seat waits for) — it tells the tick function
+so (``PusherInputs.no_watcher``), which goes on with the last map while that is safe
+(agents/strategy/degraded.py); its states then go on announcing the last perceptions it holds.
 
 Per tick k it first publishes its state (pose of tick k, the mode it is in, and the perception
 ticks it holds up to k-1: in lockstep once the perception of k-1 is settled, so that what it
@@ -21,6 +25,8 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
+from agents.roles.unfilled import Said, unfilled
+from agents.strategy.degraded import LastWatch
 from agents.strategy.takeover import (
     TakeoverConfig,
     TakeoverInputs,
@@ -129,6 +135,8 @@ class Pusher:
             self.members.start_gone(self.gone_at_start)
         self.step_ready = OneAtATime(self._step_ready)
         self.used_perception_tick = -1  # tick of the perception the last decision used
+        self.no_watcher: LastWatch | None = None  # the watcher role unfilled (this tick's)
+        self.capabilities = {r.id: frozenset(r.capabilities) for r in crew.team}
         v = self.view
         self.weakened = disabled_failsafes()
         warn_if_weakened(self.name, self.weakened)
@@ -348,6 +356,7 @@ class Pusher:
                 return
             acting = role == self.role
             self._follow_roles()
+            self.no_watcher = self._unfilled_watcher(tick)
             if not self._perception_settled(tick):
                 return  # the state says what this pusher holds up to tick-1: settled first
             # Blind (beyond a withheld own pose: the tick function dead-reckons that), or the
@@ -369,6 +378,18 @@ class Pusher:
                 self.publish_state(tick)
                 self.step(tick)
             self.next_tick += 1
+
+    def _unfilled_watcher(self, tick: int) -> LastWatch | None:
+        """What the lost watcher left, when its role is unfilled at ``tick`` (no holder, no
+        spare able to take it), from the renewals of the team up to tick - 1; else None."""
+        said: dict[str, Said | None] = {}
+        for robot in self.seat.others:
+            found = self.seat.renewals[robot].latest_at_or_before(tick - 1)
+            said[robot] = None if found is None else Said(found[0], found[1].role)
+        grace = self.seat.config.grace_ticks
+        if not unfilled(WATCHER_ROLE, said, self.capabilities, tick, grace):
+            return None
+        return LastWatch(self.seat.station(WATCHER_ROLE), self.view.sensors.lidar_range_m)
 
     def _blind(self, tick: int, own: Readiness) -> bool:
         """A fault withheld its box sensing or clock of ``tick`` (a withheld pose alone is the
@@ -449,8 +470,11 @@ class Pusher:
         """The perception ticks held up to ``tick``, since this pusher joined: the ones before
         may or may not have reached a pusher started (or restarted) late, depending on timing."""
         joined = self._joined()
-        low = max(0 if joined is None else joined, tick - core.HELD_WINDOW_TICKS)
-        return core.held_perceptions(t for t in range(tick, low - 1, -1) if self.views.has(t))
+        # No watcher, no spare: no perception comes any more, and the last ones it holds are
+        # what the pair decides from (degraded.py): announced for as long as that lasts.
+        top = tick if self.no_watcher is None else min(tick, self.views.latest_tick)
+        low = max(0 if joined is None else joined, top - core.HELD_WINDOW_TICKS)
+        return core.held_perceptions(t for t in range(top, low - 1, -1) if self.views.has(t))
 
     def inputs_of(self, tick: int) -> core.PusherInputs:
         """What this pusher knows at ``tick``, as the tick function takes it."""
@@ -477,6 +501,7 @@ class Pusher:
             partner_returns=self.members.returns.get(self.partner, 0),
             partner_new_life=self.partner_states.has(tick - 1),
             hold=self._hold(tick),
+            no_watcher=self.no_watcher,
             own_states=self.own_records,
             partner_states=self.partner_records,
         )

@@ -7,6 +7,12 @@ simulator's ``ended``), the dead robot's body is taken out of the world — a si
 do about a dead robot parked where the new one must dock. It is announced as an event
 (``robot_carried_off``) and in ground truth (``GroundTruth.carried_off``).
 
+It also hears every renewal, spares' included, and so tells — by the same rule as every robot
+(agents/roles/unfilled.py) — when a pusher role is *unfilled*: no holder, no spare able to push.
+When that role's last holder ended for good, the box can no longer move (the remaining pushers
+push it round their own side), and the run ends with a verdict that says so
+(:meth:`RoleBook.cannot_push`), instead of standing until the time limit.
+
 Deterministic in lockstep: an award of tick t leaves its announcer before that robot's command
 of tick t, so once the simulator holds every command of tick t it holds the awards of t too;
 they are applied, in (award tick, announcer) order, before the world steps past t.
@@ -17,10 +23,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
+from agents.roles.unfilled import Said, unfilled_roles
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from bus_schemas.roles import SPARE
+from bus_schemas.roles import SPARE, pusher_role
 from bus_schemas.scenario import RobotSpec
 
 
@@ -43,6 +50,9 @@ class RoleBook:
     holders: dict[str, tuple[int, str]]  # role → (claim tick, robot)
     pending: list[Claim] = field(default_factory=list)
     rejected: int = 0
+    # Every robot's renewals heard, (tick, role), and its newest applied (:meth:`said_up_to`).
+    renewals: list[tuple[int, str, str]] = field(default_factory=list)
+    said: dict[str, Said] = field(default_factory=dict)
 
     @classmethod
     def of_team(cls, team: Iterable[RobotSpec]) -> RoleBook:
@@ -69,6 +79,7 @@ class RoleBook:
         except codec.DecodeError:
             self.rejected += 1
             return
+        self.renewals.append((renewal.header.tick, renewal.robot, renewal.role))
         if renewal.role != SPARE and renewal.claim_tick > 0:  # the start's claims are known
             self.pending.append(
                 Claim(renewal.header.tick, renewal.role, renewal.claim_tick, renewal.robot)
@@ -91,6 +102,45 @@ class RoleBook:
             if before is None or before[1] != claim.robot:
                 changes.append((claim.role, claim.robot, None if before is None else before[1]))
         return changes
+
+    def said_up_to(self, tick: int) -> dict[str, Said]:
+        """Each robot's newest renewal of a tick up to ``tick`` (whatever order they came in)."""
+        later = []
+        for heard_tick, robot, role in self.renewals:
+            if heard_tick > tick:
+                later.append((heard_tick, robot, role))
+                continue
+            last = self.said.get(robot)
+            if last is None or heard_tick > last.tick:
+                self.said[robot] = Said(heard_tick, role)
+        self.renewals = later
+        return self.said
+
+    def cannot_push(
+        self,
+        tick: int,
+        robots: Iterable[RobotSpec],
+        pushers: int,
+        grace_ticks: int,
+        ended: set[str],
+    ) -> str | None:
+        """Why the team can no longer move the box at ``tick``, if it cannot: a pusher role
+        unfilled (from the renewals up to tick − 1, as every robot decides) whose last holder
+        ended for good. None: it still can, or the holder may come back."""
+        team = tuple(robots)
+        said = self.said_up_to(tick - 1)
+        heard: dict[str, Said | None] = {robot.id: said.get(robot.id) for robot in team}
+        capabilities = {robot.id: frozenset(robot.capabilities) for robot in team}
+        roles = tuple(pusher_role(i) for i in range(1, pushers + 1))
+        for role in unfilled_roles(roles, heard, capabilities, tick, grace_ticks):
+            held = self.holders.get(role)
+            if held is None or held[1] not in ended:
+                continue
+            return (
+                f"no pusher for {role}: {held[1]} lost for good and no spare left that can push;"
+                " the remaining pushers cannot move the box"
+            )
+        return None
 
 
 def _replaces(new: tuple[int, str], old: tuple[int, str]) -> bool:

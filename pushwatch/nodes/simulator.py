@@ -210,6 +210,16 @@ class Simulator:
                     "taken out of the world (a simplification: carried off)",
                 )
 
+    def cannot_push(self, tick: int) -> str | None:
+        """A pusher role lost for good with no spare to take it (sim_roles.py): why the run
+        ends here, announced as an event; None: the team can still move the box."""
+        sc = self.opts.scenario
+        grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
+        why = self.roles.cannot_push(tick, sc.team, sc.roles.pushers, grace, self.liveness.ended)
+        if why is not None:
+            self.event("team_cannot_push", why)
+        return why
+
     def report_losses(self) -> None:
         """Tokens lost and back, as events (the order they went and came in)."""
         while self.liveness.lost:
@@ -278,6 +288,9 @@ class Simulator:
                 reason = why
                 break
             self.carry_off_replaced(tick)
+            if (why := self.cannot_push(tick)) is not None:
+                reason = why
+                break
             self.apply_commands(tick)
             self.world.advance()
             self.report_collisions()

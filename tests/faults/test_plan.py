@@ -32,6 +32,7 @@ SHIPPED = [
     "perception_loss_30",
     "perception_loss_50",
     "pusher_freeze",
+    "pusher_killed",
     "pusher_restart",
     "spare_killed_docking",
     "spare_takes_pusher",

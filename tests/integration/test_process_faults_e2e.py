@@ -1,7 +1,9 @@
 """Issue 4 over the real bus: agents killed (and restarted) and frozen by a fault plan.
 
 Levels that must deliver the box (README, Faults): a pusher killed and restarted 2 s later, a
-pusher frozen for 1.5 s. Beyond them — the watcher killed for good — the team stops safely.
+pusher frozen for 1.5 s. Beyond them, with no spare (issue 14): the watcher killed for good —
+the pushers go on with the last map while that is safe, then stop and say why; a pusher
+killed for good — the run ends with a verdict that says why.
 """
 
 from __future__ import annotations
@@ -108,9 +110,18 @@ def test_a_pusher_killed_and_restarted_rejoins_and_the_box_is_delivered(
     assert any(moving(c) for c in after)
 
 
-def test_the_watcher_killed_for_good_leaves_the_pushers_stopped_safely(
+def _kinds(rec: Recorded, robot: str, *kinds: str) -> list[tuple[str, int, str]]:
+    return [
+        (e.kind, e.header.tick, e.detail) for e in rec.events(f"events/{robot}") if e.kind in kinds
+    ]
+
+
+def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     run_id: str, endpoint: str, tmp_path: Path
 ) -> None:
+    """No spare (paper_static): the pushers stop when the perception goes stale, and once the
+    watcher role is unfilled (grace: 4 s) they go on with the last map (degraded.py) until the
+    way ahead leaves what the watcher last saw; then they stop for good and say why."""
     recording = tmp_path / "run.mcap"
     result = faulted_run("watcher_killed", run_id, endpoint, recording)  # kill at 15 s
     summary = assert_safe(result)
@@ -119,19 +130,56 @@ def test_the_watcher_killed_for_good_leaves_the_pushers_stopped_safely(
     rec = Recorded(recording, run_id)
     assert [(e.kind, e.header.tick) for e in rec.events("faults/sim")] == [("fault_kill", 150)]
     assert not [c for c in rec.commands("watcher") if c.header.tick >= 150]
-    # The pushers go on with the last perception until it is stale, then stop for good.
-    stale = load_agent_view("paper_static").strategy.perception_stale_ticks
-    stop_from = 150 + stale + 1
+    view = load_agent_view("paper_static")
+    unfilled_from = 150 + round(view.roles.grace_s * view.sim.control_hz)  # its last renewal: 149
+    kinds = ("degraded_go", "formation_stalled")
+    said = {robot: _kinds(rec, robot, *kinds) for robot in ("pusher_l", "pusher_r")}
+    # Both decide alike, at the same ticks: go on at the first unfilled tick, stop later.
+    assert [(k, t) for k, t, _ in said["pusher_l"]] == [(k, t) for k, t, _ in said["pusher_r"]]
+    (go, go_tick, _), (stop, stop_tick, why) = said["pusher_l"]
+    assert (go, go_tick) == ("degraded_go", unfilled_from)
+    assert stop == "formation_stalled" and stop_tick > go_tick
+    assert "no watcher, no spare" in why and "not mapped" in why
+    assert summary.stall is not None and summary.stall.reason == why
+    assert "stalled" in result.stderr and "not mapped" in result.stderr  # the human summary
+    stale = view.strategy.perception_stale_ticks
+    truth = {t.header.tick: t for t in rec.decoded(m.GroundTruth, "truth/state")}
     for robot in ("pusher_l", "pusher_r"):
         cmds = rec.commands(robot)
-        assert any(moving(c) for c in cmds if c.header.tick < 150), robot
-        late = [c for c in cmds if c.header.tick >= stop_from]
+        # Stopped from the stale limit until the role is unfilled, moving after, stopped for good.
+        assert not any(moving(c) for c in cmds if 150 + stale + 1 <= c.header.tick < go_tick)
+        assert any(moving(c) for c in cmds if go_tick <= c.header.tick < stop_tick), robot
+        late = [c for c in cmds if c.header.tick >= stop_tick + 1]
         assert late and not any(moving(c) for c in late), robot
-    # ...and the box stays where they left it.
-    truth = rec.decoded(m.GroundTruth, "truth/state")
-    settled = [t.box for t in truth if t.header.tick >= stop_from + 10]
+    # The box went on towards the truck with the last map, then stays where they left it.
+    before, after = truth[go_tick].distance_to_goal_m, truth[stop_tick].distance_to_goal_m
+    assert after < before - 1.0, (before, after)
+    settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 10]
     assert settled
     assert max(abs(b.x_m - settled[0].x_m) + abs(b.y_m - settled[0].y_m) for b in settled) < 1e-3
+
+
+def test_a_pusher_killed_for_good_with_no_spare_ends_the_run_saying_why(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """No spare (paper_static): once pusher_2 is unfilled the box cannot move; the run ends
+    there with a verdict naming the role and the lost robot, not at the time limit."""
+    recording = tmp_path / "run.mcap"
+    result = faulted_run("pusher_killed", run_id, endpoint, recording)  # pusher_r at 15 s
+    summary = assert_safe(result)
+    assert result.returncode == 1 and summary.success is False
+    assert summary.reason.startswith("no pusher for pusher_2: pusher_r lost for good"), summary
+    assert "no spare" in summary.reason
+    assert summary.reason in result.stderr  # the human summary's verdict line
+    view = load_agent_view("paper_static")
+    unfilled_from = 150 + round(view.roles.grace_s * view.sim.control_hz)
+    assert summary.ticks == unfilled_from
+    rec = Recorded(recording, run_id)
+    ended = [(e.kind, e.header.tick) for e in rec.events("events/sim")]
+    assert ("team_cannot_push", unfilled_from) in ended
+    held = _kinds(rec, "pusher_l", "formation_held")
+    assert held and "pusher_2 vacant" in held[0][2]
+    assert not any(moving(c) for c in rec.commands("pusher_l") if c.header.tick > 160)
 
 
 def test_a_frozen_pusher_misses_its_ticks_and_the_team_resumes(

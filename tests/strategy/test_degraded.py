@@ -1,18 +1,42 @@
 """No spare left (issue 14): the pushers go on with the last map only while the corridor ahead
-is clear and was within the lost watcher's last view, else stop and say why."""
+is clear and was within the lost watcher's last view, the target static and the map young
+enough, else stop and say why; pusher_tick carries the verdict, and the role core's renewals
+say when the team is without a watcher and a spare (agents/roles/unfilled.py)."""
 
 from __future__ import annotations
 
+import math
+
+import pytest
+
+from agents.roles.unfilled import Said, unfilled, unfilled_roles
+from agents.strategy.agreement import HeldPerceptions
 from agents.strategy.degraded import (
+    MAP_MAX_AGE_S,
     DegradedVerdict,
-    degraded_stall,
+    LastWatch,
     degraded_verdict,
     stopping_distance_m,
 )
 from agents.strategy.geometry import Point, Pose
-from agents.strategy.pusher_tick import STALLED_EVENT
+from agents.strategy.mapping import PerceptionView
+from agents.strategy.modes import Mode
+from agents.strategy.pusher_tick import (
+    DEGRADED_GO_EVENT,
+    STALLED_EVENT,
+    PusherConfig,
+    PusherInputs,
+    PusherMemory,
+    PusherOutput,
+    TimedPose,
+    degraded_event,
+    initial_pusher_memory,
+    pusher_tick,
+)
+from agents.strategy.wheels import STOPPED
+from bus_schemas.roles import SPARE
 from tests.strategy.conftest import BOX, PARAMS, ROBOT, SENSORS, pushers_at, view
-from tests.strategy.readings import mk_pose
+from tests.strategy.readings import mk_box, mk_pose
 
 LEFT, RIGHT = pushers_at(0.0, 0.0)  # heading +x: the box's front edge at x = 0.95
 DEST = Point(x_m=10.0, y_m=0.0)
@@ -20,11 +44,18 @@ NEAR_WATCHER = mk_pose(2.0, 0.0, 0.0)
 
 
 def _verdict(
-    *points: Point, watcher: Pose | None = NEAR_WATCHER, dest: Point | None = DEST
+    *points: Point,
+    watcher: Pose | None = NEAR_WATCHER,
+    dest: Point | None = DEST,
+    age_ticks: int = 0,
+    moving_mps: float = 0.0,
 ) -> DegradedVerdict:
+    perception = view(dest, *points)
+    perception = PerceptionView(dest, moving_mps, 0.0, perception.obstacle_points)
     return degraded_verdict(
-        view(dest, *points), LEFT, RIGHT, watcher, SENSORS.lidar_range_m, BOX, ROBOT, PARAMS, 10
-    )
+        perception, LEFT, RIGHT, watcher, SENSORS.lidar_range_m, BOX, ROBOT, PARAMS, 10,
+        age_ticks=age_ticks,
+    )  # fmt: skip
 
 
 def test_the_stopping_distance_is_two_ticks_at_top_speed() -> None:
@@ -33,14 +64,13 @@ def test_the_stopping_distance_is_two_ticks_at_top_speed() -> None:
 
 def test_a_clear_mapped_corridor_lets_the_pushers_go_on() -> None:
     verdict = _verdict(Point(x_m=1.5, y_m=2.0))  # beside the corridor: not in the way
-    assert verdict.go and degraded_stall(verdict) is None
+    assert verdict.go and degraded_event(verdict).kind == DEGRADED_GO_EVENT
 
 
 def test_a_mapped_point_in_the_corridor_stops_them_and_says_why() -> None:
     verdict = _verdict(Point(x_m=1.3, y_m=0.5))
     assert not verdict.go and "mapped obstacle" in verdict.reason
-    event = degraded_stall(verdict)
-    assert event is not None and event.kind == STALLED_EVENT
+    assert degraded_event(verdict).kind == STALLED_EVENT
 
 
 def test_beyond_the_watchers_last_view_they_stop() -> None:
@@ -51,3 +81,119 @@ def test_beyond_the_watchers_last_view_they_stop() -> None:
 def test_without_a_destination_or_a_last_watcher_pose_they_stop() -> None:
     assert not _verdict(dest=None).go
     assert not _verdict(watcher=None).go
+
+
+def test_a_moving_target_stops_them_the_last_map_cannot_follow_it() -> None:
+    verdict = _verdict(moving_mps=0.2)
+    assert not verdict.go and "target moves" in verdict.reason
+    assert _verdict(moving_mps=0.0).go
+
+
+def test_a_map_older_than_the_limit_stops_them() -> None:
+    limit = int(MAP_MAX_AGE_S * 10)
+    assert _verdict(age_ticks=limit).go
+    verdict = _verdict(age_ticks=limit + 1)
+    assert not verdict.go and "old" in verdict.reason
+
+
+# ---------------------------------------------------------------------- unfilled roles
+
+CAPS = {
+    "watcher": frozenset({"watch"}),
+    "pusher_r": frozenset({"push"}),
+    "spare_1": frozenset({"watch", "push"}),
+    "spare_p": frozenset({"push"}),
+}
+GRACE = 40
+
+
+def test_a_silent_holder_with_no_spare_leaves_its_role_unfilled() -> None:
+    # The holder said it at tick 10: at tick 50 that is exactly the grace, still held.
+    said = {"watcher": Said(10, "watcher"), "pusher_r": Said(49, "pusher_2")}
+    assert unfilled("watcher", said, CAPS, 50, GRACE) is False
+    assert unfilled("watcher", said, CAPS, 51, GRACE) is True
+    assert unfilled_roles(("pusher_2", "watcher"), said, CAPS, 51, GRACE) == ("watcher",)
+
+
+def test_a_spare_able_to_hold_it_makes_it_fillable_one_that_is_not_does_not() -> None:
+    base = {"watcher": Said(0, "watcher"), "pusher_r": Said(99, "pusher_2")}
+    with_spare = {**base, "spare_1": Said(99, SPARE)}
+    assert unfilled("watcher", with_spare, CAPS, 100, GRACE) is False
+    push_only = {**base, "spare_p": Said(99, SPARE)}
+    assert unfilled("watcher", push_only, CAPS, 100, GRACE) is True
+    assert unfilled("pusher_1", push_only, CAPS, 100, GRACE) is False
+    silent_spare = {**base, "spare_1": Said(10, SPARE)}  # lost too
+    assert unfilled("watcher", silent_spare, CAPS, 100, GRACE) is True
+    busy = {**base, "spare_1": Said(99, "pusher_1")}  # holds another role: it does not bid
+    assert unfilled("watcher", busy, CAPS, 100, GRACE) is True
+
+
+def test_nothing_is_unfilled_within_the_first_grace_period() -> None:
+    assert unfilled("watcher", {"watcher": None}, CAPS, GRACE, GRACE) is False
+    assert unfilled("watcher", {"watcher": None}, CAPS, GRACE + 1, GRACE) is True
+
+
+# ---------------------------------------------------------------------- pusher_tick's hook
+
+OLD = 0  # the lost watcher's last perception
+NOW = 300  # 30 s later: long past the 2 s stale limit
+
+
+def _config() -> PusherConfig:
+    return PusherConfig("left", LEFT, RIGHT, PARAMS, ROBOT, BOX)
+
+
+def _degraded_inputs(tick: int, last: LastWatch | None, *points: Point) -> PusherInputs:
+    box = mk_box(-math.radians(24.0), math.radians(12.0), 1.0, [0.0] * 5, True)
+    held = HeldPerceptions(OLD, 0)
+    return PusherInputs(
+        tick=tick, own=LEFT, box=box, own_previous=LEFT, partner=TimedPose(tick - 1, RIGHT),
+        partner_gone=False, joined_tick=0, perceptions={OLD: view(DEST, *points)},
+        own_held=held, partner_held=held, no_watcher=last,
+    )  # fmt: skip
+
+
+def _run(last: LastWatch | None, *points: Point, ticks: int = 3) -> list[PusherOutput]:
+    config = _config()
+    memory: PusherMemory = initial_pusher_memory(config)
+    outs = []
+    for tick in range(NOW, NOW + ticks):
+        out = pusher_tick(config, _degraded_inputs(tick, last, *points), memory)
+        memory = out.memory
+        outs.append(out)
+    return outs
+
+
+def test_with_a_watcher_to_come_a_stale_perception_halts_the_pair() -> None:
+    outs = _run(None)
+    assert all(o.wheels == STOPPED and o.events == () for o in outs)
+    assert outs[-1].memory.formation.mode is Mode.STOP
+
+
+def test_no_watcher_no_spare_the_pair_goes_on_with_the_last_map_and_says_so_once() -> None:
+    outs = _run(LastWatch(NEAR_WATCHER, SENSORS.lidar_range_m))
+    kinds = [e.kind for o in outs for e in o.events if e.kind in (DEGRADED_GO_EVENT, STALLED_EVENT)]
+    assert kinds == [DEGRADED_GO_EVENT]
+    assert outs[-1].perception_tick == OLD
+    assert any(o.wheels != STOPPED for o in outs)
+    assert outs[-1].memory.formation.mode is not Mode.STOP
+
+
+@pytest.mark.parametrize(
+    ("last", "points", "why"),
+    [
+        pytest.param(LastWatch(mk_pose(-6.0, 0.0, 0.0), 5.0), (), "not mapped", id="unmapped"),
+        pytest.param(
+            LastWatch(NEAR_WATCHER, 5.0), (Point(x_m=1.3, y_m=0.2),), "mapped obstacle",
+            id="obstacle-ahead",
+        ),
+    ],
+)  # fmt: skip
+def test_no_watcher_no_spare_and_unsafe_the_pair_stops_and_says_why(
+    last: LastWatch, points: tuple[Point, ...], why: str
+) -> None:
+    outs = _run(last, *points)
+    assert all(o.wheels == STOPPED for o in outs)
+    stalls = [e for o in outs for e in o.events if e.kind == STALLED_EVENT]
+    assert len(stalls) == 1 and why in stalls[0].detail
+    assert outs[-1].memory.degraded_go is False
