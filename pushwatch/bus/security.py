@@ -8,13 +8,20 @@
   certificate and one client certificate per process whose common name (CN) is the process
   name, which is what the router's access-control list matches.
 
+The identities are the services (``sim``, ``recorder``, ``viewer``) and every robot of a team:
+by default the table form's three (``watcher``, ``pusher_l``, ``pusher_r``), else the
+scenario's ``[[robots]]`` (``--scenario``: spares, any robot id). Each robot gets a password or
+a certificate, a client config (its shipped ``hosts/<id>.json5``, else ``hosts/robot.json5.in``
+made for it) and its own entries in the router's access-control list (team_acl.py).
+
 The templates name their files relative to one folder (``users.txt``, ``certs/ca.pem``); the
 installed copies name them by absolute path, so a process may run from any directory.
 Private keys and files holding passwords are written with mode 0600.
 
 This module imports no Zenoh; it writes files only. From the command line::
 
-    python -m pushwatch.bus.security credentials --deploy deploy --out /etc/pushwatch
+    python -m pushwatch.bus.security credentials --deploy deploy --out /etc/pushwatch \\
+        --scenario paper_static_spare
     python -m pushwatch.bus.security mtls --deploy deploy --out /etc/pushwatch \\
         --router-host router.lab --router-host 192.0.2.10
 """
@@ -33,13 +40,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from bus_schemas.files import ConfigError
+from bus_schemas.scenario import LEGACY_TEAM, RobotSpec
+from bus_schemas.scenario import load as load_scenario
+from pushwatch.bus.team_acl import Member, TemplateError, with_team
+
 if TYPE_CHECKING:  # imported where certificates are made: passwords need no cryptography
     from cryptography import x509
     from cryptography.hazmat.primitives.asymmetric import ec
 
-# Every identity the secured router knows (the router's own user comes on top).
+# The identities that are no robot, and every identity of the table form's team (the router's
+# own user comes on top).
+SERVICES = ("sim", "recorder", "viewer")
 PROCESSES = ("sim", "watcher", "pusher_l", "pusher_r", "recorder", "viewer")
 ROUTER = "router"
+LEGACY_MEMBERS = tuple(Member(name, frozenset({cap})) for name, cap, _ in LEGACY_TEAM)
+ROBOT_TEMPLATE = "robot.json5.in"  # hosts/: a robot's client config, @ROBOT@ its id
 PLACEHOLDER = re.compile(r"CHANGE-ME-([A-Za-z0-9_]+)")
 DEFAULT_ROUTER_HOSTS = ("localhost", "127.0.0.1", "::1")
 _RELATIVE_FILE = re.compile(r'"((?:certs/[^"]+)|users\.txt)"')
@@ -56,6 +72,49 @@ def new_password() -> str:
 
 def new_credentials(users: Iterable[str] = (ROUTER, *PROCESSES)) -> dict[str, str]:
     return {user: new_password() for user in users}
+
+
+def members_of(team: Iterable[RobotSpec]) -> tuple[Member, ...]:
+    """The robots of a scenario's team as identities (team_acl.Member), in its order."""
+    return tuple(Member(robot.id, frozenset(robot.capabilities)) for robot in team)
+
+
+def scenario_members(name_or_path: str) -> tuple[Member, ...]:
+    """The team of a shipped scenario or a scenario file; ProfileError (one line) if it cannot
+    be loaded."""
+    try:
+        return members_of(load_scenario(name_or_path).team)
+    except ConfigError as err:
+        raise ProfileError(str(err)) from None
+
+
+def identities(team: Sequence[Member]) -> tuple[str, ...]:
+    """Every identity of a profile for ``team``: the services, then the robots."""
+    for robot in team:
+        if robot.id in (ROUTER, *SERVICES):
+            raise ProfileError(f"robot {robot.id!r}: the name of a service's identity")
+    return (*SERVICES, *(robot.id for robot in team))
+
+
+def _router(src: Path, team: Sequence[Member], identity_field: str) -> str:
+    try:
+        return with_team(_template(src), team, identity_field)
+    except TemplateError as err:
+        raise ProfileError(f"{src}: {err}") from None
+
+
+def _hosts(folder: Path, team: Sequence[Member]) -> list[tuple[str, str]]:
+    """(file name, template text) of every client config a profile for ``team`` installs: each
+    service's, and each robot's (its own file, else the robot template made for it)."""
+    found = []
+    for name in identities(team):
+        own = folder / f"{name}.json5"
+        if own.is_file() or name in SERVICES:
+            found.append((own.name, _template(own)))
+        else:
+            text = _template(folder / ROBOT_TEMPLATE).replace("@ROBOT@", name)
+            found.append((own.name, text))
+    return found
 
 
 def render(template: str, passwords: Mapping[str, str], folder: Path) -> str:
@@ -86,16 +145,6 @@ def _template(path: Path) -> str:
         raise ProfileError(f"{path}: cannot read the template: {err.strerror}") from None
 
 
-def _install(
-    sources: Sequence[tuple[Path, Path]], passwords: Mapping[str, str], out: Path
-) -> list[Path]:
-    written = []
-    for src, dst in sources:
-        _write_private(dst, render(_template(src), passwords, out).encode())
-        written.append(dst)
-    return written
-
-
 @dataclass(frozen=True)
 class Profile:
     """An installed profile: where its files are, and the passwords it was given."""
@@ -108,36 +157,48 @@ class Profile:
         return self.folder / "hosts" / f"{process}.json5"
 
 
+def _write_rendered(
+    texts: Sequence[tuple[Path, str]], passwords: Mapping[str, str], out: Path
+) -> None:
+    for dst, text in texts:
+        _write_private(dst, render(text, passwords, out).encode())
+
+
 def install_secured_profile(
-    deploy_dir: Path, out: Path, passwords: Mapping[str, str] | None = None
+    deploy_dir: Path,
+    out: Path,
+    passwords: Mapping[str, str] | None = None,
+    team: Sequence[Member] = LEGACY_MEMBERS,
 ) -> Profile:
-    """Install the user/password profile of ``deploy_dir`` into ``out`` (created if needed)."""
+    """Install the user/password profile of ``deploy_dir`` into ``out`` (created if needed),
+    with an identity for every robot of ``team`` (by default the table form's three)."""
     out = out.absolute()
-    creds = dict(passwords) if passwords is not None else new_credentials()
-    hosts = sorted((deploy_dir / "hosts").glob("*.json5"))
-    if not hosts:
-        raise ProfileError(f"{deploy_dir / 'hosts'}: no client configs (*.json5)")
-    sources = [(deploy_dir / "router-secured.json5", out / "router-secured.json5")]
-    sources += [(h, out / "hosts" / h.name) for h in hosts]
-    _install(sources, creds, out)
+    names = identities(team)
+    creds = dict(passwords) if passwords is not None else new_credentials((ROUTER, *names))
+    router = _router(deploy_dir / "router-secured.json5", team, "usernames")
+    texts = [(out / "router-secured.json5", router)]
+    texts += [(out / "hosts" / name, text) for name, text in _hosts(deploy_dir / "hosts", team)]
+    _write_rendered(texts, creds, out)
     users = "".join(f"{user}:{pw}\n" for user, pw in creds.items() if user != ROUTER)
     _write_private(out / "users.txt", users.encode())
     return Profile(out, out / "router-secured.json5", creds)
 
 
 def install_mtls_profile(
-    deploy_dir: Path, out: Path, router_hosts: Sequence[str] = DEFAULT_ROUTER_HOSTS
+    deploy_dir: Path,
+    out: Path,
+    router_hosts: Sequence[str] = DEFAULT_ROUTER_HOSTS,
+    team: Sequence[Member] = LEGACY_MEMBERS,
 ) -> Profile:
-    """Install the mutual-TLS profile of ``deploy_dir/mtls`` into ``out``, with new certificates."""
+    """Install the mutual-TLS profile of ``deploy_dir/mtls`` into ``out``, with new certificates
+    for every identity (every robot of ``team``: by default the table form's three)."""
     out = out.absolute()
     src = deploy_dir / "mtls"
-    hosts = sorted((src / "hosts").glob("*.json5"))
-    if not hosts:
-        raise ProfileError(f"{src / 'hosts'}: no client configs (*.json5)")
-    sources = [(src / "router.json5", out / "router-mtls.json5")]
-    sources += [(h, out / "hosts" / h.name) for h in hosts]
-    _install(sources, {}, out)
-    make_test_pki(out / "certs", [h.stem for h in hosts], router_hosts=router_hosts)
+    router = _router(src / "router.json5", team, "cert_common_names")
+    texts = [(out / "router-mtls.json5", router)]
+    texts += [(out / "hosts" / name, text) for name, text in _hosts(src / "hosts", team)]
+    _write_rendered(texts, {}, out)
+    make_test_pki(out / "certs", identities(team), router_hosts=router_hosts)
     return Profile(out, out / "router-mtls.json5", {})
 
 
@@ -302,6 +363,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument(
             "--out", type=Path, required=True, help="where to write, e.g. /etc/pushwatch"
         )
+        p.add_argument(
+            "--scenario",
+            metavar="NAME_OR_FILE",
+            help="an identity for every robot of this scenario's team (spares, any id); "
+            "default: the table form's watcher, pusher_l, pusher_r",
+        )
     mtls.add_argument(
         "--router-host",
         action="append",
@@ -311,11 +378,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
+        team = LEGACY_MEMBERS if args.scenario is None else scenario_members(args.scenario)
         if args.command == "credentials":
-            profile = install_secured_profile(args.deploy, args.out)
+            profile = install_secured_profile(args.deploy, args.out, team=team)
         else:
             hosts = tuple(args.router_host or DEFAULT_ROUTER_HOSTS)
-            profile = install_mtls_profile(args.deploy, args.out, hosts)
+            profile = install_mtls_profile(args.deploy, args.out, hosts, team=team)
     except (ProfileError, OSError) as err:
         print(f"pushwatch security: {err}", file=sys.stderr)
         return 2

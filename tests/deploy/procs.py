@@ -124,8 +124,10 @@ def start_team(
     configs: dict[str, Path] | None = None,
     prefixes: dict[str, Sequence[str]] | None = None,
     scenario: str = "paper_static",
+    robots: Sequence[str] = (WATCHER, *PUSHERS),
 ) -> dict[str, Proc]:
-    """The recorder, the simulator and the three agents, each started on its own as on its host."""
+    """The recorder, the simulator and an agent per robot (by default the table form's three),
+    each started on its own as on its host."""
 
     def common(name: str) -> list[str]:
         args = ["--run-id", run_id, "--connect", endpoint, "--mode", "client"]
@@ -137,11 +139,11 @@ def start_team(
         "recorder": ["record", str(recording), *common("recorder"), "--scenario", scenario],
         "sim": ["sim", scenario, *common("sim"), "--wait-for", "recorder"],
     }
-    for robot in (WATCHER, *PUSHERS):
+    for robot in robots:
         argv[robot] = ["agent", robot, scenario, *common(robot)]
     prefixes = prefixes or {}
     return {
-        name: procs.pushwatch(name, *argv[name], prefix=prefixes.get(name, ())) for name in TEAM
+        name: procs.pushwatch(name, *argv[name], prefix=prefixes.get(name, ())) for name in argv
     }
 
 
