@@ -24,6 +24,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from pushwatch.analysis.metrics import COMPARED_KEYS, Metrics, compute_metrics
+from pushwatch.analysis.roles import RolesTimeline, roles_timeline
 from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline
 from pushwatch.terminal import human_console
 
@@ -152,11 +153,21 @@ def _render(result: dict[str, Any], metrics: Metrics, timeline: Timeline) -> Non
         f"d(0) = {metrics.initial_distance_m:.4f} m; events: "
         + escape(", ".join(f"{k} ×{v}" for k, v in metrics.event_counts.items()) or "none")
     )
+    roles = _roles(timeline)
+    if roles.tenures:
+        console.print(escape("roles over time (agent/*/role/*):"))
+        for line in roles.lines():
+            console.print("  " + escape(line))
     console.print(
         f"wrote {escape(result['out_dir'])}/ (figures, layout, {JSON_NAME}"
         + (f", {GIF_NAME})" if result.get("animation") else ")")
         + f" in {result['analysis_s']:.2f} s"
     )
+
+
+def _roles(timeline: Timeline) -> RolesTimeline:
+    hz = 1e9 / timeline.control_period_ns if timeline.control_period_ns > 0 else 10.0
+    return roles_timeline(timeline.role_messages, hz)
 
 
 def analyze_command(path: str, *, out_dir: str | None, as_json: bool, animate: bool) -> int:
@@ -169,6 +180,7 @@ def analyze_command(path: str, *, out_dir: str | None, as_json: bool, animate: b
     metrics = compute_metrics(timeline)
     directory = Path(out_dir) if out_dir is not None else default_out_dir(path)
     result: dict[str, Any] = {**metrics.as_dict(), "recording": path}
+    result["roles"] = _roles(timeline).as_dict()
     try:
         directory.mkdir(parents=True, exist_ok=True)
         result.update(_write_outputs(timeline, metrics, directory, animate))

@@ -61,7 +61,11 @@ _WANTED_TYPES: tuple[type[m.Message], ...] = (
     m.Perception,
     m.Event,
     m.ClockTick,
+    m.RoleRenewal,
+    m.RoleAnnounce,
+    m.RoleAward,
 )
+RoleMessage = m.RoleRenewal | m.RoleAnnounce | m.RoleAward
 
 
 class AnalysisError(Exception):
@@ -169,6 +173,8 @@ class Timeline:
     # The formation's two pushers (left, right): the recorded scenario's initial holders of
     # pusher_1 and pusher_2 (recording_pushers); pusher_l and pusher_r of a table-form one.
     pushers: tuple[str, str] = PUSHERS
+    # The role messages (renewals, announcements, awards) as recorded: analysis/roles.py.
+    role_messages: tuple[RoleMessage, ...] = ()
 
     @property
     def end_tick(self) -> int:
@@ -328,6 +334,7 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         states: dict[str, list[m.AgentState]] = defaultdict(list)
         perceptions: list[m.Perception] = []
         events: list[TimedEvent] = []
+        role_messages: list[RoleMessage] = []
         world: m.WorldDescription | None = None
         summary: m.RunSummary | None = None
         clock: str | None = None
@@ -352,6 +359,10 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
                     events.append(
                         TimedEvent(msg.topic, h.tick, h.stamp_ns, e.kind, e.source, e.detail)
                     )
+            elif kind in (m.RoleRenewal, m.RoleAnnounce, m.RoleAward):
+                assert kind is not None
+                if (role := decoder.decode(kind, msg)) is not None:
+                    role_messages.append(role)  # type: ignore[arg-type]
             elif kind is m.WorldDescription:
                 if world is None and (w := decoder.decode(m.WorldDescription, msg)) is not None:
                     world = w
@@ -398,4 +409,5 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         undecodable=decoder.failed,
         topics=wanted,
         pushers=pushers,
+        role_messages=tuple(role_messages),
     )

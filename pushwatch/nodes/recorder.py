@@ -407,7 +407,7 @@ def _scene_stream(keys: RunKeys, args: argparse.Namespace) -> SceneStream:
     if not args.scenario:
         return SceneStream(keys)
     from bus_schemas.scenario import ScenarioError, load
-    from bus_schemas.team import formation_pushers, initial_watcher
+    from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
 
     try:
         team = load(args.scenario).team
@@ -415,7 +415,7 @@ def _scene_stream(keys: RunKeys, args: argparse.Namespace) -> SceneStream:
         pushers = formation_pushers(team)
     except (ScenarioError, ValueError):
         return SceneStream(keys)  # the recording still goes on; the metadata says why not
-    return SceneStream(keys, watcher=watcher or WATCHER, pushers=pushers)
+    return SceneStream(keys, watcher=watcher or WATCHER, pushers=pushers, robots=robot_ids(team))
 
 
 def _read_scenario(name_or_path: str) -> str:

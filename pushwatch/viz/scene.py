@@ -13,7 +13,13 @@ stay encoded; benchmarks/bench_scene.py). The scene holds:
 - ``truck`` (a translucent cube: the truck is a marker the box must reach) and ``goal`` (the
   circle of ``goal_distance_m`` around it);
 - ``box``: a cube of box depth × width × 1 m (the paper's box is 1.6 m × 0.8 m × 1 m);
-- ``robot/<name>``: a cylinder of the robot's radius with an arrow along its heading and a label;
+- ``robot/<name>``: a cylinder of the robot's radius with an arrow along its heading and a label
+  naming it and the role it acts in (its newest renewal before the scene's tick; coloured by
+  that role: a spare that takes a pusher's role over turns the pusher's colour; grey and
+  "silent since" once its renewals stop), and for 2 s after it took a role by an award, when;
+- ``roles``: each open auction as a ring at the vacant role's station (its last holder's last
+  pose) labelled with the role, the announcer and the close; for 2 s after an award, what it
+  granted (or "no bidder") at the same place (roles.py; issue 14);
 - ``virtual_robot``: the pushers' midpoint and its line to the box centre (the distance d whose
   deviation the paper reports);
 - ``mapped_obstacles``: the watcher's shared obstacle cells (its newest Perception of a tick
@@ -35,7 +41,9 @@ import msgspec
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, WATCHER, RunKeys
+from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
+from bus_schemas.roles import WATCHER_ROLE, pusher_index
+from pushwatch.viz.roles import RoleBoard, RolesAt
 
 __all__ = [
     "FRAME_ID",
@@ -99,6 +107,12 @@ def _vec(x: float, y: float, z: float) -> Json:
 
 
 _ROBOT_COLOURS = {"watcher": "#1f77b4", "pusher_l": "#2ca02c", "pusher_r": "#ff7f0e"}
+_OTHER_ROBOT = "#9467bd"
+# By role, when the scene knows the roles: the table form's robots keep their colours.
+_ROLE_COLOURS = {WATCHER_ROLE: "#1f77b4", "pusher_1": "#2ca02c", "pusher_2": "#ff7f0e"}
+_MORE_PUSHERS = ("#17becf", "#bcbd22", "#e377c2", "#8c564b", "#7f7f7f", "#d62728")
+_SPARE = "#9467bd"
+_SILENT = "#bdbdbd"
 _BOX = _colour("#8c510a", 0.85)
 _TRUCK = _colour("#4d4d4d", 0.35)
 _OBSTACLE = _colour("#9e9e9e", 0.9)
@@ -251,9 +265,37 @@ def _mapped_cells(perception: m.Perception | None) -> list[Json]:
     ]
 
 
-def _robot_entity(robot: m.RobotTruth, radius: float, stamp: int) -> Json:
+def _role_colour(role: str) -> str:
+    if role in _ROLE_COLOURS:
+        return _ROLE_COLOURS[role]
+    index = pusher_index(role)
+    return _SPARE if index is None else _MORE_PUSHERS[(index - 3) % len(_MORE_PUSHERS)]
+
+
+def _robot_label(robot: m.RobotTruth, roles: RolesAt | None, control_hz: float) -> str:
+    text = robot.name
+    if roles is not None and robot.name in roles.acting:
+        text += f" · {roles.acting[robot.name]}"
+        if robot.name in roles.silent:
+            text += f" (silent since {roles.silent[robot.name] / control_hz:.1f} s)"
+        elif robot.name in roles.taken:
+            text += f" (took it at {roles.taken[robot.name] / control_hz:.1f} s)"
+    return text + (" · box contact" if robot.box_contact else "")
+
+
+def _robot_entity(
+    robot: m.RobotTruth,
+    radius: float,
+    stamp: int,
+    roles: RolesAt | None = None,
+    control_hz: float = 10.0,
+) -> Json:
     p = robot.pose
-    colour = _colour(_ROBOT_COLOURS.get(robot.name, "#9467bd"))
+    role = None if roles is None else roles.acting.get(robot.name)
+    hex_rgb = _ROBOT_COLOURS.get(robot.name, _OTHER_ROBOT) if role is None else _role_colour(role)
+    if roles is not None and robot.name in roles.silent:
+        hex_rgb = _SILENT  # lost or cut off: its role is not its own for long
+    colour = _colour(hex_rgb)
     cylinder = {
         "pose": _pose(p.x_m, p.y_m, ROBOT_HEIGHT_M / 2, p.theta_rad),
         "size": _vec(2 * radius, 2 * radius, ROBOT_HEIGHT_M),
@@ -275,7 +317,7 @@ def _robot_entity(robot: m.RobotTruth, radius: float, stamp: int) -> Json:
         "font_size": 14.0,
         "scale_invariant": True,
         "color": colour,
-        "text": robot.name + (" · box contact" if robot.box_contact else ""),
+        "text": _robot_label(robot, roles, control_hz),
     }
     return _entity(
         f"robot/{robot.name}", stamp, cylinders=[cylinder], arrows=[arrow], texts=[label]
@@ -298,18 +340,60 @@ def _virtual_robot_entity(left: m.Pose2, right: m.Pose2, truth: m.GroundTruth) -
     return _entity("virtual_robot", truth.sim_time_ns, spheres=[sphere], lines=[link], texts=[text])
 
 
+def _text(x: float, y: float, z: float, text: str, colour: Json, size: float = 12.0) -> Json:
+    return {
+        "pose": _pose(x, y, z),
+        "billboard": True,
+        "font_size": size,
+        "scale_invariant": True,
+        "color": colour,
+        "text": text,
+    }
+
+
+def _roles_entity(roles: RolesAt, stamp: int, control_hz: float) -> Json:
+    """Open auctions (a ring at the vacant role's station) and what was just awarded there; of
+    several auctions for one role the one that goes on (the smaller tick, then announcer)."""
+    lines: list[Json] = []
+    texts: list[Json] = []
+    shown: set[str] = set()
+    for auction in roles.auctions:
+        for role, at in auction.stations:
+            if role in shown:
+                continue
+            shown.add(role)
+            colour = _colour(_role_colour(role))
+            lines.append(_line(_circle(at.x_m, at.y_m, 0.4, 0.03), colour, True, 0.04))
+            closes = f"{auction.close_tick / control_hz:.1f} s"
+            what = f"{role} vacant · auction by {auction.announcer}, closes {closes}"
+            texts.append(_text(at.x_m, at.y_m, 0.6, what, colour))
+    said: set[str] = set()
+    for award in reversed(roles.awards):  # the newest first: one line per role
+        granted = dict(award.grants)
+        for role, at in award.stations:
+            if role in said:
+                continue
+            said.add(role)
+            when = f"{award.tick / control_hz:.1f} s"
+            what = f"{role} → {granted[role]}" if role in granted else f"{role}: no bidder"
+            texts.append(_text(at.x_m, at.y_m, 0.9, f"{what} (awarded {when})", _OUTLINE))
+    return _entity("roles", stamp, lines=lines, texts=texts)
+
+
 def scene_update(
     world: m.WorldDescription,
     truth: m.GroundTruth,
     perception: m.Perception | None = None,
     fragments: Fragments | None = None,
     pushers: tuple[str, str] = PUSHERS,
+    roles: RolesAt | None = None,
 ) -> Json:
     """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object.
 
     With ``fragments``, the rarely changing parts come from there (as encoded JSON): the
     encoded scene is the same bytes, built in a fraction of the time. ``pushers`` (left,
-    right) are the formation's, whose midpoint is the virtual robot.
+    right) are the formation's, whose midpoint is the virtual robot. ``roles``: the roles the
+    scene shows (roles.py); None: none known (robots labelled by name alone).
     """
     part: Fragments | _Afresh = fragments if fragments is not None else _Afresh()
     stamp = truth.sim_time_ns
@@ -325,7 +409,12 @@ def scene_update(
         _entity("goal", stamp, lines=part.get("goal", truck_key, lambda: _goal_lines(world, t))),
         _entity("box", stamp, cubes=_box_cubes(world, truth.box)),
     ]
-    entities += [_robot_entity(robot, world.robot_radius_m, stamp) for robot in truth.robots]
+    hz = 1e9 / world.control_period_ns if world.control_period_ns > 0 else 10.0
+    entities += [
+        _robot_entity(robot, world.robot_radius_m, stamp, roles, hz) for robot in truth.robots
+    ]
+    if roles is not None:
+        entities.append(_roles_entity(roles, stamp, hz))
     poses = {r.name: r.pose for r in truth.robots}
     if all(p in poses for p in pushers):
         left, right = (poses[p] for p in pushers)
@@ -387,16 +476,21 @@ class SceneStream:
         lag_ticks: int = SCENE_LAG_TICKS,
         watcher: str = WATCHER,
         pushers: tuple[str, str] = PUSHERS,
+        robots: tuple[str, ...] = ROBOTS,
     ) -> None:
         """``watcher`` and ``pushers`` are the team's (bus_schemas/team.py): whose perception
-        is drawn, whose midpoint is the virtual robot; the table-form team's by default."""
+        is drawn, whose midpoint is the virtual robot; ``robots`` every robot of the team,
+        whose roles are shown; the table-form team's by default."""
         self._world_key = keys.world
         self._truth_key = keys.truth
         self._perception_key = keys.perception_of(watcher)
         self._pushers = pushers
         self._summary_key = keys.summary
         # The only keys feed() looks at: a caller may skip every other message.
-        self.keys = frozenset((keys.world, keys.truth, self._perception_key, keys.summary))
+        self._roles = RoleBoard(keys, robots)
+        self.keys = frozenset(
+            (keys.world, keys.truth, self._perception_key, keys.summary, *self._roles.keys)
+        )
         self._interval_ns = max(int(interval_ns), 0)
         self._lag = max(int(lag_ticks), 0)
         self._world: m.WorldDescription | None = None
@@ -413,6 +507,8 @@ class SceneStream:
             return self._on_truth(payload)
         if key == self._perception_key:
             self._on_perception(payload)
+        elif key in self._roles.keys:
+            self._roles.feed(key, payload)
         elif key == self._world_key and self._world is None:
             with contextlib.suppress(codec.DecodeError):
                 self._world = codec.decode(m.WorldDescription, payload)
@@ -487,5 +583,6 @@ class SceneStream:
         assert self._world is not None
         self.emitted += 1
         perception = self._perception_before(truth.header.tick)
-        scene = scene_update(self._world, truth, perception, self._fragments, self._pushers)
+        roles = self._roles.at(truth.header.tick)
+        scene = scene_update(self._world, truth, perception, self._fragments, self._pushers, roles)
         return Scene(truth.sim_time_ns, _ENCODER.encode(scene))
