@@ -101,7 +101,7 @@ def main() -> int:
     table.add_row(
         "load timeline + metrics (validated decode)", f"{analyse_s:.2f}", f"{raw / analyse_s:,.0f}"
     )
-    table.add_row("four figures", f"{figures_s:.2f}", "-")
+    table.add_row("five figures", f"{figures_s:.2f}", "-")
     Console().print(table)
     print(f"mean deviation over the tiled run: {metrics.mean_deviation_m:.6f} m")
     return 0

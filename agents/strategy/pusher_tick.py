@@ -433,7 +433,8 @@ def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent
 
 def _newest_held(perceptions: Mapping[int, PerceptionView], tick: int) -> int | None:
     """No watcher: the newest perception held up to ``tick``, when no announcement names one
-    both hold (the first degraded tick: the states of tick−1 announced only the last 3.2 s)."""
+    both hold (the first degraded tick: the states of tick−1 announced only the last
+    HELD_WINDOW_TICKS ticks, and the watcher has been silent longer)."""
     return max((t for t in perceptions if t <= tick), default=None)
 
 

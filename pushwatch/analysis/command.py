@@ -1,6 +1,6 @@
 """``pushwatch analyze FILE.mcap [--out DIR] [--json] [--no-animation]``: exit codes and output.
 
-Writes into ``out_dir`` (default ``<recording stem>_analysis/`` beside the file): the four
+Writes into ``out_dir`` (default ``<recording stem>_analysis/`` beside the file): the five
 figures, ``run.gif`` (unless ``animate`` is false), ``analysis.json`` (the figures as printed
 with ``--json``) and ``foxglove-layout.json`` (the Foxglove layout for this run's robots: for
 the shipped robots the same for every run, ``deploy/foxglove/pushwatch-layout.json``).
@@ -24,7 +24,8 @@ from rich.markup import escape
 from rich.table import Table
 
 from pushwatch.analysis.metrics import COMPARED_KEYS, Metrics, compute_metrics
-from pushwatch.analysis.roles import RolesTimeline, roles_timeline
+from pushwatch.analysis.roles import RolesTimeline
+from pushwatch.analysis.roles_figure import timeline_roles
 from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline
 from pushwatch.terminal import human_console
 
@@ -166,8 +167,7 @@ def _render(result: dict[str, Any], metrics: Metrics, timeline: Timeline) -> Non
 
 
 def _roles(timeline: Timeline) -> RolesTimeline:
-    hz = 1e9 / timeline.control_period_ns if timeline.control_period_ns > 0 else 10.0
-    return roles_timeline(timeline.role_messages, hz)
+    return timeline_roles(timeline)
 
 
 def analyze_command(path: str, *, out_dir: str | None, as_json: bool, animate: bool) -> int:

@@ -6,6 +6,7 @@
   |d(t) − d(0)| over time with its mean (the paper's Figs. 5 and 7).
 - ``wheels.png``: every robot's wheel speeds against the limits [0, φ̇_MAX].
 - ``modes.png``: each robot's mode over time.
+- ``roles.png``: who held which role over time, the auctions and the awards (roles_figure.py).
 
 Fault windows (events whose kind starts with ``fault``), process losses, collisions and lockstep
 deadlines are marked on every time axis.
@@ -29,6 +30,7 @@ from matplotlib.patches import Circle, Patch, Polygon
 
 from pushwatch.analysis import style
 from pushwatch.analysis.metrics import Metrics, deviation_series, wheel_violations
+from pushwatch.analysis.roles_figure import plot_roles, role_rows
 from pushwatch.analysis.timeline import Commands, Timeline
 
 __all__ = [
@@ -40,7 +42,7 @@ __all__ = [
     "write_figures",
 ]
 
-FIGURE_NAMES = ("trajectories.png", "deviation.png", "wheels.png", "modes.png")
+FIGURE_NAMES = ("trajectories.png", "deviation.png", "wheels.png", "modes.png", "roles.png")
 DPI = 120
 TIME_LABEL = "simulation time [s]"
 
@@ -488,16 +490,22 @@ def plot_modes(timeline: Timeline, metrics: Metrics) -> Figure:
     return fig
 
 
+def plot_role_holders(timeline: Timeline, metrics: Metrics) -> Figure:
+    return plot_roles(timeline, metrics, _new_figure(12.0, 0.9 * role_rows(timeline) + 2.2))
+
+
 # ------------------------------------------------------------------------- all of them
 
 
 def write_figures(timeline: Timeline, metrics: Metrics, out_dir: str | Path) -> list[Path]:
-    """Write the four PNGs into ``out_dir`` (created); returns their paths."""
+    """Write the five PNGs into ``out_dir`` (created); returns their paths."""
     directory = Path(out_dir)
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     for name, plot in zip(
-        FIGURE_NAMES, (plot_trajectories, plot_deviation, plot_wheels, plot_modes), strict=True
+        FIGURE_NAMES,
+        (plot_trajectories, plot_deviation, plot_wheels, plot_modes, plot_role_holders),
+        strict=True,
     ):
         fig = plot(timeline, metrics)
         path = directory / name

@@ -45,6 +45,7 @@ def test_success_exits_0_with_one_json_object(
         "deviation.png",
         "foxglove-layout.json",
         "modes.png",
+        "roles.png",
         "trajectories.png",
         "wheels.png",
     ]

@@ -80,6 +80,7 @@ def test_roles_over_time_in_the_scene_and_the_analysis(run_id: str, tmp_path: Pa
     assert pusher_r["to_tick"] == 149  # its last renewal: the tick before the kill
     assert [a["grants"] for a in roles["awards"]] == [[["pusher_2", "spare_1"]]]
     assert json.loads((out / "analysis.json").read_text())["roles"] == roles
+    assert str(out / "roles.png") in json.loads(done.stdout)["figures"]
     human = subprocess.run(
         [sys.executable, "-m", "pushwatch", "analyze", str(processes), "--out", str(out),
          "--no-animation"],
