@@ -35,7 +35,7 @@ Starting needs a perception both hold as well, so both leave STOP at the same ti
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -95,13 +95,30 @@ def agreed_perception_tick(
     newest older one (None: none at all): then every tick newer than what it announced counts
     as held by it. None: no perception both hold (the formation does not move).
     """
-    if partner is None:
-        partner = NOTHING_HELD
-        partner_current = False
+    return agreed_among(own, ((partner, partner_current),))
+
+
+# What one other pusher announced, as the agreement reads it: its announcement in its newest
+# state at or before tick k−1 (None: none at all) and whether that state is of k−1.
+Announcement = tuple[HeldPerceptions | None, bool]
+
+
+def agreed_among(own: HeldPerceptions, others: Sequence[Announcement]) -> int | None:
+    """The newest perception tick in every pusher's announcement of tick k−1, for k ≥ 2: this
+    pusher's ``own`` and each other's (the rule of :func:`agreed_perception_tick` for every one
+    of them: a missing state's newest announcement stands in, with every newer tick counted as
+    held). Every pusher intersects the same k announcements, so all k decide from the same
+    perception; k = 2 is the pair's rule exactly."""
     for tick in own.ticks():
-        if partner.holds(tick) or (not partner_current and tick > partner.newest_tick):
+        if all(_counts_as_held(held, current, tick) for held, current in others):
             return tick
     return None
+
+
+def _counts_as_held(held: HeldPerceptions | None, current: bool, tick: int) -> bool:
+    if held is None:
+        held, current = NOTHING_HELD, False
+    return held.holds(tick) or (not current and tick > held.newest_tick)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,13 +134,15 @@ def perception_tick_to_use(
     partner_current: bool,
     stale_ticks: int,
     started: bool,
+    peers: Sequence[Announcement] = (),
 ) -> PerceptionChoice:
     """The perception tick to decide ``tick`` from: the newest both announced (see
-    :func:`agreed_perception_tick`) while it is fresh (at most ``stale_ticks`` before tick−1);
-    else, once ``started`` (an agreed one was used before), the own newest. Before the start
-    there is no fallback: both start from a perception both hold. Freshness of a fallback is
-    the caller's fail safe."""
-    agreed = agreed_perception_tick(own, partner, partner_current)
+    :func:`agreed_perception_tick`; with k > 2 pushers the newest all k announced, the
+    ``peers`` being the pushers other than the two: :func:`agreed_among`) while it is fresh
+    (at most ``stale_ticks`` before tick−1); else, once ``started`` (an agreed one was used
+    before), the own newest. Before the start there is no fallback: all start from a
+    perception all hold. Freshness of a fallback is the caller's fail safe."""
+    agreed = agreed_among(own, ((partner, partner_current), *peers))
     if agreed is not None and tick - 1 - agreed <= stale_ticks:
         return PerceptionChoice(agreed, True)
     if started and own.newest_tick >= 0:
@@ -136,6 +155,7 @@ __all__ = [
     "NOTHING_HELD",
     "HeldPerceptions",
     "PerceptionChoice",
+    "agreed_among",
     "agreed_perception_tick",
     "held_perceptions",
     "perception_tick_to_use",

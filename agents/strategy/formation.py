@@ -73,6 +73,7 @@ sweep would touch a mapped point is postponed (go straight) until it is clear.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 from agents.strategy.clusters import Cluster
@@ -80,6 +81,7 @@ from agents.strategy.geometry import (
     Frame,
     Point,
     Pose,
+    centroid_robot,
     distance,
     left_normal,
     to_local,
@@ -169,6 +171,13 @@ class FormationState:
     # Derived from the last perception's points and ``handled``, kept for the next step (most
     # steps see the same points): a cache, so not part of the state's value.
     index: PointIndex | None = field(default=None, repr=False, compare=False)
+
+
+def formation_centre(left: Pose, right: Pose, between: Sequence[Pose] = ()) -> Pose:
+    """The virtual robot: the pushers' centroid (k = 2: the paper's midpoint, bit for bit)."""
+    if not between:
+        return virtual_robot(left, right)
+    return centroid_robot((left, *between, right))
 
 
 def measure_shape(left: Pose, right: Pose) -> ShapeEstimate:
@@ -436,8 +445,9 @@ def _scene(
     dt_s: float,
     allowance_m: float = 0.0,
     heading_sigma_rad: float = 0.0,
+    between: Sequence[Pose] = (),
 ) -> _Scene:
-    vir = virtual_robot(left, right)
+    vir = formation_centre(left, right, between)
     frame = Frame.of(vir)
     fp = formation_footprint(robot, box, state.spacing_m)
     radius = turn_radius_about_virtual_m(params, robot, state.spacing_m)
@@ -926,10 +936,14 @@ def formation_step(
     control_dt_s: float = DEFAULT_CONTROL_DT_S,
     map_allowance_m: float = 0.0,
     heading_sigma_rad: float = 0.0,
+    between: Sequence[Pose] = (),
 ) -> FormationState:
     """One decision of the formation from both pushers' poses (of the same tick) and the
-    watcher's perception. ``perception`` None (stale or never received) or ``partner_ok``
-    False (the partner's state is stale) ⇒ STOP, keeping the avoidance to resume it.
+    watcher's perception. With k > 2 pushers ``left`` and ``right`` are the outer two (pusher 1
+    and pusher k) and ``between`` the others, from the left: the virtual robot is the centroid
+    of all k (formation_centre), the shape the feedback holds is the outer pair's.
+    ``perception`` None (stale or never received) or ``partner_ok`` False (a partner's state
+    is stale) ⇒ STOP, keeping the avoidance to resume it.
     ``control_dt_s`` is the time between steps: the progress watchdog counts steps.
     ``map_allowance_m`` (mapping.map_allowance_m) and ``heading_sigma_rad`` (the pose heading
     noise) come from the sensors' noise figures: the planner's allowance for the map's edges,
@@ -944,7 +958,7 @@ def formation_step(
     else:
         scene = _scene(
             state, left, right, perception, perception.destination, params, robot, box,
-            control_dt_s, map_allowance_m, heading_sigma_rad,
+            control_dt_s, map_allowance_m, heading_sigma_rad, between,
         )  # fmt: skip
         event, avoidance, handled = _observe(state, scene)
         index = scene.index

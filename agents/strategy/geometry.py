@@ -7,6 +7,7 @@ along its heading and +y to its left, as in the paper's Fig. 1.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from bus_schemas.geometry import wrap_angle
@@ -80,6 +81,23 @@ def virtual_robot(left: Pose, right: Pose) -> Pose:
         x_m=(left.x_m + right.x_m) / 2.0,
         y_m=(left.y_m + right.y_m) / 2.0,
         theta_rad=circular_mean(left.theta_rad, right.theta_rad),
+    )
+
+
+def centroid_robot(poses: Sequence[Pose]) -> Pose:
+    """The virtual robot of k ≥ 2 pushers: their centroid, heading the circular mean of all
+    theirs. The sums run left to right from the first pose, so for two pushers every float is
+    :func:`virtual_robot`'s (the paper's midpoint and bisector), bit for bit."""
+    if len(poses) < 2:
+        raise ValueError("a formation has at least two pushers")
+    first, rest = poses[0], poses[1:]
+    k = float(len(poses))
+    sin_sum = sum((math.sin(p.theta_rad) for p in rest), math.sin(first.theta_rad))
+    cos_sum = sum((math.cos(p.theta_rad) for p in rest), math.cos(first.theta_rad))
+    return Pose(
+        x_m=sum((p.x_m for p in rest), first.x_m) / k,
+        y_m=sum((p.y_m for p in rest), first.y_m) / k,
+        theta_rad=wrap_angle(math.atan2(sin_sum, cos_sum)),
     )
 
 

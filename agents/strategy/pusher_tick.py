@@ -52,6 +52,7 @@ from agents.strategy.agreement import (
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
+from agents.strategy.k_pushers import inner_pusher_wheels, station_error
 from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
@@ -65,15 +66,17 @@ from agents.strategy.pusher import (
     turns_against,
 )
 from agents.strategy.snapshots import (
+    STATE_RECORD_TICKS,
     PairModel,
     Snapshot,
     StateRecord,
     model_pair,
     placed,
+    predicted_pose,
     snapshot_plan,
 )
 from agents.strategy.vacancy import HOLD_EVENT, REFORM_EVENT, Hold
-from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds
+from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds, station_offset_m
 from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
@@ -100,15 +103,53 @@ class PusherConfig:
     # Test only, like box_lost_stop: False decides from the own newest perception, not the one
     # both pushers hold (agents/strategy/agreement.py), as the team did before it agreed.
     agreed_perception: bool = True
+    # k > 2 pushers (k_pushers.py): the start postures of pusher 2 … k−1, from the left
+    # (start_left and start_right are pusher 1's and pusher k's), and this pusher's slot
+    # (0: the outer one of ``side``; 2 … k−1: one between, whose partner is pusher 1).
+    between_starts: tuple[Pose, ...] = ()
+    slot: int = 0
 
     def initial_formation(self) -> FormationState:
         return initial_formation_state(self.start_left, self.start_right)
 
+    @property
+    def pushers(self) -> int:
+        return 2 + len(self.between_starts)
+
+    @property
+    def own_slot(self) -> int:
+        if self.slot:
+            return self.slot
+        return 1 if self.side == "left" else self.pushers
+
+    @property
+    def partner_slot(self) -> int:
+        """The other outer pusher for an outer one (the pair of the paper), pusher 1 for one
+        between them: the pusher whose states the snapshots are keyed on."""
+        return self.pushers if self.own_slot == 1 else 1
+
+    @property
+    def outer(self) -> bool:
+        return self.own_slot in (1, self.pushers)
+
+    def start_of(self, slot: int) -> Pose:
+        if slot == 1:
+            return self.start_left
+        if slot == self.pushers:
+            return self.start_right
+        return self.between_starts[slot - 2]
+
     def own_start(self) -> Pose:
-        return self.start_left if self.side == "left" else self.start_right
+        return self.start_of(self.own_slot)
 
     def partner_start(self) -> Pose:
-        return self.start_right if self.side == "left" else self.start_left
+        return self.start_of(self.partner_slot)
+
+    def peer_slots(self) -> tuple[int, ...]:
+        """The slots of the pushers other than this one and its partner (k > 2)."""
+        return tuple(
+            i for i in range(1, self.pushers + 1) if i not in (self.own_slot, self.partner_slot)
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -201,6 +242,21 @@ class PusherInputs:
     own_states: Mapping[int, StateRecord] = field(default_factory=dict)
     partner_states: Mapping[int, StateRecord] = field(default_factory=dict)
     hold: Hold | None = None  # issue 14: hold for a pusher role's takeover (vacancy.py)
+    # k > 2 pushers: what this pusher holds of every pusher other than itself and its partner,
+    # by slot (config.peer_slots), read as the partner's is.
+    peers: Mapping[int, PeerInputs] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class PeerInputs:
+    """One more pusher of a team of k > 2, as ``PusherInputs`` has the partner: its newest
+    state at or before tick−1 (``latest``, and what that announced), the earlier ones by tick,
+    and whether its liveliness was lost."""
+
+    latest: TimedPose | None
+    held: HeldPerceptions | None = None
+    states: Mapping[int, StateRecord] = field(default_factory=dict)
+    gone: bool = False
 
 
 STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
@@ -248,18 +304,21 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     memory, reformed = _after_hold(config, memory)
     # --- end of the hook ---
     memory = _reformed(config, inputs, memory)
-    confirmed, acting, partner = decide(config, inputs, memory)
+    confirmed, acting, partner, team = decide(config, inputs, memory)
     formation = acting.formation
     # The re-centring turn's budget against a tracking turn: counted afresh in each mode.
     against_ticks = memory.against_ticks if formation.mode is memory.formation.mode else 0
     against_ok = against_ticks < AGAINST_TURN_BUDGET_S * config.control_hz
-    wheels = pusher_wheels(
-        formation, config.side, own, partner, inputs.box, config.params, config.robot,
-        config.box, against_ok,
-    )  # fmt: skip
-    against_ticks += against_ok and turns_against(
-        formation, config.side, inputs.box, config.params, config.robot, config.box
-    )
+    if config.outer:
+        wheels = pusher_wheels(
+            formation, config.side, own, partner, inputs.box, config.params, config.robot,
+            config.box, against_ok,
+        )  # fmt: skip
+        against_ticks += against_ok and turns_against(
+            formation, config.side, inputs.box, config.params, config.robot, config.box
+        )
+    else:
+        wheels = _between_wheels(config, formation, team, inputs.box)
     stalled = _stalled(memory.formation, formation)
     decided = replace(
         memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
@@ -283,23 +342,85 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
 
 def decide(
     config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
-) -> tuple[Decided, Decided, Pose]:
+) -> tuple[Decided, Decided, Pose, dict[int, Pose] | None]:
     """The formation decision at ``inputs.tick`` (snapshots.py): the confirmed chain stepped
     over the snapshots now settled, the predicted one on from it to tick−1 (the same when
-    nothing is late), and the partner's pose in the last snapshot."""
+    nothing is late), the partner's pose in the last snapshot, and every pusher's pose in it
+    by slot (None: no snapshot stepped)."""
     confirmed = memory.confirmed or Decided(inputs.tick - 2, memory.formation, memory.agreed_before)
+    own = own_records(config, inputs)
+    peers = {slot: peer_records(config, inputs, slot) for slot in config.peer_slots()}
     plan = snapshot_plan(
-        inputs.tick, confirmed.tick, own_records(config, inputs), partner_records(config, inputs),
+        inputs.tick, confirmed.tick, own, partner_records(config, inputs),
         wait_ticks=_wait_ticks(config),
         stale_ticks=config.params.partner_stale_ticks, partner_gone=inputs.partner_gone,
+        peers=tuple(peers.values()),
     )  # fmt: skip
     decided, model, partner = confirmed, None, config.partner_start()
+    team: dict[int, Pose] | None = None
     for index, snap in enumerate(plan.confirm + plan.predict):
         partner, model = _partner_pose(config, inputs, snap, decided.formation, model)
-        decided = _step(config, decided, snap, partner, inputs.perceptions)
+        others = {slot: _peer_at(config, inputs, slot, snap, own, peers[slot]) for slot in peers}
+        decided = _step(config, decided, snap, partner, inputs.perceptions, others)
+        team = {config.own_slot: snap.own, config.partner_slot: partner}
+        team.update((slot, peer.pose) for slot, peer in others.items())
         if index == len(plan.confirm) - 1:
             confirmed = decided
-    return confirmed, decided, partner
+    return confirmed, decided, partner, team
+
+
+@dataclass(frozen=True, slots=True)
+class _PeerAt:
+    """One more pusher (k > 2) in a snapshot, as the partner is in it."""
+
+    pose: Pose
+    held: HeldPerceptions | None
+    current: bool  # its state of the snapshot's tick is in
+    ok: bool  # not gone, and that state (or the newest before) is fresh
+
+
+def _peer_at(
+    config: PusherConfig,
+    inputs: PusherInputs,
+    slot: int,
+    snap: Snapshot,
+    own: Mapping[int, StateRecord],
+    records: Mapping[int, StateRecord],
+) -> _PeerAt:
+    """Pusher ``slot`` in the snapshot of ``snap.tick``: its state of that tick; else its
+    newest before, carried by this pusher's own motion since (snapshots.predicted_pose: the k
+    push one rigid box), its announcement standing in (agreement.py); else its start posture,
+    not fresh (the formation halts)."""
+    peer = inputs.peers.get(slot)
+    gone = peer is not None and peer.gone
+    record = records.get(snap.tick)
+    if record is not None:
+        return _PeerAt(record.pose, record.held, True, not gone)
+    stale = config.params.partner_stale_ticks
+    for then in range(snap.tick - 1, snap.tick - 2 - max(STATE_RECORD_TICKS, stale), -1):
+        record = records.get(then)
+        if record is None:
+            continue
+        mine = own.get(then)
+        pose = record.pose if mine is None else predicted_pose(record.pose, mine.pose, snap.own)
+        return _PeerAt(pose, record.held, False, not gone and snap.tick - then <= stale)
+    return _PeerAt(config.start_of(slot), None, False, False)
+
+
+def _between_wheels(
+    config: PusherConfig,
+    formation: FormationState,
+    team: Mapping[int, Pose] | None,
+    box: BoxSensing,
+) -> WheelSpeeds:
+    """A pusher between the outer two (k_pushers.py): its station against the outer pair's
+    line in the last snapshot (its own pose of that tick: the outer pair's of the same)."""
+    slot, k = config.own_slot, config.pushers
+    error = None
+    if team is not None:
+        offset = station_offset_m(slot, k, formation.spacing_m)
+        error = station_error(team[slot], team[1], team[k], offset)
+    return inner_pusher_wheels(formation, slot, k, error, box, config.params, config.robot)
 
 
 def _wait_ticks(config: PusherConfig) -> int:
@@ -328,6 +449,10 @@ def _partner_pose(
         # last said, then: the formation feedback sees it fall behind and slows this one (a
         # modelled partner driving on had this one push alone: pusher_freeze 0.8 -> 15 mm).
         return snap.partner.pose, None
+    if not config.outer:
+        # A pusher between predicts the outer one it is keyed on rigidly: the pair's model
+        # (model_pair) is the outer pair's law.
+        return predicted_pose(snap.partner.pose, snap.own_then, snap.own), None
     if model is None or model.since != snap.partner_tick:
         model = PairModel(snap.partner_tick, snap.partner_tick, snap.own_then, snap.partner.pose)
     model = model_pair(
@@ -343,23 +468,30 @@ def _step(
     snap: Snapshot,
     partner: Pose,
     perceptions: Mapping[int, PerceptionView],
+    peers: Mapping[int, _PeerAt],
 ) -> Decided:
-    """One formation step on the snapshot of ``snap.tick``, deciding tick ``snap.tick + 1``."""
+    """One formation step on the snapshot of ``snap.tick``, deciding tick ``snap.tick + 1``;
+    with k > 2 pushers every one of them in it (``peers``: those beside the partner)."""
     tick = snap.tick + 1
     held = None if snap.partner is None else snap.partner.held
     choice = perception_tick_to_use(
         tick, snap.own_held, held, snap.partner_current,
         config.params.perception_stale_ticks, decided.agreed_before,
+        peers=tuple((peer.held, peer.current) for peer in peers.values()),
     )  # fmt: skip
     if not config.agreed_perception:  # the test-only weakened team
         newest = snap.own_held.newest_tick
         choice = PerceptionChoice(newest if newest >= 0 else None, False)
     perception = usable_perception(config.params, tick, choice.tick, perceptions)
-    left, right = (snap.own, partner) if config.side == "left" else (partner, snap.own)
+    poses = {config.own_slot: snap.own, config.partner_slot: partner}
+    poses.update((slot, peer.pose) for slot, peer in peers.items())
+    k = config.pushers
     formation = formation_step(
-        decided.formation, left, right, perception, config.params, config.robot, config.box,
-        partner_ok=snap.partner_ok, control_dt_s=1.0 / config.control_hz,
-        map_allowance_m=config.map_allowance_m, heading_sigma_rad=config.heading_sigma_rad,
+        decided.formation, poses[1], poses[k], perception, config.params, config.robot,
+        config.box, partner_ok=snap.partner_ok and all(peer.ok for peer in peers.values()),
+        control_dt_s=1.0 / config.control_hz, map_allowance_m=config.map_allowance_m,
+        heading_sigma_rad=config.heading_sigma_rad,
+        between=tuple(poses[slot] for slot in range(2, k)),
     )  # fmt: skip
     agreed = decided.agreed_before or choice.agreed
     return Decided(snap.tick, formation, agreed, choice.tick)
@@ -386,6 +518,20 @@ def partner_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, 
         records[inputs.partner.tick] = StateRecord(inputs.partner.pose, held)
     elif _from_the_start(inputs):
         records[-1] = StateRecord(config.partner_start(), NOTHING_HELD)
+    return records
+
+
+def peer_records(
+    config: PusherConfig, inputs: PusherInputs, slot: int
+) -> Mapping[int, StateRecord]:
+    """Pusher ``slot``'s states by tick (k > 2), as partner_records reads the partner's."""
+    peer = inputs.peers.get(slot)
+    records = {} if peer is None else dict(peer.states)
+    if peer is not None and peer.latest is not None:
+        held = peer.held if peer.held is not None else NOTHING_HELD
+        records[peer.latest.tick] = StateRecord(peer.latest.pose, held)
+    elif _from_the_start(inputs):
+        records[-1] = StateRecord(config.start_of(slot), NOTHING_HELD)
     return records
 
 

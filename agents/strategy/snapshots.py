@@ -39,7 +39,7 @@ either.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -108,11 +108,14 @@ def snapshot_plan(
     wait_ticks: int,
     stale_ticks: int,
     partner_gone: bool,
+    peers: Sequence[Mapping[int, StateRecord]] = (),
 ) -> SnapshotPlan:
     """The snapshots to step at ``tick`` after the confirmed chain's ``confirmed_tick``: the
     ticks up to tick−1 that ``own`` (its states, by tick) has, with ``partner`` (the partner's
     states held, by tick) — see the module docstring. Only records of ticks before ``tick``
-    are read (later ones may have arrived or not, depending on timing)."""
+    are read (later ones may have arrived or not, depending on timing). With k > 2 pushers
+    ``peers`` are the states of the others, by tick: a snapshot is complete (confirmed) once
+    every one of the k states of its tick is in, or given up as lost as the partner's is."""
     confirm: list[Snapshot] = []
     predict: list[Snapshot] = []
     for j in range(max(confirmed_tick + 1, tick - 1 - STATE_RECORD_TICKS), tick):
@@ -124,7 +127,8 @@ def snapshot_plan(
             snap = Snapshot(j, mine.pose, mine.held, theirs, j, not partner_gone)
         else:
             snap = _without_partner(j, mine, own, partner, stale_ticks, partner_gone)
-        settled = theirs is not None or j <= tick - 1 - wait_ticks
+        complete = theirs is not None and all(j in states for states in peers)
+        settled = complete or j <= tick - 1 - wait_ticks
         (confirm if settled and not predict else predict).append(snap)
     return SnapshotPlan(tuple(confirm), tuple(predict))
 

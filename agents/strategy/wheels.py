@@ -122,15 +122,44 @@ def common_centre_turn_wheels(
     robot, on the turning side. A wheel at lateral offset y_w (virtual frame) runs at
     φ_MAX·(R − s·y_w)/(R + D/2 + d/2) with s = +1 for TurnL, −1 for TurnR: the wheel speed is
     proportional to its distance from the centre, so all four points share one ω."""
-    s = int(turn)
     y_pusher = side_sign(side) * spacing_m / 2.0
+    return common_centre_wheels_at(turn, y_pusher, radius_m, spacing_m, axle_m, phi_max_radps)
+
+
+def common_centre_wheels_at(
+    turn: Turn,
+    y_pusher_m: float,
+    radius_m: float,
+    spacing_m: float,
+    axle_m: float,
+    phi_max_radps: float,
+) -> WheelSpeeds:
+    """The common-centre turn of a pusher at lateral offset ``y_pusher_m`` from the virtual
+    robot (k pushers: :func:`station_offset_m`), in a formation whose outer pushers are
+    ``spacing_m`` apart: the same Eq. (13)-family law with the spacing term per pusher. The
+    outermost wheel (at D/2 + d/2) runs at φ̇_MAX, so every wheel of every pusher between the
+    outer two is in [0, φ̇_MAX] for R ≥ D/2 + d/2."""
+    s = int(turn)
     outer_m = radius_m + spacing_m / 2.0 + axle_m / 2.0
-    y_left_wheel = y_pusher + axle_m / 2.0
-    y_right_wheel = y_pusher - axle_m / 2.0
+    y_left_wheel = y_pusher_m + axle_m / 2.0
+    y_right_wheel = y_pusher_m - axle_m / 2.0
     return WheelSpeeds(
         phi_max_radps * (radius_m - s * y_left_wheel) / outer_m,
         phi_max_radps * (radius_m - s * y_right_wheel) / outer_m,
     )
+
+
+def station_offset_m(slot: int, pushers: int, spacing_m: float) -> float:
+    """Pusher ``slot`` of ``pushers`` (1 = the left, +y): its lateral offset from the virtual
+    robot (the centroid), the stations spaced evenly along the rear face from +D/2 to −D/2
+    (agents/roles/stations.py places them so). k = 2: ±D/2, the pair's exactly."""
+    if pushers < 2 or not 1 <= slot <= pushers:
+        raise ValueError(f"no pusher {slot} of {pushers}")
+    if slot == 1:
+        return spacing_m / 2.0
+    if slot == pushers:
+        return -spacing_m / 2.0
+    return spacing_m / 2.0 - (slot - 1) * spacing_m / (pushers - 1)
 
 
 def min_common_centre_radius_m(spacing_m: float, axle_m: float) -> float:
