@@ -36,11 +36,12 @@ the first, prefixed with the file.
   and changes the lightest box's speed by at most ``MAX_PUSH_DELTA_V_MPS`` (beyond, it is a
   collision, and pymunk has no continuous collision detection).
 
-* **Staffed**: until the role auction is wired into the agents (issue 14), a role nobody holds
-  at the start stays vacant for the whole run, and the strategy runs two pushers: a ``[[robots]]``
-  team holds watcher, pusher_1 and pusher_2 at the start (``$.roles.pushers`` = 2); any number
-  of spares and any robot ids may join them (a spare waits, wheels at 0). The last check, so
-  that every other problem of a team is reported first.
+* **Staffed**: a ``[[robots]]`` team holds watcher and pusher_1 … pusher_k at the start
+  (k = ``$.roles.pushers``); any number of spares and any robot ids may join a team of two
+  pushers (a spare waits, wheels at 0). A team of k > 2 pushers (agents/strategy/k_pushers.py)
+  has no spare (taking pusher i of k over is not built), turns about one common centre (Eq.
+  (13) as printed is for a pair) and does not re-centre. The last check, so that every other
+  problem of a team is reported first.
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
@@ -49,6 +50,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from itertools import pairwise
 from typing import TYPE_CHECKING, NamedTuple
 
 from bus_schemas.keys import LAUNCHER, SIMULATOR, VIEW
@@ -193,20 +195,62 @@ def _initial_role(
 def _staffed(scenario: Scenario) -> Iterator[str]:
     if _is_table_form(scenario):
         return
-    if scenario.roles.pushers != 2:
-        yield (
-            f"`$.roles.pushers` ({scenario.roles.pushers}): the agents run two pushers until the "
-            "formation generalises to k pushers (issue 14): expected 2"
-        )
-        return
+    pushers = scenario.roles.pushers
     held = {robot.role for robot in scenario.team}
-    vacant = [role for role in team_roles(2) if role not in held]
+    vacant = [role for role in team_roles(pushers) if role not in held]
     if vacant:
         yield (
             f"`$.robots`: no robot holds {', '.join(vacant)} at the start: expected every role "
             "of the team held at the start (the others: spare) until the role auction is wired "
             "into the agents (issue 14)"
         )
+    if pushers > 2:
+        yield from _k_pushers(scenario)
+
+
+def _k_pushers(scenario: Scenario) -> Iterator[str]:
+    """What a team of k > 2 pushers does not do yet (agents/strategy/k_pushers.py): the
+    turning laws that are not one common centre, re-centring (the inner pushers' fans see no
+    edge), and spares (taking over pusher i of k is not built)."""
+    k = scenario.roles.pushers
+    if scenario.strategy.turn_model == "paper_eq13":
+        yield (
+            f"`$.strategy.turn_model` ('paper_eq13') with `$.roles.pushers` = {k}: Eq. (13) as "
+            "printed is defined for two pushers: expected 'common_centre' or 'rigid_pivot'"
+        )
+    if scenario.strategy.recentre:
+        yield (
+            f"`$.strategy.recentre` (true) with `$.roles.pushers` = {k}: the pushers between "
+            "the outer two do not re-centre: expected false"
+        )
+    yield from _pushers_in_order(scenario)
+    spares = [robot.id for robot in scenario.team if robot.role == SPARE]
+    if spares:
+        yield (
+            f"`$.robots`: {', '.join(spares)} hold no role with `$.roles.pushers` = {k}: "
+            "taking pusher i of k over is not built for k > 2: expected no spare"
+        )
+
+
+def _pushers_in_order(scenario: Scenario) -> Iterator[str]:
+    """Pusher i of k is numbered from the box's left (+y in its frame) to its right: the
+    strategy places each at its slot's station on the line of the outer two."""
+    box = scenario.box
+    cos_t, sin_t = math.cos(box.theta_rad), math.sin(box.theta_rad)
+    lateral: list[tuple[int, float, str]] = []
+    for robot in scenario.team:
+        index = pusher_index(robot.role)
+        if index is not None:
+            y_box = -sin_t * (robot.x_m - box.x_m) + cos_t * (robot.y_m - box.y_m)
+            lateral.append((index, y_box, robot.id))
+    lateral.sort()
+    for (i, y_i, id_i), (j, y_j, id_j) in pairwise(lateral):
+        if y_j >= y_i:
+            yield (
+                f"`$.robots`: {id_j} (pusher_{j}) is not right of {id_i} (pusher_{i}) across the "
+                f"box ({y_j:.2f} m against {y_i:.2f} m): expected pusher_1 … pusher_k from the "
+                "box's left (+y) to its right"
+            )
 
 
 # ---------------------------------------------------------------------- obstacles

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from bus_schemas.roles import WATCHER_ROLE, Capability, pusher_role
+from bus_schemas.roles import WATCHER_ROLE, Capability, pusher_index, pusher_role
 from bus_schemas.scenario import RobotSpec
 
 Team = Sequence[RobotSpec]
@@ -44,16 +44,35 @@ def initial_watcher(team: Team) -> str | None:
     return initial_holder(team, WATCHER_ROLE)
 
 
+def pusher_count(team: Team) -> int:
+    """k: the highest pusher role held at the start (scenario_checks makes sure pusher_1 …
+    pusher_k are all held, k = ``roles.pushers``); 2 for a team that holds fewer."""
+    indices = (pusher_index(robot.role) for robot in team)
+    return max((i for i in indices if i is not None), default=2)
+
+
 def initial_pushers(team: Team) -> tuple[str | None, str | None]:
-    """The holders of pusher_1 (the left, +y) and pusher_2 (the right, -y) at the start."""
-    return initial_holder(team, pusher_role(1)), initial_holder(team, pusher_role(2))
+    """The holders of pusher_1 (the left, +y) and pusher_k (the right, -y) at the start: the
+    outer pair (k = 2: pusher_1 and pusher_2, the paper's q2 and q3)."""
+    return initial_holder(team, pusher_role(1)), initial_holder(
+        team, pusher_role(pusher_count(team))
+    )
+
+
+def formation_team(team: Team) -> tuple[str, ...]:
+    """Every pusher of the formation at the start, pusher_1 … pusher_k (from the left): the
+    virtual robot is their centroid."""
+    holders = tuple(initial_holder(team, pusher_role(i)) for i in range(1, pusher_count(team) + 1))
+    if any(holder is None for holder in holders):
+        raise ValueError("the team has no initial holder of every pusher role")
+    return tuple(holder for holder in holders if holder is not None)
 
 
 def formation_pushers(team: Team) -> tuple[str, str]:
-    """The two pushers the formation's figures are taken from (deviation, drive without the
-    box): the initial holders of pusher_1 and pusher_2. scenario_checks makes sure both are
-    held at the start."""
+    """The outer two pushers (pusher_1 and pusher_k), whose figures the formation's are taken
+    from where a pair is meant (drive without the box, the scene's pair; the deviation takes
+    the centroid of formation_team). scenario_checks makes sure both are held at the start."""
     left, right = initial_pushers(team)
     if left is None or right is None:
-        raise ValueError("the team has no initial holder of pusher_1 and pusher_2")
+        raise ValueError("the team has no initial holder of pusher_1 and pusher_k")
     return left, right

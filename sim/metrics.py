@@ -33,10 +33,19 @@ class DeviationTracker:
         self._max_m = 0.0
         self._samples = 0
 
-    def update(self, box_xy: Point, pusher_a_xy: Point, pusher_b_xy: Point) -> float:
-        """Adds one tick's sample and returns its deviation |d − d0| in metres."""
-        mid_x = (pusher_a_xy[0] + pusher_b_xy[0]) / 2.0
-        mid_y = (pusher_a_xy[1] + pusher_b_xy[1]) / 2.0
+    def update(
+        self, box_xy: Point, pusher_a_xy: Point, pusher_b_xy: Point, *more_xy: Point
+    ) -> float:
+        """Adds one tick's sample and returns its deviation |d − d0| in metres; d is the
+        distance from the box to the virtual robot, the pushers' centroid (k ≥ 2 pushers:
+        ``more_xy`` are the others; two: their midpoint, as the paper)."""
+        if more_xy:
+            xy = (pusher_a_xy, pusher_b_xy, *more_xy)
+            mid_x = sum(p[0] for p in xy) / len(xy)
+            mid_y = sum(p[1] for p in xy) / len(xy)
+        else:
+            mid_x = (pusher_a_xy[0] + pusher_b_xy[0]) / 2.0
+            mid_y = (pusher_a_xy[1] + pusher_b_xy[1]) / 2.0
         distance = math.hypot(box_xy[0] - mid_x, box_xy[1] - mid_y)
         if self._initial_distance_m is None:
             self._initial_distance_m = distance

@@ -53,17 +53,20 @@ from agents.strategy import (
     pusher_tick,
     watcher_tick,
 )
+from agents.strategy.pusher_tick import PeerInputs
 from agents.strategy.wheels import satisfies_eq5
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
-from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, ROBOTS, SIMULATOR, WATCHER
+from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, SIMULATOR, WATCHER
 from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
+from bus_schemas.team import find, formation_team
 from pushwatch.faults.engine import Action, FaultEngine
 from pushwatch.faults.plan import FaultPlan
 from pushwatch.faults.plan import load as load_plan
 from sim.metrics import ClearanceTracker, DeviationTracker
 from sim.world import World
 
+# The pair's sides by process name (the takeover loop's two pushers).
 SIDES: tuple[tuple[str, PusherSide], ...] = ((PUSHER_LEFT, "left"), (PUSHER_RIGHT, "right"))
 
 MODERATE_NOISE = NoiseSpec(
@@ -126,13 +129,14 @@ class Readings:
         return seq.header(tick, stamp_ns)
 
     def read(
-        self, world: World
+        self, world: World, pushers: tuple[str, ...] = PUSHERS
     ) -> tuple[dict[str, m.RobotPose], m.LidarScan, m.TargetSighting, dict[str, m.BoxSensing]]:
         tick, stamp = world.tick, world.sim_time_ns
-        poses = {r: world.robot_pose(r, self._header(f"{r}/pose", tick, stamp)) for r in ROBOTS}
+        robots = (WATCHER, *pushers)
+        poses = {r: world.robot_pose(r, self._header(f"{r}/pose", tick, stamp)) for r in robots}
         scan = world.lidar(WATCHER, self._header("lidar", tick, stamp))
         seen = world.target(WATCHER, self._header("target", tick, stamp))
-        boxes = {p: world.box_sensing(p, self._header(f"{p}/box", tick, stamp)) for p in PUSHERS}
+        boxes = {p: world.box_sensing(p, self._header(f"{p}/box", tick, stamp)) for p in pushers}
         return poses, scan, seen, boxes
 
 
@@ -145,9 +149,11 @@ class LinkFaults:
     watcher publishes one perception a tick and each pusher one state, so the seq is the tick).
     """
 
-    def __init__(self, plan: FaultPlan | str, seed: int) -> None:
+    def __init__(
+        self, plan: FaultPlan | str, seed: int, pushers: tuple[str, ...] = PUSHERS
+    ) -> None:
         plan = load_plan(plan) if isinstance(plan, str) else plan
-        self._engines = {name: FaultEngine(plan, seed, name) for name in PUSHERS}
+        self._engines = {name: FaultEngine(plan, seed, name) for name in pushers}
 
     def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
         """Whether ``receiver`` loses the perception of ``tick``."""
@@ -204,34 +210,39 @@ def run(
     )
     watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors)
     memory = initial_watcher_memory(params)
-    start = sc.robots
+    # The pushers by slot, pusher_1 … pusher_k from the left (k = 2: pusher_l, pusher_r).
+    slots = formation_team(sc.team)
+    k = len(slots)
+    starts = [_start(sc, name) for name in slots]
     configs = {
         name: PusherConfig(
-            side=side,
-            start_left=m.Pose2(
-                x_m=start.pusher_l.x_m, y_m=start.pusher_l.y_m, theta_rad=start.pusher_l.theta_rad
-            ),
-            start_right=m.Pose2(
-                x_m=start.pusher_r.x_m, y_m=start.pusher_r.y_m, theta_rad=start.pusher_r.theta_rad
-            ),
+            side="right" if slot == k else "left",  # a pusher between: unused (its slot)
+            start_left=starts[0],
+            start_right=starts[-1],
             params=params,
             robot=robot,
             box=box,
             control_hz=sc.sim.control_hz,
             map_allowance_m=map_allowance_m(sc.noise, sc.sensors, params.map_resolution_m),
             heading_sigma_rad=sc.noise.pose_sigma_rad,
+            between_starts=tuple(starts[1:-1]),
+            slot=0 if slot in (1, k) else slot,
         )
-        for name, side in SIDES
+        for slot, name in enumerate(slots, start=1)
     }
+    slot_of = {name: slot for slot, name in enumerate(slots, start=1)}
     pushers: dict[str, PusherMemory] = {n: initial_pusher_memory(c) for n, c in configs.items()}
     readings = Readings()
-    drops = None if faults is None else LinkFaults(faults, seed)
+    drops = None if faults is None else LinkFaults(faults, seed, slots)
     prev_perception: PerceptionView | None = None
     # Each pusher's perceptions by tick.
-    views: dict[str, dict[int, PerceptionView]] = {name: {} for name in PUSHERS}
-    # Each pusher's own states by tick, and the partner states it received: (due tick, record).
-    own_states: dict[str, dict[int, StateRecord]] = {name: {} for name in PUSHERS}
-    sent: dict[str, dict[int, tuple[int, StateRecord]]] = {name: {} for name in PUSHERS}
+    views: dict[str, dict[int, PerceptionView]] = {name: {} for name in slots}
+    # Each pusher's own states by tick, and the states it received of every other pusher, by
+    # sender: (due tick, record).
+    own_states: dict[str, dict[int, StateRecord]] = {name: {} for name in slots}
+    sent: dict[str, dict[str, dict[int, tuple[int, StateRecord]]]] = {
+        name: {other: {} for other in slots if other != name} for name in slots
+    }
     modes: Counter[str] = Counter()
     trace: list[tuple[int, str, str]] = []
     switches = 0
@@ -240,7 +251,7 @@ def run(
     apart = 0
     # Each pusher's confirmed formation by snapshot tick (agents/strategy/snapshots.py): the same
     # for both, unless one had to confirm a snapshot without the partner's state (lost).
-    confirmed: dict[str, dict[int, FormationState]] = {name: {} for name in PUSHERS}
+    confirmed: dict[str, dict[int, FormationState]] = {name: {} for name in slots}
     gave_up = False
     success = False
     wall0 = time.perf_counter()
@@ -248,13 +259,14 @@ def run(
         tick = world.tick
         if on_tick is not None:
             on_tick(world)
-        poses, scan, seen, boxes = readings.read(world)
+        poses, scan, seen, boxes = readings.read(world, slots)
         truth = world.truth()
         robots = {r.name: r.pose for r in truth.robots}
         deviation.update(
             (truth.box.x_m, truth.box.y_m),
-            (robots[PUSHER_LEFT].x_m, robots[PUSHER_LEFT].y_m),
-            (robots[PUSHER_RIGHT].x_m, robots[PUSHER_RIGHT].y_m),
+            (robots[slots[0]].x_m, robots[slots[0]].y_m),
+            (robots[slots[-1]].x_m, robots[slots[-1]].y_m),
+            *((robots[name].x_m, robots[name].y_m) for name in slots[1:-1]),
         )
         clearance.update(
             truth.box.x_m,
@@ -280,27 +292,33 @@ def run(
         # of this tick and both states of the last one (poses, the perception both hold).
         if prev_perception is not None:
             stamp_ns = (tick - 1) * (1_000_000_000 // sc.sim.control_hz)
-            for name in PUSHERS:
+            for name in slots:
                 if drops is None or not drops.dropped(name, tick - 1, stamp_ns):
                     views[name][tick - 1] = prev_perception
                 views[name].pop(tick - 1 - 2 * HELD_WINDOW_TICKS, None)
         held_now = {
             name: held_perceptions(t for t in views[name] if t >= tick - 1 - HELD_WINDOW_TICKS)
-            for name in PUSHERS
+            for name in slots
         }
         stamp_ns = tick * (1_000_000_000 // sc.sim.control_hz)
-        for name in PUSHERS:  # each pusher's state of this tick, to its partner (or not)
+        for name in slots:  # each pusher's state of this tick, to every other (or not)
             record = StateRecord(poses[name].pose, held_now[name])
             own_states[name][tick] = record
             own_states[name].pop(tick - STATE_RECORD_TICKS, None)
-            partner = PUSHER_RIGHT if name == PUSHER_LEFT else PUSHER_LEFT
-            due = tick + 1 if drops is None else drops.state_due(partner, name, tick, stamp_ns)
-            if due is not None:
-                sent[partner][tick] = (due, record)
-            sent[partner].pop(tick - 2 * STATE_RECORD_TICKS, None)
+            for other in slots:
+                if other == name:
+                    continue
+                due = tick + 1 if drops is None else drops.state_due(other, name, tick, stamp_ns)
+                if due is not None:
+                    sent[other][name][tick] = (due, record)
+                sent[other][name].pop(tick - 2 * STATE_RECORD_TICKS, None)
         used: set[int | None] = set()
         for name, config in configs.items():
-            received = {t: r for t, (due, r) in sent[name].items() if due <= tick and t < tick}
+            heard = {
+                other: {t: r for t, (due, r) in states.items() if due <= tick and t < tick}
+                for other, states in sent[name].items()
+            }
+            received = heard[slots[config.partner_slot - 1]]
             newest = max(received, default=None)
             own = own_states[name]
             inputs = PusherInputs(
@@ -316,18 +334,24 @@ def run(
                 partner_held=None if newest is None else received[newest].held,
                 own_states=own,
                 partner_states=received,
-            )
+                peers={slot_of[o]: _peer(states) for o, states in heard.items()
+                       if slot_of[o] in config.peer_slots()},
+            )  # fmt: skip
             out = pusher_tick(config, inputs, pushers[name])
             pushers[name] = out.memory
             used.add(out.perception_tick)
             eq5_bad += not satisfies_eq5(out.wheels, robot.phi_max_radps)
             world.set_wheels(name, *out.wheels)
         apart += len(used) > 1
-        gave_up = gave_up or any(_confirmed_without_partner(pushers[n], own_states[n], sent[n])
-                                 for n in PUSHERS)  # fmt: skip
+        gave_up = gave_up or any(
+            _confirmed_without_partner(
+                pushers[n], own_states[n], sent[n][slots[configs[n].partner_slot - 1]]
+            )
+            for n in slots
+        )
         if apart == 0 and not gave_up:
             _check_confirmed(tick, pushers, confirmed)
-        formation = pushers[PUSHER_LEFT].formation
+        formation = pushers[slots[0]].formation
         mode = str(formation.mode)
         modes[mode] += 1
         if mode != last_mode:
@@ -376,17 +400,34 @@ def _confirmed_without_partner(
 def _check_confirmed(
     tick: int, pushers: dict[str, PusherMemory], confirmed: dict[str, dict[int, FormationState]]
 ) -> None:
-    """The two confirmed chains are one: equal formations after the same snapshot tick."""
-    for name in PUSHERS:
-        decided = pushers[name].confirmed
+    """The k confirmed chains are one: equal formations after the same snapshot tick."""
+    for name, memory in pushers.items():
+        decided = memory.confirmed
         if decided is not None:
             confirmed[name][decided.tick] = decided.formation
-    left, right = confirmed[PUSHER_LEFT], confirmed[PUSHER_RIGHT]
-    for snapshot_tick in sorted(left.keys() & right.keys()):
-        if left.pop(snapshot_tick) != right.pop(snapshot_tick):
+    chains = list(confirmed.values())
+    common = set.intersection(*(set(chain) for chain in chains))
+    for snapshot_tick in sorted(common):
+        formations = [chain.pop(snapshot_tick) for chain in chains]
+        if any(f != formations[0] for f in formations[1:]):
             raise AssertionError(
                 f"tick {tick}: the pushers' confirmed formations of snapshot {snapshot_tick} differ"
             )
+
+
+def _start(sc: Scenario, robot_id: str) -> m.Pose2:
+    spec = find(sc.team, robot_id)
+    assert spec is not None
+    return m.Pose2(x_m=spec.x_m, y_m=spec.y_m, theta_rad=spec.theta_rad)
+
+
+def _peer(states: dict[int, StateRecord]) -> PeerInputs:
+    """Another pusher of k > 2 as the strategy reads it (PusherInputs.peers)."""
+    newest = max(states, default=None)
+    if newest is None:
+        return PeerInputs(latest=None, states=states)
+    record = states[newest]
+    return PeerInputs(latest=TimedPose(newest, record.pose), held=record.held, states=states)
 
 
 def main(argv: list[str] | None = None) -> int:

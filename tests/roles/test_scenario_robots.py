@@ -228,8 +228,24 @@ def test_a_capability_outside_the_known_ones_is_refused(tmp_path: Path) -> None:
 
 
 def test_k_pushers_open_more_pusher_roles() -> None:
+    # pusher_3 at y = 0 between pusher_1 (+0.6) and pusher_2 (-0.6): out of order across the box.
     text = WORLD + "[roles]\npushers = 3\n" + THREE + robot("r4", '"push"', -0.55, 0.0, "pusher_3")
     problems = every_problem(text)
-    # Valid as a team of three pushers (0.3 m apart on the rear edge), not runnable yet.
     assert len(problems) == 1
-    assert problems[0].startswith("`$.roles.pushers` (3): the agents run two pushers")
+    assert problems[0].startswith("`$.robots`: r4 (pusher_3) is not right of pusher_r (pusher_2)")
+    ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
+    text = (
+        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
+    )
+    assert every_problem(text) == []  # a runnable team of three pushers (issue 14.5)
+
+
+def test_k_pushers_refuse_what_they_do_not_do() -> None:
+    ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
+    team = (
+        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
+    )
+    with_spare = every_problem(team + SPARE)
+    assert len(with_spare) == 1 and "taking pusher i of k over is not built" in with_spare[0]
+    eq13 = every_problem(team.replace("[roles]", '[strategy]\nturn_model = "paper_eq13"\n[roles]'))
+    assert len(eq13) == 1 and eq13[0].startswith("`$.strategy.turn_model` ('paper_eq13')")
