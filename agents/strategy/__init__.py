@@ -17,6 +17,7 @@ one-process harness calls the same two functions. Modules:
 * ``watcher``   — Eqs. (6)–(9) and (12);
 * ``agreement`` — which perception both pushers decide from, when each may have lost some;
 * ``snapshots`` — which snapshots the formation steps over, also when partner states are late;
+* ``k_pushers`` — k ≥ 2 pushers: the slots, a pusher between the outer two;
 * ``pusher_tick``, ``watcher_tick`` — one agent's whole tick.
 * ``routes``, ``takeover``, ``vacancy``, ``watcher_takeover`` — taking a role over (issue 14):
   a spare's route and docking at a vacant pusher side, the formation's hold meanwhile, a new
@@ -55,6 +56,7 @@ from agents.strategy.pusher import (
     pusher_wheels,
 )
 from agents.strategy.pusher_tick import (
+    PeerInputs,
     PusherConfig,
     PusherEvent,
     PusherInputs,
@@ -93,6 +95,7 @@ __all__ = [
     "HeldPerceptions",
     "Mode",
     "ObstacleMap",
+    "PeerInputs",
     "PerceptionView",
     "Point",
     "Pose",

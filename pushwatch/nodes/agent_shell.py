@@ -85,7 +85,7 @@ class Crew:
     team: tuple[RobotSpec, ...]  # every robot, in the scenario's order
     watcher: str
     left: str  # pusher_1: the paper's q2, at +y of the box's rear edge
-    right: str  # pusher_2: q3, at -y
+    right: str  # pusher_k (k = 2: pusher_2): q3, at -y
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -122,9 +122,10 @@ def crew_of(view: AgentView, robot: str, gone: Iterable[str] = ()) -> Crew:
     return Crew(me, team, watcher, left, right)
 
 
-def side_of(role: str) -> Literal["left", "right"]:
-    """The strategy's side of a pusher role: pusher_1 is the left (+y), pusher_2 the right."""
-    return "left" if role == pusher_role(1) else "right"
+def side_of(role: str, pushers: int = 2) -> Literal["left", "right"]:
+    """The strategy's side of a pusher role: pusher_1 is the left (+y), pusher_k the right;
+    a pusher between them has its slot instead (k_pushers.py) and is "left" for the record."""
+    return "right" if role == pusher_role(pushers) else "left"
 
 
 PEER_LOST, PEER_BACK = "peer_lost", "peer_back"

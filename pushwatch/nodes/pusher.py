@@ -32,7 +32,7 @@ from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE, WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import AgentView
-from bus_schemas.team import with_capability
+from bus_schemas.team import initial_holder, with_capability
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
@@ -67,6 +67,7 @@ class Pusher:
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
     shared: Shared | None = None  # a shell of the robot's process (robot.py): its parts
     taking_over: bool = False  # it won the role: it docks at the vacant side first
+    slot: int = 0  # pusher i of k (0: by ``side``, the outer one); k > 2: agents/strategy/k_pushers
 
     decides_from_previous_tick = True  # see agent_shell.AgentNode
 
@@ -75,9 +76,19 @@ class Pusher:
         self.name = crew.me.id
         # The partner and the watcher: the robots that hold the other pusher role and the
         # watcher's, as the role auction says each tick (_follow_roles); at first the start's.
-        self.role = pusher_role(1 if self.side == "left" else 2)
-        self.other_role = pusher_role(2 if self.side == "left" else 1)
-        self.partner = crew.right if self.side == "left" else crew.left
+        self.pushers = self.view.roles.pushers
+        slot = self.slot or (1 if self.side == "left" else self.pushers)
+        self.role = pusher_role(slot)
+        # The partner is the other outer pusher (k = 2: the other one); for one between them,
+        # pusher_1. The pushers beside those two (k > 2) are its peers, by slot.
+        self.other_role = pusher_role(self.pushers if slot == 1 else 1)
+        self.partner = crew.left if self.other_role == pusher_role(1) else crew.right
+        self.peer_roles = {
+            i: pusher_role(i)
+            for i in range(1, self.pushers + 1)
+            if pusher_role(i) not in (self.role, self.other_role)
+        }
+        self.peers = {i: _initial_holder(crew, role) for i, role in self.peer_roles.items()}
         self.watcher = crew.watcher
         self.out = self.shared.out if self.shared else Outbox(self.bus, self.name)
         self.inbound = self.shared.inbound if self.shared else Inbound()
@@ -136,6 +147,11 @@ class Pusher:
             side=self.side,
             start_left=_start_pose(crew, crew.left),
             start_right=_start_pose(crew, crew.right),
+            between_starts=tuple(
+                _start_pose(crew, _initial_holder(crew, pusher_role(i)))
+                for i in range(2, self.pushers)
+            ),
+            slot=slot if 1 < slot < self.pushers else 0,
             params=v.strategy,
             robot=v.robot,
             box=v.box,
@@ -258,6 +274,10 @@ class Pusher:
             self.partner_states = self.states_of[partner]
             self.partner_blank = self.blanks_of[partner]
             self.partner_records = PartnerRecords(self.partner_states)
+        for i, role in self.peer_roles.items():
+            holder = self.seat.holder(role)
+            if holder is not None and holder in self.states_of:
+                self.peers[i] = holder
         watcher = self.seat.holder(WATCHER_ROLE)
         if watcher is not None and watcher != self.watcher and watcher in self.perceptions_of:
             self.watcher = watcher
@@ -289,18 +309,26 @@ class Pusher:
         of tick-1 is settled before: :meth:`_perception_settled`)."""
         if tick == 0 or not self._lockstep():
             return True
+        return all(
+            self._state_settled(robot, tick) for robot in (self.partner, *self.peers.values())
+        )
+
+    def _state_settled(self, robot: str, tick: int) -> bool:
+        """Lockstep: ``robot``'s state of tick-1 is in or will not come (the partner's; with k >
+        2 pushers each peer's too)."""
+        states, blank = self.states_of[robot], self.blanks_of[robot]
         # Only a sender seen alive and then lost is not waited for: one whose token has not
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
         # A state without a pose settles its tick as well: the partner has read none yet.
         return (
-            self.partner_states.has(tick - 1)
-            or self.partner_states.latest_tick >= tick
-            or self.partner_blank.has(tick - 1)
-            or self.partner_blank.latest_tick >= tick
-            or self.members.was_gone_at(self.partner, tick - 1)  # sent nothing for it
-            or self.partner_states.withheld(tick - 1)
+            states.has(tick - 1)
+            or states.latest_tick >= tick
+            or blank.has(tick - 1)
+            or blank.latest_tick >= tick
+            or self.members.was_gone_at(robot, tick - 1)  # sent nothing for it
+            or states.withheld(tick - 1)
         )
 
     def _perception_settled(self, tick: int) -> bool:
@@ -479,6 +507,18 @@ class Pusher:
             hold=self._hold(tick),
             own_states=self.own_records,
             partner_states=self.partner_records,
+            peers={i: self._peer_inputs(robot, tick) for i, robot in self.peers.items()},
+        )
+
+    def _peer_inputs(self, robot: str, tick: int) -> core.PeerInputs:
+        """A pusher beside this one and its partner (k > 2), read as the partner is read."""
+        states = self.states_of[robot]
+        found = states.latest_at_or_before(tick - 1)
+        return core.PeerInputs(
+            latest=None if found is None else core.TimedPose(found[0], found[1].pose),
+            held=None if found is None else _announced(found[1]),
+            states=PartnerRecords(states),
+            gone=robot in self.gone,
         )
 
     def _hold(self, tick: int) -> Hold | None:
@@ -627,6 +667,13 @@ class PartnerRecords(Mapping[int, core.StateRecord]):
 
     def __len__(self) -> int:
         return len(self._states.as_mapping())
+
+
+def _initial_holder(crew: Crew, role: str) -> str:
+    holder = initial_holder(crew.team, role)
+    if holder is None:  # scenario_checks: every pusher role is held at the start
+        raise ValueError(f"no robot holds {role} at the start")
+    return holder
 
 
 def _start_pose(crew: Crew, robot: str) -> core.Pose:

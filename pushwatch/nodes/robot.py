@@ -102,8 +102,9 @@ class Robot:
         if role == WATCHER_ROLE:
             return watcher.Watcher(*args, **common, taking_over=taking_over)  # type: ignore[arg-type]
         if pusher_index(role) is not None:
-            side = side_of(role)
-            return pusher.Pusher(*args, side, **common, taking_over=taking_over)  # type: ignore[arg-type]
+            side = side_of(role, self.view.roles.pushers)
+            slot = pusher_index(role) or 0
+            return pusher.Pusher(*args, side, **common, taking_over=taking_over, slot=slot)  # type: ignore[arg-type]
         return spare.Spare(*args, **common)  # type: ignore[arg-type]
 
     def wire(self) -> None:

@@ -14,7 +14,7 @@ from typing import Literal
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from bus_schemas.scenario import Scenario
-from bus_schemas.team import formation_pushers, robot_ids, with_capability
+from bus_schemas.team import formation_team, robot_ids, with_capability
 from pushwatch.bus.outbox import Outbox
 from sim.metrics import ClearanceTracker, DeviationTracker, DriveWithoutBoxTracker
 from sim.world import AppliedPush, World
@@ -47,8 +47,9 @@ class SimPublisher:
         self.robots = robot_ids(team)
         self.watchers = with_capability(team, "watch")
         self.pushers = with_capability(team, "push")
-        # The formation's figures (deviation, drive without the box) are the pushers'.
-        self.formation = formation_pushers(team)
+        # The formation's figures (deviation, drive without the box) are the pushers', all k
+        # of them (pusher_1 … pusher_k: the deviation is from their centroid).
+        self.formation: tuple[str, ...] = formation_team(team)
         self.joining: str | None = None  # a pusher role's new holder not at the box yet
         self.sensor_keys = (
             *(keys.pose(robot) for robot in self.robots),
@@ -135,21 +136,20 @@ class SimPublisher:
         """``gone``'s pusher role went to ``robot``: the formation's figures are taken from
         it, once it touches the box (until then there is no formation to measure)."""
         if gone in self.formation:
-            self.formation = tuple(robot if r == gone else r for r in self.formation)  # type: ignore[assignment]
+            self.formation = tuple(robot if r == gone else r for r in self.formation)
             self.joining = robot
 
     def _truth(self, tick: int, stamp: int) -> None:
         truth = self.world.truth()
         robots = {r.name: r for r in truth.robots}
-        left_id, right_id = self.formation
-        left, right = robots[left_id].pose, robots[right_id].pose
+        xy = {name: (robots[name].pose.x_m, robots[name].pose.y_m) for name in self.formation}
         if self.joining is not None and robots[self.joining].box_contact:
             self.joining = None
         b = truth.box
         if self.joining is None:
-            self.deviation.update((b.x_m, b.y_m), (left.x_m, left.y_m), (right.x_m, right.y_m))
-            pushers = {left_id: (left.x_m, left.y_m), right_id: (right.x_m, right.y_m)}
-            self.without_box.update(b.x_m, b.y_m, b.theta_rad, pushers)
+            left, *between, right = (xy[name] for name in self.formation)
+            self.deviation.update((b.x_m, b.y_m), left, right, *between)
+            self.without_box.update(b.x_m, b.y_m, b.theta_rad, xy)
         self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
         key = self.keys.truth
         distance = self.world.distance_to_goal_m()
