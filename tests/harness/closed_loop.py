@@ -59,9 +59,9 @@ from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, SIMULATOR, WATCHER
 from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
-from bus_schemas.team import find, formation_team
+from bus_schemas.team import find, formation_team, robot_ids
 from pushwatch.faults.engine import Action, FaultEngine
-from pushwatch.faults.plan import FaultPlan
+from pushwatch.faults.plan import NOT_AGENTS, FaultPlan
 from pushwatch.faults.plan import load as load_plan
 from sim.metrics import ClearanceTracker, DeviationTracker
 from sim.world import World
@@ -150,10 +150,18 @@ class LinkFaults:
     """
 
     def __init__(
-        self, plan: FaultPlan | str, seed: int, pushers: tuple[str, ...] = PUSHERS
+        self,
+        plan: FaultPlan | str,
+        seed: int,
+        pushers: tuple[str, ...] = PUSHERS,
+        team: tuple[str, ...] | None = None,
     ) -> None:
         plan = load_plan(plan) if isinstance(plan, str) else plan
-        self._engines = {name: FaultEngine(plan, seed, name) for name in pushers}
+        # The run's processes, as the bus runtime gives its engine (bus/process.py).
+        processes = (*NOT_AGENTS, *(team if team is not None else (WATCHER, *pushers)))
+        self._engines = {
+            name: FaultEngine(plan, seed, name, processes=processes) for name in pushers
+        }
 
     def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
         """Whether ``receiver`` loses the perception of ``tick``."""
@@ -233,7 +241,7 @@ def run(
     slot_of = {name: slot for slot, name in enumerate(slots, start=1)}
     pushers: dict[str, PusherMemory] = {n: initial_pusher_memory(c) for n, c in configs.items()}
     readings = Readings()
-    drops = None if faults is None else LinkFaults(faults, seed, slots)
+    drops = None if faults is None else LinkFaults(faults, seed, slots, robot_ids(sc.team))
     prev_perception: PerceptionView | None = None
     # Each pusher's perceptions by tick.
     views: dict[str, dict[int, PerceptionView]] = {name: {} for name in slots}

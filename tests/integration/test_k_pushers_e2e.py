@@ -1,0 +1,97 @@
+"""Three pushers behind a 2.4 m box (issue 14.5), end to end in lockstep: delivered with 0
+collisions and 0 wheel-limit violations, the same recorded payloads in the separate-process and
+the composed placement, the same trajectory as the one-process harness, bit for bit, and the
+three deciding in step when each lost its own perceptions."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+from bus_schemas import codec
+from bus_schemas import messages as m
+from sim.world import World
+from tests.conftest import free_port
+from tests.harness.closed_loop import run as harness_run
+from tests.integration.runs import figures, recorded_payloads, run, spec_for, wait_until_gone
+from tests.integration.test_harness_equals_bus import LOSS_40, truth_states
+from tests.integration.test_placements import VOLATILE, placed_run
+
+SCENARIO = "paper_static_3pushers"
+PUSHERS = ("pusher_1", "pusher_2", "pusher_3")
+
+
+def _harness_trajectory(seed: int, faults: str | None) -> tuple[object, list[object]]:
+    in_memory: list[object] = []
+
+    def record(world: World) -> None:
+        truth = world.truth()
+        in_memory.append((truth.tick, [r.pose for r in truth.robots], truth.box))
+
+    return harness_run(SCENARIO, seed, on_tick=record, faults=faults), in_memory
+
+
+def _bus_trajectory(path: Path, run_id: str) -> list[object]:
+    return [(t.header.tick, [r.pose for r in t.robots], t.box) for t in truth_states(path, run_id)]
+
+
+def test_three_pushers_deliver_alike_in_both_placements_and_the_harness(
+    run_id: str, tmp_path: Path
+) -> None:
+    runs = {
+        placement: placed_run(placement, SCENARIO, run_id, tmp_path, seed=0)
+        for placement in ("processes", "composed")
+    }
+    (report_p, keys_p, scenes_p), (report_c, keys_c, scenes_c) = runs["processes"], runs["composed"]
+    assert report_p.success is True and report_p.deterministic is True
+    assert report_p.obstacle_collisions == 0 and report_p.wheel_limit_violations == 0
+    assert figures(report_p, VOLATILE) == figures(report_c, VOLATILE)
+    assert sorted(keys_p) == sorted(keys_c)
+    assert all(f"agent/{p}/cmd" in keys_p and f"agent/{p}/state" in keys_p for p in PUSHERS)
+    different = [key for key in sorted(keys_p) if keys_p[key] != keys_c[key]]
+    assert different == [], f"payloads differ on {different}"
+    assert scenes_p == scenes_c
+
+    harness, in_memory = _harness_trajectory(0, None)
+    on_bus = _bus_trajectory(tmp_path / "processes.mcap", f"{run_id}-processes")
+    assert on_bus == in_memory, "the bus run and the harness moved differently"
+    assert report_p.ticks == harness.ticks  # type: ignore[attr-defined]
+    assert report_p.mean_deviation_m == harness.mean_deviation_m  # type: ignore[attr-defined]
+
+
+def _modes_by_tick(payloads: dict[str, list[bytes]]) -> dict[int, dict[str, str]]:
+    modes: dict[int, dict[str, str]] = defaultdict(dict)
+    for pusher in PUSHERS:
+        for payload in payloads[f"agent/{pusher}/state"]:
+            state = codec.decode(m.AgentState, payload)
+            modes[state.header.tick][pusher] = state.mode
+    return modes
+
+
+def test_three_pushers_decide_in_step_under_perception_loss(run_id: str, tmp_path: Path) -> None:
+    """40 % of the perceptions lost at each pusher independently: all three decide from the
+    newest all three hold (agreement.py), so their modes never part, and the run is the
+    harness's, which models the same drops with the bus's fault engine."""
+    plan = tmp_path / "loss.toml"
+    plan.write_text(LOSS_40)
+    recording = tmp_path / "run.mcap"
+    spec = spec_for(
+        SCENARIO, run_id, f"tcp/127.0.0.1:{free_port()}", seed=3, placement="composed",
+        recording_path=str(recording), faults=str(plan),
+    )  # fmt: skip
+    result = run(spec)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert wait_until_gone(run_id) == []
+    report = result.summary
+    assert report.success is True and report.deterministic is True
+    assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
+    payloads = recorded_payloads(recording, run_id)
+    assert any(key.startswith("faults/") for key in payloads)
+    modes = _modes_by_tick(payloads)
+    apart = [tick for tick, by in modes.items() if len(set(by.values())) > 1]
+    assert apart == [], f"the pushers' modes part at ticks {apart[:10]}"
+    assert {mode for by in modes.values() for mode in by.values()} > {"stop", "track_forward"}
+
+    harness, in_memory = _harness_trajectory(3, str(plan))
+    assert _bus_trajectory(recording, run_id) == in_memory
+    assert harness.perception_apart_ticks == 0  # type: ignore[attr-defined]
