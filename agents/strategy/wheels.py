@@ -23,6 +23,7 @@ Three turning laws for the pusher pair, chosen by ``StrategyParams.turn_model``:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from enum import IntEnum
 from typing import Literal, NamedTuple
 
@@ -241,3 +242,17 @@ def eq16_virtual_speed(
     if not turning:
         return r / 2.0 * (q2.phi_r_radps + q2.phi_l_radps)
     return r / 4.0 * (q2.phi_r_radps + q2.phi_l_radps + q3.phi_r_radps + q3.phi_l_radps)
+
+
+def eq16_virtual_speed_k(
+    turning: bool, pushers: Sequence[WheelSpeeds], wheel_radius_m: float
+) -> float:
+    """Eq. (16) for k ≥ 2 pushers (from the left): in Forward the first's speed (all equal),
+    in a turn r/(2k)·Σ(φ_r + φ_l), the speed of their centroid (v is linear in the offset in
+    a common-centre turn). k = 2 is :func:`eq16_virtual_speed`, summed in its order."""
+    r = wheel_radius_m
+    first = pushers[0]
+    if not turning:
+        return r / 2.0 * (first.phi_r_radps + first.phi_l_radps)
+    total = sum(phi for wheels in pushers for phi in (wheels.phi_r_radps, wheels.phi_l_radps))
+    return r / (2.0 * len(pushers)) * total

@@ -340,3 +340,24 @@ def test_k2_formation_step_without_peers_is_unchanged() -> None:
     a = formation_step(state, left, right, AHEAD, PARAMS, ROBOT, BOX)
     b = formation_step(state, left, right, AHEAD, PARAMS, ROBOT, BOX, between=())
     assert a == b
+
+
+def test_eq16_for_k_is_the_pairs_and_the_centroids_speed() -> None:
+    from agents.strategy.wheels import eq16_virtual_speed, eq16_virtual_speed_k
+
+    rng = random.Random(11)
+    for _ in SEEDS:
+        q2 = WheelSpeeds(rng.uniform(0, PHI_MAX), rng.uniform(0, PHI_MAX))
+        q3 = WheelSpeeds(rng.uniform(0, PHI_MAX), rng.uniform(0, PHI_MAX))
+        for turning in (False, True):
+            assert eq16_virtual_speed_k(turning, (q2, q3), ROBOT.wheel_radius_m) == (
+                eq16_virtual_speed(turning, q2, q3, ROBOT.wheel_radius_m)
+            )
+    # Three pushers in a common-centre turn: the centroid (offset 0) moves at ω·R.
+    radius = 3.0
+    wheels = [common_centre_wheels_at(Turn.RIGHT, station_offset_m(i, 3, WIDE), radius, WIDE,
+                                      AXLE, PHI_MAX) for i in (1, 2, 3)]  # fmt: skip
+    v_vir = eq16_virtual_speed_k(True, wheels, ROBOT.wheel_radius_m)
+    _, omega = body_velocity(wheels[0], ROBOT)
+    assert v_vir == pytest.approx(abs(omega) * radius, rel=1e-12)
+    assert v_vir == pytest.approx(ROBOT.wheel_radius_m * PHI_MAX * radius / (radius + 0.9 + 0.15))
