@@ -28,7 +28,7 @@ def test_every_shipped_scenario_takes_every_disturbance_at_its_shipped_level(
     for (scenario, kind), path in worlds.items():
         world = load(str(path))  # checked as the launcher checks it
         shipped = load(scenario)
-        assert world.robots == shipped.robots and world.obstacles == shipped.obstacles
+        assert world.team == shipped.team and world.obstacles == shipped.obstacles
         if kind == "none":
             assert msgspec.structs.replace(world, name=shipped.name) == shipped
             continue

@@ -94,7 +94,8 @@ TABLE_FORM = [
 
 def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenarios() -> None:
     spares = ["paper_static_spare", "paper_static_two_spares"]
-    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == spares
+    listed = ["paper_static_3pushers", *spares]  # and k pushers (issue 14.5)
+    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == listed
     team = load("paper_static_spare").team
     assert [(r.id, r.role) for r in team] == [
         ("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2"),

@@ -64,13 +64,15 @@ def test_start_is_clear_and_pushers_touch_the_rear_edge(name: str) -> None:
     box = scenario.box
     corners = box_corners(box.x_m, box.y_m, box.theta_rad, box.width_m, box.depth_m)
     radius = scenario.robot.radius_m
-    starts = scenario.robots
+    team = scenario.team  # every robot (k pushers: issue 14.5)
     for polygon in polygons(scenario):
         assert polygon_distance(corners, polygon) > 0.5
-        for start in (starts.watcher, starts.pusher_l, starts.pusher_r):
+        for start in team:
             assert point_polygon_distance((start.x_m, start.y_m), polygon) > radius + 0.5
     rear_edge_x = box.x_m - box.depth_m / 2.0
-    for pusher in (starts.pusher_l, starts.pusher_r):
+    pushers = [robot for robot in team if robot.role.startswith("pusher_")]
+    assert len(pushers) == scenario.roles.pushers
+    for pusher in pushers:
         assert pusher.x_m + radius == pytest.approx(rear_edge_x)
         assert abs(pusher.y_m - box.y_m) < box.width_m / 2.0
 
