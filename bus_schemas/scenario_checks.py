@@ -209,9 +209,8 @@ def _staffed(scenario: Scenario) -> Iterator[str]:
 
 
 def _k_pushers(scenario: Scenario) -> Iterator[str]:
-    """What a team of k > 2 pushers does not do yet (agents/strategy/k_pushers.py): the
-    turning laws that are not one common centre, re-centring (the inner pushers' fans see no
-    edge), and spares (taking over pusher i of k is not built)."""
+    """What a team of k > 2 pushers does not do (agents/strategy/k_pushers.py): Eq. (13) as
+    printed (defined for a pair) and re-centring (the inner pushers' fans see no edge)."""
     k = scenario.roles.pushers
     if scenario.strategy.turn_model == "paper_eq13":
         yield (
@@ -224,12 +223,6 @@ def _k_pushers(scenario: Scenario) -> Iterator[str]:
             "the outer two do not re-centre: expected false"
         )
     yield from _pushers_in_order(scenario)
-    spares = [robot.id for robot in scenario.team if robot.role == SPARE]
-    if spares:
-        yield (
-            f"`$.robots`: {', '.join(spares)} hold no role with `$.roles.pushers` = {k}: "
-            "taking pusher i of k over is not built for k > 2: expected no spare"
-        )
 
 
 def _pushers_in_order(scenario: Scenario) -> Iterator[str]:

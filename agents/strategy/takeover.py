@@ -47,7 +47,7 @@ from agents.strategy.routes import (
     rectangle,
 )
 from agents.strategy.routes import drive_wheels as steer
-from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds, side_sign
+from agents.strategy.wheels import STOPPED, PusherSide, WheelSpeeds, side_sign, station_offset_m
 from bus_schemas.messages import BoxSensing
 from bus_schemas.scenario import BoxSpec, RobotParams
 
@@ -109,6 +109,28 @@ class TakeoverConfig:
     box: BoxSpec  # its size (the pose is where the box was at the start, not used)
     dock_in_box: Point  # the vacant role's place in the box frame (x along its heading)
     partner_in_box: Point | None  # the remaining pusher's place, None: no pusher remains
+
+    @classmethod
+    def for_slot(
+        cls,
+        slot: int,
+        partner_slot: int,
+        pushers: int,
+        spacing_m: float,
+        robot: RobotParams,
+        box: BoxSpec,
+    ) -> TakeoverConfig:
+        """Pusher ``slot`` of ``pushers`` (k_pushers.py), docking at its station on the rear
+        edge beside the pusher of ``partner_slot``; k = 2 is :meth:`for_pair`."""
+        if pushers == 2:
+            return cls.for_pair("left" if slot == 1 else "right", spacing_m, robot, box)
+        x = -(box.depth_m / 2.0 + robot.radius_m)
+        return cls(
+            robot,
+            box,
+            Point(x_m=x, y_m=station_offset_m(slot, pushers, spacing_m)),
+            Point(x_m=x, y_m=station_offset_m(partner_slot, pushers, spacing_m)),
+        )  # fmt: skip
 
     @classmethod
     def for_pair(

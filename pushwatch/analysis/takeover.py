@@ -10,9 +10,9 @@ From the bus as recorded (nobody's word but the messages'):
 * at work: the new pusher's ``docked``, or the new watcher's ``watcher_ready``;
 * re-formed: the remaining pusher's ``formation_reformed`` (a pusher role), or the watcher's
   ready tick (the pushers go on from its first perception with a destination);
-* the deviation after re-forming: |d − d0| of the box to the midpoint of the robots that
-  renew pusher_1 and pusher_2 at the re-forming, d0 the distance at tick 0 (of the pushers
-  of the start), over every ground-truth tick from the re-forming on.
+* the deviation after re-forming: |d − d0| of the box to the centroid of the robots that
+  renew pusher_1 … pusher_k at the re-forming (k = 2: their midpoint), d0 the distance at
+  tick 0 (of the pushers of the start), over every ground-truth tick from the re-forming on.
 """
 
 from __future__ import annotations
@@ -56,11 +56,11 @@ def _events(recorded: list[tuple[str, bytes]]) -> list[tuple[str, m.Event]]:
 
 
 def takeover(
-    recorded: Recorded, lost: str, role: str, control_hz: int, pushers: tuple[str, str]
+    recorded: Recorded, lost: str, role: str, control_hz: int, pushers: tuple[str, ...]
 ) -> Takeover:
     """The takeover of ``role`` after robot ``lost`` was lost, in a run's messages;
-    ``pushers``: the holders of pusher_1 and pusher_2 at the start (the recording's
-    formation, analysis.timeline.recording_pushers)."""
+    ``pushers``: the holders of pusher_1 … pusher_k at the start (the recording's
+    formation, analysis.timeline.recording_pushers; k = 2: the pair)."""
     messages = list(recorded)
     events = _events(messages)
 
@@ -115,7 +115,7 @@ def takeover(
         )
     elif holder is not None:
         at_work = reformed = first("watcher_ready", f"events/{holder}", after=since)
-    after = (_holder_at(holders, "pusher_1", reformed), _holder_at(holders, "pusher_2", reformed))
+    after = tuple(_holder_at(holders, f"pusher_{i}", reformed) for i in range(1, len(pushers) + 1))
     mean, peak = _deviation_after(messages, reformed, pushers, after)
     return Takeover(
         lost=lost,
@@ -155,27 +155,25 @@ def _holder_at(
 def _deviation_after(
     messages: list[tuple[str, bytes]],
     reformed: m.Event | None,
-    pushers: tuple[str, str],
-    after: tuple[str | None, str | None],
+    pushers: tuple[str, ...],
+    after: tuple[str | None, ...],
 ) -> tuple[float | None, float | None]:
     """|d − d0| from the re-forming on, of the pushers then (d0: of those at the start)."""
     truths = [codec.decode(m.GroundTruth, p) for key, p in messages if key == "truth/state"]
-    left, right = after
-    if reformed is None or not truths or left is None or right is None:
+    now = [robot for robot in after if robot is not None]
+    if reformed is None or not truths or len(now) != len(after):
         return None, None
     d0 = _distance(truths[0], list(pushers))
-    samples = [
-        abs(_distance(t, [left, right]) - d0)
-        for t in truths
-        if t.header.tick >= reformed.header.tick
-    ]
+    samples = [abs(_distance(t, now) - d0) for t in truths if t.header.tick >= reformed.header.tick]
     if not samples:
         return None, None
     return sum(samples) / len(samples), max(samples)
 
 
 def _distance(truth: m.GroundTruth, pushers: list[str]) -> float:
+    """The box's distance to the pushers' centroid (two: their midpoint, summed as before)."""
     poses = {r.name: r.pose for r in truth.robots}
-    a, b = poses[pushers[0]], poses[pushers[1]]
-    mid_x, mid_y = (a.x_m + b.x_m) / 2.0, (a.y_m + b.y_m) / 2.0
+    first, *rest = (poses[p] for p in pushers)
+    mid_x = sum((p.x_m for p in rest), first.x_m) / len(pushers)
+    mid_y = sum((p.y_m for p in rest), first.y_m) / len(pushers)
     return math.hypot(truth.box.x_m - mid_x, truth.box.y_m - mid_y)

@@ -163,7 +163,9 @@ class Pusher:
         )
         self.memory = core.initial_pusher_memory(self.config)
         spacing = self.config.initial_formation().spacing_m
-        self.take_config = TakeoverConfig.for_pair(self.side, spacing, v.robot, v.box)
+        self.take_config = TakeoverConfig.for_slot(
+            slot, self.config.partner_slot, self.pushers, spacing, v.robot, v.box
+        )
         self.next_tick = self.first_tick or 0
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
@@ -522,21 +524,26 @@ class Pusher:
         )
 
     def _hold(self, tick: int) -> Hold | None:
-        """Whether the formation holds for the other pusher role (vacancy.py): vacant, or its
-        holder awarded it and not at the box yet — its newest state since the award says it
-        is taking the role over, or none has come. None while the role's holder is the one
-        of the start (claim 0): today's runs, bit for bit."""
-        holder = self.seat.holder(self.other_role)
-        claim = self.seat.claim_of(self.other_role)
-        if holder is not None and claim == 0:
+        """Whether the formation holds for another pusher role (vacancy.py; k > 2: any of
+        them): vacant, or its holder awarded it and not at the box yet — its newest state since
+        the award says it is taking the role over, or none has come. None while every such
+        role's holder is the one of the start (claim 0): today's runs, bit for bit."""
+        statuses: list[PusherRoleStatus] = []
+        from_start = True
+        for role in (self.other_role, *self.peer_roles.values()):
+            holder = self.seat.holder(role)
+            claim = self.seat.claim_of(role)
+            mode = None
+            if holder is not None:
+                states = self.states_of.get(holder)
+                found = None if states is None else states.latest_at_or_before(tick - 1)
+                if found is not None and found[0] >= claim and found[1].mode != SPARE:
+                    mode = found[1].mode
+            statuses.append(PusherRoleStatus(role, holder, mode))
+            from_start = from_start and holder is not None and claim == 0
+        if from_start:
             return None
-        mode = None
-        if holder is not None:
-            states = self.states_of.get(holder)
-            found = None if states is None else states.latest_at_or_before(tick - 1)
-            if found is not None and found[0] >= claim and found[1].mode != SPARE:
-                mode = found[1].mode
-        return formation_hold(True, (PusherRoleStatus(self.other_role, holder, mode),))
+        return formation_hold(True, tuple(statuses))
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
         # The message's own points, as decoded: the strategy's Point is the contract's, and its

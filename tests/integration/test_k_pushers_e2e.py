@@ -1,7 +1,7 @@
 """Three pushers behind a 2.4 m box (issue 14.5), end to end in lockstep: delivered with 0
 collisions and 0 wheel-limit violations, the same recorded payloads in the separate-process and
-the composed placement, the same trajectory as the one-process harness, bit for bit, and the
-three deciding in step when each lost its own perceptions."""
+the composed placement, the same trajectory as the one-process harness, bit for bit, the three
+deciding in step when each lost its own perceptions, and a spare taking pusher 2 of 3 over."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from pathlib import Path
 
 from bus_schemas import codec
 from bus_schemas import messages as m
+from pushwatch.analysis.takeover import takeover
 from sim.world import World
 from tests.conftest import free_port
 from tests.harness.closed_loop import run as harness_run
@@ -95,3 +96,50 @@ def test_three_pushers_decide_in_step_under_perception_loss(run_id: str, tmp_pat
     harness, in_memory = _harness_trajectory(3, str(plan))
     assert _bus_trajectory(recording, run_id) == in_memory
     assert harness.perception_apart_ticks == 0  # type: ignore[attr-defined]
+
+
+TEAM_WITH_SPARE = str(Path(__file__).parent / "k_pushers" / "three_and_a_spare.toml")
+MIDDLE_KILLED = (
+    'description = "pusher_2 of 3 killed at 15 s, for good"\n[[rule]]\nname = "pusher_death"\n'
+    'kill = { process = "pusher_2", at_s = 15.0 }\n'
+)
+GRACE_TICKS = 40  # [roles] grace_s = 4 s at 10 Hz
+
+
+def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
+    run_id: str, tmp_path: Path
+) -> None:
+    """pusher_2 of 3 killed for good: after the grace the spare wins its role, drives round
+    and docks between the outer two while they hold, the three re-form and deliver; the same
+    payloads in both placements."""
+    plan = tmp_path / "middle_killed.toml"
+    plan.write_text(MIDDLE_KILLED)
+    runs = {
+        placement: placed_run(
+            placement, TEAM_WITH_SPARE, run_id, tmp_path, seed=0, faults=str(plan)
+        )
+        for placement in ("processes", "composed")
+    }
+    (report, keys_p, _), (report_c, keys_c, _) = runs["processes"], runs["composed"]
+    assert report.success is True and report.deterministic is True
+    assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
+    assert figures(report, VOLATILE) == figures(report_c, VOLATILE)
+    different = [key for key in sorted(keys_p) if keys_p[key] != keys_c.get(key)]
+    assert different == [] and sorted(keys_p) == sorted(keys_c), different
+
+    messages = [(key, payload) for key, payloads in keys_p.items() for payload in payloads]
+    found = takeover(messages, "pusher_2", "pusher_2", 10, PUSHERS)
+    assert found.holder == "spare_1", found
+    assert found.loss_tick is not None and found.award_tick is not None, found
+    assert GRACE_TICKS < found.award_tick - found.loss_tick <= GRACE_TICKS + 3, found
+    assert found.taken_tick == found.award_tick + 1, found
+    assert found.at_work_tick is not None and found.reformed_tick is not None, found
+    assert found.reformed_tick > found.at_work_tick, found
+    # The outer two held while the role was vacant and taken over: wheels 0 from the vacancy
+    # (the grace over) to the re-forming; the spare drove meanwhile.
+    for outer in ("pusher_1", "pusher_3"):
+        held = [codec.decode(m.WheelCommand, p) for p in keys_p[f"agent/{outer}/cmd"]]
+        between = [c for c in held if found.award_tick <= c.header.tick < found.reformed_tick]
+        assert between and all(c.phi_l_radps == c.phi_r_radps == 0.0 for c in between)
+    spare = [codec.decode(m.WheelCommand, p) for p in keys_p["agent/spare_1/cmd"]]
+    assert any(c.phi_l_radps > 0.0 for c in spare if c.header.tick < found.at_work_tick)

@@ -246,7 +246,6 @@ def test_k_pushers_refuse_what_they_do_not_do() -> None:
     team = (
         WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
     )
-    with_spare = every_problem(team + SPARE)
-    assert len(with_spare) == 1 and "taking pusher i of k over is not built" in with_spare[0]
+    assert every_problem(team + SPARE) == []  # a spare may take pusher i of k over
     eq13 = every_problem(team.replace("[roles]", '[strategy]\nturn_model = "paper_eq13"\n[roles]'))
     assert len(eq13) == 1 and eq13[0].startswith("`$.strategy.turn_model` ('paper_eq13')")

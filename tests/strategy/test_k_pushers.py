@@ -361,3 +361,18 @@ def test_eq16_for_k_is_the_pairs_and_the_centroids_speed() -> None:
     _, omega = body_velocity(wheels[0], ROBOT)
     assert v_vir == pytest.approx(abs(omega) * radius, rel=1e-12)
     assert v_vir == pytest.approx(ROBOT.wheel_radius_m * PHI_MAX * radius / (radius + 0.9 + 0.15))
+
+
+def test_a_takeover_docks_at_the_slots_station_beside_its_partner() -> None:
+    from agents.strategy.takeover import TakeoverConfig
+
+    for slot, side in ((1, "left"), (2, "right")):
+        assert TakeoverConfig.for_slot(slot, 3 - slot, 2, SPACING, ROBOT, BOX) == (
+            TakeoverConfig.for_pair(side, SPACING, ROBOT, BOX)  # type: ignore[arg-type]
+        )
+    middle = TakeoverConfig.for_slot(2, 1, 3, WIDE, ROBOT, WIDE_BOX)
+    rear_x = -(WIDE_BOX.depth_m / 2.0 + ROBOT.radius_m)
+    assert middle.dock_in_box == Point(x_m=rear_x, y_m=0.0)
+    assert middle.partner_in_box == Point(x_m=rear_x, y_m=0.9)
+    right = TakeoverConfig.for_slot(3, 1, 3, WIDE, ROBOT, WIDE_BOX)
+    assert right.dock_in_box == Point(x_m=rear_x, y_m=-0.9)
