@@ -37,11 +37,10 @@ the first, prefixed with the file.
   collision, and pymunk has no continuous collision detection).
 
 * **Staffed**: a ``[[robots]]`` team holds watcher and pusher_1 … pusher_k at the start
-  (k = ``$.roles.pushers``); any number of spares and any robot ids may join a team of two
-  pushers (a spare waits, wheels at 0). A team of k > 2 pushers (agents/strategy/k_pushers.py)
-  has no spare (taking pusher i of k over is not built), turns about one common centre (Eq.
-  (13) as printed is for a pair) and does not re-centre. The last check, so that every other
-  problem of a team is reported first.
+  (k = ``$.roles.pushers``, from the box's left to its right); any number of spares and any
+  robot ids may join them (a spare waits, wheels at 0). A team of k > 2 pushers
+  (agents/strategy/k_pushers.py) turns about one common centre (Eq. (13) as printed is for a
+  pair) and does not re-centre. The last check, so that every other problem of a team is reported first.
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
