@@ -133,3 +133,19 @@ def test_a_box_slid_along_the_pushers_is_recentred(name: str, goal_m: float) -> 
     assert sc.strategy.recentre
     off = msgspec.structs.replace(sc.strategy, recentre=False)
     assert max(run(sc, seed, strategy=off).mean_deviation_m for seed in range(5)) > goal_m
+
+
+@pytest.mark.parametrize("noise", [None, MODERATE_NOISE], ids=["exact", "noisy"])
+def test_three_pushers_deliver_the_wide_box_below_the_papers_deviation(
+    noise: msgspec.Struct | None,
+) -> None:
+    """paper_static_3pushers (issue 14.5): three pushers behind a 2.4 m, 15 kg box, the
+    virtual robot their centroid; every pusher's wheels within Eq. (5), the three decide from
+    the same perception every tick and their confirmed formations are one (the harness checks
+    that each tick)."""
+    for seed in (0, 1):
+        r = run("paper_static_3pushers", seed, noise=noise)  # type: ignore[arg-type]
+        _ok(r, mean_m=0.0316, max_m=0.05)  # paper: 0.0316 mean (measured: 3.5-6.8 mm)
+        assert r.perception_apart_ticks == 0
+        assert r.modes["avoid_turn_r"] > 0  # it went round the obstacle, as the pair does not
+        assert r.sim_time_s < 60.0
