@@ -23,6 +23,7 @@ Three turning laws for the pusher pair, chosen by ``StrategyParams.turn_model``:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from enum import IntEnum
 from typing import Literal, NamedTuple
 
@@ -122,15 +123,44 @@ def common_centre_turn_wheels(
     robot, on the turning side. A wheel at lateral offset y_w (virtual frame) runs at
     φ_MAX·(R − s·y_w)/(R + D/2 + d/2) with s = +1 for TurnL, −1 for TurnR: the wheel speed is
     proportional to its distance from the centre, so all four points share one ω."""
-    s = int(turn)
     y_pusher = side_sign(side) * spacing_m / 2.0
+    return common_centre_wheels_at(turn, y_pusher, radius_m, spacing_m, axle_m, phi_max_radps)
+
+
+def common_centre_wheels_at(
+    turn: Turn,
+    y_pusher_m: float,
+    radius_m: float,
+    spacing_m: float,
+    axle_m: float,
+    phi_max_radps: float,
+) -> WheelSpeeds:
+    """The common-centre turn of a pusher at lateral offset ``y_pusher_m`` from the virtual
+    robot (k pushers: :func:`station_offset_m`), in a formation whose outer pushers are
+    ``spacing_m`` apart: the same Eq. (13)-family law with the spacing term per pusher. The
+    outermost wheel (at D/2 + d/2) runs at φ̇_MAX, so every wheel of every pusher between the
+    outer two is in [0, φ̇_MAX] for R ≥ D/2 + d/2."""
+    s = int(turn)
     outer_m = radius_m + spacing_m / 2.0 + axle_m / 2.0
-    y_left_wheel = y_pusher + axle_m / 2.0
-    y_right_wheel = y_pusher - axle_m / 2.0
+    y_left_wheel = y_pusher_m + axle_m / 2.0
+    y_right_wheel = y_pusher_m - axle_m / 2.0
     return WheelSpeeds(
         phi_max_radps * (radius_m - s * y_left_wheel) / outer_m,
         phi_max_radps * (radius_m - s * y_right_wheel) / outer_m,
     )
+
+
+def station_offset_m(slot: int, pushers: int, spacing_m: float) -> float:
+    """Pusher ``slot`` of ``pushers`` (1 = the left, +y): its lateral offset from the virtual
+    robot (the centroid), the stations spaced evenly along the rear face from +D/2 to −D/2
+    (agents/roles/stations.py places them so). k = 2: ±D/2, the pair's exactly."""
+    if pushers < 2 or not 1 <= slot <= pushers:
+        raise ValueError(f"no pusher {slot} of {pushers}")
+    if slot == 1:
+        return spacing_m / 2.0
+    if slot == pushers:
+        return -spacing_m / 2.0
+    return spacing_m / 2.0 - (slot - 1) * spacing_m / (pushers - 1)
 
 
 def min_common_centre_radius_m(spacing_m: float, axle_m: float) -> float:
@@ -212,3 +242,17 @@ def eq16_virtual_speed(
     if not turning:
         return r / 2.0 * (q2.phi_r_radps + q2.phi_l_radps)
     return r / 4.0 * (q2.phi_r_radps + q2.phi_l_radps + q3.phi_r_radps + q3.phi_l_radps)
+
+
+def eq16_virtual_speed_k(
+    turning: bool, pushers: Sequence[WheelSpeeds], wheel_radius_m: float
+) -> float:
+    """Eq. (16) for k ≥ 2 pushers (from the left): in Forward the first's speed (all equal),
+    in a turn r/(2k)·Σ(φ_r + φ_l), the speed of their centroid (v is linear in the offset in
+    a common-centre turn). k = 2 is :func:`eq16_virtual_speed`, summed in its order."""
+    r = wheel_radius_m
+    first = pushers[0]
+    if not turning:
+        return r / 2.0 * (first.phi_r_radps + first.phi_l_radps)
+    total = sum(phi for wheels in pushers for phi in (wheels.phi_r_radps, wheels.phi_l_radps))
+    return r / (2.0 * len(pushers)) * total

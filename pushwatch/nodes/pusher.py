@@ -38,7 +38,7 @@ from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE, WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import AgentView
-from bus_schemas.team import with_capability
+from bus_schemas.team import initial_holder, with_capability
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import Readiness, TickBuffer, TickInputs, readiness
 from pushwatch.bus.zenoh_bus import Bus
@@ -73,6 +73,7 @@ class Pusher:
     gone_at_start: tuple[str, ...] = ()  # --gone: peers down as it (re)starts
     shared: Shared | None = None  # a shell of the robot's process (robot.py): its parts
     taking_over: bool = False  # it won the role: it docks at the vacant side first
+    slot: int = 0  # pusher i of k (0: by ``side``, the outer one); k > 2: agents/strategy/k_pushers
 
     decides_from_previous_tick = True  # see agent_shell.AgentNode
 
@@ -81,9 +82,19 @@ class Pusher:
         self.name = crew.me.id
         # The partner and the watcher: the robots that hold the other pusher role and the
         # watcher's, as the role auction says each tick (_follow_roles); at first the start's.
-        self.role = pusher_role(1 if self.side == "left" else 2)
-        self.other_role = pusher_role(2 if self.side == "left" else 1)
-        self.partner = crew.right if self.side == "left" else crew.left
+        self.pushers = self.view.roles.pushers
+        slot = self.slot or (1 if self.side == "left" else self.pushers)
+        self.role = pusher_role(slot)
+        # The partner is the other outer pusher (k = 2: the other one); for one between them,
+        # pusher_1. The pushers beside those two (k > 2) are its peers, by slot.
+        self.other_role = pusher_role(self.pushers if slot == 1 else 1)
+        self.partner = crew.left if self.other_role == pusher_role(1) else crew.right
+        self.peer_roles = {
+            i: pusher_role(i)
+            for i in range(1, self.pushers + 1)
+            if pusher_role(i) not in (self.role, self.other_role)
+        }
+        self.peers = {i: _initial_holder(crew, role) for i, role in self.peer_roles.items()}
         self.watcher = crew.watcher
         self.out = self.shared.out if self.shared else Outbox(self.bus, self.name)
         self.inbound = self.shared.inbound if self.shared else Inbound()
@@ -144,6 +155,11 @@ class Pusher:
             side=self.side,
             start_left=_start_pose(crew, crew.left),
             start_right=_start_pose(crew, crew.right),
+            between_starts=tuple(
+                _start_pose(crew, _initial_holder(crew, pusher_role(i)))
+                for i in range(2, self.pushers)
+            ),
+            slot=slot if 1 < slot < self.pushers else 0,
             params=v.strategy,
             robot=v.robot,
             box=v.box,
@@ -155,7 +171,9 @@ class Pusher:
         )
         self.memory = core.initial_pusher_memory(self.config)
         spacing = self.config.initial_formation().spacing_m
-        self.take_config = TakeoverConfig.for_pair(self.side, spacing, v.robot, v.box)
+        self.take_config = TakeoverConfig.for_slot(
+            slot, self.config.partner_slot, self.pushers, spacing, v.robot, v.box
+        )
         self.next_tick = self.first_tick or 0
         self.states_published = -1
         self.command_key = self.keys.command(self.name)
@@ -266,6 +284,10 @@ class Pusher:
             self.partner_states = self.states_of[partner]
             self.partner_blank = self.blanks_of[partner]
             self.partner_records = PartnerRecords(self.partner_states)
+        for i, role in self.peer_roles.items():
+            holder = self.seat.holder(role)
+            if holder is not None and holder in self.states_of:
+                self.peers[i] = holder
         watcher = self.seat.holder(WATCHER_ROLE)
         if watcher is not None and watcher != self.watcher and watcher in self.perceptions_of:
             self.watcher = watcher
@@ -297,18 +319,26 @@ class Pusher:
         of tick-1 is settled before: :meth:`_perception_settled`)."""
         if tick == 0 or not self._lockstep():
             return True
+        return all(
+            self._state_settled(robot, tick) for robot in (self.partner, *self.peers.values())
+        )
+
+    def _state_settled(self, robot: str, tick: int) -> bool:
+        """Lockstep: ``robot``'s state of tick-1 is in or will not come (the partner's; with k >
+        2 pushers each peer's too)."""
+        states, blank = self.states_of[robot], self.blanks_of[robot]
         # Only a sender seen alive and then lost is not waited for: one whose token has not
         # reached us yet is not gone, and not waiting for it would make the run depend on timing.
         # A later tick of the same key settles it too (one sender's key arrives in order): a
         # restarted sender's first message says that its earlier ticks will never come.
         # A state without a pose settles its tick as well: the partner has read none yet.
         return (
-            self.partner_states.has(tick - 1)
-            or self.partner_states.latest_tick >= tick
-            or self.partner_blank.has(tick - 1)
-            or self.partner_blank.latest_tick >= tick
-            or self.members.was_gone_at(self.partner, tick - 1)  # sent nothing for it
-            or self.partner_states.withheld(tick - 1)
+            states.has(tick - 1)
+            or states.latest_tick >= tick
+            or blank.has(tick - 1)
+            or blank.latest_tick >= tick
+            or self.members.was_gone_at(robot, tick - 1)  # sent nothing for it
+            or states.withheld(tick - 1)
         )
 
     def _perception_settled(self, tick: int) -> bool:
@@ -504,24 +534,41 @@ class Pusher:
             no_watcher=self.no_watcher,
             own_states=self.own_records,
             partner_states=self.partner_records,
+            peers={i: self._peer_inputs(robot, tick) for i, robot in self.peers.items()},
+        )
+
+    def _peer_inputs(self, robot: str, tick: int) -> core.PeerInputs:
+        """A pusher beside this one and its partner (k > 2), read as the partner is read."""
+        states = self.states_of[robot]
+        found = states.latest_at_or_before(tick - 1)
+        return core.PeerInputs(
+            latest=None if found is None else core.TimedPose(found[0], found[1].pose),
+            held=None if found is None else _announced(found[1]),
+            states=PartnerRecords(states),
+            gone=robot in self.gone,
         )
 
     def _hold(self, tick: int) -> Hold | None:
-        """Whether the formation holds for the other pusher role (vacancy.py): vacant, or its
-        holder awarded it and not at the box yet — its newest state since the award says it
-        is taking the role over, or none has come. None while the role's holder is the one
-        of the start (claim 0): today's runs, bit for bit."""
-        holder = self.seat.holder(self.other_role)
-        claim = self.seat.claim_of(self.other_role)
-        if holder is not None and claim == 0:
+        """Whether the formation holds for another pusher role (vacancy.py; k > 2: any of
+        them): vacant, or its holder awarded it and not at the box yet — its newest state since
+        the award says it is taking the role over, or none has come. None while every such
+        role's holder is the one of the start (claim 0): today's runs, bit for bit."""
+        statuses: list[PusherRoleStatus] = []
+        from_start = True
+        for role in (self.other_role, *self.peer_roles.values()):
+            holder = self.seat.holder(role)
+            claim = self.seat.claim_of(role)
+            mode = None
+            if holder is not None:
+                states = self.states_of.get(holder)
+                found = None if states is None else states.latest_at_or_before(tick - 1)
+                if found is not None and found[0] >= claim and found[1].mode != SPARE:
+                    mode = found[1].mode
+            statuses.append(PusherRoleStatus(role, holder, mode))
+            from_start = from_start and holder is not None and claim == 0
+        if from_start:
             return None
-        mode = None
-        if holder is not None:
-            states = self.states_of.get(holder)
-            found = None if states is None else states.latest_at_or_before(tick - 1)
-            if found is not None and found[0] >= claim and found[1].mode != SPARE:
-                mode = found[1].mode
-        return formation_hold(True, (PusherRoleStatus(self.other_role, holder, mode),))
+        return formation_hold(True, tuple(statuses))
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
         # The message's own points, as decoded: the strategy's Point is the contract's, and its
@@ -652,6 +699,13 @@ class PartnerRecords(Mapping[int, core.StateRecord]):
 
     def __len__(self) -> int:
         return len(self._states.as_mapping())
+
+
+def _initial_holder(crew: Crew, role: str) -> str:
+    holder = initial_holder(crew.team, role)
+    if holder is None:  # scenario_checks: every pusher role is held at the start
+        raise ValueError(f"no robot holds {role} at the start")
+    return holder
 
 
 def _start_pose(crew: Crew, robot: str) -> core.Pose:

@@ -94,7 +94,8 @@ TABLE_FORM = [
 
 def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenarios() -> None:
     spares = ["paper_static_spare", "paper_static_two_spares"]
-    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == spares
+    listed = ["paper_static_3pushers", *spares]  # and k pushers (issue 14.5)
+    assert sorted(set(builtin_names()) - set(TABLE_FORM)) == listed
     team = load("paper_static_spare").team
     assert [(r.id, r.role) for r in team] == [
         ("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2"),
@@ -228,8 +229,23 @@ def test_a_capability_outside_the_known_ones_is_refused(tmp_path: Path) -> None:
 
 
 def test_k_pushers_open_more_pusher_roles() -> None:
+    # pusher_3 at y = 0 between pusher_1 (+0.6) and pusher_2 (-0.6): out of order across the box.
     text = WORLD + "[roles]\npushers = 3\n" + THREE + robot("r4", '"push"', -0.55, 0.0, "pusher_3")
     problems = every_problem(text)
-    # Valid as a team of three pushers (0.3 m apart on the rear edge), not runnable yet.
     assert len(problems) == 1
-    assert problems[0].startswith("`$.roles.pushers` (3): the agents run two pushers")
+    assert problems[0].startswith("`$.robots`: r4 (pusher_3) is not right of pusher_r (pusher_2)")
+    ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
+    text = (
+        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
+    )
+    assert every_problem(text) == []  # a runnable team of three pushers (issue 14.5)
+
+
+def test_k_pushers_refuse_what_they_do_not_do() -> None:
+    ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
+    team = (
+        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
+    )
+    assert every_problem(team + SPARE) == []  # a spare may take pusher i of k over
+    eq13 = every_problem(team.replace("[roles]", '[strategy]\nturn_model = "paper_eq13"\n[roles]'))
+    assert len(eq13) == 1 and eq13[0].startswith("`$.strategy.turn_model` ('paper_eq13')")
