@@ -6,6 +6,13 @@ The scene of tick k shows role messages of ticks before k only, like the percept
 simulator had before it published tick k, so by the time the scene is built (its ground truth
 plus :data:`~pushwatch.viz.scene.SCENE_LAG_TICKS`) what it shows is fixed by the run, not by
 arrival order: identical runs, and either placement, draw the same roles.
+
+Not so for a robot the fault plan froze: the simulator goes on without it, and when it resumes
+it catches up on the ticks it missed, so its renewals of those ticks arrive after the scenes
+of some of them were built, how many depending on the placement's timing. While the plan's
+steps on ``faults/sim`` (stamped with their ticks, published before the truths that follow)
+have a robot frozen or killed, the scene therefore reads its renewals of ticks before that
+step only.
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
 from bus_schemas.roles import SPARE
 
+_ABSENT_FROM = ("fault_freeze", "fault_kill")  # the plan's steps that silence a robot
+_ABSENT_UNTIL = ("fault_resume", "fault_restart")
 RECENT_TICKS = 20  # an award or a hand-over stays in the scene this long (2 s at 10 Hz)
 _KEEP = 64  # messages of each kind kept per robot: far more than the lag a scene is built at
 
@@ -59,15 +68,22 @@ class RoleBoard:
             self._kinds[keys.role_renewal(robot)] = m.RoleRenewal
             self._kinds[keys.role_announce(robot)] = m.RoleAnnounce
             self._kinds[keys.role_award(robot)] = m.RoleAward
+        self._faults_key = keys.faults("sim")
+        self._robots = frozenset(robots)
+        self._absent: dict[str, list[list[int | None]]] = {}  # robot → [start, end) ticks
         self._renewals: dict[str, deque[m.RoleRenewal]] = {r: deque(maxlen=_KEEP) for r in robots}
+        self._keys = frozenset((*self._kinds, self._faults_key))
         self._announces: deque[m.RoleAnnounce] = deque(maxlen=_KEEP)
         self._awards: deque[m.RoleAward] = deque(maxlen=_KEEP)
 
     @property
     def keys(self) -> frozenset[str]:
-        return frozenset(self._kinds)
+        return self._keys  # built once: the scene asks for every message it is fed
 
     def feed(self, key: str, payload: bytes) -> None:
+        if key == self._faults_key:
+            self._feed_fault_step(payload)
+            return
         kind = self._kinds.get(key)
         if kind is None:
             return
@@ -84,13 +100,40 @@ class RoleBoard:
         elif isinstance(msg, m.RoleAward):
             self._awards.append(msg)
 
+    def _feed_fault_step(self, payload: bytes) -> None:
+        """A kill/restart/freeze/resume step of the plan (``rule: op process at T s``)."""
+        try:
+            event = codec.decode(m.Event, payload)
+        except codec.DecodeError:
+            return
+        words = event.detail.partition(": ")[2].split()
+        robot = words[1] if len(words) > 1 else ""
+        if robot not in self._robots:
+            return
+        windows = self._absent.setdefault(robot, [])
+        if event.kind in _ABSENT_FROM and not (windows and windows[-1][1] is None):
+            windows.append([event.header.tick, None])
+        elif event.kind in _ABSENT_UNTIL and windows and windows[-1][1] is None:
+            windows[-1][1] = event.header.tick
+
+    def _absent_since(self, robot: str, tick: int) -> int | None:
+        """The tick the plan silenced ``robot`` from, if it was silenced at ``tick``."""
+        for start, end in self._absent.get(robot, ()):
+            assert start is not None
+            if start <= tick and (end is None or tick < end):
+                return start
+        return None
+
     def at(self, tick: int) -> RolesAt:
-        """What the scene of ``tick`` shows: role messages of ticks before it."""
+        """What the scene of ``tick`` shows: role messages of ticks before it (before the
+        plan silenced a robot, for one it has silenced at tick − 1)."""
         acting: dict[str, str] = {}
         taken: dict[str, int] = {}
         silent: dict[str, int] = {}
         for robot, held in self._renewals.items():
-            before = [r for r in held if r.header.tick < tick]
+            since = self._absent_since(robot, tick - 1)
+            upto = tick if since is None else min(tick, since)
+            before = [r for r in held if r.header.tick < upto]
             if not before:
                 continue
             newest = max(before, key=lambda r: r.header.tick)

@@ -9,7 +9,7 @@ import msgspec
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from pushwatch.viz.roles import RoleBoard
+from pushwatch.viz.roles import RoleBoard, RolesAt
 from pushwatch.viz.scene import SceneStream, scene_update
 from tests.analysis import synthetic as syn
 from tests.analysis.test_foxglove import validator
@@ -150,3 +150,42 @@ def test_the_scenes_roles_do_not_depend_on_when_the_role_messages_arrived() -> N
     first, second = scenes(early), scenes(late)
     assert len(first) == 12 and first == second
     assert b"auction by pusher_l" in first[6] and b"spare_1 \xc2\xb7 pusher_2" in first[9]
+
+
+def step(op: str, robot: str, tick: int) -> tuple[str, bytes]:
+    """A fault plan's step as the simulator publishes it on faults/sim."""
+    detail = f"rule: {op} {robot} at {tick / 10:g} s"
+    msg = m.Event(header=_h("sim", tick), kind=f"fault_{op}", source="sim", detail=detail)
+    return KEYS.faults("sim"), codec.encode(msg)
+
+
+def test_a_frozen_robots_late_renewals_do_not_change_the_scenes_of_its_freeze() -> None:
+    """pusher_r frozen at 3, resumed at 6: it catches up on ticks 3-5 after the resume, so
+    whether those renewals are in when the scenes of its freeze are built (two ticks later,
+    as SceneStream does) is timing; those scenes read its renewals from before the freeze only,
+    so both arrival orders draw the same roles."""
+
+    def scenes(catch_up_at: int) -> list[RolesAt]:
+        b = RoleBoard(KEYS, ROBOTS)
+        shown = []
+        for tick in range(10):
+            for key, payload in (renewal("watcher", tick, "watcher"),
+                                 renewal("pusher_l", tick, "pusher_1")):  # fmt: skip
+                b.feed(key, payload)
+            if tick == 3:
+                b.feed(*step("freeze", "pusher_r", 3))
+            if tick == 6:
+                b.feed(*step("resume", "pusher_r", 6))
+            if tick == catch_up_at:
+                for t in (3, 4, 5):
+                    b.feed(*renewal("pusher_r", t, "pusher_2"))
+            if tick < 3 or tick >= 6:
+                b.feed(*renewal("pusher_r", tick, "pusher_2"))
+            if tick >= 2:
+                shown.append(b.at(tick - 2))  # the scene of tick - 2, built now
+        return shown
+
+    early, late = scenes(catch_up_at=6), scenes(catch_up_at=7)
+    assert early == late
+    assert early[5].silent == {"pusher_r": 2}  # the scene of tick 5: since its last before
+    assert early[7].silent == {}  # back: its renewal of tick 6 is in
