@@ -19,7 +19,14 @@ from __future__ import annotations
 
 import math
 
-from agents.strategy.box_edge import Interval, box_offset_m, front_rays, is_hit, ray_angle_rad
+from agents.strategy.box_edge import (
+    Interval,
+    box_offset_m,
+    face_yaw_rad,
+    front_rays,
+    is_hit,
+    ray_angle_rad,
+)
 from agents.strategy.formation import FormationState, measure_shape
 from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
@@ -171,6 +178,41 @@ def recentre_turn(
     return None
 
 
+# A box spun by a push at a corner (box_shoved: 20 N for 1 s, ~50° in 1.5 s) turns out of the
+# pushers' grip faster than any turn of theirs can follow, and the pusher it turned away from is
+# left behind its far end, off contact: the box-lost stop then parked it for good and the other
+# pusher, alone, pivoted the box round itself (time limit). What brings it back is to turn the
+# pair *with* the box until its face is square again (then Eq. (15) turns box and pair to the
+# truck together): turning against the spin, going straight or stopping did not (harness,
+# paper_static + box_shoved, the corner push moved to 16/20/24/28 s: 0 of 4 delivered with
+# each; with the pair turning with it 4 of 4). The face's yaw comes from the wide fan's line
+# fit (box_edge.face_yaw_rad: ~0.9° standard error under 2 cm range noise; the default 5 rays
+# cannot tell), so this is part of re-centring.
+RESQUARE_YAW_RAD = math.radians(5.0)  # a face yawed more than this: the box has been spun
+# The re-squaring turn's radius about the virtual robot: tight (the box turns ~0.7 rad/s while
+# it spins), and at least min_common_centre_radius_m (0.75 m) so no wheel runs backwards.
+# Harness, same four push times: 0.75 m and 1.0 m deliver all four, 1.0 m 0.5-2 s sooner.
+RESQUARE_RADIUS_M = 1.0
+
+
+def resquare_turn(
+    mode: Mode, view: BoxSensing | None, params: StrategyParams, robot: RobotParams
+) -> Turn | None:
+    """The turn that squares the pair to a spun box again, if any: toward the side the box
+    has turned to (its face, seen by this pusher's own fan, yawed beyond RESQUARE_YAW_RAD).
+
+    A box turned counter-clockwise (seen from behind: its left end nearer) shows a face whose
+    depth falls to the left, ``face_yaw_rad`` < 0: turn left. Only with re-centring on (it
+    needs the wide fan), only while tracking, like the re-centring turn, and it comes first:
+    an edge is not read off a yawed face anyway (box_edge.face_square)."""
+    if not params.recentre or view is None or mode not in _RECENTRE_MODES:
+        return None
+    yaw = face_yaw_rad(view, robot.radius_m)
+    if yaw is None or abs(yaw) <= RESQUARE_YAW_RAD:
+        return None
+    return Turn.LEFT if yaw < 0.0 else Turn.RIGHT
+
+
 def _offset(
     state: FormationState,
     side: PusherSide,
@@ -209,12 +251,18 @@ def base_wheels(
     box: BoxSpec,
     against_ok: bool = True,
 ) -> WheelSpeeds:
-    """The mode's law, or the re-centring turn (recentre_turn) when the fan asks for one."""
-    turn = recentre_turn(state.mode, _offset(state, side, box_view, robot, box), params, against_ok)
+    """The mode's law, or the re-squaring turn (resquare_turn) for a spun box, or else the
+    re-centring turn (recentre_turn) when the fan asks for one."""
+    radius_m = RESQUARE_RADIUS_M
+    turn = resquare_turn(state.mode, box_view, params, robot)
+    if turn is None:
+        radius_m = params.recentre_radius_m
+        offset = _offset(state, side, box_view, robot, box)
+        turn = recentre_turn(state.mode, offset, params, against_ok)
     if turn is None:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
     wheels = common_centre_turn_wheels(
-        turn, side, params.recentre_radius_m, state.spacing_m, robot.axle_m, robot.phi_max_radps
+        turn, side, radius_m, state.spacing_m, robot.axle_m, robot.phi_max_radps
     )
     return clamp_eq5(wheels, robot.phi_max_radps)
 

@@ -33,6 +33,8 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   straight at the box at full speed (the partner ahead slows by the formation feedback) until
   at contact again, with an event each way; still off contact after 3 × ``box_lost_ticks`` ⇒
   stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it);
+  not while it re-squares the pair to a spun box (pusher.resquare_turn: its fan sees the yawed
+  face, and the turn brings it back to it; the stop parked it behind the box's far end);
 * **held** (issue 14, the marked hook; vacancy.py decides, the shell passes ``inputs.hold``): a
   pusher role vacant or being taken over ⇒ stop, with an event saying why; the first decision
   after the hold starts from the initial formation state, as the new pusher does.
@@ -62,6 +64,7 @@ from agents.strategy.pusher import (
     dock_wheels,
     is_stale,
     pusher_wheels,
+    resquare_turn,
     turns_against,
 )
 from agents.strategy.snapshots import (
@@ -495,6 +498,14 @@ def at_contact(view: BoxSensing, params: StrategyParams, robot: RobotParams) -> 
     return view.in_contact or (gap is not None and gap <= params.box_contact_gap_m)
 
 
+def _resquaring(config: PusherConfig, memory: PusherMemory, view: BoxSensing) -> bool:
+    """The wheels re-square the pair to a spun box (pusher.resquare_turn; none without
+    formation feedback, the paper's open loop)."""
+    if config.params.formation_gain <= 0.0:
+        return False
+    return resquare_turn(memory.formation.mode, view, config.params, config.robot) is not None
+
+
 def _contact_watch(
     config: PusherConfig, inputs: PusherInputs, memory: PusherMemory, wheels: WheelSpeeds
 ) -> tuple[PusherMemory, WheelSpeeds, tuple[PusherEvent, ...]]:
@@ -502,6 +513,8 @@ def _contact_watch(
     (see the module docstring); the wheels it drives and an event when docking starts/ends."""
     params, view, tick = config.params, inputs.box, inputs.tick
     assert view is not None
+    if _resquaring(config, memory, view):  # following the spun box's face back: not away
+        return replace(memory, contact_tick=tick, docking=False), wheels, ()
     if at_contact(view, params, config.robot):
         events = (PusherEvent("box_docked", "at the box again"),) if memory.docking else ()
         return replace(memory, contact_tick=tick, docking=False), wheels, events

@@ -182,10 +182,12 @@ def run(
     keep_trace: bool = False,
     faults: FaultPlan | str | None = None,
     on_tick: Callable[[World], None] | None = None,
+    pushes: FaultPlan | str | None = None,
 ) -> RunResult:
     """One run. ``faults``: a fault plan (or its name) whose perception drops and partner state
     drops and delays apply, per pusher, as over the bus. ``on_tick(world)`` sees the world once per tick, before its readings (e.g.
-    to record the trajectory)."""
+    to record the trajectory). ``pushes``: a fault plan (or its name) whose push rules the world
+    applies, as the simulator hands them to its world (e.g. ``box_shoved``)."""
     sc = load(scenario) if isinstance(scenario, str) else scenario
     if strategy is not None:
         sc = msgspec.structs.replace(sc, strategy=strategy)
@@ -194,7 +196,10 @@ def run(
     if max_time_s is not None:
         sc = msgspec.structs.replace(sc, sim=msgspec.structs.replace(sc.sim, max_time_s=max_time_s))
     params, robot, box = sc.strategy, sc.robot, sc.box
-    world = World(sc, seed)
+    extra = (
+        () if pushes is None else (load_plan(pushes) if isinstance(pushes, str) else pushes).pushes
+    )
+    world = World(sc, seed, extra_pushes=extra)
     dt_s = 1.0 / sc.sim.control_hz
     max_ticks = int(sc.sim.max_time_s * sc.sim.control_hz)
 

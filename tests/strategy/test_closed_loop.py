@@ -10,6 +10,7 @@ import msgspec
 import pytest
 
 from bus_schemas.scenario import load
+from pushwatch.faults.plan import load as load_plan
 from sim.world import World
 from tests.harness.closed_loop import MODERATE_NOISE, RunResult, run
 
@@ -133,3 +134,27 @@ def test_a_box_slid_along_the_pushers_is_recentred(name: str, goal_m: float) -> 
     assert sc.strategy.recentre
     off = msgspec.structs.replace(sc.strategy, recentre=False)
     assert max(run(sc, seed, strategy=off).mean_deviation_m for seed in range(5)) > goal_m
+
+
+@pytest.mark.parametrize("at_s", [16.0, 20.0, 24.0, 28.0])
+def test_a_box_spun_by_a_corner_push_is_squared_again_and_delivered(at_s: float) -> None:
+    """Re-centring on and the shipped ``box_shoved`` plan, its corner push (20 N for 1 s at
+    the front-right corner: ~50° of spin in 1.5 s) moved to 16-28 s: the pair turns with the
+    spun box until its face is square (pusher.resquare_turn) and delivers it. Before, each of
+    these runs lost the box (the pusher left behind its far end stopped; time limit)."""
+    sc = load("paper_static")
+    wide = msgspec.structs.replace(sc.sensors, box_rays=41, box_fov_rad=2.5)
+    sc = msgspec.structs.replace(
+        sc, strategy=msgspec.structs.replace(sc.strategy, recentre=True), sensors=wide
+    )
+    plan = load_plan("box_shoved")
+    moved = tuple(
+        msgspec.structs.replace(rule, push=msgspec.structs.replace(rule.push, at_s=at_s))
+        if rule.name == "lean_right" and rule.push is not None
+        else rule
+        for rule in plan.rules
+    )
+    r = run(sc, pushes=msgspec.structs.replace(plan, rules=moved))
+    _ok(r, mean_m=0.05, max_m=0.6)  # the spin itself: the box ~0.5 m off for a moment
+    assert r.sim_time_s < 65.0
+    assert r.min_box_clearance_m >= sc.strategy.eta_margin_m - 0.02

@@ -138,6 +138,42 @@ def test_a_docking_pusher_at_the_box_again_goes_on_and_says_so() -> None:
     assert back.wheels == normal.wheels
 
 
+def spun_far(spun_rad: float, rays: int = 41, fov_rad: float = 2.5) -> BoxSensing:
+    """A wide fan behind a box turned ``spun_rad`` counter-clockwise, its face 0.4 m ahead at
+    the centre: off contact, and too yawed for an edge (a push at its corner)."""
+    increment = fov_rad / rays
+    first = -fov_rad / 2.0 + increment / 2.0
+    ranges = []
+    for k in range(rays):
+        angle = first + k * increment
+        # The ray's hit on the line depth = 0.55 − lateral·tan(spun) (from the centre).
+        depth = 0.55 / (math.cos(angle) + math.sin(angle) * math.tan(spun_rad))
+        reach = depth / math.cos(angle) - ROBOT.radius_m
+        lateral = depth * math.tan(angle)
+        hit = abs(angle) < math.pi / 2 and depth > 0 and abs(lateral) < 0.8 and reach < 1.0
+        ranges.append(reach if hit else 1.0)
+    return mk_box(first, increment, 1.0, tuple(ranges), False)
+
+
+def test_a_pusher_re_squaring_to_a_spun_box_is_not_taken_off_contact() -> None:
+    """Re-centring on: a pusher whose fan sees the box spun 30° (pusher.resquare_turn) turns
+    the pair with it and is neither docked nor stopped, however long it takes; without
+    re-centring the same readings dock it, then stop it as before."""
+    on = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=True))
+    off = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=False))
+    view = spun_far(math.radians(30.0))
+    limit = PARAMS.box_lost_ticks
+    for config, lost in ((on, False), (off, True)):
+        memory = _decided(config, tick=1).memory
+        kinds: list[str] = []
+        for tick in range(2, 4 + 3 * limit):
+            out = pusher_tick(config, inputs(tick, box=view), memory)
+            memory = out.memory
+            kinds += [e.kind for e in out.events]
+        assert memory.box_lost is lost and (out.wheels == STOPPED) is lost
+        assert ("box_lost" in kinds) is lost and ("box_docking" in kinds) is lost
+
+
 # ---------------------------------------------------------------------- the watcher (issue 13)
 
 WATCHER_DT_S = 0.1

@@ -15,6 +15,8 @@ from agents.strategy.geometry import Pose
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
     AGAINST_TURN_FACTOR,
+    RESQUARE_RADIUS_M,
+    RESQUARE_YAW_RAD,
     base_wheels,
     box_gap_m,
     box_lost,
@@ -25,6 +27,7 @@ from agents.strategy.pusher import (
     perception_stale,
     pusher_wheels,
     recentre_turn,
+    resquare_turn,
     turns_against,
 )
 from agents.strategy.wheels import (
@@ -42,6 +45,7 @@ from tests.strategy.test_box_edge import face
 
 OPEN_LOOP = msgspec.structs.replace(PARAMS, formation_gain=0.0)
 RC = msgspec.structs.replace(PARAMS, recentre=True)  # re-centring on (off by default)
+OFF = msgspec.structs.replace(PARAMS, recentre=False)
 FAN = (-math.radians(24.0), math.radians(12.0), 1.0)
 
 
@@ -323,3 +327,64 @@ def test_no_recentring_in_the_papers_open_loop() -> None:
     assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view, RC)[0] < PHI_MAX / 2  # left
     by_default = wheels(Mode.TRACK_FORWARD, "left", own, partner, view, PARAMS)
     assert by_default.phi_l_radps == by_default.phi_r_radps  # off by default: straight on
+
+
+# ---------------------------------------------------------------------- re-squaring a spun box
+
+
+def _spun_box(side: PusherSide, spun_rad: float) -> BoxSensing:
+    """The wide fan of a touching pusher behind a box turned ``spun_rad`` counter-clockwise
+    relative to it (a push at its corner): the face's depth falls by tan(spun) per metre to
+    the left (box_edge.face_yaw_rad reads −spun)."""
+    view = _slid_box(side, 0.0)
+    ranges = []
+    for k, reach in enumerate(view.ranges_m):
+        angle = view.angle_min_rad + k * view.angle_increment_rad
+        if reach >= view.range_max_m:
+            ranges.append(reach)
+            continue
+        lateral = (reach + ROBOT.radius_m) * math.sin(angle)
+        depth = ROBOT.radius_m + 0.02 - lateral * math.tan(spun_rad)
+        ranges.append(max(depth / math.cos(angle) - ROBOT.radius_m, 0.0))
+    return mk_box(view.angle_min_rad, view.angle_increment_rad, view.range_max_m, ranges, False)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_resquare_turns_with_a_spun_box_toward_the_side_it_turned_to(side: PusherSide) -> None:
+    """Both pushers see the same spin, so both turn the same way, whichever end is near."""
+    spun = RESQUARE_YAW_RAD + math.radians(5.0)
+    assert resquare_turn(Mode.TRACK_FORWARD, _spun_box(side, spun), RC, ROBOT) is Turn.LEFT
+    assert resquare_turn(Mode.TRACK_TURN_R, _spun_box(side, spun), RC, ROBOT) is Turn.LEFT
+    assert resquare_turn(Mode.TRACK_TURN_L, _spun_box(side, -spun), RC, ROBOT) is Turn.RIGHT
+    # Within the threshold (noise, a slight yaw the contact rule squares): nothing.
+    small = RESQUARE_YAW_RAD - math.radians(1.0)
+    assert resquare_turn(Mode.TRACK_FORWARD, _spun_box(side, small), RC, ROBOT) is None
+    assert resquare_turn(Mode.TRACK_FORWARD, _slid_box(side, 0.05), RC, ROBOT) is None
+    assert resquare_turn(Mode.TRACK_FORWARD, None, RC, ROBOT) is None
+    assert resquare_turn(Mode.TRACK_FORWARD, _spun_box(side, spun), OFF, ROBOT) is None
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R, Mode.AVOID_PASS, Mode.STOP,
+     Mode.DONE, Mode.STALLED],
+)  # fmt: skip
+def test_resquare_never_acts_outside_tracking(mode: Mode) -> None:
+    assert resquare_turn(mode, _spun_box("left", math.radians(30.0)), RC, ROBOT) is None
+
+
+def test_a_spun_box_turns_the_pair_with_it_before_any_other_law() -> None:
+    """In a right tracking turn with the box spun 30° to the left, both pushers drive the
+    common-centre turn of RESQUARE_RADIUS_M to the left (one ω, inside Eq. (5)): the spin
+    comes before Eq. (15)'s turn and before re-centring."""
+    state = FormationState(Mode.TRACK_TURN_R, Mode.TRACK_TURN_R, SPACING)
+    sides: tuple[PusherSide, ...] = ("left", "right")
+    spun = math.radians(30.0)
+    got = {side: base_wheels(state, side, _spun_box(side, spun), RC, ROBOT, BOX) for side in sides}
+    for side, w in got.items():
+        expected = common_centre_turn_wheels(
+            Turn.LEFT, side, RESQUARE_RADIUS_M, SPACING, AXLE, PHI_MAX
+        )
+        assert w == pytest.approx(expected) and satisfies_eq5(w, PHI_MAX)
+    omegas = {round(body_velocity(w, ROBOT)[1], 9) for w in got.values()}
+    assert len(omegas) == 1 and omegas.pop() > 0.0  # one rigid turn, counter-clockwise
