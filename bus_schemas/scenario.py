@@ -240,13 +240,13 @@ def fixed_starts(robots: RobotsAsWritten) -> RobotsSpec:
 class SensorSpec(Spec, frozen=True, kw_only=True):
     lidar_rays: Annotated[int, Meta(ge=4, le=4096)] = 72
     lidar_range_m: Length = 5.0
-    # The pushers' front fan: 5 rays over 60°, what the contact rules read (its front ±30°).
-    # Re-centring needs a wider one (41 rays over 2.5 rad: its outer rays find where the box's
-    # face ends, agents/strategy/box_edge.py); the scenarios that re-centre say so. The
-    # default stays narrow: every other run's box readings (and payloads) as before, and
-    # 8× fewer rays cast per pusher per tick.
-    box_rays: Annotated[int, Meta(ge=1, le=64)] = 5
-    box_fov_rad: Annotated[float, Meta(gt=0.0, le=2 * math.pi)] = math.pi / 3
+    # The pushers' box fan: 41 rays over 2.5 rad (143°, 3.5° apart). Its front ±30° is what
+    # the contact, docking and box-lost rules read; its outer rays find where the box's face
+    # ends and how it is yawed, which re-centring and re-squaring need (on by default,
+    # agents/strategy/box_edge.py, pusher.py). The paper's 5 rays over 60° (box_rays = 5,
+    # box_fov_rad = 1.0471976) read the front as well but cannot see either.
+    box_rays: Annotated[int, Meta(ge=1, le=64)] = 41
+    box_fov_rad: Annotated[float, Meta(gt=0.0, le=2 * math.pi)] = 2.5
     box_range_m: Length = 1.0
     target_range_m: Annotated[float, Meta(gt=0.0, le=1.0e5)] = 100.0  # vision sees the truck
 
@@ -407,10 +407,10 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # Re-centring (agents/strategy/pusher.py): a box whose centre a pusher's fan puts surely
     # more than recentre_offset_m to one side of the pushers' midpoint is slid back by a turn
     # of recentre_radius_m about the virtual robot toward that side (the box slides outward).
-    # Off by default: on paper_static with the box_shoved plan, a box kept centred is knocked
-    # out of the pushers' grip by the 20 N·s corner push (README, "Re-centring");
-    # paper_static_pushed and paper_dynamic_disturbed turn it on.
-    recentre: bool = False
+    # On by default (it needs the wide box fan, SensorSpec's default); a box spun by a push
+    # at its corner is squared again first (pusher.resquare_turn). Off: the box stays where
+    # pushes and turns slide it (9-15 cm, README "Re-centring").
+    recentre: bool = True
     recentre_offset_m: NonNegative = 0.02
     recentre_radius_m: Positive = 1.5
     # A pusher stops when the newest perception / partner state is older than this (2 s at 10 Hz).

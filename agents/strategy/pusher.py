@@ -193,6 +193,15 @@ RESQUARE_YAW_RAD = math.radians(5.0)  # a face yawed more than this: the box has
 # it spins), and at least min_common_centre_radius_m (0.75 m) so no wheel runs backwards.
 # Harness, same four push times: 0.75 m and 1.0 m deliver all four, 1.0 m 0.5-2 s sooner.
 RESQUARE_RADIUS_M = 1.0
+# A face is a line through this many hits at least: fewer (a corner, a box seen at the fan's
+# edge while docking) give a slope that is no yaw. A face 0.1-0.5 m ahead fills 15-30 rays of
+# the wide fan, also spun 50°.
+RESQUARE_MIN_HITS = 8
+# The off-contact clock stands still for at most this long per re-squaring (pusher_tick):
+# afterwards docking and the box-lost stop apply as ever, so a fan that keeps reading a yaw
+# (a wrong one) cannot keep a pusher driving off contact for good. box_shoved's spin is
+# squared within ~2-3 s.
+RESQUARE_BUDGET_S = 5.0
 
 
 def resquare_turn(
@@ -203,9 +212,12 @@ def resquare_turn(
 
     A box turned counter-clockwise (seen from behind: its left end nearer) shows a face whose
     depth falls to the left, ``face_yaw_rad`` < 0: turn left. Only with re-centring on (it
-    needs the wide fan), only while tracking, like the re-centring turn, and it comes first:
+    needs the wide fan, and RESQUARE_MIN_HITS of its rays on the box), only while tracking,
+    like the re-centring turn, and it comes first:
     an edge is not read off a yawed face anyway (box_edge.face_square)."""
     if not params.recentre or view is None or mode not in _RECENTRE_MODES:
+        return None
+    if sum(is_hit(view, k) for k in range(len(view.ranges_m))) < RESQUARE_MIN_HITS:
         return None
     yaw = face_yaw_rad(view, robot.radius_m)
     if yaw is None or abs(yaw) <= RESQUARE_YAW_RAD:

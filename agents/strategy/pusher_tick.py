@@ -34,7 +34,8 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   at contact again, with an event each way; still off contact after 3 × ``box_lost_ticks`` ⇒
   stop, as for a box lost (the fan alone reaches 1 m: pushing on would drive without it);
   not while it re-squares the pair to a spun box (pusher.resquare_turn: its fan sees the yawed
-  face, and the turn brings it back to it; the stop parked it behind the box's far end);
+  face, and the turn brings it back to it; the stop parked it behind the box's far end), for
+  at most RESQUARE_BUDGET_S in a row;
 * **held** (issue 14, the marked hook; vacancy.py decides, the shell passes ``inputs.hold``): a
   pusher role vacant or being taken over ⇒ stop, with an event saying why; the first decision
   after the hold starts from the initial formation state, as the new pusher does.
@@ -58,6 +59,7 @@ from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import (
     AGAINST_TURN_BUDGET_S,
+    RESQUARE_BUDGET_S,
     box_gap_m,
     box_lost,
     box_seen,
@@ -139,6 +141,9 @@ class PusherMemory:
     # Ticks of the current mode in which a re-centring turn went against its tracking turn
     # (pusher.AGAINST_TURN_BUDGET_S).
     against_ticks: int = 0
+    # Ticks in a row it has re-squared to a spun box with the off-contact clock held
+    # (pusher.RESQUARE_BUDGET_S bounds them).
+    resquare_ticks: int = 0
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -513,7 +518,9 @@ def _contact_watch(
     (see the module docstring); the wheels it drives and an event when docking starts/ends."""
     params, view, tick = config.params, inputs.box, inputs.tick
     assert view is not None
-    if _resquaring(config, memory, view):  # following the spun box's face back: not away
+    resquare_ticks = memory.resquare_ticks + 1 if _resquaring(config, memory, view) else 0
+    memory = replace(memory, resquare_ticks=resquare_ticks)
+    if 0 < resquare_ticks <= RESQUARE_BUDGET_S * config.control_hz:  # following the spun face
         return replace(memory, contact_tick=tick, docking=False), wheels, ()
     if at_contact(view, params, config.robot):
         events = (PusherEvent("box_docked", "at the box again"),) if memory.docking else ()

@@ -20,9 +20,11 @@ from agents.strategy import (
 )
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Pose
+from agents.strategy.modes import Mode
+from agents.strategy.pusher import RESQUARE_BUDGET_S, resquare_turn
 from agents.strategy.watcher import WatcherMemory
 from agents.strategy.watcher_tick import watcher_pose_estimate
-from agents.strategy.wheels import STOPPED, WheelSpeeds, body_velocity, forward_wheels
+from agents.strategy.wheels import STOPPED, Turn, WheelSpeeds, body_velocity, forward_wheels
 from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import PARAMS, ROBOT
 from tests.strategy.readings import mk_box
@@ -172,6 +174,33 @@ def test_a_pusher_re_squaring_to_a_spun_box_is_not_taken_off_contact() -> None:
             kinds += [e.kind for e in out.events]
         assert memory.box_lost is lost and (out.wheels == STOPPED) is lost
         assert ("box_lost" in kinds) is lost and ("box_docking" in kinds) is lost
+
+
+def test_re_squaring_holds_the_off_contact_clock_for_a_bounded_time_only() -> None:
+    """A fan that keeps reading a yaw (a wrong one, or a box that never squares): after
+    RESQUARE_BUDGET_S the pusher docks and then stops, as any pusher off contact."""
+    on = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=True))
+    view = spun_far(math.radians(30.0))
+    budget = round(RESQUARE_BUDGET_S * CONFIG.control_hz)
+    limit = PARAMS.box_lost_ticks
+    memory = _decided(on, tick=1).memory
+    kinds: list[tuple[int, str]] = []
+    for tick in range(2, 2 + budget + 3 * limit + 2):
+        out = pusher_tick(on, inputs(tick, box=view), memory)
+        memory = out.memory
+        kinds += [(tick, e.kind) for e in out.events]
+    # (box_found / box_lost pairs may follow: the front still sees it, as without re-squaring)
+    assert [k for _, k in kinds][:2] == ["box_docking", "box_lost"]
+    assert kinds[0][0] > 1 + budget  # not before the budget was spent
+    assert memory.box_lost and out.wheels == STOPPED
+
+
+def test_a_few_hits_are_no_face_to_re_square_to() -> None:
+    """Three hits at one range (a box seen at the fan's side while docking) fit a slope, but
+    they are not a face: no re-squaring (RESQUARE_MIN_HITS)."""
+    on = msgspec.structs.replace(PARAMS, recentre=True)
+    assert resquare_turn(Mode.TRACK_FORWARD, box_far(), on, ROBOT) is None
+    assert resquare_turn(Mode.TRACK_FORWARD, spun_far(math.radians(30.0)), on, ROBOT) is Turn.LEFT
 
 
 # ---------------------------------------------------------------------- the watcher (issue 13)

@@ -44,7 +44,7 @@ from tests.strategy.readings import mk_box, mk_pose
 from tests.strategy.test_box_edge import face
 
 OPEN_LOOP = msgspec.structs.replace(PARAMS, formation_gain=0.0)
-RC = msgspec.structs.replace(PARAMS, recentre=True)  # re-centring on (off by default)
+RC = msgspec.structs.replace(PARAMS, recentre=True)  # re-centring on (the default)
 OFF = msgspec.structs.replace(PARAMS, recentre=False)
 FAN = (-math.radians(24.0), math.radians(12.0), 1.0)
 
@@ -247,7 +247,7 @@ def test_recentre_turns_toward_the_side_the_box_surely_slid_to() -> None:
     assert recentre_turn(Mode.TRACK_FORWARD, Interval(thr - 0.005, thr + 0.05), RC) is None
     assert recentre_turn(Mode.TRACK_FORWARD, Interval(-0.05, 0.05), RC) is None
     assert recentre_turn(Mode.TRACK_FORWARD, None, RC) is None  # no edge seen
-    assert recentre_turn(Mode.TRACK_FORWARD, left, PARAMS) is None  # off by default
+    assert recentre_turn(Mode.TRACK_FORWARD, left, OFF) is None  # switched off
 
 
 def test_recentre_tightens_a_tracking_turn_and_needs_more_to_turn_against_one() -> None:
@@ -283,7 +283,7 @@ def test_turns_against_says_when_the_budget_is_being_spent() -> None:
     centred = FormationState(Mode.TRACK_TURN_R, Mode.TRACK_TURN_R, SPACING)
     assert not turns_against(centred, "left", _slid_box("left", 0.0), RC, ROBOT, BOX)
     assert not turns_against(centred, "left", view, OPEN_LOOP, ROBOT, BOX)
-    assert not turns_against(centred, "left", view, PARAMS, ROBOT, BOX)  # off by default
+    assert not turns_against(centred, "left", view, OFF, ROBOT, BOX)  # switched off
 
 
 @pytest.mark.parametrize(
@@ -325,8 +325,8 @@ def test_no_recentring_in_the_papers_open_loop() -> None:
         PHI_MAX, PHI_MAX
     )
     assert wheels(Mode.TRACK_FORWARD, "left", own, partner, view, RC)[0] < PHI_MAX / 2  # left
-    by_default = wheels(Mode.TRACK_FORWARD, "left", own, partner, view, PARAMS)
-    assert by_default.phi_l_radps == by_default.phi_r_radps  # off by default: straight on
+    switched_off = wheels(Mode.TRACK_FORWARD, "left", own, partner, view, OFF)
+    assert switched_off.phi_l_radps == switched_off.phi_r_radps  # off: straight on
 
 
 # ---------------------------------------------------------------------- re-squaring a spun box
