@@ -26,6 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import msgspec
 from rich.console import Console
 from rich.table import Table
 
@@ -92,9 +93,11 @@ def recorded(scenario: str, tmp: str) -> tuple[str, list[RecordedMessage]]:
     path = str(Path(tmp) / "run.mcap")
     pushwatch_run(scenario, path)
     messages = list(iter_messages(path))
-    clock = next(msg.topic for msg in messages if msg.topic.endswith("/sim/clock"))
-    run_id = clock.split("/")[-3]
-    return run_id, messages
+    # A recording's topics are run-independent ("/sim/clock"; the run id is in its metadata):
+    # the nodes subscribe to the run's keys, so the topics are put under one run id again.
+    run_id = "bench"
+    prefix = RunKeys(run_id).prefix
+    return run_id, [msgspec.structs.replace(msg, topic=prefix + msg.topic) for msg in messages]
 
 
 def feed(node: Any, bus: ReplayBus, messages: list[RecordedMessage]) -> float:

@@ -17,6 +17,7 @@ the sensor's noise, however coarse the fan. The fan's geometry is read from the 
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 from typing import NamedTuple
@@ -47,24 +48,57 @@ def is_hit(view: BoxSensing, k: int) -> bool:
 
 def front_rays(view: BoxSensing) -> list[int]:
     """The rays within ±FRONT_HALF_ANGLE_RAD of the heading (a little slack for rounding)."""
+    return list(_front_rays(view.angle_min_rad, view.angle_increment_rad, len(view.ranges_m)))
+
+
+# The fan's geometry is the same on every tick of a run: its front and its outer rays in
+# order are worked out once (a pusher's tick asks for them several times, on 41 rays).
+@functools.lru_cache(maxsize=16)
+def _front_rays(start: float, step: float, n: int) -> tuple[int, ...]:
     limit = FRONT_HALF_ANGLE_RAD + 1e-9
-    return [k for k in range(len(view.ranges_m)) if abs(ray_angle_rad(view, k)) <= limit]
+    return tuple(k for k in range(n) if abs(start + k * step) <= limit)
+
+
+@functools.lru_cache(maxsize=16)
+def _outer_rays(start: float, step: float, n: int, s: int) -> tuple[tuple[float, int], ...]:
+    """The rays on side ``s`` (+1 left) as (outward angle, index), from straight ahead out."""
+    return tuple(
+        sorted((s * (start + k * step), k) for k in range(n) if s * (start + k * step) >= -1e-9)
+    )
 
 
 def face_yaw_rad(view: BoxSensing, robot_radius_m: float) -> float | None:
     """The box face's angle to the pusher's heading (0: square), from a straight line through
     every hit of the fan (depth against lateral position); None with fewer than 3 hits."""
-    points = [
-        (reach * math.sin(angle), reach * math.cos(angle))
-        for k in range(len(view.ranges_m))
-        if is_hit(view, k)
-        for angle, reach in ((ray_angle_rad(view, k), view.ranges_m[k] + robot_radius_m),)
-    ]
-    if len(points) < 3 or len({y for y, _ in points}) < 2:
+    ranges = tuple(view.ranges_m)
+    return _face_yaw(
+        ranges, view.angle_min_rad, view.angle_increment_rad, view.range_max_m, robot_radius_m
+    )
+
+
+# A pusher's tick asks for the yaw of its one reading several times (the re-squaring and the
+# re-centring rules, the wheels and the contact watch): it is fitted once.
+@functools.lru_cache(maxsize=16)
+def _face_yaw(
+    ranges: tuple[float, ...], start: float, step: float, top: float, robot_radius_m: float
+) -> float | None:
+    lateral: list[float] = []
+    depth: list[float] = []
+    for k, rho in enumerate(ranges):
+        if 0.0 <= rho < top:  # is_hit, inlined: this runs on every ray of every tick
+            angle, reach = start + k * step, rho + robot_radius_m
+            lateral.append(reach * math.sin(angle))
+            depth.append(reach * math.cos(angle))
+    n = len(lateral)
+    if n < 3:
         return None
-    lateral, depth = zip(*points, strict=True)
-    slope, _ = statistics.linear_regression(lateral, depth)
-    return math.atan(slope)
+    # Least squares in floats (statistics.linear_regression is exact and ~10× slower).
+    mean_y, mean_x = sum(lateral) / n, sum(depth) / n
+    syy = sum((y - mean_y) ** 2 for y in lateral)
+    if syy <= 1e-18:  # every hit straight ahead: no slope
+        return None
+    sxy = sum((y - mean_y) * (x - mean_x) for y, x in zip(lateral, depth, strict=True))
+    return math.atan(sxy / syy)
 
 
 def face_square(view: BoxSensing, robot_radius_m: float) -> bool:
@@ -87,11 +121,7 @@ def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> I
     is not behind the face: nothing to bracket).
     """
     s = side_sign(side)
-    outer = sorted(
-        (s * ray_angle_rad(view, k), k)
-        for k in range(len(view.ranges_m))
-        if s * ray_angle_rad(view, k) >= -1e-9
-    )
+    outer = _outer_rays(view.angle_min_rad, view.angle_increment_rad, len(view.ranges_m), s)
     if not outer or not is_hit(view, outer[0][1]) or not face_square(view, robot_radius_m):
         return None
     depths_m: list[float] = []
@@ -109,11 +139,19 @@ def outer_edge_m(view: BoxSensing, side: PusherSide, robot_radius_m: float) -> I
     depth_m = statistics.median(depths_m)
     # How far that depth may be off: DEPTH_ERRORS standard errors of the median, from the
     # run's own spread (range noise, a face not square to the pusher). Exact ranges: none.
-    spread_m = statistics.pstdev(depths_m) if len(depths_m) > 1 else 0.0
+    spread_m = _pstdev(depths_m)
     slack_m = DEPTH_ERRORS * MEDIAN_ERROR_FACTOR * spread_m / math.sqrt(len(depths_m))
     lo_m = (depth_m - slack_m) * math.tan(last_hit)
     hi_m = math.inf if first_miss == math.inf else (depth_m + slack_m) * math.tan(first_miss)
     return Interval(lo_m, hi_m)
+
+
+def _pstdev(xs: list[float]) -> float:
+    """The population standard deviation, in floats (statistics.pstdev is exact and slow)."""
+    if len(xs) < 2:
+        return 0.0
+    mean = sum(xs) / len(xs)
+    return math.sqrt(sum((x - mean) ** 2 for x in xs) / len(xs))
 
 
 def box_offset_m(

@@ -217,7 +217,8 @@ def resquare_turn(
     an edge is not read off a yawed face anyway (box_edge.face_square)."""
     if not params.recentre or view is None or mode not in _RECENTRE_MODES:
         return None
-    if sum(is_hit(view, k) for k in range(len(view.ranges_m))) < RESQUARE_MIN_HITS:
+    top = view.range_max_m
+    if sum(1 for reach in view.ranges_m if 0.0 <= reach < top) < RESQUARE_MIN_HITS:
         return None
     yaw = face_yaw_rad(view, robot.radius_m)
     if yaw is None or abs(yaw) <= RESQUARE_YAW_RAD:
