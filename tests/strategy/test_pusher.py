@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 
 import msgspec
 import pytest
@@ -388,3 +389,15 @@ def test_a_spun_box_turns_the_pair_with_it_before_any_other_law() -> None:
         assert w == pytest.approx(expected) and satisfies_eq5(w, PHI_MAX)
     omegas = {round(body_velocity(w, ROBOT)[1], 9) for w in got.values()}
     assert len(omegas) == 1 and omegas.pop() > 0.0  # one rigid turn, counter-clockwise
+
+
+@pytest.mark.parametrize("depth_m", [ROBOT.radius_m, ROBOT.radius_m + 0.05, ROBOT.radius_m + 0.3])
+def test_range_noise_never_reads_a_square_face_as_spun(depth_m: float) -> None:
+    """600 readings of a square face under noisy_static's 2 cm range noise (seeded), touching,
+    5 cm and 30 cm off, the edge near and far: none asks for a re-squaring turn."""
+    rng = random.Random(7)
+    for _ in range(300):
+        noise = tuple(rng.gauss(0.0, 0.02) for _ in range(41))
+        for side, edge_m in (("left", 0.2), ("right", 0.05)):
+            view = face(side, edge_m, depth_m, noise=noise)  # type: ignore[arg-type]
+            assert resquare_turn(Mode.TRACK_FORWARD, view, RC, ROBOT) is None
