@@ -124,7 +124,7 @@ def test_closed_loop_is_deterministic() -> None:
 def test_a_box_slid_along_the_pushers_is_recentred(name: str, goal_m: float) -> None:
     """Issue 12's goals (mean deviation ≤ 5 mm static, ≤ 3 mm moving) with pushes, a drawn
     box and wheel slip, seeds 0-4: the pushers see the box slid along their front (the wide
-    fan) and turn it back into the middle (``recentre``, on in these scenarios). Without it the
+    fan) and turn it back into the middle (``recentre``, on by default). Without it the
     same runs miss the goals: pushes and turns leave the box 9-15 cm off centre."""
     sc = load(name)
     for seed in range(5):
