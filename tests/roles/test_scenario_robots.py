@@ -32,6 +32,8 @@ name = "team"
 x_m = 5.0
 y_m = 15.0
 """
+# A team of k > 2 pushers does without re-centring (on by default: scenario_checks).
+K_TEAM = "[strategy]\nrecentre = false\n[roles]\npushers = 3\n"
 # The paper's three robots, written as a team.
 THREE = """
 [[robots]]
@@ -230,22 +232,23 @@ def test_a_capability_outside_the_known_ones_is_refused(tmp_path: Path) -> None:
 
 def test_k_pushers_open_more_pusher_roles() -> None:
     # pusher_3 at y = 0 between pusher_1 (+0.6) and pusher_2 (-0.6): out of order across the box.
-    text = WORLD + "[roles]\npushers = 3\n" + THREE + robot("r4", '"push"', -0.55, 0.0, "pusher_3")
+    text = WORLD + K_TEAM + THREE + robot("r4", '"push"', -0.55, 0.0, "pusher_3")
     problems = every_problem(text)
     assert len(problems) == 1
     assert problems[0].startswith("`$.robots`: r4 (pusher_3) is not right of pusher_r (pusher_2)")
     ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
-    text = (
-        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
-    )
+    text = WORLD + K_TEAM + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
     assert every_problem(text) == []  # a runnable team of three pushers (issue 14.5)
 
 
 def test_k_pushers_refuse_what_they_do_not_do() -> None:
     ordered = THREE.replace('y_m = -0.6\nrole = "pusher_2"', 'y_m = -0.6\nrole = "pusher_3"')
-    team = (
-        WORLD + "[roles]\npushers = 3\n" + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
-    )
+    team = WORLD + K_TEAM + ordered + robot("r4", '"push"', -0.55, 0.0, "pusher_2")
     assert every_problem(team + SPARE) == []  # a spare may take pusher i of k over
-    eq13 = every_problem(team.replace("[roles]", '[strategy]\nturn_model = "paper_eq13"\n[roles]'))
+    eq13 = every_problem(
+        team.replace("recentre = false", 'recentre = false\nturn_model = "paper_eq13"')
+    )
     assert len(eq13) == 1 and eq13[0].startswith("`$.strategy.turn_model` ('paper_eq13')")
+    # Re-centring (on by default) reads an edge the pushers between the outer two never see.
+    default = every_problem(team.replace("[strategy]\nrecentre = false\n", ""))
+    assert len(default) == 1 and default[0].startswith("`$.strategy.recentre` (true)")

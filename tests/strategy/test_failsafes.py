@@ -20,9 +20,11 @@ from agents.strategy import (
 )
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Pose
+from agents.strategy.modes import Mode
+from agents.strategy.pusher import RESQUARE_BUDGET_S, resquare_turn
 from agents.strategy.watcher import WatcherMemory
 from agents.strategy.watcher_tick import watcher_pose_estimate
-from agents.strategy.wheels import STOPPED, WheelSpeeds, body_velocity, forward_wheels
+from agents.strategy.wheels import STOPPED, Turn, WheelSpeeds, body_velocity, forward_wheels
 from bus_schemas.messages import BoxSensing
 from tests.strategy.conftest import PARAMS, ROBOT
 from tests.strategy.readings import mk_box
@@ -136,6 +138,69 @@ def test_a_docking_pusher_at_the_box_again_goes_on_and_says_so() -> None:
     assert [e.kind for e in back.events] == ["box_docked"] and not back.memory.docking
     normal = pusher_tick(CONFIG, inputs(3 + limit), initial_pusher_memory(CONFIG))
     assert back.wheels == normal.wheels
+
+
+def spun_far(spun_rad: float, rays: int = 41, fov_rad: float = 2.5) -> BoxSensing:
+    """A wide fan behind a box turned ``spun_rad`` counter-clockwise, its face 0.4 m ahead at
+    the centre: off contact, and too yawed for an edge (a push at its corner)."""
+    increment = fov_rad / rays
+    first = -fov_rad / 2.0 + increment / 2.0
+    ranges = []
+    for k in range(rays):
+        angle = first + k * increment
+        # The ray's hit on the line depth = 0.55 − lateral·tan(spun) (from the centre).
+        depth = 0.55 / (math.cos(angle) + math.sin(angle) * math.tan(spun_rad))
+        reach = depth / math.cos(angle) - ROBOT.radius_m
+        lateral = depth * math.tan(angle)
+        hit = abs(angle) < math.pi / 2 and depth > 0 and abs(lateral) < 0.8 and reach < 1.0
+        ranges.append(reach if hit else 1.0)
+    return mk_box(first, increment, 1.0, tuple(ranges), False)
+
+
+def test_a_pusher_re_squaring_to_a_spun_box_is_not_taken_off_contact() -> None:
+    """Re-centring on: a pusher whose fan sees the box spun 30° (pusher.resquare_turn) turns
+    the pair with it and is neither docked nor stopped, however long it takes; without
+    re-centring the same readings dock it, then stop it as before."""
+    on = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=True))
+    off = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=False))
+    view = spun_far(math.radians(30.0))
+    limit = PARAMS.box_lost_ticks
+    for config, lost in ((on, False), (off, True)):
+        memory = _decided(config, tick=1).memory
+        kinds: list[str] = []
+        for tick in range(2, 4 + 3 * limit):
+            out = pusher_tick(config, inputs(tick, box=view), memory)
+            memory = out.memory
+            kinds += [e.kind for e in out.events]
+        assert memory.box_lost is lost and (out.wheels == STOPPED) is lost
+        assert ("box_lost" in kinds) is lost and ("box_docking" in kinds) is lost
+
+
+def test_re_squaring_holds_the_off_contact_clock_for_a_bounded_time_only() -> None:
+    """A fan that keeps reading a yaw (a wrong one, or a box that never squares): after
+    RESQUARE_BUDGET_S the pusher docks and then stops, as any pusher off contact."""
+    on = replace(CONFIG, params=msgspec.structs.replace(PARAMS, recentre=True))
+    view = spun_far(math.radians(30.0))
+    budget = round(RESQUARE_BUDGET_S * CONFIG.control_hz)
+    limit = PARAMS.box_lost_ticks
+    memory = _decided(on, tick=1).memory
+    kinds: list[tuple[int, str]] = []
+    for tick in range(2, 2 + budget + 3 * limit + 2):
+        out = pusher_tick(on, inputs(tick, box=view), memory)
+        memory = out.memory
+        kinds += [(tick, e.kind) for e in out.events]
+    # (box_found / box_lost pairs may follow: the front still sees it, as without re-squaring)
+    assert [k for _, k in kinds][:2] == ["box_docking", "box_lost"]
+    assert kinds[0][0] > 1 + budget  # not before the budget was spent
+    assert memory.box_lost and out.wheels == STOPPED
+
+
+def test_a_few_hits_are_no_face_to_re_square_to() -> None:
+    """Three hits at one range (a box seen at the fan's side while docking) fit a slope, but
+    they are not a face: no re-squaring (RESQUARE_MIN_HITS)."""
+    on = msgspec.structs.replace(PARAMS, recentre=True)
+    assert resquare_turn(Mode.TRACK_FORWARD, box_far(), on, ROBOT) is None
+    assert resquare_turn(Mode.TRACK_FORWARD, spun_far(math.radians(30.0)), on, ROBOT) is Turn.LEFT
 
 
 # ---------------------------------------------------------------------- the watcher (issue 13)
