@@ -40,7 +40,8 @@ the first, prefixed with the file.
   (k = ``$.roles.pushers``, from the box's left to its right); any number of spares and any
   robot ids may join them (a spare waits, wheels at 0). A team of k > 2 pushers
   (agents/strategy/k_pushers.py) turns about one common centre (Eq. (13) as printed is for a
-  pair) and does not re-centre. The last check, so that every other problem of a team is reported first.
+  pair) and does not re-centre. The last check, so that every other problem of a team is
+  reported first.
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
