@@ -19,7 +19,7 @@ its start role by claim 0 until it has been silent that long.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 
 from bus_schemas.roles import SPARE, needed_capability
@@ -58,6 +58,29 @@ def unfilled(
     return True
 
 
+def unfilled_for_good(
+    role: str,
+    said: Mapping[str, Said | None],
+    capabilities: Mapping[str, frozenset[str]],
+    tick: int,
+    grace_ticks: int,
+    ended: Collection[str],
+) -> bool:
+    """Whether ``role`` is :func:`unfilled` at ``tick`` and stays so: every robot that could
+    still fill it — silent, and holding it or able to — has ``ended`` (killed for good, as only
+    the fault plan's author knows: a silent robot may be behind a cut link). ``said`` holds
+    every robot's newest renewal, as for :func:`unfilled`."""
+    if not unfilled(role, said, capabilities, tick, grace_ticks):
+        return False
+    need = needed_capability(role)
+    for robot, last in said.items():
+        could = last is None or last.role == role or need in capabilities.get(robot, frozenset())
+        holds_another = last is not None and last.role not in (role, SPARE)
+        if could and not holds_another and robot not in ended:
+            return False
+    return True
+
+
 def unfilled_roles(
     roles: tuple[str, ...],
     said: Mapping[str, Said | None],
@@ -69,4 +92,4 @@ def unfilled_roles(
     return tuple(r for r in roles if unfilled(r, said, capabilities, tick, grace_ticks))
 
 
-__all__ = ["Said", "unfilled", "unfilled_roles"]
+__all__ = ["Said", "unfilled", "unfilled_for_good", "unfilled_roles"]

@@ -24,11 +24,22 @@ that the run's report keys its ``stall`` on. The verdict is a pure function; pus
 it each tick while ``PusherInputs.no_watcher`` says the watcher role is unfilled (no holder, no
 spare able to take it: agents/roles/unfilled.py, the shell's to tell) and, while it says go, lets
 the last perception stand beyond the stale limit.
+
+**Stopped for good.** A stop that has held ``FINAL_STOP_S`` without a ``go`` in between is
+announced once more, as ``stopped_for_good``: by then the formation stands (the stop reaches
+the wheels within ``LATENCY_TICKS``, the snapshot it is decided from lags one tick more), and
+standing, nothing the verdict reads changes any more — the last perception is fixed (no
+watcher sends another), the watcher's last pose is fixed, the pushers' poses stand, and the
+map's age only grows, towards a stop. Only what the pushers do not decide could undo it: the
+watcher role filled again (a spare or the watcher back) or the team moved from outside (a
+push). :func:`team_stopped_for_good` is the team's verdict from those announcements, which the
+simulator ends the run on once it also knows the watcher is lost for good.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
@@ -44,6 +55,10 @@ MAP_MAX_AGE_S = 60.0
 # is 0 exactly; anything it measured moving is not).
 STATIC_TARGET_MPS = 1e-3
 PREFIX = "no watcher, no spare"
+# How long a degraded stop holds, with no ``go`` between, before it is announced as for good:
+# well beyond the LATENCY_TICKS + 1 it takes the formation to stand (module docstring), short
+# next to the run it ends (paper_static: 147 s to the time limit).
+FINAL_STOP_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,3 +131,35 @@ def degraded_verdict(
             f" beyond its lidar's {lidar_range_m:.1f} m (not mapped)",
         )
     return DegradedVerdict(True, f"no watcher: last map, {length:.2f} m ahead clear and mapped")
+
+
+def final_stop_ticks(control_hz: int) -> int:
+    """``FINAL_STOP_S`` in ticks: the degraded stops in a row that make a stop for good."""
+    return max(LATENCY_TICKS + 2, round(FINAL_STOP_S * control_hz))
+
+
+@dataclass(frozen=True, slots=True)
+class StopSaid:
+    """A pusher's newest degraded announcement: stopped for good (with why) or going on."""
+
+    tick: int
+    final: bool
+    reason: str = ""
+
+
+def team_stopped_for_good(
+    holders: Mapping[str, str | None], said: Mapping[str, StopSaid]
+) -> str | None:
+    """Why the degraded team has stopped for good, if it has: every pusher role held, and each
+    holder's newest announcement says it stopped for good (a ``go`` since takes it back).
+    ``holders``: each pusher role's holder (None: nobody), ``said``: each robot's newest
+    announcement. The reason is the earliest announcement's (the first role's on a tie)."""
+    finals = []
+    for robot in holders.values():
+        last = None if robot is None else said.get(robot)
+        if last is None or not last.final:
+            return None
+        finals.append(last)
+    if not finals:
+        return None
+    return min(finals, key=lambda s: s.tick).reason

@@ -40,7 +40,9 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   role is unfilled: agents/roles/unfilled.py): the last perception both hold stands beyond the
   stale limit while degraded.py's verdict says the way ahead is clear, mapped, the target
   static and the map young enough; else the formation halts, with a ``formation_stalled``
-  event saying why (the run's ``stall``), and a ``degraded_go`` event when it may go on again.
+  event saying why (the run's ``stall``), and a ``degraded_go`` event when it may go on again;
+  a stop held ``FINAL_STOP_S`` with no go between is announced once more, ``stopped_for_good``
+  (degraded.py says why it cannot undo itself; the simulator ends the run on it).
 """
 
 from __future__ import annotations
@@ -55,7 +57,12 @@ from agents.strategy.agreement import (
     perception_tick_to_use,
 )
 from agents.strategy.dead_reckoning import dead_reckoned
-from agents.strategy.degraded import DegradedVerdict, LastWatch, degraded_verdict
+from agents.strategy.degraded import (
+    DegradedVerdict,
+    LastWatch,
+    degraded_verdict,
+    final_stop_ticks,
+)
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
 from agents.strategy.k_pushers import inner_pusher_wheels, station_error
@@ -183,8 +190,11 @@ class PusherMemory:
     # Ticks of the current mode in which a re-centring turn went against its tracking turn
     # (pusher.AGAINST_TURN_BUDGET_S).
     against_ticks: int = 0
-    # No watcher, no spare: whether the last verdict let it go on (None: not degraded).
+    # No watcher, no spare: whether the last verdict let it go on (None: not degraded), and
+    # for how many decisions in a row it has said stop, and why it said so first.
     degraded_go: bool | None = None
+    degraded_stops: int = 0
+    degraded_why: str = ""
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -273,6 +283,8 @@ class PeerInputs:
 
 STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its stall on
 DEGRADED_GO_EVENT = "degraded_go"  # no watcher, no spare: going on with the last map
+# No watcher, no spare: a degraded stop held FINAL_STOP_S, on which the simulator ends the run.
+STOPPED_FOR_GOOD_EVENT = "stopped_for_good"
 # No watcher: a perception is never too old to be *chosen* (degraded.py bounds its age itself).
 _NEVER_STALE = 1 << 40
 
@@ -337,6 +349,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     stalled = _stalled(memory.formation, formation)
     stalled += _degraded_events(memory, acting.verdict)
     degraded = None if acting.verdict is None else acting.verdict.go
+    stops, why = _stops_in_a_row(memory, acting.verdict)
+    stalled += _for_good(config, stops, why)
     decided = replace(
         memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
     )
@@ -354,6 +368,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         blind_ticks=blind_ticks,
         against_ticks=against_ticks,
         degraded_go=degraded,
+        degraded_stops=stops,
+        degraded_why=why,
     )
     return PusherOutput(memory, wheels, events, acting.perception_tick)
 
@@ -619,6 +635,24 @@ def _degraded_events(
     if verdict is None or verdict.go == memory.degraded_go:
         return ()
     return (degraded_event(verdict),)
+
+
+def _stops_in_a_row(memory: PusherMemory, verdict: DegradedVerdict | None) -> tuple[int, str]:
+    """Degraded stops in a row up to this decision, and the reason of the first: what its
+    ``formation_stalled`` said (the run's ``stall``), not the distances of later ticks."""
+    if verdict is None or verdict.go:
+        return 0, ""
+    if memory.degraded_stops == 0:
+        return 1, verdict.reason
+    return memory.degraded_stops + 1, memory.degraded_why
+
+
+def _for_good(config: PusherConfig, stops: int, why: str) -> tuple[PusherEvent, ...]:
+    """Once, at the decision that makes ``stops`` degraded stops in a row ``FINAL_STOP_S``
+    long: the stop is for good (degraded.py), announced with the reason it stopped for."""
+    if stops != final_stop_ticks(config.control_hz):
+        return ()
+    return (PusherEvent(STOPPED_FOR_GOOD_EVENT, why),)
 
 
 def degraded_event(verdict: DegradedVerdict) -> PusherEvent:

@@ -11,7 +11,9 @@ It also hears every renewal, spares' included, and so tells — by the same rule
 (agents/roles/unfilled.py) — when a pusher role is *unfilled*: no holder, no spare able to push.
 When that role's last holder ended for good, the box can no longer move (the remaining pushers
 push it round their own side), and the run ends with a verdict that says so
-(:meth:`RoleBook.cannot_push`), instead of standing until the time limit.
+(:meth:`RoleBook.cannot_push`), instead of standing until the time limit. Likewise it tells
+when the watcher role is unfilled *for good* (:meth:`RoleBook.lost_for_good`: everyone who could
+fill it has ended), which a degraded team's stop for good ends the run on (sim_stops.py).
 
 Deterministic in lockstep: an award of tick t leaves its announcer before that robot's command
 of tick t, so once the simulator holds every command of tick t it holds the awards of t too;
@@ -23,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from agents.roles.unfilled import Said, unfilled_roles
+from agents.roles.unfilled import Said, unfilled_for_good, unfilled_roles
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
@@ -141,6 +143,27 @@ class RoleBook:
                 " the remaining pushers cannot move the box"
             )
         return None
+
+    def lost_for_good(
+        self, role: str, tick: int, robots: Iterable[RobotSpec], grace_ticks: int,
+        ended: set[str],
+    ) -> str | None:  # fmt: skip
+        """The robot that last held ``role``, when the role is unfilled at ``tick`` and stays
+        so (agents/roles/unfilled.py: everyone who could fill it has ended); else None."""
+        team = tuple(robots)
+        said = self.said_up_to(tick - 1)
+        heard: dict[str, Said | None] = {robot.id: said.get(robot.id) for robot in team}
+        capabilities = {robot.id: frozenset(robot.capabilities) for robot in team}
+        held = self.holders.get(role)
+        if held is None or not unfilled_for_good(
+            role, heard, capabilities, tick, grace_ticks, ended
+        ):
+            return None
+        return held[1]
+
+    def holder(self, role: str) -> str | None:
+        held = self.holders.get(role)
+        return None if held is None else held[1]
 
 
 def _replaces(new: tuple[int, str], old: tuple[int, str]) -> bool:

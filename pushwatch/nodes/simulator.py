@@ -23,10 +23,12 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
+from agents.strategy.degraded import team_stopped_for_good
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
 from bus_schemas.keys import SIMULATOR, RunKeys
+from bus_schemas.roles import WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import Push, Scenario, load
 from bus_schemas.team import robot_ids
 from pushwatch.bus import process
@@ -45,6 +47,7 @@ from pushwatch.nodes.sim_clock import (
 )
 from pushwatch.nodes.sim_publish import SimPublisher
 from pushwatch.nodes.sim_roles import RoleBook
+from pushwatch.nodes.sim_stops import StopBook
 from sim.disturbances import SCENARIO_SOURCE
 from sim.world import World
 
@@ -96,6 +99,7 @@ class Simulator:
         else:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
         self.roles = RoleBook.of_team(opts.scenario.team)
+        self.stops = StopBook()
         self.collisions_reported = 0
         self.agents_lost: list[str] = []
         self.gave_up: str | None = None  # the run ended on --unseen-limit-s
@@ -120,6 +124,7 @@ class Simulator:
             self.bus.subscribe(self.keys.command(robot), self.commands.on_message)
         self.bus.watch_alive(self.keys.all_alive, self.liveness.on_change)
         self.roles.wire(self.bus.subscribe, self.keys, self.robots)
+        self.stops.wire(self.bus.subscribe, self.keys, self.robots)
         if self.nemesis is not None:
             self.nemesis.wire()
         self.bus.declare_alive(self.keys.alive(SIMULATOR))
@@ -220,6 +225,24 @@ class Simulator:
             self.event("team_cannot_push", why)
         return why
 
+    def stopped_for_good(self, tick: int) -> str | None:
+        """The watcher lost for good, no spare left, and every pusher stopped for good
+        (sim_stops.py): why the run ends here, announced as an event; None: it goes on."""
+        sc = self.opts.scenario
+        grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
+        ended = self.liveness.ended
+        watcher = self.roles.lost_for_good(WATCHER_ROLE, tick, sc.team, grace, ended)
+        if watcher is None:
+            return None
+        pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
+        holders = {role: self.roles.holder(role) for role in pushers}
+        stop = team_stopped_for_good(holders, self.stops.said_up_to(tick))
+        if stop is None:
+            return None
+        why = f"the pushers stopped for good ({watcher} lost for good): {stop}"
+        self.event("team_stopped", why)
+        return why
+
     def report_losses(self) -> None:
         """Tokens lost and back, as events (the order they went and came in)."""
         while self.liveness.lost:
@@ -288,7 +311,7 @@ class Simulator:
                 reason = why
                 break
             self.carry_off_replaced(tick)
-            if (why := self.cannot_push(tick)) is not None:
+            if (why := self.cannot_push(tick) or self.stopped_for_good(tick)) is not None:
                 reason = why
                 break
             self.apply_commands(tick)

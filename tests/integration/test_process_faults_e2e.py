@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from agents.roles.auction import LISTEN_TICKS
+from agents.strategy.degraded import final_stop_ticks
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load_agent_view
@@ -124,12 +125,13 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
 ) -> None:
     """No spare (paper_static): the pushers stop when the perception goes stale, and once the
     watcher role is unfilled (grace: 4 s) they go on with the last map (degraded.py) until the
-    way ahead leaves what the watcher last saw; then they stop for good and say why."""
+    way ahead leaves what the watcher last saw; then they stop for good and say why, and the
+    run ends there (not at the time limit) with a verdict saying so."""
     recording = tmp_path / "run.mcap"
     result = faulted_run("watcher_killed", run_id, endpoint, recording)  # kill at 15 s
     summary = assert_safe(result)
     assert result.returncode == 1 and summary.success is False
-    assert summary.reason == "time limit reached"
+    assert summary.reason.startswith("the pushers stopped for good (watcher lost for good): ")
     rec = Recorded(recording, run_id)
     assert [(e.kind, e.header.tick) for e in rec.events("faults/sim")] == [("fault_kill", 150)]
     assert not [c for c in rec.commands("watcher") if c.header.tick >= 150]
@@ -145,6 +147,16 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     assert "no watcher, no spare" in why and "not mapped" in why
     assert summary.stall is not None and summary.stall.reason == why
     assert "stalled" in result.stderr and "not mapped" in result.stderr  # the human summary
+    # Stopped for good once the stop has held FINAL_STOP_S: both say so, the run ends there.
+    final = final_stop_ticks(view.sim.control_hz)
+    for robot in ("pusher_l", "pusher_r"):
+        assert _kinds(rec, robot, "stopped_for_good") == [
+            ("stopped_for_good", stop_tick + final - 1, why)
+        ]
+    end_tick = stop_tick + final - 1
+    assert summary.reason.endswith(why) and summary.ticks == end_tick
+    assert ("team_stopped", end_tick) in [(e.kind, e.header.tick) for e in rec.events("events/sim")]
+    assert summary.reason in result.stderr  # the human summary's verdict line
     stale = view.strategy.perception_stale_ticks
     truth = {t.header.tick: t for t in rec.decoded(m.GroundTruth, "truth/state")}
     for robot in ("pusher_l", "pusher_r"):
@@ -157,8 +169,8 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     # The box went on towards the truck with the last map, then stays where they left it.
     before, after = truth[go_tick].distance_to_goal_m, truth[stop_tick].distance_to_goal_m
     assert after < before - 1.0, (before, after)
-    settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 10]
-    assert settled
+    settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 3]
+    assert len(settled) >= 5
     assert max(abs(b.x_m - settled[0].x_m) + abs(b.y_m - settled[0].y_m) for b in settled) < 1e-3
 
 

@@ -9,14 +9,17 @@ import math
 
 import pytest
 
-from agents.roles.unfilled import Said, unfilled, unfilled_roles
+from agents.roles.unfilled import Said, unfilled, unfilled_for_good, unfilled_roles
 from agents.strategy.agreement import HeldPerceptions
 from agents.strategy.degraded import (
     MAP_MAX_AGE_S,
     DegradedVerdict,
     LastWatch,
+    StopSaid,
     degraded_verdict,
+    final_stop_ticks,
     stopping_distance_m,
+    team_stopped_for_good,
 )
 from agents.strategy.geometry import Point, Pose
 from agents.strategy.mapping import PerceptionView
@@ -24,6 +27,7 @@ from agents.strategy.modes import Mode
 from agents.strategy.pusher_tick import (
     DEGRADED_GO_EVENT,
     STALLED_EVENT,
+    STOPPED_FOR_GOOD_EVENT,
     PusherConfig,
     PusherInputs,
     PusherMemory,
@@ -133,6 +137,43 @@ def test_nothing_is_unfilled_within_the_first_grace_period() -> None:
     assert unfilled("watcher", {"watcher": None}, CAPS, GRACE + 1, GRACE) is True
 
 
+def test_unfilled_for_good_only_once_everyone_who_could_fill_it_has_ended() -> None:
+    said = {"watcher": Said(10, "watcher"), "pusher_r": Said(99, "pusher_2")}
+    assert unfilled_for_good("watcher", said, CAPS, 100, GRACE, ended={"watcher"})
+    assert not unfilled_for_good("watcher", said, CAPS, 100, GRACE, ended=set())  # may be back
+    assert not unfilled_for_good("watcher", said, CAPS, 50, GRACE, ended={"watcher"})  # held
+    # A spare behind a cut link is silent, not gone: it may come back and bid.
+    cut = {**said, "spare_1": Said(10, SPARE)}
+    assert unfilled("watcher", cut, CAPS, 100, GRACE)
+    assert not unfilled_for_good("watcher", cut, CAPS, 100, GRACE, ended={"watcher"})
+    assert unfilled_for_good("watcher", cut, CAPS, 100, GRACE, ended={"watcher", "spare_1"})
+    # Silent robots that cannot watch, or that hold another role, do not keep it open.
+    others = {**said, "spare_p": Said(10, SPARE), "spare_1": Said(10, "pusher_1")}
+    assert unfilled_for_good("watcher", others, CAPS, 100, GRACE, ended={"watcher"})
+
+
+# ---------------------------------------------------------------------- the team stopped for good
+
+HOLDERS: dict[str, str | None] = {"pusher_1": "pusher_l", "pusher_2": "pusher_r"}
+
+
+def test_the_team_stopped_for_good_once_every_pusher_says_so_the_earliest_reason() -> None:
+    said = {"pusher_l": StopSaid(340, True, "why l"), "pusher_r": StopSaid(339, True, "why r")}
+    assert team_stopped_for_good(HOLDERS, said) == "why r"
+    assert team_stopped_for_good(HOLDERS, {"pusher_l": said["pusher_l"]}) is None
+
+
+def test_a_pusher_going_on_again_takes_its_stop_for_good_back() -> None:
+    said = {"pusher_l": StopSaid(340, True, "why"), "pusher_r": StopSaid(345, False)}
+    assert team_stopped_for_good(HOLDERS, said) is None
+
+
+def test_a_pusher_role_without_a_holder_is_not_a_team_stopped_for_good() -> None:
+    said = {"pusher_l": StopSaid(340, True, "why")}
+    assert team_stopped_for_good({"pusher_1": "pusher_l", "pusher_2": None}, said) is None
+    assert team_stopped_for_good({}, said) is None
+
+
 # ---------------------------------------------------------------------- pusher_tick's hook
 
 OLD = 0  # the lost watcher's last perception
@@ -197,3 +238,44 @@ def test_no_watcher_no_spare_and_unsafe_the_pair_stops_and_says_why(
     stalls = [e for o in outs for e in o.events if e.kind == STALLED_EVENT]
     assert len(stalls) == 1 and why in stalls[0].detail
     assert outs[-1].memory.degraded_go is False
+
+
+UNMAPPED = LastWatch(mk_pose(-6.0, 0.0, 0.0), 5.0)
+MAPPED = LastWatch(NEAR_WATCHER, 5.0)
+
+
+def _run_through(lasts: list[LastWatch]) -> list[PusherOutput]:
+    """pusher_tick over consecutive ticks, the lost watcher's last view at each as given."""
+    config = _config()
+    memory: PusherMemory = initial_pusher_memory(config)
+    outs = []
+    for tick, last in enumerate(lasts, start=NOW):
+        out = pusher_tick(config, _degraded_inputs(tick, last), memory)
+        memory = out.memory
+        outs.append(out)
+    return outs
+
+
+def _for_good(outs: list[PusherOutput]) -> list[tuple[int, str]]:
+    return [(i, e.detail) for i, o in enumerate(outs) for e in o.events
+            if e.kind == STOPPED_FOR_GOOD_EVENT]  # fmt: skip
+
+
+def test_a_degraded_stop_held_final_stop_s_is_announced_for_good_once_with_its_first_reason() -> (
+    None
+):
+    n = final_stop_ticks(10)
+    assert n == 10
+    outs = _run_through([UNMAPPED] * (n + 5))
+    (stall,) = [e for o in outs for e in o.events if e.kind == STALLED_EVENT]
+    assert _for_good(outs) == [(n - 1, stall.detail)]
+
+
+def test_a_degraded_pause_that_goes_on_again_is_not_for_good_and_counts_afresh() -> None:
+    n = final_stop_ticks(10)
+    outs = _run_through([UNMAPPED] * (n - 1) + [MAPPED] * 3 + [UNMAPPED] * (n - 1))
+    said = (DEGRADED_GO_EVENT, STALLED_EVENT, STOPPED_FOR_GOOD_EVENT)
+    kinds = [e.kind for o in outs for e in o.events if e.kind in said]
+    assert kinds.count(DEGRADED_GO_EVENT) == 1 and kinds.count(STALLED_EVENT) == 2
+    assert _for_good(outs) == []
+    assert outs[-1].memory.degraded_stops == n - 1
