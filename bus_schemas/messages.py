@@ -211,6 +211,17 @@ class Polygon(Struct, frozen=True, kw_only=True):
     vertices: Annotated[list[Point], Meta(max_length=MAX_POLYGON_VERTICES)]
 
 
+# A role on the wire (bus_schemas/roles.py): the watcher, pusher_<i>, or spare.
+RoleName = Annotated[str, Meta(max_length=32, pattern=ROLE_PATTERN)]
+
+
+class TeamMember(Struct, frozen=True, kw_only=True):
+    """A robot of the run's team and the role it starts in (the scenario's)."""
+
+    id: Name
+    role: RoleName
+
+
 class WorldDescription(Message, frozen=True, kw_only=True):
     """The static world (published once at start, for recorders and viewers only)."""
 
@@ -224,6 +235,9 @@ class WorldDescription(Message, frozen=True, kw_only=True):
     goal_distance_m: Range
     phi_max_radps: Range
     control_period_ns: Count
+    # Every robot and its start role, in the scenario's order: a viewer that was not told the
+    # scenario draws the team from it (pushwatch/viz/scene.py). Empty: from before it said so.
+    team: Annotated[list[TeamMember], Meta(max_length=16)] = []
 
 
 class Event(Message, frozen=True, kw_only=True):
@@ -264,7 +278,6 @@ class RunSummary(Message, frozen=True, kw_only=True):
 # vacant announces it, free robots bid a cost, the announcer awards, the holder renews every
 # tick. Every step is stamped with ticks, so every robot decides the same from the same
 # messages. Roles are named as in bus_schemas/roles.py.
-RoleName = Annotated[str, Meta(max_length=32, pattern=ROLE_PATTERN)]
 MAX_ROLES = 16  # a team's roles (at most 8 pushers and the watcher) with room
 
 

@@ -78,6 +78,7 @@ class SimPublisher:
                 goal_distance_m=sc.sim.goal_distance_m,
                 phi_max_radps=sc.robot.phi_max_radps,
                 control_period_ns=self.world.control_period_ns,
+                team=[m.TeamMember(id=robot.id, role=robot.role) for robot in sc.team],
             ),
         )
 

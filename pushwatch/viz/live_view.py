@@ -8,10 +8,11 @@ relative to the run's prefix: :func:`bus_schemas.keys.topic_of`, so one layout f
 and recordings of any run) with the JSON Schema of its type (the same name and bytes a
 recording's channel carries: :func:`bus_schemas.codec.key_schema`). ``/foxglove/scene`` is
 advertised from the start, with Foxglove's SceneUpdate schema, and built from the bus as the
-recorder builds it (:class:`~pushwatch.viz.scene.SceneStream`) — but only while a client is
-subscribed to it, and at most :data:`SCENE_MAX_HZ` times per wall-clock second: a lockstep run
-makes hundreds of ticks a second, a screen shows a few dozen frames. The last ground truth is
-shown when the run ends.
+recorder builds it (:class:`~pushwatch.viz.scene.SceneStream`, of the team the run's world
+description names: spares and k pushers labelled by role as in the recording) — but only
+while a client is subscribed to it, and at most :data:`SCENE_MAX_HZ` times per wall-clock
+second: a lockstep run makes hundreds of ticks a second, a screen shows a few dozen frames.
+The last ground truth is shown when the run ends.
 
 Latching: a client that subscribes to a channel gets its latest message right away (the scene:
 built from the latest ground truth), so one that opens late still sees the world description,
@@ -90,6 +91,7 @@ class LiveView:
             log(channel, payload, now_ns)
             if key in scene_keys:
                 self._scene_input(key, payload, now_ns)
+                scene_keys = self._scene_keys = self._scene.keys  # the world names the team
         self.messages += len(batch)
 
     def on_subscription(self, client: int, channel: int, subscribed: bool, now_ns: int) -> None:

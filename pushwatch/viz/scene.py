@@ -43,6 +43,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.roles import WATCHER_ROLE, pusher_index
+from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
 from pushwatch.viz.roles import RoleBoard, RolesAt
 
 __all__ = [
@@ -474,23 +475,21 @@ class SceneStream:
         *,
         interval_ns: int = SCENE_INTERVAL_NS,
         lag_ticks: int = SCENE_LAG_TICKS,
-        watcher: str = WATCHER,
-        pushers: tuple[str, str] = PUSHERS,
-        robots: tuple[str, ...] = ROBOTS,
+        watcher: str | None = None,
+        pushers: tuple[str, str] | None = None,
+        robots: tuple[str, ...] | None = None,
     ) -> None:
         """``watcher`` and ``pushers`` are the team's (bus_schemas/team.py): whose perception
         is drawn, whose midpoint is the virtual robot; ``robots`` every robot of the team,
-        whose roles are shown; the table-form team's by default."""
+        whose roles are shown. Not given (a viewer not told the scenario), the team is the one
+        the run's WorldDescription names, once it comes (:meth:`_learn_team`); until then, and
+        for a recording from before it named one, the table-form team's."""
+        self._run_keys = keys
         self._world_key = keys.world
         self._truth_key = keys.truth
-        self._perception_key = keys.perception_of(watcher)
-        self._pushers = pushers
         self._summary_key = keys.summary
-        # The only keys feed() looks at: a caller may skip every other message.
-        self._roles = RoleBoard(keys, robots)
-        self.keys = frozenset(
-            (keys.world, keys.truth, self._perception_key, keys.summary, *self._roles.keys)
-        )
+        self._told = watcher is not None or pushers is not None or robots is not None
+        self._team(watcher or WATCHER, pushers or PUSHERS, robots or ROBOTS)
         self._interval_ns = max(int(interval_ns), 0)
         self._lag = max(int(lag_ticks), 0)
         self._world: m.WorldDescription | None = None
@@ -502,6 +501,31 @@ class SceneStream:
         self._fragments = Fragments()
         self.emitted = 0
 
+    def _team(self, watcher: str, pushers: tuple[str, str], robots: tuple[str, ...]) -> None:
+        keys = self._run_keys
+        self._perception_key = keys.perception_of(watcher)
+        self._pushers = pushers
+        self._roles = RoleBoard(keys, robots)
+        # The only keys feed() looks at: a caller may skip every other message (and read
+        # them again once the world has come: the team it names may add some).
+        self.keys = frozenset(
+            (keys.world, keys.truth, self._perception_key, keys.summary, *self._roles.keys)
+        )
+
+    def _learn_team(self, world: m.WorldDescription) -> None:
+        """The team the world names, unless the caller gave one: the same start roles the
+        recorder reads from the scenario (bus_schemas/team.py), so live scenes equal
+        recorded ones. A team without its start holders keeps the default (scenario_checks
+        makes sure a run's has them)."""
+        if self._told or not world.team:
+            return
+        try:
+            pushers = formation_pushers(world.team)
+        except ValueError:
+            return
+        watcher = initial_watcher(world.team) or WATCHER
+        self._team(watcher, pushers, robot_ids(world.team))
+
     def feed(self, key: str, payload: bytes) -> list[Scene]:
         if key == self._truth_key:
             return self._on_truth(payload)
@@ -512,6 +536,7 @@ class SceneStream:
         elif key == self._world_key and self._world is None:
             with contextlib.suppress(codec.DecodeError):
                 self._world = codec.decode(m.WorldDescription, payload)
+                self._learn_team(self._world)
         elif key == self._summary_key:
             if self._skipped is not None:
                 self._queued.append(self._skipped)

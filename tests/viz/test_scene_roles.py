@@ -189,3 +189,45 @@ def test_a_frozen_robots_late_renewals_do_not_change_the_scenes_of_its_freeze() 
     assert early == late
     assert early[5].silent == {"pusher_r": 2}  # the scene of tick 5: since its last before
     assert early[7].silent == {}  # back: its renewal of tick 6 is in
+
+
+def _robot_labels(payload: bytes) -> dict[str, str]:
+    scene = msgspec.json.decode(payload)
+    return {e["id"][6:]: e["texts"][0]["text"] for e in scene["entities"]
+            if e["id"].startswith("robot/")}  # fmt: skip
+
+
+def test_a_viewer_not_told_the_team_draws_the_one_the_world_names() -> None:
+    """The live view is not told the scenario: the run's WorldDescription names the team (its
+    start roles), and its scenes then equal those of a stream told the team (the recorder's)."""
+    header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
+    starts = (("watcher", "watcher"), ("pusher_l", "pusher_1"), ("pusher_r", "pusher_2"),
+              ("spare_1", "spare"))  # fmt: skip
+    team = [m.TeamMember(id=robot, role=role) for robot, role in starts]
+    named = msgspec.structs.replace(syn.world_description(header), team=team)
+    messages = [(KEYS.world, codec.encode(named))]
+    by_tick: dict[int, list[tuple[str, bytes]]] = {}
+    for key, payload in takeover_messages():
+        by_tick.setdefault(msgspec.json.decode(payload)["header"]["tick"], []).append(
+            (key, payload)
+        )
+    for t in range(12):
+        messages += [(KEYS.truth, codec.encode(truth(t))), *by_tick.get(t, [])]
+    summary = (KEYS.summary, b"{}")
+
+    def scenes(stream: SceneStream) -> list[bytes]:
+        out = []  # as the live view feeds it: only the keys it says it looks at, as it says
+        for key, payload in [*messages, summary]:
+            if key in stream.keys:
+                out += [s.payload for s in stream.feed(key, payload)]
+        return out
+
+    learnt = scenes(SceneStream(KEYS, interval_ns=0))
+    told = scenes(SceneStream(KEYS, interval_ns=0, robots=ROBOTS))
+    assert len(learnt) == 12 and learnt == told
+    assert _robot_labels(learnt[9])["spare_1"].startswith("spare_1 · pusher_2")
+    # A world that names no team (a recording from before): the table-form team, as before.
+    old = [(KEYS.world, codec.encode(syn.world_description(header))), *messages[1:]]
+    stream = SceneStream(KEYS, interval_ns=0)
+    plain = [s.payload for k, p in [*old, summary] for s in stream.feed(k, p)]
+    assert _robot_labels(plain[9])["spare_1"] == "spare_1"  # by name only, no role
