@@ -1,8 +1,9 @@
 """Run metrics computed from ground truth. Pure Python (no pymunk), so analysis can use it too.
 
 * :class:`DeviationTracker`: the paper's figure of merit (Figs. 5 and 7). The virtual robot is the
-  midpoint of the two pushers; d(t) is its distance from the box centre; the deviation is
-  |d(t) − d(0)|. The paper reports its mean over the run: 0.0316 m (static), 0.0211 m (moving).
+  midpoint of the two pushers (k pushers: their centroid, :func:`virtual_robot_xy`); d(t) is its
+  distance from the box centre; the deviation is |d(t) − d(0)|. The paper reports its mean over
+  the run: 0.0316 m (static), 0.0211 m (moving).
 * :class:`ClearanceTracker`: the smallest gap seen between the box / each robot and any obstacle,
   0 when touching or overlapping.
 * :class:`DriveWithoutBoxTracker`: the longest distance a pusher drove while away from the box
@@ -18,6 +19,16 @@ from bus_schemas.geometry import box_corners
 
 Point = tuple[float, float]
 Polygon = Sequence[Point]
+
+
+def virtual_robot_xy(pusher_a_xy: Point, pusher_b_xy: Point, *more_xy: Point) -> Point:
+    """The virtual robot: the pushers' centroid (two: their midpoint, as the paper). The one
+    arithmetic the simulator and ``pushwatch analyze`` share, so their figures agree to the
+    last bit: summed in the order given (the simulator's: pusher_1, pusher_k, those between)."""
+    if more_xy:
+        xy = (pusher_a_xy, pusher_b_xy, *more_xy)
+        return sum(p[0] for p in xy) / len(xy), sum(p[1] for p in xy) / len(xy)
+    return (pusher_a_xy[0] + pusher_b_xy[0]) / 2.0, (pusher_a_xy[1] + pusher_b_xy[1]) / 2.0
 
 
 class DeviationTracker:
@@ -39,13 +50,7 @@ class DeviationTracker:
         """Adds one tick's sample and returns its deviation |d − d0| in metres; d is the
         distance from the box to the virtual robot, the pushers' centroid (k ≥ 2 pushers:
         ``more_xy`` are the others; two: their midpoint, as the paper)."""
-        if more_xy:
-            xy = (pusher_a_xy, pusher_b_xy, *more_xy)
-            mid_x = sum(p[0] for p in xy) / len(xy)
-            mid_y = sum(p[1] for p in xy) / len(xy)
-        else:
-            mid_x = (pusher_a_xy[0] + pusher_b_xy[0]) / 2.0
-            mid_y = (pusher_a_xy[1] + pusher_b_xy[1]) / 2.0
+        mid_x, mid_y = virtual_robot_xy(pusher_a_xy, pusher_b_xy, *more_xy)
         distance = math.hypot(box_xy[0] - mid_x, box_xy[1] - mid_y)
         if self._initial_distance_m is None:
             self._initial_distance_m = distance

@@ -2,7 +2,7 @@
 
 - ``trajectories.png``: robots' and box's paths over the obstacles and the truck, the box's
   outline every few seconds (the paper's Figs. 4 and 6).
-- ``deviation.png``: box and virtual robot (midpoint of the pushers) paths, and the deviation
+- ``deviation.png``: box and virtual robot (the pushers' centroid) paths, and the deviation
   |d(t) − d(0)| over time with its mean (the paper's Figs. 5 and 7).
 - ``wheels.png``: every robot's wheel speeds against the limits [0, φ̇_MAX].
 - ``modes.png``: each robot's mode over time.
@@ -29,7 +29,12 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
 from pushwatch.analysis import style
-from pushwatch.analysis.metrics import Metrics, deviation_series, wheel_violations
+from pushwatch.analysis.metrics import (
+    Metrics,
+    deviation_series,
+    virtual_robot_series,
+    wheel_violations,
+)
 from pushwatch.analysis.roles_figure import plot_roles, role_rows
 from pushwatch.analysis.timeline import Commands, Timeline
 
@@ -241,8 +246,7 @@ def plot_trajectories(timeline: Timeline, metrics: Metrics) -> Figure:
 def plot_deviation(timeline: Timeline, metrics: Metrics) -> Figure:
     truth = timeline.truth
     distance, deviation, d0 = deviation_series(timeline)
-    left, right = (truth.robots[p] for p in timeline.pushers)
-    virtual = (left[:, :2] + right[:, :2]) / 2.0
+    virtual = virtual_robot_series(timeline)
     fig = _new_figure(13.0, 5.5)
     grid = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.6))
     ax_map = fig.add_subplot(grid[0, 0])
@@ -254,7 +258,7 @@ def plot_deviation(timeline: Timeline, metrics: Metrics) -> Figure:
         color=style.VIRTUAL_COLOUR,
         lw=1.3,
         ls="--",
-        label="virtual robot (pushers' midpoint)",
+        label="virtual robot (pushers' centroid)",
     )
     ax_map.plot(*truth.box[0, :2], "o", color=style.BOX_COLOUR, ms=5)
     ax_map.plot(*virtual[0], "o", color=style.VIRTUAL_COLOUR, ms=5, mfc="none")

@@ -6,9 +6,10 @@ The keys of ``pushwatch run --json`` are recomputed, not copied:
 - ``reason``: the detail of the simulator's ``run_finished`` event (an Event, not the summary).
 - ``sim_time_s``, ``final_distance_m``: the last ground truth's stamp, and box–truck distance
   from its poses.
-- ``mean_deviation_m`` / ``max_deviation_m``: d(t) = |box centre − midpoint of the pushers| from
-  the ground-truth poses, deviation |d(t) − d(0)|; mean over every ground-truth tick (tick 0,
-  where it is 0, included) in tick order, exactly as the simulator sums it.
+- ``mean_deviation_m`` / ``max_deviation_m``: d(t) = |box centre − virtual robot| (the midpoint
+  of the pushers; k pushers: the centroid of all k, sim/metrics.py) from the ground-truth
+  poses, deviation |d(t) − d(0)|; mean over every ground-truth tick (tick 0, where it is 0,
+  included) in tick order, exactly as the simulator sums it.
 - ``obstacle_collisions``: ``collision`` events.
 - ``wheel_limit_violations``: commands (per robot, the last received for a tick) that the
   simulator went on to apply (tick before the last one) with a wheel outside [0, φ̇_MAX] by more
@@ -33,6 +34,7 @@ import numpy as np
 from bus_schemas import messages as m
 from pushwatch.analysis.geometry import box_polygon_clearance, circle_polygon_clearance
 from pushwatch.analysis.timeline import FloatArray, Timeline
+from sim.metrics import virtual_robot_xy
 
 __all__ = [
     "COMPARED_KEYS",
@@ -44,6 +46,7 @@ __all__ = [
     "compute_metrics",
     "deviation_series",
     "differences",
+    "virtual_robot_series",
     "wheel_violations",
 ]
 
@@ -97,7 +100,7 @@ class Metrics:
     ticks: int
     deterministic: bool | None
     run_id: str
-    initial_distance_m: float  # d(0), box centre to the pushers' midpoint
+    initial_distance_m: float  # d(0), box centre to the virtual robot (the pushers' centroid)
     path_length_m: dict[str, float]  # box, each robot, virtual_robot
     time_in_mode_s: dict[str, dict[str, float]]
     mode_switches: dict[str, int]
@@ -132,20 +135,32 @@ class Metrics:
 # ------------------------------------------------------------------------------ the pieces
 
 
+def virtual_robot_series(timeline: Timeline) -> FloatArray:
+    """The virtual robot's (x, y) per ground-truth tick: the centroid of every pusher of the
+    formation (two: their midpoint), by the simulator's own arithmetic (sim/metrics.py)."""
+    robots = timeline.truth.robots
+    first, *between, last = (robots[p] for p in timeline.formation)
+    out = np.empty((len(timeline.truth), 2))
+    for i in range(len(out)):
+        more = ((float(p[i, 0]), float(p[i, 1])) for p in between)
+        out[i] = virtual_robot_xy(
+            (float(first[i, 0]), float(first[i, 1])), (float(last[i, 0]), float(last[i, 1])),
+            *more,
+        )  # fmt: skip
+    return out
+
+
 def deviation_series(timeline: Timeline) -> tuple[FloatArray, FloatArray, float]:
     """(d(t), |d(t) − d(0)|, d(0)) per ground-truth tick, from the poses.
 
     Scalar ``math.hypot`` per tick, as the simulator computes it, so the figures agree to the
     last bit and not only within tolerance.
     """
-    truth = timeline.truth
-    left, right = (truth.robots[p] for p in timeline.pushers)
-    box = truth.box
-    n = len(truth)
-    distance = np.empty(n)
-    for i in range(n):
-        mid_x = (float(left[i, 0]) + float(right[i, 0])) / 2.0
-        mid_y = (float(left[i, 1]) + float(right[i, 1])) / 2.0
+    box = timeline.truth.box
+    virtual = virtual_robot_series(timeline)
+    distance = np.empty(len(virtual))
+    for i in range(len(virtual)):
+        mid_x, mid_y = float(virtual[i, 0]), float(virtual[i, 1])
         distance[i] = math.hypot(float(box[i, 0]) - mid_x, float(box[i, 1]) - mid_y)
     d0 = float(distance[0])
     deviation = np.array([abs(float(d) - d0) for d in distance])
@@ -314,10 +329,9 @@ def compute_metrics(timeline: Timeline) -> Metrics:
     deterministic = (
         None if clock is None else (clock == "lockstep" and not events[LOCKSTEP_DEADLINE])
     )
-    left, right = (truth.robots[p] for p in timeline.pushers)
     paths = {"box": _path_length(truth.box)}
     paths.update({robot: _path_length(truth.robots[robot]) for robot in timeline.robots})
-    paths["virtual_robot"] = _path_length((left[:, :2] + right[:, :2]) / 2.0)
+    paths["virtual_robot"] = _path_length(virtual_robot_series(timeline))
     times, switches = _mode_times(timeline)
     scenario = (
         world.scenario if world is not None else timeline.metadata.get("scenario", {}).get("name")
@@ -351,7 +365,7 @@ def compute_metrics(timeline: Timeline) -> Metrics:
         time_in_mode_s=times,
         mode_switches=switches,
         min_clearance_m=_clearances(timeline),
-        contact_ratio={p: float(np.mean(truth.contact[p])) for p in timeline.pushers},
+        contact_ratio={p: float(np.mean(truth.contact[p])) for p in timeline.formation},
         event_counts=dict(sorted(events.items())),
         agrees_with_run=agrees,
         differences=diffs,

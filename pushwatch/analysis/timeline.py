@@ -24,7 +24,7 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS
 from bus_schemas.scenario import ScenarioError, loads
-from bus_schemas.team import formation_pushers
+from bus_schemas.team import formation_pushers, formation_team
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import (
     RecordedMessage,
@@ -173,6 +173,9 @@ class Timeline:
     # The formation's two pushers (left, right): the recorded scenario's initial holders of
     # pusher_1 and pusher_2 (recording_pushers); pusher_l and pusher_r of a table-form one.
     pushers: tuple[str, str] = PUSHERS
+    # Every pusher of the formation, pusher_1 … pusher_k (recording_formation): the virtual
+    # robot is their centroid, as the simulator takes it (sim/metrics.py).
+    formation: tuple[str, ...] = PUSHERS
     # The role messages (renewals, announcements, awards) as recorded: analysis/roles.py.
     role_messages: tuple[RoleMessage, ...] = ()
 
@@ -316,6 +319,18 @@ def recording_pushers(metadata: dict[str, dict[str, str]]) -> tuple[str, str]:
         return PUSHERS
 
 
+def recording_formation(metadata: dict[str, dict[str, str]]) -> tuple[str, ...]:
+    """Every pusher of a recorded run's formation at the start, pusher_1 … pusher_k (its
+    scenario's initial holders); pusher_l and pusher_r as for :func:`recording_pushers`."""
+    text = metadata.get("scenario", {}).get("toml")
+    if not text:
+        return PUSHERS
+    try:
+        return formation_team(loads(text, "the recording's scenario").team)
+    except (ScenarioError, ValueError):
+        return PUSHERS
+
+
 def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     """Read a recording into a :class:`Timeline`.
 
@@ -384,8 +399,9 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
     names = [r.name for r in truths[0].robots]
     robots = tuple(r for r in ROBOTS if r in names) + tuple(r for r in names if r not in ROBOTS)
     pushers = recording_pushers(metadata)
-    if not set(pushers) <= set(robots):
-        raise AnalysisError(f"{name}: the ground truth has no pushers {', '.join(pushers)}")
+    formation = recording_formation(metadata)
+    if not set(formation) <= set(robots):
+        raise AnalysisError(f"{name}: the ground truth has no pushers {', '.join(formation)}")
     if world is not None:
         period_ns = world.control_period_ns
     truth = _truth_series(truths, robots)
@@ -409,5 +425,6 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         undecodable=decoder.failed,
         topics=wanted,
         pushers=pushers,
+        formation=formation,
         role_messages=tuple(role_messages),
     )

@@ -80,3 +80,25 @@ def test_analysis_of_a_real_run_agrees_with_the_run(
     assert code == 0
     assert differences(again, summary, RUN_KEYS) == {}, again["differences"]
     assert again["run_id"] == run_id and again["ticks"] == summary["ticks"]
+
+
+def test_analysis_of_a_k_pusher_run_takes_the_centroid_of_all_k_as_the_run_does(
+    run_id: str, endpoint: str, tmp_path: Path, capsys: Any
+) -> None:
+    """paper_static_3pushers: the run's deviation is from the centroid of the three pushers
+    (sim/metrics.py); analyze must take the same virtual robot, not the outer pair's midpoint
+    (6.9 mm against the run's 6.8 mm before), and agree to the last bit."""
+    recording = tmp_path / "k3.mcap"
+    spec = spec_for("paper_static_3pushers", run_id, endpoint, recording_path=str(recording))
+    result = run(spec)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert wait_until_gone(run_id) == []
+    summary = msgspec.structs.asdict(result.summary)
+    code = analyze_command(str(recording), out_dir=str(tmp_path / "a"), as_json=True,
+                           animate=False)  # fmt: skip
+    analysed = _last_json(capsys.readouterr().out)
+    assert code == 0
+    assert analysed["agrees_with_run"] is True, analysed["differences"]
+    assert analysed["mean_deviation_m"] == summary["mean_deviation_m"]
+    assert analysed["max_deviation_m"] == summary["max_deviation_m"]
+    assert set(analysed["contact_ratio"]) == {"pusher_1", "pusher_2", "pusher_3"}
