@@ -42,7 +42,7 @@ from pushwatch.hunt.failures import SUMMARY, failure_id, write_failure
 from pushwatch.hunt.invariants import DEADLINE_TRIPPED, first
 from pushwatch.hunt.running import CaseRunner
 from pushwatch.hunt.shrink import shrink
-from pushwatch.hunt.space import SHIPPED, Space, SpaceError
+from pushwatch.hunt.space import SHIPPED, Space, SpaceError, for_scenario
 from pushwatch.hunt.space import load as load_space
 from pushwatch.hunt.store import Found, Outcome, Store, StoreError
 from pushwatch.launch.workers import Interrupted, add_pool_arguments, interrupts_abort, open_pool
@@ -108,6 +108,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Space, Scenario, frozenset[str]]:
     scenario = load_scenario(args.scenario)
     if args.worlds and space.worlds is None:
         raise SpaceError(f"{args.space}: --worlds needs a [worlds] table in the space")
+    space = for_scenario(space, scenario, args.space)  # @watcher, @pushers, ... as its team's
     return space, scenario, disabled_failsafes()
 
 

@@ -1,10 +1,13 @@
 """Drawing cases: (space, scenario, hunt seed, index) → a case. Pure and deterministic.
 
 A case is a fault plan, the run's seed and, when the hunt draws worlds, the world (truck,
-obstacles, noise) that replaces the scenario's. Case ``i`` of hunt seed ``K`` comes from its
-own generator, ``random.Random("pushwatch-hunt:K:i")``: the same whatever was drawn before it,
-however many runs the hunt has, and wherever it resumes (Python seeds a ``str`` through
-SHA-512, so neither PYTHONHASHSEED nor the platform changes it).
+obstacles, noise) that replaces the scenario's. The space's team references (``@watcher``,
+``@pushers``, ...: team_refs.py) are the scenario's robots by id in the plan.
+
+Case ``i`` of hunt seed ``K`` comes from its own generator,
+``random.Random("pushwatch-hunt:K:i")``: the same whatever was drawn before it, however many
+runs the hunt has, and wherever it resumes (Python seeds a ``str`` through SHA-512, so neither
+PYTHONHASHSEED nor the platform changes it).
 
 Each drawn fault becomes one rule per window, named after its kind and number (``drop1``,
 ``drop1w2``, ...): the fault engine hashes rule names into its draws, so a rule that survives
@@ -46,6 +49,7 @@ from pushwatch.faults.plan import (
     Rule,
 )
 from pushwatch.hunt.space import Faults, Kind, Space, Targets, Windows, Worlds
+from pushwatch.hunt.team_refs import resolved
 
 T = TypeVar("T")
 WORLD_ATTEMPTS = 50  # a drawn world that fails the scenario checks is drawn again
@@ -78,7 +82,7 @@ def draw_case(
     """Case ``index`` of the hunt with seed ``hunt_seed`` (see the module docstring)."""
     rng = rng_for(hunt_seed, index)
     seed = rng.randrange(2**31)
-    plan = draw_plan(space.faults, rng, index)
+    plan = draw_plan(resolved(space.faults, base, "$.faults"), rng, index)
     world = None
     if worlds:
         if space.worlds is None:

@@ -20,7 +20,9 @@ import msgspec
 from msgspec import Meta
 
 from bus_schemas.files import ConfigError, ShippedFiles
-from pushwatch.faults.plan import AgentName, KeyExpr, ProcessName, explain_names, key_problem
+from bus_schemas.scenario import Scenario
+from pushwatch.faults.plan import KeyExpr, explain_names, key_problem
+from pushwatch.hunt.team_refs import REF_PATTERN, REFS_IN_WORDS, UnresolvedError, is_ref, resolved
 
 Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
 Seconds = Annotated[float, Meta(ge=0.0, le=86400.0)]
@@ -38,8 +40,24 @@ TicksRange = tuple[Ticks, Ticks]
 MetresRange = tuple[Metres, Metres]
 CountRange = tuple[Count, Count]
 Keys = Annotated[list[KeyExpr], Meta(min_length=1)]
-Receivers = Annotated[list[ProcessName], Meta(min_length=1)]
-Agents = Annotated[list[AgentName], Meta(min_length=1)]
+# A process as a plan names it, or a team reference (team_refs.py) that each hunt resolves
+# against its scenario's team; an agent the same, but never the simulator or the recorder.
+_PROCESS = rf"^({REF_PATTERN}|[A-Za-z0-9_.-]+)$"
+_AGENT = rf"^({REF_PATTERN}|(?!(sim|recorder|launcher|view)$)[A-Za-z0-9_.-]+)$"
+SpaceProcess = Annotated[str, Meta(min_length=1, max_length=64, pattern=_PROCESS)]
+SpaceAgent = Annotated[str, Meta(min_length=1, max_length=64, pattern=_AGENT)]
+Receivers = Annotated[list[SpaceProcess], Meta(min_length=1)]
+Agents = Annotated[list[SpaceAgent], Meta(min_length=1)]
+_NAMES_EXPECTED = {
+    f"Expected `str` matching regex {_AGENT!r}": (
+        f"Expected a robot's id or one of {REFS_IN_WORDS} (only agents are killed or frozen: "
+        "not sim, recorder, launcher or view)"
+    ),
+    f"Expected `str` matching regex {_PROCESS!r}": (
+        f"Expected sim, recorder, a robot's id (letters, digits, '_', '.', '-') or one of "
+        f"{REFS_IN_WORDS}"
+    ),
+}
 
 Kind = Literal["drop", "burst", "delay", "duplicate", "reorder", "partition", "kill", "freeze"]
 KINDS: tuple[Kind, ...] = get_args(Kind)
@@ -218,13 +236,28 @@ def load(name_or_path: str | Path) -> Space:
     return loads(raw.decode("utf-8", errors="replace"), source)
 
 
+def _explain(message: str) -> str:
+    for regex, words in _NAMES_EXPECTED.items():
+        message = message.replace(regex, words)
+    return explain_names(message)
+
+
 def loads(text: str, source: str = "<space>") -> Space:
-    space = SHIPPED.decode(text.encode(), source, Space, explain_names)
+    space = SHIPPED.decode(text.encode(), source, Space, _explain)
     problem = next(_problems(space), None)
     if problem is not None:
         field, what = problem
         raise SpaceError(f"{source}: `{field}` {what}")
     return space
+
+
+def for_scenario(space: Space, scenario: Scenario, source: str) -> Space:
+    """``space`` with its team references resolved against ``scenario``'s team
+    (team_refs.py); SpaceError, one line naming the field, where they do not fit it."""
+    try:
+        return resolved(space, scenario)
+    except UnresolvedError as err:
+        raise SpaceError(f"{source}: {err}") from None
 
 
 # ---- checks that span fields
@@ -240,11 +273,16 @@ def _problems(space: Space) -> Iterator[Problem]:
     for kind in ("drop", "burst", "delay", "duplicate", "reorder"):
         table = getattr(f, kind)
         for j, expr in enumerate(table.keys if table is not None else ()):
-            what = key_problem(expr)
+            what = key_problem(_as_key(expr))
             if what is not None:
                 yield f"$.faults.{kind}.keys[{j}]", what
     if space.worlds is not None and space.worlds.gates[1] > space.worlds.obstacles[1]:
         yield "$.worlds.gates", "must not exceed the obstacles' count (a gate is an obstacle pair)"
+
+
+def _as_key(expr: str) -> str:
+    """A key expression with each team reference chunk as a robot's id would stand."""
+    return "/".join("robot" if is_ref(chunk) else chunk for chunk in expr.split("/"))
 
 
 def _ranges(value: object, at: str) -> Iterator[Problem]:

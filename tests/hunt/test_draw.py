@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import msgspec
 import pytest
 
 from bus_schemas.scenario import load as load_scenario
 from bus_schemas.scenario import loads as load_scenario_text
+from pushwatch.faults.plan import checked_against
 from pushwatch.faults.plan import loads as load_plan
 from pushwatch.faults.writer import dumps
 from pushwatch.hunt.draw import draw_case, scenario_with
@@ -74,3 +76,39 @@ def test_drawn_values_stay_in_the_space() -> None:
 
 def test_without_worlds_the_scenario_keeps_its_own() -> None:
     assert draw_case(load("survivable"), BASE, 0, 0).world is None
+
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("space", ["survivable", "hostile"])
+def test_the_spaces_by_role_draw_paper_statics_cases_as_the_spaces_by_id_did(space: str) -> None:
+    """The shipped spaces name robots by role (@watcher, @pushers, @spares); for paper_static
+    that is the list they named by id before (kept in tests/hunt/data): the same cases."""
+    by_role, by_id = load(space), load(DATA / f"{space}_by_id.toml")
+    assert "@pushers" in msgspec.json.encode(by_role).decode()
+    for i in range(200):
+        assert draw_case(by_role, BASE, 5, i, worlds=True) == draw_case(
+            by_id, BASE, 5, i, worlds=True
+        )
+
+
+@pytest.mark.parametrize("scenario", ["paper_static_3pushers", "paper_static_spare"])
+@pytest.mark.parametrize("space", ["survivable", "hostile"])
+def test_a_space_by_role_draws_the_scenarios_own_robots(space: str, scenario: str) -> None:
+    base = load_scenario(scenario)
+    team = {robot.id for robot in base.team}
+    named: set[str] = set()
+    for i in range(150):
+        plan = draw_case(load(space), base, 0, i).plan
+        assert load_plan(dumps(plan)) == plan
+        checked_against(plan, base, f"case {i}")  # what `pushwatch run` holds a plan to
+        for rule in plan.rules:
+            for key in rule.keys or ():
+                assert "@" not in key, key
+            named |= set(rule.receivers or ())
+            for act in (rule.kill, rule.freeze, rule.partition):
+                if act is not None:
+                    named.add(act.process)
+    assert team <= named  # every robot, spares and the pusher between included
+    assert named <= team | {"sim"}
