@@ -38,9 +38,12 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path, **fields: Any) -> RunResult:
+def faulted_run(
+    plan: str, run_id: str, endpoint: str, recording: Path, scenario: str = "paper_static",
+    **fields: Any,
+) -> RunResult:  # fmt: skip
     spec = spec_for(
-        "paper_static", run_id, endpoint, faults=plan, recording_path=str(recording), **fields
+        scenario, run_id, endpoint, faults=plan, recording_path=str(recording), **fields
     )
     result = run(spec)
     assert wait_until_gone(run_id) == [], "processes outlived the run"
@@ -172,6 +175,44 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 3]
     assert len(settled) >= 5
     assert max(abs(b.x_m - settled[0].x_m) + abs(b.y_m - settled[0].y_m) for b in settled) < 1e-3
+
+
+CUT_SPARE = """
+description = "the watcher killed for good at 15 s; the spare cut off from 15.5 s to 45 s"
+
+[[rule]]
+name = "watcher_death"
+kill = { process = "watcher", at_s = 15.0 }
+
+[[rule]]
+name = "spare_cut"
+start_s = 15.5
+end_s = 45.0
+partition = { process = "spare_1" }
+"""
+
+
+def test_a_stop_for_good_does_not_end_the_run_while_a_cut_off_spare_may_come_back(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """paper_static_spare, the spare behind a cut link: the watcher role is unfilled (the spare
+    is silent), the pushers go on with the last map and stop for good as with no spare at all
+    — but the spare has not ended, so the run goes on; back at 45 s, it takes the watcher role
+    and the team delivers."""
+    plan = tmp_path / "cut_spare.toml"
+    plan.write_text(CUT_SPARE)
+    recording = tmp_path / "run.mcap"
+    result = faulted_run(str(plan), run_id, endpoint, recording, scenario="paper_static_spare")
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary.success is True, summary.reason
+    rec = Recorded(recording, run_id)
+    finals = {r: _kinds(rec, r, "stopped_for_good") for r in ("pusher_l", "pusher_r")}
+    assert all(len(said) == 1 for said in finals.values()), finals
+    ((_, final_tick, _),) = finals["pusher_l"]
+    assert final_tick < 450  # announced while the spare was still cut off
+    assert "team_stopped" not in [e.kind for e in rec.events("events/sim")]
+    assert summary.stall is not None and "not mapped" in summary.stall.reason
+    assert summary.ticks > 450  # delivered after the spare came back
 
 
 def test_a_pusher_killed_for_good_with_no_spare_ends_the_run_saying_why(
