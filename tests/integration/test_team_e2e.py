@@ -95,7 +95,9 @@ def test_the_spare_only_waits_and_the_others_do_what_they_do_without_it(
     [world_before], [world_after] = before["truth/world"], after["truth/world"]
     world = codec.decode(m.WorldDescription, world_after)
     assert world.scenario == "paper_static_spare"
-    renamed = msgspec.structs.replace(world, scenario="paper_static")
+    assert [t.id for t in world.team] == ["watcher", "pusher_l", "pusher_r", SPARE]
+    team = [t for t in world.team if t.id != SPARE]  # the world names the team: the spare too
+    renamed = msgspec.structs.replace(world, scenario="paper_static", team=team)
     assert renamed == codec.decode(m.WorldDescription, world_before)
     truths = [without_spare(p) for p in after["truth/state"]]
     assert truths == [codec.decode(m.GroundTruth, p) for p in before["truth/state"]]
