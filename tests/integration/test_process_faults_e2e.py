@@ -212,7 +212,7 @@ def test_a_stop_for_good_does_not_end_the_run_while_a_cut_off_spare_may_come_bac
     assert final_tick < 450  # announced while the spare was still cut off
     assert "team_stopped" not in [e.kind for e in rec.events("events/sim")]
     assert summary.stall is not None and "not mapped" in summary.stall.reason
-    assert summary.ticks > 450  # delivered after the spare came back
+    assert summary.ticks is not None and summary.ticks > 450  # delivered after the spare is back
 
 
 def test_a_pusher_killed_for_good_with_no_spare_ends_the_run_saying_why(
