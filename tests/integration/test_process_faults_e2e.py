@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from agents.roles.auction import LISTEN_TICKS
+from agents.strategy.degraded import final_stop_ticks
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.scenario import load_agent_view
@@ -37,9 +38,12 @@ VOLATILE = {
 }  # fmt: skip
 
 
-def faulted_run(plan: str, run_id: str, endpoint: str, recording: Path, **fields: Any) -> RunResult:
+def faulted_run(
+    plan: str, run_id: str, endpoint: str, recording: Path, scenario: str = "paper_static",
+    **fields: Any,
+) -> RunResult:  # fmt: skip
     spec = spec_for(
-        "paper_static", run_id, endpoint, faults=plan, recording_path=str(recording), **fields
+        scenario, run_id, endpoint, faults=plan, recording_path=str(recording), **fields
     )
     result = run(spec)
     assert wait_until_gone(run_id) == [], "processes outlived the run"
@@ -124,12 +128,13 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
 ) -> None:
     """No spare (paper_static): the pushers stop when the perception goes stale, and once the
     watcher role is unfilled (grace: 4 s) they go on with the last map (degraded.py) until the
-    way ahead leaves what the watcher last saw; then they stop for good and say why."""
+    way ahead leaves what the watcher last saw; then they stop for good and say why, and the
+    run ends there (not at the time limit) with a verdict saying so."""
     recording = tmp_path / "run.mcap"
     result = faulted_run("watcher_killed", run_id, endpoint, recording)  # kill at 15 s
     summary = assert_safe(result)
     assert result.returncode == 1 and summary.success is False
-    assert summary.reason == "time limit reached"
+    assert summary.reason.startswith("the pushers stopped for good (watcher lost for good): ")
     rec = Recorded(recording, run_id)
     assert [(e.kind, e.header.tick) for e in rec.events("faults/sim")] == [("fault_kill", 150)]
     assert not [c for c in rec.commands("watcher") if c.header.tick >= 150]
@@ -145,6 +150,16 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     assert "no watcher, no spare" in why and "not mapped" in why
     assert summary.stall is not None and summary.stall.reason == why
     assert "stalled" in result.stderr and "not mapped" in result.stderr  # the human summary
+    # Stopped for good once the stop has held FINAL_STOP_S: both say so, the run ends there.
+    final = final_stop_ticks(view.sim.control_hz)
+    for robot in ("pusher_l", "pusher_r"):
+        assert _kinds(rec, robot, "stopped_for_good") == [
+            ("stopped_for_good", stop_tick + final - 1, why)
+        ]
+    end_tick = stop_tick + final - 1
+    assert summary.reason.endswith(why) and summary.ticks == end_tick
+    assert ("team_stopped", end_tick) in [(e.kind, e.header.tick) for e in rec.events("events/sim")]
+    assert summary.reason in result.stderr  # the human summary's verdict line
     stale = view.strategy.perception_stale_ticks
     truth = {t.header.tick: t for t in rec.decoded(m.GroundTruth, "truth/state")}
     for robot in ("pusher_l", "pusher_r"):
@@ -157,9 +172,47 @@ def test_the_watcher_killed_for_good_with_no_spare_the_pushers_go_on_while_safe(
     # The box went on towards the truck with the last map, then stays where they left it.
     before, after = truth[go_tick].distance_to_goal_m, truth[stop_tick].distance_to_goal_m
     assert after < before - 1.0, (before, after)
-    settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 10]
-    assert settled
+    settled = [t.box for tick, t in truth.items() if tick >= stop_tick + 3]
+    assert len(settled) >= 5
     assert max(abs(b.x_m - settled[0].x_m) + abs(b.y_m - settled[0].y_m) for b in settled) < 1e-3
+
+
+CUT_SPARE = """
+description = "the watcher killed for good at 15 s; the spare cut off from 15.5 s to 45 s"
+
+[[rule]]
+name = "watcher_death"
+kill = { process = "watcher", at_s = 15.0 }
+
+[[rule]]
+name = "spare_cut"
+start_s = 15.5
+end_s = 45.0
+partition = { process = "spare_1" }
+"""
+
+
+def test_a_stop_for_good_does_not_end_the_run_while_a_cut_off_spare_may_come_back(
+    run_id: str, endpoint: str, tmp_path: Path
+) -> None:
+    """paper_static_spare, the spare behind a cut link: the watcher role is unfilled (the spare
+    is silent), the pushers go on with the last map and stop for good as with no spare at all
+    — but the spare has not ended, so the run goes on; back at 45 s, it takes the watcher role
+    and the team delivers."""
+    plan = tmp_path / "cut_spare.toml"
+    plan.write_text(CUT_SPARE)
+    recording = tmp_path / "run.mcap"
+    result = faulted_run(str(plan), run_id, endpoint, recording, scenario="paper_static_spare")
+    summary = assert_safe(result)
+    assert result.returncode == 0 and summary.success is True, summary.reason
+    rec = Recorded(recording, run_id)
+    finals = {r: _kinds(rec, r, "stopped_for_good") for r in ("pusher_l", "pusher_r")}
+    assert all(len(said) == 1 for said in finals.values()), finals
+    ((_, final_tick, _),) = finals["pusher_l"]
+    assert final_tick < 450  # announced while the spare was still cut off
+    assert "team_stopped" not in [e.kind for e in rec.events("events/sim")]
+    assert summary.stall is not None and "not mapped" in summary.stall.reason
+    assert summary.ticks is not None and summary.ticks > 450  # delivered after the spare is back
 
 
 def test_a_pusher_killed_for_good_with_no_spare_ends_the_run_saying_why(
