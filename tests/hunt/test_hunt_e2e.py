@@ -15,13 +15,15 @@ DATA = Path(__file__).parent / "data"
 HUNT_TIMEOUT_S = 600
 
 
-def hunt(out: Path, *argv: str, weakened: str | None = None) -> RunResult:
+def hunt(
+    out: Path, *argv: str, weakened: str | None = None, scenario: str = "paper_static"
+) -> RunResult:
     env = {WEAKEN_ENV: weakened} if weakened else {}
     old = {k: os.environ.get(k) for k in env}
     os.environ.update(env)  # the hunt and its warm workers inherit it
     try:
         return pushwatch(
-            "hunt", "paper_static", "--jobs", "2", "--out", str(out), "--no-progress", "--json",
+            "hunt", scenario, "--jobs", "2", "--out", str(out), "--no-progress", "--json",
             *argv, timeout_s=HUNT_TIMEOUT_S,
         )  # fmt: skip
     finally:
@@ -59,7 +61,10 @@ def test_the_hunt_finds_and_shrinks_the_weakened_teams_known_failure(tmp_path: P
     args = ("--runs", "1", "--seed", "2", "--space", space, "--shrink-budget", "8")
     # Both fail safes off: since the pushers agree on a perception both hold, near-total loss
     # only stops them; deciding each from its own newest (as before) lets the box slip away.
-    weak = hunt(tmp_path / "weak", *args, weakened="box_lost,agreement")
+    # And without re-centring (the default since issue 12): it alone keeps the box in the
+    # grip, so the weakened team of today's paper_static never loses it (the scenario file says).
+    world = str(DATA / "paper_static_no_recentre.toml")
+    weak = hunt(tmp_path / "weak", *args, weakened="box_lost,agreement", scenario=world)
     assert weak.returncode == 1, weak.stderr[-2000:]
     doc = json.loads(weak.stdout.strip().splitlines()[-1])
     kept = [f for f in doc["failures"] if f["invariant"] == "drove_without_box"]
@@ -79,7 +84,7 @@ def test_the_hunt_finds_and_shrinks_the_weakened_teams_known_failure(tmp_path: P
     assert repro.returncode == 0, repro.stderr[-2000:]
     assert "reproduced: drove_without_box fails again, every payload as recorded" in repro.stdout
     # The same cases with the fail safe in place: the team stops instead.
-    safe = hunt(tmp_path / "safe", *args)
+    safe = hunt(tmp_path / "safe", *args, scenario=world)
     assert safe.returncode in (0, 1), safe.stderr[-2000:]
     outcomes = [
         json.loads(line) for line in (tmp_path / "safe/results.jsonl").read_text().splitlines()
