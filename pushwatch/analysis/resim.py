@@ -7,6 +7,11 @@ trajectory is compared tick by tick with the recorded ground truth. With an unch
 the trajectory is reproduced exactly (bit for bit: JSON floats round-trip exactly). The pushes
 of a recorded fault plan (its push rules) act on the fresh world as they acted on the recorded
 one; the scenario's own disturbances come with the scenario and the seed.
+
+A recorded plan's process steps shape the world as they shaped the simulator's: a robot
+killed (until its restart) is held still from the kill's tick on, however fresh its last
+command, and the body of one that was carried off (its role went to a spare; the recorded
+``robot_carried_off`` event says at which tick) leaves the fresh world at that tick too.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import msgspec
@@ -23,7 +28,11 @@ import msgspec
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.files import ConfigError
+from bus_schemas.keys import SIMULATOR
 from bus_schemas.scenario import Push, Scenario, load, loads_as_recorded
+from pushwatch.faults.plan import FaultPlan
+from pushwatch.faults.plan import loads as load_plan
+from pushwatch.faults.schedule import ProcessTimeline
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import iter_messages, read_metadata
 from pushwatch.recording.topics import read_run_topics
@@ -38,6 +47,8 @@ class Recorded:
     truths: dict[int, m.GroundTruth]
     commands: dict[tuple[str, int], m.WheelCommand]
     pushes: tuple[tuple[str, Push], ...] = ()  # the recorded fault plan's push rules
+    plan: FaultPlan | None = None  # its process steps (kill, restart) hold robots still
+    carried_off: dict[int, tuple[str, ...]] = field(default_factory=dict)  # tick → robots
 
 
 @dataclass(frozen=True)
@@ -62,14 +73,11 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
             print(f"pushwatch resim: note: {problem} (today's checks would refuse it; "
                   "re-simulated as recorded)", file=sys.stderr)  # fmt: skip
     seed = int(meta.get("run", {}).get("seed", "0"))
-    pushes: tuple[tuple[str, Push], ...] = ()
     plan_text = meta.get("faults", {}).get("toml")
-    if plan_text:
-        from pushwatch.faults.plan import loads as load_plan
-
-        pushes = load_plan(plan_text, f"{path}#faults").pushes
+    plan = load_plan(plan_text, f"{path}#faults") if plan_text else None
     truths: dict[int, m.GroundTruth] = {}
     commands: dict[tuple[str, int], m.WheelCommand] = {}
+    carried_off: dict[int, tuple[str, ...]] = {}
     run = read_run_topics(path)  # the run's bus channels, in either topic form
     for msg in iter_messages(path, keys=list(run.keys)):
         kind = codec.type_for_topic(msg.topic)
@@ -79,9 +87,37 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
         elif kind is m.WheelCommand:
             cmd = codec.decode(m.WheelCommand, msg.payload)
             commands.setdefault((cmd.robot, cmd.header.tick), cmd)
+        elif kind is m.Event:
+            event = codec.decode(m.Event, msg.payload)
+            if event.source == SIMULATOR and event.kind == CARRIED_OFF:
+                robot = event.detail.split(":", 1)[0]  # "<robot>: lost for good, …"
+                tick = event.header.tick
+                carried_off[tick] = (*carried_off.get(tick, ()), robot)
     if not truths:
         raise RecordingError(f"{path} holds no ground truth to compare with")
-    return Recorded(scenario, seed, truths, commands, pushes)
+    pushes = () if plan is None else plan.pushes
+    return Recorded(scenario, seed, truths, commands, pushes, plan, carried_off)
+
+
+CARRIED_OFF = "robot_carried_off"  # the simulator's event (nodes/simulator.py)
+
+
+class _Ended:
+    """Who is killed and not restarted at a tick, from the plan's steps in simulation time,
+    fired as the simulator fires them (``ProcessTimeline.due`` at the tick's time)."""
+
+    def __init__(self, plan: FaultPlan | None) -> None:
+        self._timeline = None if plan is None else ProcessTimeline(plan)
+        self.robots: set[str] = set()
+
+    def at(self, sim_time_s: float) -> set[str]:
+        if self._timeline is not None:
+            for step in self._timeline.due(sim_time_s):
+                if step.op == "kill":
+                    self.robots.add(step.process)
+                elif step.op == "restart":
+                    self.robots.discard(step.process)
+        return self.robots
 
 
 def _poses(truth: m.GroundTruth) -> list[tuple[float, float]]:
@@ -101,7 +137,9 @@ def resimulate(rec: Recorded) -> ResimReport:
     compared = 0
     timeout_ticks = command_timeout_ticks(world.control_period_ns)
     driving: dict[str, m.WheelCommand] = {}
+    ended = _Ended(rec.plan)
     for tick in range(last + 1):
+        gone = ended.at(world.sim_time_ns / 1e9)
         recorded = rec.truths.get(tick)
         if recorded is not None:
             fresh = _truth_message(world, recorded)
@@ -113,12 +151,18 @@ def resimulate(rec: Recorded) -> ResimReport:
                 first_divergent = tick
         if tick == last:
             break
+        for robot in rec.carried_off.get(tick, ()):
+            world.carry_off(robot)
         for robot in world.robot_names:  # as the simulator does: the newest until its timeout
             cmd = rec.commands.get((robot, tick))
             if cmd is not None:
                 driving[robot] = cmd
             held = driving.get(robot)
-            if held is None or not command_drives(held.header.tick, tick, timeout_ticks):
+            if (
+                robot in gone
+                or held is None
+                or not command_drives(held.header.tick, tick, timeout_ticks)
+            ):
                 world.stop(robot)
             else:
                 world.set_wheels(robot, held.phi_l_radps, held.phi_r_radps)
