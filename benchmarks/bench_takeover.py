@@ -27,6 +27,7 @@ CASES: tuple[tuple[str, str | None, str, str], ...] = (
     ("paper_static_two_spares", "two_deaths", "pusher_r", "pusher_2"),
     ("paper_static_two_spares", "spare_killed_docking", "spare_1", "pusher_2"),
     ("paper_static_two_spares", "partition_in_auction", "pusher_r", "pusher_2"),
+    ("paper_static_spare", "watcher_killed_in_cut", "watcher", "watcher"),
 )
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from pushwatch.faults.engine import partition_peers
 from pushwatch.faults.plan import FaultPlan
 
 ProcessAction = Literal["kill", "freeze"]
@@ -79,6 +81,17 @@ class ProcessTimeline:
     def __init__(self, plan: FaultPlan) -> None:
         self._steps = process_steps(process_faults(plan))
         self._next = 0
+        self._partitions = tuple(rule for rule in plan.rules if rule.partition is not None)
+
+    def cut_off(self, receiver: str, processes: Sequence[str], sim_time_s: float) -> set[str]:
+        """The processes whose messages stamped ``sim_time_s`` the plan's partitions keep from
+        ``receiver`` (``processes``: the run's): what it can wait for from them never comes."""
+        cut: set[str] = set()
+        for rule in self._partitions:
+            start, end = rule.window
+            if start <= sim_time_s < end:
+                cut |= partition_peers(rule, receiver, processes)
+        return cut
 
     def due(self, sim_time_s: float) -> list[ProcessStep]:
         start = self._next

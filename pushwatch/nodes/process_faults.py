@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, RunKeys
+from bus_schemas.keys import LAUNCHER, SIMULATOR, RunKeys
 from pushwatch.bus.zenoh_bus import Bus
+from pushwatch.faults.plan import NOT_AGENTS
 from pushwatch.faults.schedule import ProcessStep, ProcessTimeline
 
 ACK_TIMEOUT_S = 30.0  # the launcher only sends a signal (or starts an interpreter: see below)
@@ -94,11 +95,16 @@ class ProcessFaults:
         self.acks = Acknowledgements(team)
         self.fired: list[ProcessStep] = []
         self.frozen: set[str] = set()
+        self.deaf: set[str] = set()  # cut off from the simulator by a partition, now
 
     def wire(self) -> None:
         self.bus.subscribe(self.keys.all_events, self.acks.on_event)
 
     async def at(self, sim_time_s: float, tick: int) -> None:
+        # An agent the plan cuts off from the simulator now saw the step all the same (tokens
+        # are no messages), but its word on it is lost in the cut: waiting for it would hold
+        # the clock, and so the cut's end, for ever.
+        self.deaf = self.timeline.cut_off(SIMULATOR, (*NOT_AGENTS, *self.acks.team), sim_time_s)
         for step in self.timeline.due(sim_time_s):
             if step.op == "kill":
                 self.ended.add(step.process)  # before it is carried out: its loss is planned
@@ -127,7 +133,10 @@ class ProcessFaults:
             listeners = [
                 r
                 for r in self.acks.team
-                if r != step.process and r in self.alive and r not in self.frozen
+                if r != step.process
+                and r in self.alive
+                and r not in self.frozen
+                and r not in self.deaf
             ]
             return all((r, kind, step.process, tick) in self.acks.noticed for r in listeners)
 

@@ -39,6 +39,7 @@ SHIPPED = [
     "spare_takes_watcher",
     "two_deaths",
     "watcher_killed",
+    "watcher_killed_in_cut",
     "watcher_partition_3s",
     "watcher_restart",
 ]

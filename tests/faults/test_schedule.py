@@ -82,3 +82,13 @@ def test_details_for_the_events() -> None:
     assert hang.detail == "hang: freeze pusher_r from 20 s to 21.5 s"
     step = ProcessStep(21.5, "pusher_r", "resume", "hang")
     assert step.event_kind == "fault_resume" and step.detail == "hang: resume pusher_r at 21.5 s"
+
+
+def test_cut_off_names_who_a_partition_keeps_from_the_receiver_while_it_lasts() -> None:
+    timeline = ProcessTimeline(load("watcher_killed_in_cut"))
+    team = ("sim", "recorder", "watcher", "pusher_l", "pusher_r", "spare_1")
+    assert timeline.cut_off("sim", team, 13.9) == set()
+    assert timeline.cut_off("sim", team, 14.0) == {"spare_1"}
+    assert timeline.cut_off("sim", team, 17.9) == {"spare_1"}
+    assert timeline.cut_off("sim", team, 18.0) == set()  # [start, end): healed
+    assert timeline.cut_off("spare_1", team, 15.0) == {"sim", "watcher", "pusher_l", "pusher_r"}

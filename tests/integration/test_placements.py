@@ -55,6 +55,7 @@ def placed_run(
         ("paper_dynamic", 2, "pusher_freeze"),
         ("paper_static_rough", 0, "box_shoved"),  # floor regions, and a plan's pushes
         ("paper_static_slip", 3, None),  # wheel noise drawn per robot and tick
+        ("paper_static_spare", 0, "watcher_killed_in_cut"),  # a kill nobody cut off can ack
     ],
 )
 def test_composed_and_processes_record_the_same_payloads(
