@@ -2,9 +2,12 @@
 new holder at work (docked / at the watcher's station), to the team re-formed, and how well
 the formation pushes after; the same scenario without a fault as the baseline, in the same run.
 
-    .venv/bin/python -m benchmarks.bench_takeover [--seed 0] [--placement composed]
+    .venv/bin/python -m benchmarks.bench_takeover [--seed 0] [--placement composed] [--noise]
 
 Lockstep runs (deterministic: one per case suffices for a seed); figures from the recordings.
+The spare scenarios are paper_static's noiseless world, where the seed changes nothing;
+``--noise`` gives every case noisy_static's sensor and pose noise (drawn from ``--seed``), so
+seeds differ as they would on real sensors.
 """
 
 from __future__ import annotations
@@ -14,7 +17,11 @@ import secrets
 import tempfile
 from pathlib import Path
 
+import msgspec
+
+from bus_schemas.scenario import Scenario, checked, load
 from pushwatch.analysis.takeover import takeover
+from pushwatch.faults.writer import dumps_tables
 from pushwatch.launch.spec import RunSpec
 from tests.conftest import free_port
 from tests.integration.runs import recorded_messages, run, spec_for
@@ -39,10 +46,22 @@ def _mm(value: float | None) -> str:
     return "–" if value is None else f"{value * 1000:.1f}"
 
 
+def with_noise(scenario: str, folder: Path) -> str:
+    """The scenario with noisy_static's ``[noise]`` table, as a file the launcher reads."""
+    tables = msgspec.to_builtins(load(scenario))
+    tables["noise"] = msgspec.to_builtins(load("noisy_static").noise)
+    tables["name"] = f"{scenario}.noisy"
+    checked(msgspec.convert(tables, Scenario), f"{scenario} + noise")
+    path = folder / f"{tables['name']}.toml"
+    path.write_text(dumps_tables(tables, comment=f"bench_takeover: {scenario} with noise"))
+    return str(path)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--placement", default="processes", choices=("processes", "composed"))
+    parser.add_argument("--noise", action="store_true", help="noisy_static's sensor noise")
     args = parser.parse_args()
     print(
         "| scenario | plan | delivered | time to goal [s] | lost → awarded [s] | → at work [s] "
@@ -56,8 +75,9 @@ def main() -> int:
             fields: dict[str, object] = {"seed": args.seed, "placement": args.placement}
             if plan is not None:
                 fields["faults"] = plan
+            world = with_noise(scenario, Path(folder)) if args.noise else scenario
             spec: RunSpec = spec_for(
-                scenario, run_id, f"tcp/127.0.0.1:{free_port()}", recording_path=str(path),
+                world, run_id, f"tcp/127.0.0.1:{free_port()}", recording_path=str(path),
                 **fields,
             )  # fmt: skip
             report = run(spec).summary
