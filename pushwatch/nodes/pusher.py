@@ -96,6 +96,7 @@ class Pusher:
         }
         self.peers = {i: _initial_holder(crew, role) for i, role in self.peer_roles.items()}
         self.watcher = crew.watcher
+        self.returns_heard: list[tuple[str, str, int]] = []  # (change, peer, its tick)
         self.out = self.shared.out if self.shared else Outbox(self.bus, self.name)
         self.inbound = self.shared.inbound if self.shared else Inbound()
         self.control = (
@@ -229,14 +230,25 @@ class Pusher:
 
     def _heard(self, peer: str, seq: int, tick: int) -> str | None:
         """A message of ``peer``: after a loss, an event saying how it came back, stamped with
-        the message's tick (when it arrives, this pusher may be at that tick or the next: a
-        peer gone at the tick before is not waited for)."""
+        the message's tick. It leaves with the step of the next tick (:meth:`_tell_returns`):
+        when it arrives, this pusher may be at that tick or the next (a peer gone at the tick
+        before is not waited for), so sent at once it fell before or after that step's own
+        events, and the events' numbers differed from run to run."""
         change = self.members.heard(peer, seq, tick)
-        if change is not None and not self.control.finished.is_set():
-            report_membership(
-                self.out, self.keys, self.name, change, peer, tick, self.view.sim.control_hz
-            )
+        if change is not None:
+            self.returns_heard.append((change, peer, tick))
         return change
+
+    def _tell_returns(self, tick: int) -> None:
+        """Before the step of ``tick``, the returns heard in messages of earlier ticks: each
+        of those arrived before this tick's clock (in lockstep a peer's message of tick k
+        leaves before its command of k, which the simulator waits for to release k + 1)."""
+        due = [heard for heard in self.returns_heard if heard[2] < tick]
+        self.returns_heard = [heard for heard in self.returns_heard if heard[2] >= tick]
+        for change, peer, at in due:
+            if not self.control.finished.is_set():
+                hz = self.view.sim.control_hz
+                report_membership(self.out, self.keys, self.name, change, peer, at, hz)
 
     def _on_state(self, state: m.AgentState) -> None:
         robot = state.header.sender
@@ -620,6 +632,7 @@ class Pusher:
     def step(self, tick: int) -> None:
         clock = self.clocks.get(tick)
         assert clock is not None
+        self._tell_returns(tick)
         if self.taking is not None:
             wheels = self._take_over(tick)
             key = self.command_key
