@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, NamedTuple
 
 import msgspec
 from msgspec import Meta
@@ -430,39 +430,130 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     box_contact_gap_m: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.15
 
 
+# ---------------------------------------------------------------- several teams in one world
+# A scenario may list ``[[teams]]``: each team its own box, truck, robots (the ``[[robots]]``
+# form) and roles, optionally its own strategy table; obstacles, floor, sim, robot hardware,
+# sensors, noise and disturbances are the world's. A team's name is a key chunk: its processes'
+# keys live under ``pushwatch/<run>/team/<name>/`` (bus_schemas/keys.py), so a team's agents
+# run exactly the code of a one-team run on their team's keys. A scenario without ``teams`` is
+# one implicit team (name ""), on the run's own prefix as always.
+
+TeamName = Annotated[str, Meta(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.-]+$")]
+# Within a world of at most MAX_ROBOTS robots (scenario_checks counts them over every team).
+MAX_TEAMS = 8
+IMPLICIT_TEAM = ""  # the one team of a scenario without ``[[teams]]``
+
+
+class TeamSpec(Spec, frozen=True, kw_only=True):
+    """One team of ``[[teams]]``: what a one-team scenario says at its top level about its box,
+    its truck and its robots. Robot ids are unique across the world (they name the bodies and
+    the processes)."""
+
+    name: TeamName
+    box: BoxSpec = BoxSpec()
+    truck: TruckSpec
+    robots: Annotated[list[RobotSpec], Meta(min_length=1, max_length=MAX_ROBOTS)]
+    roles: RolesSpec = RolesSpec()
+    strategy: StrategyParams | None = None  # None: the world's ``[strategy]``
+
+
 class Scenario(Spec, frozen=True, kw_only=True):
     name: Annotated[str, Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
     sim: SimSpec = SimSpec()
-    box: BoxSpec = BoxSpec()
-    truck: TruckSpec
+    # The one team's box, truck and robots (see .box, .truck, .team); absent in a scenario
+    # with ``[[teams]]`` (scenario_checks refuses them there), required without.
+    box_as_written: BoxSpec | None = msgspec.field(name="box", default=None)
+    truck_as_written: TruckSpec | None = msgspec.field(name="truck", default=None)
     obstacles: Annotated[list[ObstacleSpec], Meta(max_length=MAX_OBSTACLES)] = []
     robot: RobotParams = RobotParams()
     # ``[robots.watcher]``… (the three fixed robots) or ``[[robots]]`` (a team): see .robots
     # and .team. Stored under its own name so that ``robots`` keeps meaning the fixed three.
-    robots_as_written: RobotsAsWritten = msgspec.field(name="robots")
+    robots_as_written: RobotsAsWritten | None = msgspec.field(name="robots", default=None)
     roles: RolesSpec = RolesSpec()
     sensors: SensorSpec = SensorSpec()
     noise: NoiseSpec = NoiseSpec()
     floor: Annotated[list[FloorRegion], Meta(max_length=MAX_FLOOR_REGIONS)] = []
     disturbances: DisturbanceSpec = DisturbanceSpec()
     strategy: StrategyParams = StrategyParams()
+    teams: Annotated[list[TeamSpec], Meta(max_length=MAX_TEAMS)] = []
+
+    @property
+    def box(self) -> BoxSpec:
+        """The one team's box (``[box]``, or the default box)."""
+        return BoxSpec() if self.box_as_written is None else self.box_as_written
+
+    @property
+    def truck(self) -> TruckSpec:
+        """The one team's truck. A scenario with ``[[teams]]`` has none of its own: ask
+        :meth:`team_worlds` (ValueError here; scenario_checks refuses a one-team file
+        without one)."""
+        if self.truck_as_written is None:
+            raise ValueError("the scenario has no `$.truck` (a team's is in `$.teams`)")
+        return self.truck_as_written
 
     @property
     def robots(self) -> RobotsSpec:
         """The start poses of the watcher, pusher_l and pusher_r processes (fixed_starts)."""
-        return fixed_starts(self.robots_as_written)
+        return fixed_starts(_written_robots(self.robots_as_written))
 
     @property
     def team(self) -> tuple[RobotSpec, ...]:
         """Every robot with its capabilities, start pose and initial role (team_of)."""
-        return team_of(self.robots_as_written)
+        return team_of(_written_robots(self.robots_as_written))
+
+    def team_worlds(self) -> tuple[TeamWorld, ...]:
+        """The world as each team's processes see it, in the file's order: a one-team
+        scenario of the team's box, truck, robots, roles and strategy in the shared world
+        (obstacles, floor, sim, sensors). A scenario without ``[[teams]]`` is its own one
+        team, named IMPLICIT_TEAM."""
+        if not self.teams:
+            return (TeamWorld(IMPLICIT_TEAM, self),)
+        return tuple(TeamWorld(team.name, self._as_team(team)) for team in self.teams)
+
+    def _as_team(self, team: TeamSpec) -> Scenario:
+        return msgspec.structs.replace(
+            self,
+            box_as_written=team.box,
+            truck_as_written=team.truck,
+            robots_as_written=list(team.robots),
+            roles=team.roles,
+            strategy=self.strategy if team.strategy is None else team.strategy,
+            teams=[],
+        )
+
+    def world_team(self) -> tuple[RobotSpec, ...]:
+        """Every robot of the world, team after team (ids are unique across it)."""
+        return tuple(robot for world in self.team_worlds() for robot in world.scenario.team)
 
     @property
     def disturbed(self) -> bool:
         """Whether the world has anything that no agent commands: floor regions, drawn box
         parameters, pushes or wheel noise."""
         return bool(self.floor) or self.disturbances != DisturbanceSpec()
+
+
+class TeamWorld(NamedTuple):
+    """One team of a scenario and the world as its processes see it (Scenario.team_worlds)."""
+
+    name: str  # the key chunk of its prefix; IMPLICIT_TEAM for a scenario without teams
+    scenario: Scenario
+
+
+def _written_robots(robots: RobotsAsWritten | None) -> RobotsAsWritten:
+    if robots is None:
+        raise ValueError("the scenario has no `$.robots` (a team's are in `$.teams`)")
+    return robots
+
+
+class AgentTeamView(msgspec.Struct, frozen=True, kw_only=True):
+    """What an agent may read of one team of ``[[teams]]``: as AgentView, no truck."""
+
+    name: str
+    box: BoxSpec = BoxSpec()
+    robots: list[RobotSpec]
+    roles: RolesSpec = RolesSpec()
+    strategy: StrategyParams | None = None
 
 
 class AgentView(msgspec.Struct, frozen=True, kw_only=True):
@@ -475,7 +566,7 @@ class AgentView(msgspec.Struct, frozen=True, kw_only=True):
     name: str
     box: BoxSpec = BoxSpec()
     robot: RobotParams = RobotParams()
-    robots_as_written: RobotsAsWritten = msgspec.field(name="robots")
+    robots_as_written: RobotsAsWritten | None = msgspec.field(name="robots", default=None)
     roles: RolesSpec = RolesSpec()
     sensors: SensorSpec = SensorSpec()
     # The sensors' noise figures, as on a data sheet: the planner sizes its allowance for the
@@ -483,14 +574,33 @@ class AgentView(msgspec.Struct, frozen=True, kw_only=True):
     noise: NoiseSpec = NoiseSpec()
     strategy: StrategyParams = StrategyParams()
     sim: SimSpec = SimSpec()
+    teams: list[AgentTeamView] = []
 
     @property
     def robots(self) -> RobotsSpec:
-        return fixed_starts(self.robots_as_written)
+        return fixed_starts(_written_robots(self.robots_as_written))
 
     @property
     def team(self) -> tuple[RobotSpec, ...]:
-        return team_of(self.robots_as_written)
+        return team_of(_written_robots(self.robots_as_written))
+
+    def for_robot(self, robot_id: str) -> tuple[str, AgentView]:
+        """The team of robot ``robot_id`` (its name; IMPLICIT_TEAM without ``[[teams]]``) and
+        the view of its team alone: what a one-team scenario of that team would show. The
+        view of a scenario without teams is itself; a robot in no team: ValueError."""
+        if not self.teams:
+            return IMPLICIT_TEAM, self
+        for team in self.teams:
+            if any(robot.id == robot_id for robot in team.robots):
+                return team.name, msgspec.structs.replace(
+                    self,
+                    box=team.box,
+                    robots_as_written=list(team.robots),
+                    roles=team.roles,
+                    strategy=self.strategy if team.strategy is None else team.strategy,
+                    teams=[],
+                )
+        raise ValueError(f"no team of `$.teams` has a robot with the id {robot_id!r}")
 
 
 class ScenarioError(ConfigError):

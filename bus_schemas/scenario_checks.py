@@ -43,6 +43,14 @@ the first, prefixed with the file.
   pair) and does not re-centre. The last check, so that every other problem of a team is
   reported first.
 
+* **Several teams** (``[[teams]]``): no top-level box, truck, robots or roles (each team has
+  its own); team names unique (each is a key prefix); robot ids unique across the world (each
+  names a body of the one world and a process); at most MAX_ROBOTS robots in all; each team
+  passes the team, placement, goal and staffing checks as a one-team world of its own (its
+  problems named under ``$.teams[i]``); no robot on another team's robot or box, no box on
+  another box at the start; no box draws or pushes (they act on one box). A one-team file
+  without ``[[teams]]`` needs its truck and robots.
+
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
 """
 
@@ -84,6 +92,17 @@ def first_problem(scenario: Scenario) -> str | None:
 
 
 def problems(scenario: Scenario) -> Iterator[str]:
+    form = list(_form(scenario))
+    if form:  # every check below reads the box, truck and robots the form says are there
+        yield from form
+        return
+    if scenario.teams:
+        yield from _rates(scenario)
+        yield from _hardware(scenario)
+        yield from _obstacle_shapes(scenario.obstacles)
+        yield from _floor(scenario)
+        yield from teams_problems(scenario)
+        return
     yield from _rates(scenario)
     yield from _hardware(scenario)
     yield from _team(scenario)
@@ -93,6 +112,41 @@ def problems(scenario: Scenario) -> Iterator[str]:
     yield from _floor(scenario)
     yield from _disturbances(scenario)
     yield from _staffed(scenario)
+
+
+# ---------------------------------------------------------------------- the form
+
+ONE_TEAM_TABLES = ("box", "truck", "robots")
+
+
+def _form(scenario: Scenario) -> Iterator[str]:
+    """One team at the top level (``[truck]``, ``[[robots]]`` …) or ``[[teams]]``, not both."""
+    from bus_schemas.scenario import RolesSpec  # the scenario module imports this one
+
+    written = {
+        "box": scenario.box_as_written,
+        "truck": scenario.truck_as_written,
+        "robots": scenario.robots_as_written,
+    }
+    if scenario.teams:
+        for table in ONE_TEAM_TABLES:
+            if written[table] is not None:
+                yield (
+                    f"`$.{table}` is given with `$.teams`: expected each team's {table} in "
+                    f"the team (`$.teams[i].{table}`), none at the top level"
+                )
+        if scenario.roles != RolesSpec():
+            yield (
+                "`$.roles` is given with `$.teams`: expected each team's roles in the team "
+                "(`$.teams[i].roles`)"
+            )
+        return
+    for table in ("truck", "robots"):
+        if written[table] is None:
+            yield (
+                f"`$.{table}` is missing: expected a `{table}` table (or `[[teams]]`, each "
+                f"team with its own)"
+            )
 
 
 # ---------------------------------------------------------------------- rates and hardware
@@ -474,3 +528,98 @@ def push_problems(push: Push, at: str, scenario: Scenario | None) -> Iterator[st
             f"`{at}` gives the box ({lightest:g} kg at its lightest) {delta_v:.3g} m/s: expected "
             f"at most {MAX_PUSH_DELTA_V_MPS:g} m/s (a push, not a collision)"
         )
+
+
+# ---------------------------------------------------------------------- several teams
+
+# The field paths of a team's own tables as a one-team scenario names them, and where they are
+# in a ``[[teams]]`` file (the robot hardware ``$.robot.`` is the world's, not ``$.robots``).
+_TEAM_TABLES = ("box", "truck", "robots", "roles")
+
+
+def teams_problems(scenario: Scenario) -> Iterator[str]:
+    """A ``[[teams]]`` scenario: names unique, robot ids unique across the world, each team
+    sound as a one-team scenario (its paths under ``$.teams[i]``), and no team's bodies on
+    another's at the start."""
+    from bus_schemas.scenario import BoxDraws  # the scenario module imports this one
+
+    yield from _team_names_and_ids(scenario)
+    draws = scenario.disturbances
+    if draws.box != BoxDraws() or draws.push:
+        yield (
+            "`$.disturbances.box` / `$.disturbances.push` with `$.teams`: box draws and pushes "
+            "act on one box; expected none in a scenario with several teams (not built)"
+        )
+    for i, world in enumerate(scenario.team_worlds()):
+        own_strategy = scenario.teams[i].strategy is not None
+        for problem in _one_team(world.scenario):
+            yield _in_team(problem, i, own_strategy)
+    yield from _teams_apart(scenario)
+
+
+def _one_team(scenario: Scenario) -> Iterator[str]:
+    """What a team must satisfy alone: as a one-team scenario, its own parts."""
+    yield from _team(scenario)
+    yield from _placement(scenario)
+    yield from _goal(scenario)
+    yield from _staffed(scenario)
+
+
+def _in_team(problem: str, index: int, own_strategy: bool) -> str:
+    tables = (*_TEAM_TABLES, "strategy") if own_strategy else _TEAM_TABLES
+    for table in tables:
+        problem = problem.replace(f"`$.{table}", f"`$.teams[{index}].{table}")
+    return problem
+
+
+def _team_names_and_ids(scenario: Scenario) -> Iterator[str]:
+    from bus_schemas.scenario import MAX_ROBOTS  # the scenario module imports this one
+
+    first_name: dict[str, int] = {}
+    first_id: dict[str, str] = {}
+    count = 0
+    for i, team in enumerate(scenario.teams):
+        if team.name in first_name:
+            yield (
+                f"`$.teams[{i}].name` ({team.name!r}) is also `$.teams[{first_name[team.name]}]"
+                ".name`: expected every team's name to be unique (it is its key prefix)"
+            )
+        first_name.setdefault(team.name, i)
+        for j, robot in enumerate(team.robots):
+            at = f"$.teams[{i}].robots[{j}]"
+            count += 1
+            if robot.id in first_id and not first_id[robot.id].startswith(f"$.teams[{i}]."):
+                yield (
+                    f"`{at}.id` ({robot.id!r}) is also `{first_id[robot.id]}.id`: expected "
+                    "robot ids unique across the world (each names a body and a process)"
+                )
+            first_id.setdefault(robot.id, at)
+    if count > MAX_ROBOTS:
+        yield f"`$.teams` has {count} robots in all: expected at most {MAX_ROBOTS} in the world"
+
+
+def _teams_apart(scenario: Scenario) -> Iterator[str]:
+    """No robot on another robot or on another team's box, no box on another box."""
+    radius = scenario.robot.radius_m
+    robots: list[tuple[int, Body]] = []
+    boxes: list[tuple[int, Body]] = []
+    for i, team in enumerate(scenario.teams):
+        box = team.box
+        boxes.append((i, Body(f"$.teams[{i}].box", (box.x_m, box.y_m), polygon=box.corners())))
+        robots += [
+            (i, Body(f"$.teams[{i}].robots[{j}]", (robot.x_m, robot.y_m), radius))
+            for j, robot in enumerate(team.robots)
+        ]
+    rules: list[tuple[list[tuple[int, Body]], list[tuple[int, Body]], str]] = [
+        (robots, robots, "every robot to start apart from every other team's"),
+        (robots, boxes, "the robots to start outside every other team's box"),
+        (boxes, boxes, "the teams' boxes to start apart"),
+    ]
+    for group_a, group_b, expected in rules:
+        for ta, a in group_a:
+            for tb, b in group_b:
+                if ta >= tb if group_a is group_b else ta == tb:
+                    continue
+                overlap = depth(a, b)
+                if overlap > TOUCH_TOLERANCE_M:
+                    yield f"`{a.path}` overlaps `{b.path}` by {overlap:.3g} m: expected {expected}"

@@ -305,7 +305,7 @@ def scenario_with(base: Scenario, world: DrawnWorld, name: str) -> Scenario:
         base,
         name=name,
         description=f"{base.name} with a world drawn by pushwatch hunt",
-        truck=world.truck,
+        truck_as_written=world.truck,
         obstacles=list(world.obstacles),
         noise=world.noise,
     )

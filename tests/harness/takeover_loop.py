@@ -399,7 +399,7 @@ def turned(scenario: str, theta_rad: float) -> Scenario:
         pusher_r=turn(robots.pusher_r),
     )  # fmt: skip
     box = msgspec.structs.replace(sc.box, theta_rad=sc.box.theta_rad + theta_rad)
-    return msgspec.structs.replace(sc, robots_as_written=starts, box=box)
+    return msgspec.structs.replace(sc, robots_as_written=starts, box_as_written=box)
 
 
 def main() -> int:
