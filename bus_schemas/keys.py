@@ -2,6 +2,12 @@
 
 The layout groups keys by *who may publish them*, so an ACL can be one rule per process:
 ``sim/**`` and ``truth/**`` only the simulator, ``agent/<robot>/**`` only that robot.
+
+A run of several teams (a scenario's ``[[teams]]``) gives each team a prefix of its own,
+``pushwatch/<run-id>/team/<name>/``, under which lies the whole layout above, the team's
+alone: its agents run today's code on their team's RunKeys, and every key expression they
+subscribe to begins with that prefix (no wildcard in it), so it matches no key of another
+team. A run of one team (a scenario without teams) keeps ``pushwatch/<run-id>/``.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ ROBOTS = (WATCHER, PUSHER_LEFT, PUSHER_RIGHT)
 SIMULATOR = "sim"
 LAUNCHER = "launcher"  # `pushwatch run`: carries out process faults, says so on events/launcher
 VIEW = "view"  # `pushwatch view`: the run live in Foxglove; publishes nothing
+TEAM_ROOT = "team"  # ``pushwatch/<run-id>/team/<name>/…``: one team's keys in a run of several
 
 
 def check_chunk(chunk: str) -> str:
@@ -35,11 +42,13 @@ def partner_of(pusher: str) -> str:
 
 
 class RunKeys:
-    """All key expressions of one run."""
+    """All key expressions of one run, or of one team of a run of several (``team``: its
+    name; "" for the one team of a scenario without teams, whose keys are the run's)."""
 
-    def __init__(self, run_id: str) -> None:
+    def __init__(self, run_id: str, team: str = "") -> None:
         self.run_id = check_chunk(run_id)
-        self.prefix = f"{ROOT}/{run_id}"
+        self.team = team if not team else check_chunk(team)
+        self.prefix = f"{ROOT}/{run_id}" + (f"/{TEAM_ROOT}/{team}" if team else "")
 
     # --- published by the simulator
     @property
@@ -190,13 +199,23 @@ def key_of(topic: str, run_id: str) -> str | None:
     return None if rel is None else f"{ROOT}/{check_chunk(run_id)}/{rel}"
 
 
+def team_of_key(key_rel: str) -> tuple[str, str]:
+    """A key relative to the run's prefix as (team, key relative to the team's prefix):
+    ``team/a/sim/clock`` → ("a", "sim/clock"); a one-team run's ``sim/clock`` → ("", …)."""
+    chunks = key_rel.split("/", 2)
+    if len(chunks) == 3 and chunks[0] == TEAM_ROOT and chunks[1]:
+        return chunks[1], chunks[2]
+    return "", key_rel
+
+
 def sender_of(key_rel: str) -> str | None:
     """Who publishes on a key (relative to the run's prefix), or None for a key of anyone.
 
     ``sim/**`` and ``truth/**`` are the simulator's, ``agent/<robot>/**`` that robot's,
-    ``events/<p>`` and ``faults/<p>`` process ``p``'s.
+    ``events/<p>`` and ``faults/<p>`` process ``p``'s; under a team's prefix
+    (``team/<name>/…``) the same.
     """
-    chunks = key_rel.split("/")
+    chunks = team_of_key(key_rel)[1].split("/")
     if chunks[0] in ("sim", "truth"):
         return SIMULATOR
     if chunks[0] in ("agent", "events", "faults") and len(chunks) > 1:

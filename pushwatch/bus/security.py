@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bus_schemas.files import ConfigError
-from bus_schemas.scenario import LEGACY_TEAM, RobotSpec
+from bus_schemas.scenario import LEGACY_TEAM, RobotSpec, Scenario
 from bus_schemas.scenario import load as load_scenario
 from pushwatch.bus.team_acl import Member, TemplateError, with_team
 
@@ -74,16 +74,27 @@ def new_credentials(users: Iterable[str] = (ROUTER, *PROCESSES)) -> dict[str, st
     return {user: new_password() for user in users}
 
 
-def members_of(team: Iterable[RobotSpec]) -> tuple[Member, ...]:
-    """The robots of a scenario's team as identities (team_acl.Member), in its order."""
-    return tuple(Member(robot.id, frozenset(robot.capabilities)) for robot in team)
+def members_of(team: Iterable[RobotSpec], team_name: str = "") -> tuple[Member, ...]:
+    """The robots of a scenario's team as identities (team_acl.Member), in its order;
+    ``team_name``: the team's in a scenario of several (its keys' prefix)."""
+    return tuple(Member(robot.id, frozenset(robot.capabilities), team_name) for robot in team)
+
+
+def world_members(scenario: Scenario) -> tuple[Member, ...]:
+    """Every robot of the scenario's world as an identity, team after team (ids are unique
+    across the world: scenario_checks)."""
+    return tuple(
+        member
+        for world in scenario.team_worlds()
+        for member in members_of(world.scenario.team, world.name)
+    )
 
 
 def scenario_members(name_or_path: str) -> tuple[Member, ...]:
-    """The team of a shipped scenario or a scenario file; ProfileError (one line) if it cannot
-    be loaded."""
+    """The robots of a shipped scenario or a scenario file, every team's; ProfileError (one
+    line) if it cannot be loaded."""
     try:
-        return members_of(load_scenario(name_or_path).team)
+        return world_members(load_scenario(name_or_path))
     except ConfigError as err:
         raise ProfileError(str(err)) from None
 

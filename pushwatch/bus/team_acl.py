@@ -12,6 +12,13 @@ watcher and two pushers, a scenario's spares, any ``[[robots]]``. Each may
   (pushwatch/nodes/robot.py subscribes to all of it at start, so that a change of role never
   waits for a subscription). Never ground truth, never another robot's sensors.
 
+In a run of several teams (a scenario's ``[[teams]]``) a robot's keys are under its team's
+prefix (``pushwatch/*/team/<name>/…``, bus_schemas/keys.py) and so are its rules: it publishes
+and reads only there, and hears only its own team's robots. The rules the templates share
+(the clock, the liveliness tokens, the role messages; SHARED_RULES) are for the one-team
+prefix; each team gets its own copy of them (``team_<name>_…``) among the robots' entries,
+so that no robot of one team may subscribe to anything of another.
+
 The router templates (deploy/router-secured.json5, deploy/mtls/router.json5) hold the rules
 that do not depend on the team, and between the marker lines ``// >>> robot rules`` … ``// <<<``
 (and likewise ``robot subjects``, ``robot policies``) the robots' entries: as shipped, those of
@@ -50,10 +57,16 @@ class Member:
 
     id: str
     capabilities: frozenset[str]
+    team: str = ""  # its team's name in a run of several teams; "" the one team's
 
     @property
     def watches(self) -> bool:
         return "watch" in self.capabilities
+
+    @property
+    def prefix(self) -> str:
+        """Its keys' prefix, with any run id: ``pushwatch/*`` or ``pushwatch/*/team/<name>``."""
+        return "pushwatch/*" + (f"/team/{self.team}" if self.team else "")
 
 
 def _keys(name: str, exprs: Sequence[str]) -> str:
@@ -79,16 +92,16 @@ def _rule(rule_id: str, flow: str, message: str, exprs: Sequence[str]) -> str:
 
 
 def _rules(robot: Member, team: Sequence[Member]) -> str:
-    me = robot.id
-    own = [f"pushwatch/*/agent/{me}/role/*", f"pushwatch/*/agent/{me}/cmd"]
-    own.append(f"pushwatch/*/agent/{me}/state")
+    me, at = robot.id, robot.prefix
+    own = [f"{at}/agent/{me}/role/*", f"{at}/agent/{me}/cmd"]
+    own.append(f"{at}/agent/{me}/state")
     if robot.watches:
-        own.append(f"pushwatch/*/agent/{me}/perception")
-    own.append(f"pushwatch/*/events/{me}")
-    others = [r for r in team if r.id != me]
-    reads = [f"pushwatch/*/sim/{me}/*"]
-    reads += [f"pushwatch/*/agent/{r.id}/state" for r in others]
-    reads += [f"pushwatch/*/agent/{r.id}/perception" for r in others if r.watches]
+        own.append(f"{at}/agent/{me}/perception")
+    own.append(f"{at}/events/{me}")
+    others = [r for r in team if r.id != me and r.team == robot.team]
+    reads = [f"{at}/sim/{me}/*"]
+    reads += [f"{at}/agent/{r.id}/state" for r in others]
+    reads += [f"{at}/agent/{r.id}/perception" for r in others if r.watches]
     can = " and ".join(sorted(robot.capabilities))
     said = "commands, state, role messages, events" + (", perception" if robot.watches else "")
     heard = [f"{_INDENT}//      reads its own sensors and every other robot's state"]
@@ -102,24 +115,59 @@ def _rules(robot: Member, team: Sequence[Member]) -> str:
             f"{_INDENT}// ---- {me} (can {can}): publishes its own {said};",
             *heard,
             _rule(f"{me}_publish", "ingress", "put", own),
-            _rule(f"{me}_token", "ingress", "liveliness_token", [f"pushwatch/*/alive/{me}"]),
+            _rule(f"{me}_token", "ingress", "liveliness_token", [f"{at}/alive/{me}"]),
             _rule(f"{me}_subscribe", "ingress", "declare_subscriber", reads),
             _rule(f"{me}_receive", "egress", "put", reads),
         )
     )
 
 
+def _team_shared(team: str) -> tuple[str, ...]:
+    """SHARED_RULES for team ``team``: its copies, or the templates' own for the one team."""
+    if not team:
+        return SHARED_RULES
+    return (SHARED_RULES[0], *(f"team_{team}_{rule}" for rule in SHARED_RULES[1:]))
+
+
+def _team_shared_rules(team: str) -> str:
+    """The rules of SHARED_RULES (but subscribers_known: any subscriber, no keys of its own)
+    under team ``team``'s prefix, as the templates define them for the one team's."""
+    at = f"pushwatch/*/team/{team}"
+    alive, clock, roles = [f"{at}/alive/*"], [f"{at}/sim/clock"], [f"{at}/agent/*/role/*"]
+    name = _team_shared(team)
+    return "\n".join(
+        (
+            f"{_INDENT}// ---- team {team}: its robots' clock, liveliness and role messages",
+            _rule(name[1], "ingress", "declare_liveliness_subscriber", alive),
+            _rule(name[2], "egress", "liveliness_token", alive),
+            _rule(name[3], "ingress", "declare_subscriber", clock),
+            _rule(name[4], "egress", "put", clock),
+            _rule(name[5], "ingress", "declare_subscriber", roles),
+            _rule(name[6], "egress", "put", roles),
+        )
+    )
+
+
 def _policy(robot: Member) -> str:
     me = robot.id
-    rules = [*SHARED_RULES, f"{me}_publish", f"{me}_token", f"{me}_subscribe", f"{me}_receive"]
+    rules = [*_team_shared(robot.team), f"{me}_publish", f"{me}_token"]
+    rules += [f"{me}_subscribe", f"{me}_receive"]
     return f'{_INDENT}{{ id: "{me}", subjects: ["{me}"],\n' + _keys("rules", rules)
+
+
+def _teams(team: Sequence[Member]) -> list[str]:
+    """The named teams among the robots, in their order."""
+    return list(dict.fromkeys(r.team for r in team if r.team))
 
 
 def robot_entries(team: Sequence[Member], identity_field: str = "usernames") -> dict[str, str]:
     """The text between each pair of marker lines, by section (rules, subjects, policies);
     ``identity_field``: ``usernames`` (user/password) or ``cert_common_names`` (mTLS)."""
     return {
-        "rules": "\n\n".join(_rules(robot, team) for robot in team) + "\n",
+        "rules": "\n\n".join(
+            [*(_team_shared_rules(name) for name in _teams(team)), *(_rules(r, team) for r in team)]
+        )
+        + "\n",
         "subjects": "".join(
             f'{_INDENT}{{ id: "{r.id}", {identity_field}: ["{r.id}"] }},\n' for r in team
         ),

@@ -145,22 +145,27 @@ class Robot:
 
 
 async def serve(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener, team: str
 ) -> None:
     loop = asyncio.get_running_loop()
     with opener(args, loop) as bus:
         robot = Robot(
-            bus, RunKeys(args.run_id), view, crew, first_tick=args.first_tick,
+            bus, RunKeys(args.run_id, team), view, crew, first_tick=args.first_tick,
             unseen_limit_s=args.unseen_limit_s, gone_at_start=tuple(args.gone),
         )  # fmt: skip
         await live(robot, bus, args, crew.me.id)
 
 
 def body(
-    args: argparse.Namespace, view: AgentView, crew: Crew, opener: process.BusOpener
+    args: argparse.Namespace,
+    view: AgentView,
+    crew: Crew,
+    opener: process.BusOpener,
+    team: str = "",
 ) -> process.Body:
-    """The robot's life for these arguments (pushwatch/nodes/agent.py)."""
-    return lambda: serve(args, view, crew, opener)
+    """The robot's life for these arguments (pushwatch/nodes/agent.py), on the keys of its
+    team (``team``: its name in a scenario of several; "" the one team's, the run's keys)."""
+    return lambda: serve(args, view, crew, opener, team)
 
 
 __all__ = ["Robot", "body"]
