@@ -48,7 +48,8 @@ the first, prefixed with the file.
   names a body of the one world and a process); at most MAX_ROBOTS robots in all; each team
   passes the team, placement, goal and staffing checks as a one-team world of its own (its
   problems named under ``$.teams[i]``); no robot on another team's robot or box, no box on
-  another box at the start; no box draws or pushes (they act on one box). A one-team file
+  another box at the start; no floor regions or disturbances (built for one team's box and
+  robots). A one-team file
   without ``[[teams]]`` needs its truck and robots.
 
 The truck's later path (a moving truck) is not checked: it is intangible and crosses nothing.
@@ -541,14 +542,12 @@ def teams_problems(scenario: Scenario) -> Iterator[str]:
     """A ``[[teams]]`` scenario: names unique, robot ids unique across the world, each team
     sound as a one-team scenario (its paths under ``$.teams[i]``), and no team's bodies on
     another's at the start."""
-    from bus_schemas.scenario import BoxDraws  # the scenario module imports this one
-
     yield from _team_names_and_ids(scenario)
-    draws = scenario.disturbances
-    if draws.box != BoxDraws() or draws.push:
+    if scenario.disturbed:
         yield (
-            "`$.disturbances.box` / `$.disturbances.push` with `$.teams`: box draws and pushes "
-            "act on one box; expected none in a scenario with several teams (not built)"
+            "`$.floor` / `$.disturbances` with `$.teams`: floor regions, box draws, pushes and "
+            "wheel noise are built for one team's box and robots; expected none in a scenario "
+            "with several teams (not built yet)"
         )
     for i, world in enumerate(scenario.team_worlds()):
         own_strategy = scenario.teams[i].strategy is not None

@@ -13,6 +13,12 @@ A top-down pymunk 7 model (gravity off, SI units) built from a :class:`Scenario`
 * **Who collides with whom**: pushers with the box, obstacles and each other; the box with
   obstacles; the watcher with obstacles only (otherwise, parked at the truck, it would block the
   box's last metre).
+* **Several teams** (a scenario's ``[[teams]]``): one box and one truck per team, every team's
+  robots, all in the one space. Another team's box and pushers are bodies like one's own (boxes
+  collide with each other and with every pusher; a watcher still meets obstacles only), and
+  each robot's lidar and box fan see another team's box and robots as they see obstacles; its
+  box fan reads its own team's box, its camera its own team's truck. A contact between bodies of
+  two teams is a collision of both teams. Each team's truth, goal and counts are its own.
 
 Disturbances (sim/disturbances.py; none by default):
 
@@ -88,6 +94,9 @@ CAT_BOX = 1 << 0
 CAT_PUSHER = 1 << 1
 CAT_WATCHER = 1 << 2
 CAT_OBSTACLE = 1 << 3
+# With several teams, each team's box and robots also carry their team's bit, so that a robot's
+# sensors can see every other team's bodies (and not its own team's, as before).
+CAT_FIRST_TEAM = 1 << 8
 _BOX_FILTER = pymunk.ShapeFilter(categories=CAT_BOX, mask=CAT_PUSHER | CAT_OBSTACLE)
 _OBSTACLE_FILTER = pymunk.ShapeFilter(
     categories=CAT_OBSTACLE, mask=CAT_BOX | CAT_PUSHER | CAT_WATCHER
@@ -335,8 +344,13 @@ def _collision_class(spec: RobotSpec) -> tuple[int, int]:
     return CAT_WATCHER, _WATCHER_MASK
 
 
+def _team_bit(team: int) -> int:
+    return CAT_FIRST_TEAM << team
+
+
 class World:
-    """The box, three robots, static obstacles and a moving truck, stepped per control tick."""
+    """The box, three robots, static obstacles and a moving truck, stepped per control tick
+    (with several teams: a box, a truck and the robots of each)."""
 
     def __init__(
         self, scenario: Scenario, seed: int, extra_pushes: Sequence[tuple[str, Push]] = ()
@@ -346,6 +360,16 @@ class World:
         sim = scenario.sim
         if sim.physics_hz % sim.control_hz:
             raise ValueError("physics_hz must be a multiple of control_hz")
+        self._teams = scenario.team_worlds()
+        self._several = len(self._teams) > 1
+        if self._several and (extra_pushes or scenario.disturbed):
+            raise ValueError("disturbances and pushes act on one box: not with several teams")
+        self._team_index = {world.name: t for t, world in enumerate(self._teams)}
+        self._team_of = {
+            robot.id: t for t, world in enumerate(self._teams) for robot in world.scenario.team
+        }
+        self._collisions_by_team = [0] * len(self._teams)
+        self._violations_by_team = [0] * len(self._teams)
         self.scenario = scenario
         self.seed = seed
         self.control_period_ns = 1_000_000_000 // sim.control_hz
@@ -359,7 +383,7 @@ class World:
         self._carried_off: list[str] = []
         self._noise = SensorNoise(scenario.noise, seed)
         self._floor = FloorMap(scenario.floor)
-        self.box_draw: BoxDraw = draw_box(scenario.box, scenario, seed)
+        self.box_draw: BoxDraw = draw_box(self._teams[0].scenario.box, scenario, seed)
         self._pushes = push_schedule(scenario, extra_pushes, self.control_period_ns)
         self._next_push = 0  # index of the first scheduled push not yet begun
         self._active_pushes: list[_ActivePush] = []
@@ -378,8 +402,10 @@ class World:
         self._space.gravity = (0.0, 0.0)
         self._space.iterations = sim.iterations
         self._space.collision_slop = sim.collision_slop_m
-        # Insertion order is part of the result (notes §5): box, obstacles, robots, truck.
-        self._box_body, self._box_shape = self._add_box()
+        # Insertion order is part of the result (notes §5): box, obstacles, robots, truck;
+        # with several teams: every team's box, the obstacles, every robot, every truck.
+        self._boxes = [self._add_box(t) for t in range(len(self._teams))]
+        self._box_body, self._box_shape = self._boxes[0]
         self._obstacles = [self._add_obstacle(spec) for spec in scenario.obstacles]
         self._obstacle_index: dict[pymunk.Shape, int] = {
             o.shape: i for i, o in enumerate(self._obstacles)
@@ -390,15 +416,32 @@ class World:
         self._slips: dict[str, WheelSlip] | None = None
         if wheels.scale_sigma > 0.0 or wheels.noise_sigma > 0.0:
             self._slips = {d.name: WheelSlip(wheels, seed, d.name) for d in self._drives}
-        self._truck = self._add_truck()
+        self._trucks = [self._add_truck(world.scenario) for world in self._teams]
+        self._truck = self._trucks[0]
         self._install_contact_callbacks()
         self._rays = _RayCaster(self._space)
         self._box_shape_cp = self._box_shape._shape  # what _RayCaster.first reports for the box
+        self._box_shape_cps = [shape._shape for _, shape in self._boxes]
         self._watched_bodies: tuple[tuple[str, object], ...] = (
             ("box", self._box_body._body),
             *((drive.name, drive.body._body) for drive in self._drives),
             ("truck", self._truck._body),
+            *(
+                (f"box of team {w.name}", b._body)
+                for w, (b, _) in zip(self._teams[1:], self._boxes[1:], strict=True)
+            ),
+            *(
+                (f"truck of team {w.name}", t._body)
+                for w, t in zip(self._teams[1:], self._trucks[1:], strict=True)
+            ),
         )  # for divergence(): chipmunk's own bodies
+        # What each team's sensors see: obstacles, and every other team's bodies.
+        count = len(self._teams)
+        others = [sum(_team_bit(u) for u in range(count) if u != t) for t in range(count)]
+        self._sees_obstacles = [pymunk.ShapeFilter(mask=CAT_OBSTACLE | bits) for bits in others]
+        self._sees_box_or_obstacles = [
+            pymunk.ShapeFilter(mask=CAT_BOX | CAT_OBSTACLE | bits) for bits in others
+        ]
 
         sensors = scenario.sensors
         n = sensors.lidar_rays
@@ -407,7 +450,10 @@ class World:
         self._box_fan = _make_fan(
             -sensors.box_fov_rad / 2.0 + box_increment / 2.0, box_increment, sensors.box_rays
         )
-        self._box_bound_radius_m = math.hypot(scenario.box.width_m, scenario.box.depth_m) / 2.0
+        self._box_bound_radii_m = [
+            math.hypot(w.scenario.box.width_m, w.scenario.box.depth_m) / 2.0 for w in self._teams
+        ]
+        self._box_bound_radius_m = self._box_bound_radii_m[0]
         self._box_cp = self._box_body._body
         self._floor_reach_m = self._floor_margin_m()
         # The longest lever a push on the box can have about its centre of gravity.
@@ -420,8 +466,10 @@ class World:
 
     # ------------------------------------------------------------------ construction
 
-    def _add_box(self) -> tuple[pymunk.Body, pymunk.Poly]:
-        spec, drawn = self.scenario.box, self.box_draw
+    def _add_box(self, team: int) -> tuple[pymunk.Body, pymunk.Poly]:
+        """Team ``team``'s box (the first team's as drawn; another team's has no draws)."""
+        spec = self._teams[team].scenario.box
+        drawn = self.box_draw if team == 0 else draw_box(spec, self.scenario, self.seed)
         size = (spec.depth_m, spec.width_m)  # heading is +x, so depth is along x
         # The moment of a uniform box, about the centre of mass wherever it is: a load that
         # moves the centre of mass is not modelled in detail, only where it puts the weight.
@@ -439,16 +487,28 @@ class World:
         shape.elasticity = 0.0
         shape.filter = _BOX_FILTER
         shape.collision_type = _TYPE_BOX
+        if self._several:  # boxes of two teams meet; sensors of other teams see it
+            shape.filter = pymunk.ShapeFilter(
+                categories=CAT_BOX | _team_bit(team), mask=CAT_PUSHER | CAT_OBSTACLE | CAT_BOX
+            )
+            shape.collision_type = self._box_type(team)
         self._space.add(body, shape)
-        self._add_ground_friction(body, size)
+        self._add_ground_friction(body, size, drawn, record=team == 0)
         return body, shape
 
-    def _add_ground_friction(self, body: pymunk.Body, size: tuple[float, float]) -> None:
+    def _box_type(self, team: int) -> int:
+        """The collision type of team ``team``'s box: the one box's, or after every robot's."""
+        return _TYPE_BOX if team == 0 else _TYPE_FIRST_ROBOT + len(self._team_of) + team
+
+    def _add_ground_friction(
+        self, body: pymunk.Body, size: tuple[float, float], drawn: BoxDraw, *, record: bool
+    ) -> None:
         """Coulomb friction at a grid of support points, each carrying its share of m·g
-        (equal ones with the centre of mass at the centre; see ``support_weights``)."""
+        (equal ones with the centre of mass at the centre; see ``support_weights``). Only the
+        first team's box is ``record``ed for the floor and the disturbances (a scenario of
+        several teams has neither: scenario_checks)."""
         nx, ny = FRICTION_GRID
         depth, width = size
-        drawn = self.box_draw
         points = [
             ((i + 0.5) / nx * depth - depth / 2.0, (j + 0.5) / ny * width - width / 2.0)
             for i in range(nx)
@@ -461,8 +521,10 @@ class World:
                 self._space.static_body, body, body.local_to_world(local), local
             )
             joint.max_bias = 0.0
-            joint.max_force = self._friction_cap(drawn.ground_mu, share)
+            joint.max_force = drawn.ground_mu * drawn.mass_kg * GRAVITY_MPS2 * share
             self._space.add(joint)
+            if not record:
+                continue
             self._support_local.append(local)
             self._support_share.append(share)
             self._support_joints.append(joint._constraint)
@@ -487,8 +549,10 @@ class World:
         pusher_l, pusher_r, as always: the same groups and collision types)."""
         params = self.scenario.robot
         robots: dict[str, _DiffDrive] = {}
-        for index, spec in enumerate(self.scenario.team):
+        for index, spec in enumerate(self.scenario.world_team()):
             category, mask = _collision_class(spec)
+            if self._several:  # other teams' sensors see it
+                category |= _team_bit(self._team_of[spec.id])
             # A group of its own per robot: its queries skip its own shape.
             shape_filter = pymunk.ShapeFilter(group=index + 1, categories=category, mask=mask)
             robots[spec.id] = _DiffDrive(
@@ -496,8 +560,8 @@ class World:
             )
         return robots
 
-    def _add_truck(self) -> pymunk.Body:
-        spec = self.scenario.truck
+    def _add_truck(self, scenario: Scenario) -> pymunk.Body:
+        spec = scenario.truck
         truck = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         truck.position = (spec.x_m, spec.y_m)
         truck.angle = spec.theta_rad
@@ -507,6 +571,9 @@ class World:
 
     def _install_contact_callbacks(self) -> None:
         space = self._space
+        if self._several:
+            self._install_team_callbacks()
+            return
         space.on_collision(_TYPE_BOX, _TYPE_OBSTACLE, begin=self._on_obstacle_contact, data="box")
         for drive in self._drives:
             space.on_collision(
@@ -523,10 +590,59 @@ class World:
                 data=drive.name,
             )
 
+    def _install_team_callbacks(self) -> None:
+        """Several teams: each box and robot meets obstacles as before, each robot touches its
+        own team's box as before; a contact between two teams' bodies (a box with a box, a
+        robot with another team's box or robot) is a collision of both teams."""
+        space, n = self._space, len(self._teams)
+        self._body_team: dict[str, int] = {}
+        for t, world in enumerate(self._teams):
+            name = f"box of team {world.name}"
+            self._body_team[name] = t
+            space.on_collision(
+                self._box_type(t), _TYPE_OBSTACLE, begin=self._on_obstacle_contact, data=name
+            )
+            for u in range(t + 1, n):
+                space.on_collision(
+                    self._box_type(t), self._box_type(u), begin=self._on_teams_contact,
+                    data=(t, u),
+                )  # fmt: skip
+        for drive in self._drives:
+            team, kind = self._team_of[drive.name], drive.shape.collision_type
+            self._body_team[drive.name] = team
+            space.on_collision(
+                kind, _TYPE_OBSTACLE, begin=self._on_obstacle_contact, data=drive.name
+            )
+            for u in range(n):
+                if u == team:
+                    space.on_collision(
+                        kind, self._box_type(u), begin=self._on_box_touch,
+                        separate=self._on_box_release, data=drive.name,
+                    )  # fmt: skip
+                else:
+                    space.on_collision(
+                        kind, self._box_type(u), begin=self._on_teams_contact, data=(team, u)
+                    )
+            for other in self._drives:
+                u = self._team_of[other.name]
+                if u != team and kind < other.shape.collision_type:
+                    space.on_collision(
+                        kind, other.shape.collision_type, begin=self._on_teams_contact,
+                        data=(team, u),
+                    )  # fmt: skip
+
+    def _on_teams_contact(
+        self, _arbiter: pymunk.Arbiter, _space: pymunk.Space, teams: tuple[int, int]
+    ) -> None:
+        for team in teams:
+            self._collisions_by_team[team] += 1
+
     def _on_obstacle_contact(
         self, arbiter: pymunk.Arbiter, _space: pymunk.Space, body: str
     ) -> None:
         self._obstacle_collisions += 1
+        if self._several:
+            self._collisions_by_team[self._body_team[body]] += 1
         # The arbiter lists the shapes in the order of the handler's types: obstacle second.
         index = self._obstacle_index.get(arbiter.shapes[1], -1)
         self._collision_events.append(ObstacleContact(self._tick + 1, body, index))
@@ -595,6 +711,7 @@ class World:
         right, right_violated = _clamp_wheel(phi_r_radps, drive.phi_max_radps)
         if left_violated or right_violated:
             self._wheel_limit_violations += 1
+            self._violations_by_team[self._team_of[robot]] += 1
         drive.command(left, right)
 
     def stop(self, robot: str) -> None:
@@ -827,15 +944,16 @@ class World:
         body = self._drive(robot).body
         px, py = body.position
         ranges = [range_max] * len(fan.cos)
-        rays = self._lidar_candidates(px, py, body.angle, range_max)
+        team = self._team_of[robot]
+        rays = self._lidar_candidates(px, py, body.angle, range_max, team)
         if rays:
             c, s = math.cos(body.angle), math.sin(body.angle)
-            cast = self._rays.first
+            cast, sees = self._rays.first, self._sees_obstacles[team]
             for k in rays:
                 dx = c * fan.cos[k] - s * fan.sin[k]
                 dy = s * fan.cos[k] + c * fan.sin[k]
                 end = (px + dx * range_max, py + dy * range_max)
-                hit = cast((px, py), end, _SEES_OBSTACLES)
+                hit = cast((px, py), end, sees)
                 if hit is not None:
                     ranges[k] = hit[1] * range_max
             self._noise.ranges(robot, "lidar", ranges, range_max)
@@ -849,9 +967,10 @@ class World:
         )
 
     def _lidar_candidates(
-        self, px: float, py: float, heading_rad: float, range_max: float
+        self, px: float, py: float, heading_rad: float, range_max: float, team: int = 0
     ) -> set[int]:
-        """Rays that can hit an obstacle: those inside the angle its bounding circle subtends.
+        """Rays that can hit an obstacle: those inside the angle its bounding circle subtends
+        (with several teams: every other team's box and robots too, where they are now).
 
         Casting only these is exact (a polygon lies inside its bounding circle) and skips
         almost every query, since obstacles are usually out of range or small in the scan.
@@ -859,25 +978,42 @@ class World:
         fan = self._lidar_fan
         n = len(fan.cos)
         rays: set[int] = set()
-        for obstacle in self._obstacles:
-            dx, dy = obstacle.centre_x_m - px, obstacle.centre_y_m - py
+        circles = [(o.centre_x_m, o.centre_y_m, o.bound_radius_m) for o in self._obstacles]
+        if self._several:
+            circles += self._other_teams_circles(team)
+        for centre_x_m, centre_y_m, bound_radius_m in circles:
+            dx, dy = centre_x_m - px, centre_y_m - py
             distance = math.hypot(dx, dy)
-            if distance - obstacle.bound_radius_m > range_max:
+            if distance - bound_radius_m > range_max:
                 continue
-            if distance <= obstacle.bound_radius_m:
+            if distance <= bound_radius_m:
                 return set(range(n))
-            half = math.asin(obstacle.bound_radius_m / distance) + 1e-9
+            half = math.asin(bound_radius_m / distance) + 1e-9
             bearing = math.atan2(dy, dx) - heading_rad
             first = math.ceil((bearing - half - fan.angle_min_rad) / fan.angle_increment_rad)
             last = math.floor((bearing + half - fan.angle_min_rad) / fan.angle_increment_rad)
             rays.update(k % n for k in range(first, last + 1))
         return rays
 
+    def _other_teams_circles(self, team: int) -> list[tuple[float, float, float]]:
+        """Bounding circles (centre, radius) of every other team's box and robots, now."""
+        circles = []
+        for u, (body, _) in enumerate(self._boxes):
+            if u != team:
+                x, y = body.position
+                circles.append((x, y, self._box_bound_radii_m[u]))
+        for drive in self._drives:
+            if self._team_of[drive.name] != team and drive.name not in self._carried_off:
+                x, y = drive.body.position
+                circles.append((x, y, drive.radius_m))
+        return circles
+
     def target(self, robot: str, header: Header) -> TargetSighting:
-        """Range and bearing (robot frame) of the truck centre, if in range and not occluded."""
+        """Range and bearing (robot frame) of its team's truck centre, if in range and not
+        occluded."""
         body = self._drive(robot).body
         px, py = body.position
-        tx, ty = self._truck.position
+        tx, ty = self._trucks[self._team_of[robot]].position
         distance = math.hypot(tx - px, ty - py)
         visible = distance <= self.scenario.sensors.target_range_m and (
             self._rays.first((px, py), (tx, ty), _SEES_OBSTACLES) is None
@@ -902,16 +1038,18 @@ class World:
         px, py = body.position
         ranges = [range_max] * len(fan.cos)
         ray_length = drive.radius_m + range_max  # rays start at the centre, ranges at the surface
-        bx, by = self._box_body.position
-        if math.hypot(bx - px, by - py) <= ray_length + self._box_bound_radius_m:
+        team = self._team_of[robot]
+        bx, by = self._boxes[team][0].position
+        if math.hypot(bx - px, by - py) <= ray_length + self._box_bound_radii_m[team]:
             heading = body.angle
             c, s = math.cos(heading), math.sin(heading)
-            cast, box_shape = self._rays.first, self._box_shape_cp
+            cast, box_shape = self._rays.first, self._box_shape_cps[team]
+            sees = self._sees_box_or_obstacles[team]
             for k in range(len(fan.cos)):
                 dx = c * fan.cos[k] - s * fan.sin[k]
                 dy = s * fan.cos[k] + c * fan.sin[k]
                 end = (px + dx * ray_length, py + dy * ray_length)
-                hit = cast((px, py), end, _SEES_BOX_OR_OBSTACLES)
+                hit = cast((px, py), end, sees)
                 if hit is not None and hit[0] == box_shape:
                     ranges[k] = min(max(hit[1] * ray_length - drive.radius_m, 0.0), range_max)
             self._noise.ranges(robot, "box", ranges, range_max)
@@ -927,32 +1065,53 @@ class World:
 
     # ------------------------------------------------------------------ ground truth
 
-    def truth(self) -> Truth:
-        """Exact poses and box contacts: for the recorder and analysis, never for agents."""
-        bx, by = self._box_body.position
-        tx, ty = self._truck.position
+    def truth(self, team: str = "") -> Truth:
+        """Exact poses and box contacts of a team (``team``: its name; "" the one team of a
+        scenario without teams): its box, its truck, its robots. For the recorder and
+        analysis, never for agents."""
+        t = self._team_index[team]
+        box, truck = self._boxes[t][0], self._trucks[t]
+        bx, by = box.position
+        tx, ty = truck.position
         robots = [
             RobotTruth(
                 name=drive.name, pose=drive.pose(), box_contact=drive.name in self._box_contacts
             )
             for drive in self._drives
+            if self._team_of[drive.name] == t
         ]
         return Truth(
             self._tick,
             self.sim_time_ns,
-            Pose2(x_m=bx, y_m=by, theta_rad=wrap_angle(self._box_body.angle)),
-            Pose2(x_m=tx, y_m=ty, theta_rad=wrap_angle(self._truck.angle)),
+            Pose2(x_m=bx, y_m=by, theta_rad=wrap_angle(box.angle)),
+            Pose2(x_m=tx, y_m=ty, theta_rad=wrap_angle(truck.angle)),
             robots,
         )
 
-    def distance_to_goal_m(self) -> float:
-        """Box centre to truck centre."""
-        bx, by = self._box_body.position
-        tx, ty = self._truck.position
+    @property
+    def team_names(self) -> tuple[str, ...]:
+        """The teams, in the scenario's order ("" alone without ``[[teams]]``)."""
+        return tuple(self._team_index)
+
+    def distance_to_goal_m(self, team: str = "") -> float:
+        """The team's box centre to its truck centre."""
+        t = self._team_index[team]
+        bx, by = self._boxes[t][0].position
+        tx, ty = self._trucks[t].position
         return math.hypot(tx - bx, ty - by)
 
-    def goal_reached(self) -> bool:
-        return self.distance_to_goal_m() <= self.scenario.sim.goal_distance_m
+    def goal_reached(self, team: str = "") -> bool:
+        return self.distance_to_goal_m(team) <= self.scenario.sim.goal_distance_m
+
+    def team_collisions(self, team: str = "") -> int:
+        """Contact begins of the team's box or robots with an obstacle or another team's
+        body (a one-team world: obstacle_collisions)."""
+        if not self._several:
+            return self._obstacle_collisions
+        return self._collisions_by_team[self._team_index[team]]
+
+    def team_wheel_limit_violations(self, team: str = "") -> int:
+        return self._violations_by_team[self._team_index[team]]
 
     def divergence(self) -> str | None:
         """What has left the numbers the bus can carry, or None: a body whose position is not

@@ -172,7 +172,15 @@ def test_teams_do_not_start_on_each_other(tmp_path: Path) -> None:
     assert "every other team's" in message
 
 
-def test_box_draws_and_pushes_are_refused_with_teams(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "table",
+    [
+        "[disturbances.box]\nmass_kg = [5.0, 15.0]\n",
+        "[disturbances.wheels]\nnoise_sigma = 0.05\n",
+        "[[floor]]\nx_m = 0.0\ny_m = 5.0\nradius_m = 1.0\nground_mu = 0.3\n",
+    ],
+)
+def test_floor_regions_and_disturbances_are_refused_with_teams(tmp_path: Path, table: str) -> None:
     head, rest = TEXT.split("[[teams]]", 1)
-    text = f"{head}[disturbances.box]\nmass_kg = [5.0, 15.0]\n\n[[teams]]{rest}"
-    assert "`$.disturbances.box` / `$.disturbances.push` with `$.teams`" in refusal(tmp_path, text)
+    text = f"{head}{table}\n[[teams]]{rest}"
+    assert "`$.floor` / `$.disturbances` with `$.teams`" in refusal(tmp_path, text)
