@@ -42,13 +42,12 @@ import msgspec
 from agents.strategy.pusher_tick import STALLED_EVENT
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import LAUNCHER, VIEW, RunKeys
+from bus_schemas.keys import LAUNCHER, VIEW, RunKeys, team_of_key
 from bus_schemas.scenario import Scenario, ScenarioError, load
-from bus_schemas.team import robot_ids
 from pushwatch.bus.zenoh_bus import Bus, BusConfig, BusError, open_bus, open_router, open_shared
 from pushwatch.launch.process_faults import ProcessFaultExecutor
 from pushwatch.launch.progress import ProgressView
-from pushwatch.launch.report import RunReport, Stall, UnplannedExit, encode_report
+from pushwatch.launch.report import RunReport, Stall, TeamReport, UnplannedExit, encode_report
 from pushwatch.launch.restart_policy import GiveUp, agents_of, describe, restart_argv
 from pushwatch.launch.spec import RunSpec, RunSpecError, add_arguments, from_args, new_run_id
 from pushwatch.launch.supervision import Supervisor
@@ -248,6 +247,9 @@ class Monitor:
     view: ProgressView
     robots: tuple[str, ...]  # the scenario's team: whose states the progress view shows
     summary: m.RunSummary | None = None
+    # A run of several teams: each robot's team's keys, and each team's summary as heard.
+    robot_keys: dict[str, RunKeys] = field(default_factory=dict)
+    team_summaries: dict[str, m.RunSummary] = field(default_factory=dict)
     done: asyncio.Event = field(default_factory=asyncio.Event)
     first_tick_at: float | None = None
     summary_at: float | None = None
@@ -321,14 +323,26 @@ class Monitor:
         self.summary_at = time.monotonic()
         self.done.set()
 
+    def on_team_summary(self, key: str, payload: bytes) -> None:
+        summary = _decoded(m.RunSummary, payload)
+        team = team_of_key(key.removeprefix(self.keys.prefix + "/"))[0]
+        if summary is not None and team:
+            self.team_summaries.setdefault(team, summary)
+
+    def keys_of(self, robot: str) -> RunKeys:
+        """The keys of ``robot``'s team (the run's, for the one team)."""
+        return self.robot_keys.get(robot, self.keys)
+
     def wire(self, bus: Bus) -> None:
+        for team in {keys.prefix: keys for keys in self.robot_keys.values()}.values():
+            bus.subscribe(team.summary, self.on_team_summary)  # before the run's: it comes first
         bus.subscribe(self.keys.summary, self.on_summary)
         bus.subscribe(self.keys.clock, self.on_clock)
         bus.subscribe(self.keys.all_events, self.on_event)
         if self.view.enabled:  # only a person watching needs per-tick updates
             bus.subscribe(self.keys.truth, self.on_truth)
             for robot in self.robots:
-                bus.subscribe(self.keys.state(robot), self.on_state)
+                bus.subscribe(self.keys_of(robot).state(robot), self.on_state)
 
 
 def _decoded(kind: type[M], payload: bytes) -> M | None:
@@ -353,14 +367,27 @@ class Launch:
     endpoint: str
     recording: Path | None
     robots: tuple[str, ...]  # the scenario's team: one agent per robot, in its order
+    # Each robot's team, in a run of several teams (a scenario's ``[[teams]]``); else empty.
+    teams: dict[str, str] = field(default_factory=dict)
+
+    def robot_keys(self) -> dict[str, RunKeys]:
+        """Each robot's team's keys, in a run of several teams; else empty."""
+        return {robot: RunKeys(self.run_id, team) for robot, team in self.teams.items()}
 
 
 def prepare(spec: RunSpec, scenario: Scenario) -> Launch:
-    """``scenario`` is the spec's, loaded: its team is the run's agents."""
+    """``scenario`` is the spec's, loaded: its team is the run's agents (every team's, team
+    after team, in a scenario of several)."""
     run_id = spec.run_id or new_run_id()
     endpoint = spec.listen or free_loopback_endpoint()
-    robots = robot_ids(scenario.team)
-    return Launch(spec, run_id, endpoint, recording_path(spec, run_id), robots)
+    robots = tuple(robot.id for robot in scenario.world_team())
+    teams = {
+        robot.id: world.name
+        for world in scenario.team_worlds()
+        if world.name
+        for robot in world.scenario.team
+    }
+    return Launch(spec, run_id, endpoint, recording_path(spec, run_id), robots, teams)
 
 
 def with_fault_plan_checked(spec: RunSpec, scenario: Scenario | None = None) -> RunSpec:
@@ -477,6 +504,7 @@ class Outcome:
     unplanned: list[UnplannedExit] = field(default_factory=list)
     stopped_by: int | None = None  # the signal that stopped the launcher before a verdict
     stall: Stall | None = None  # the formation stopped for good: when and why
+    team_summaries: dict[str, m.RunSummary] = field(default_factory=dict)  # by team, if several
 
 
 class Member(Protocol):
@@ -547,7 +575,7 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
     started = time.monotonic()
     monitor = Monitor(
         keys, view, launch.robots, supervisor=Supervisor(launch.spec.restart, agents=launch.robots),
-        lockstep=launch.spec.clock == "lockstep",
+        lockstep=launch.spec.clock == "lockstep", robot_keys=launch.robot_keys(),
     )  # fmt: skip
     monitor.wire(bus)
     executor = process_fault_executor(launch.spec, team, keys)
@@ -582,7 +610,7 @@ async def _supervise(launch: Launch, scenario: Scenario, bus: Bus, team: Members
         monitor.summary, reason, wall_s, startup_s, stepping_s, rss, cpu, rejected,
         recording_error, sim_time_s=monitor.sim_time_s(), unplanned=monitor.supervisor.exits(),
         stopped_by=stopped_by[0] if monitor.summary is None and stopped_by else None,
-        stall=monitor.stall,
+        stall=monitor.stall, team_summaries=monitor.team_summaries,
     )  # fmt: skip
 
 
@@ -663,7 +691,7 @@ async def _unplanned_exit(child: Member, monitor: Monitor, team: Members, bus: B
     print(f"pushwatch run: {said}; starting it again", file=sys.stderr)
     team.retire(child)
     if not any(e.exit.process == child.name for e in supervisor.entries[:-1]):
-        bus.subscribe(monitor.keys.command(child.name), monitor.on_command)  # its rejoining
+        bus.subscribe(monitor.keys_of(child.name).command(child.name), monitor.on_command)
     await asyncio.sleep(decision.delay_s)
     if not monitor.done.is_set():
         # As a planned restart: the same command with --first-tick, the tick the run is at
@@ -728,6 +756,27 @@ def report_of(outcome: Outcome, launch: Launch) -> RunReport:
         ticks_per_s=summary.ticks / stepping if stepping else None,
         min_clearance_m=summary.min_clearance_m,
         max_drive_without_box_m=summary.max_drive_without_box_m,
+        teams=[
+            team_report(name, outcome.team_summaries[name])
+            for name in dict.fromkeys(launch.teams.values())
+            if name in outcome.team_summaries
+        ],
+    )
+
+
+def team_report(team: str, summary: m.RunSummary) -> TeamReport:
+    """A team's summary (its own key, a run of several teams) as the report's entry."""
+    return TeamReport(
+        team=team,
+        success=summary.success,
+        reason=summary.reason,
+        sim_time_s=summary.sim_time_s,
+        final_distance_m=summary.final_distance_m,
+        mean_deviation_m=summary.mean_deviation_m,
+        max_deviation_m=summary.max_deviation_m,
+        min_clearance_m=summary.min_clearance_m,
+        collisions=summary.obstacle_collisions,
+        wheel_limit_violations=summary.wheel_limit_violations,
     )
 
 

@@ -56,6 +56,38 @@ class Stall(msgspec.Struct, frozen=True, kw_only=True):
         return f"at sim {self.sim_time_s:.1f} s ({self.pusher}): {self.reason}"
 
 
+class TeamReport(msgspec.Struct, frozen=True, kw_only=True):
+    """One team's verdict and figures in a run of several teams (a scenario's ``[[teams]]``),
+    as the simulator said them on the team's summary key."""
+
+    team: str
+    success: bool  # its box reached its truck
+    reason: str
+    sim_time_s: float  # when it was delivered, else the run's end
+    final_distance_m: float
+    mean_deviation_m: float
+    max_deviation_m: float
+    min_clearance_m: float | None  # its box's smallest gap to an obstacle; None: none
+    # Contacts of its box or robots with an obstacle or another team's body.
+    collisions: int
+    wheel_limit_violations: int
+
+    def __str__(self) -> str:
+        """One line for the summary: ``a: DELIVERED at 45.1 s, deviation mean 0.9 mm ...``."""
+        verdict = f"DELIVERED at {self.sim_time_s:.1f} s" if self.success else "NOT delivered"
+        gap = (
+            ""
+            if self.min_clearance_m is None
+            else f", clearance {self.min_clearance_m * 100:.1f} cm"
+        )
+        return (
+            f"{verdict}, {self.final_distance_m:.2f} m from its truck, deviation mean "
+            f"{self.mean_deviation_m * 1000:.1f} mm, max {self.max_deviation_m * 1000:.1f} mm"
+            f"{gap}, {self.collisions} collisions, {self.wheel_limit_violations} wheel-limit "
+            "violations"
+        )
+
+
 class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     """The figures of one run, in the order `--json` prints them."""
 
@@ -98,6 +130,10 @@ class RunReport(msgspec.Struct, frozen=True, kw_only=True):
     # Why and when the formation stopped for good, if it did (heard on the pushers' events,
     # also without a verdict); None: it never stalled.
     stall: Stall | None = None
+    # A run of several teams: each team's verdict and figures, in the scenario's order (the
+    # figures above are theirs together: the worst of each, the sums of the counts); empty
+    # for a scenario of one team.
+    teams: list[TeamReport] = msgspec.field(default_factory=list)
 
 
 _encoder = msgspec.json.Encoder()
@@ -129,6 +165,7 @@ __all__ = [
     "ReportError",
     "RunReport",
     "Stall",
+    "TeamReport",
     "UnplannedExit",
     "decode_report",
     "encode_report",

@@ -7,6 +7,7 @@ snake_case keys; this is what `pushwatch run` prints at the end for whoever is w
       outcome     45.0 s simulated in 450 ticks, 0.98 m from the truck, repeatable
       formation   deviation of d from d0: mean 0.9 mm, max 3.7 mm
       safety      0 obstacle collisions, 0 wheel-limit violations
+      team a      DELIVERED at 45.1 s, 0.98 m from its truck, ...   (several teams: each)
       stalled     at sim 22.3 s (pusher_l): avoid_turn_r: no progress ...   (only if it did)
       speed       1.05 s wall (start-up 0.40 s, stepping 0.49 s), 91× real time
       recording   runs/paper_static-….mcap
@@ -63,6 +64,7 @@ def _fact_rows(r: RunReport) -> list[tuple[str, str]]:
             )
         )
     rows.append(("safety", _safety(r)))
+    rows += [(f"team {t.team}", str(t)) for t in r.teams]
     if r.stall is not None:
         rows.append(("stalled", str(r.stall)))
     rows += [("exit", str(e)) for e in r.unplanned_exits]

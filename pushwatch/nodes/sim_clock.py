@@ -23,10 +23,11 @@ import asyncio
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import SIMULATOR, RunKeys
+from bus_schemas.keys import SIMULATOR
 from pushwatch.bus.ticks import TickInputs
 from sim.drivers import command_drives, command_timeout_ticks
 
@@ -127,6 +128,12 @@ class Liveness:
         return self.ended.issuperset(self.robots)
 
 
+class CommandKeyOf(Protocol):
+    """Where a robot's commands come (RunKeys; with several teams, each under its team's)."""
+
+    def command(self, robot: str) -> str: ...
+
+
 class LockstepClock:
     """Advances a tick once every agent that has not ended, and is responsive, has answered it."""
 
@@ -135,7 +142,7 @@ class LockstepClock:
         commands: Commands,
         liveness: Liveness,
         inputs: TickInputs,
-        keys: RunKeys,
+        keys: CommandKeyOf,
         report: Report,
         wake: asyncio.Event,
         deadline_s: float = LOCKSTEP_DEADLINE_S,

@@ -22,19 +22,29 @@ from sim.world import AppliedPush, World
 
 class SimPublisher:
     def __init__(
-        self, out: Outbox, keys: RunKeys, world: World, scenario: Scenario, *, disturbed: bool
+        self,
+        out: Outbox,
+        keys: RunKeys,
+        world: World,
+        scenario: Scenario,
+        *,
+        disturbed: bool,
+        team: str = "",
     ) -> None:
+        """``scenario``: the team's world; ``team``: its name in a world of several teams
+        (its box, truck and robots are the world's of that name)."""
         self.out = out
         self.keys = keys
         self.world = world
         self.scenario = scenario
+        self.team = team
         self.deviation = DeviationTracker()
         box, radius = scenario.box, scenario.robot.radius_m
         self.clearance = ClearanceTracker(world.obstacle_polygons(), box.width_m, box.depth_m, 0.0)
         self.without_box = DriveWithoutBoxTracker(box.width_m, box.depth_m, radius)
         # The box's distance to the truck on the last truth published: the verdict's final
         # distance, which stays finite when the run ends because the physics diverged.
-        self.distance_to_goal_m = world.distance_to_goal_m()
+        self.distance_to_goal_m = world.distance_to_goal_m(team)
         self.clock_mode: Literal["lockstep", "realtime"] = "lockstep"
         # A Disturbance message goes out at tick 0 and when what it says changes, only in a
         # world with disturbances; ``pushes_now`` are those beginning at the tick published.
@@ -43,13 +53,13 @@ class SimPublisher:
         self.pushes_now: list[AppliedPush] = []
         # Every robot's pose; a lidar and a camera for each that can watch, the box fan for each
         # that can push (the table form: the watcher's, then pusher_l's and pusher_r's).
-        team = scenario.team
-        self.robots = robot_ids(team)
-        self.watchers = with_capability(team, "watch")
-        self.pushers = with_capability(team, "push")
+        robots = scenario.team
+        self.robots = robot_ids(robots)
+        self.watchers = with_capability(robots, "watch")
+        self.pushers = with_capability(robots, "push")
         # The formation's figures (deviation, drive without the box) are the pushers', all k
         # of them (pusher_1 … pusher_k: the deviation is from their centroid).
-        self.formation: tuple[str, ...] = formation_team(team)
+        self.formation: tuple[str, ...] = formation_team(robots)
         self.joining: str | None = None  # a pusher role's new holder not at the box yet
         self.sensor_keys = (
             *(keys.pose(robot) for robot in self.robots),
@@ -121,8 +131,12 @@ class SimPublisher:
             key = keys.box_sensing(robot)
             out.put(key, world.box_sensing(robot, out.header(key, tick, stamp)))
 
-    def _clock(self, tick: int, stamp: int) -> None:
-        key, out = self.keys.clock, self.out
+    def clock_on(self, key: str) -> None:
+        """The tick's clock on ``key`` too: the world's clock of a run of several teams."""
+        self._clock(self.world.tick, self.world.sim_time_ns, key)
+
+    def _clock(self, tick: int, stamp: int, key: str = "") -> None:
+        key, out = key or self.keys.clock, self.out
         out.put(
             key,
             m.ClockTick(
@@ -141,7 +155,7 @@ class SimPublisher:
             self.joining = robot
 
     def _truth(self, tick: int, stamp: int) -> None:
-        truth = self.world.truth()
+        truth = self.world.truth(self.team)
         robots = {r.name: r for r in truth.robots}
         xy = {name: (robots[name].pose.x_m, robots[name].pose.y_m) for name in self.formation}
         if self.joining is not None and robots[self.joining].box_contact:
@@ -153,7 +167,7 @@ class SimPublisher:
             self.without_box.update(b.x_m, b.y_m, b.theta_rad, xy)
         self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
         key = self.keys.truth
-        distance = self.world.distance_to_goal_m()
+        distance = self.world.distance_to_goal_m(self.team)
         self.out.put(
             key,
             m.GroundTruth(

@@ -4,6 +4,10 @@ Per control tick k it publishes every robot's own pose and sensor readings, the 
 then the ground truth; it then waits for the wheel commands of tick k (lockstep) or for the wall
 clock (realtime), applies them and advances the physics by one control period.
 
+A world of several teams (a scenario's ``[[teams]]``) is served team by team, each on its own
+keys (sim_lanes.py): the run is delivered when every team's box has reached its truck; a team
+that delivered first has its robots held still (wheels 0) until the others are done.
+
 This module is the shell: wiring, the tick loop and the verdict. When a tick may advance and
 which command drives a robot is the clock policy (sim_clock.py: lockstep waits for every live
 agent, realtime for the wall clock); what goes on the bus each tick is sim_publish.py.
@@ -23,6 +27,8 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
+import msgspec
+
 from agents.strategy.degraded import team_stopped_for_good
 from bus_schemas import codec
 from bus_schemas import messages as m
@@ -30,7 +36,6 @@ from bus_schemas.files import ConfigError
 from bus_schemas.keys import SIMULATOR, RunKeys
 from bus_schemas.roles import WATCHER_ROLE, pusher_role
 from bus_schemas.scenario import Push, Scenario, load
-from bus_schemas.team import robot_ids
 from pushwatch.bus import process
 from pushwatch.bus.outbox import Outbox
 from pushwatch.bus.ticks import TickInputs
@@ -45,9 +50,7 @@ from pushwatch.nodes.sim_clock import (
     LockstepClock,
     RealtimeClock,
 )
-from pushwatch.nodes.sim_publish import SimPublisher
-from pushwatch.nodes.sim_roles import RoleBook
-from pushwatch.nodes.sim_stops import StopBook
+from pushwatch.nodes.sim_lanes import CommandKeys, Lane, lanes_of
 from sim.disturbances import SCENARIO_SOURCE
 from sim.world import World
 
@@ -77,13 +80,14 @@ class Simulator:
         self.bus = bus
         self.opts = opts
         self.keys = opts.keys
-        self.robots = robot_ids(opts.scenario.team)  # one agent per robot, in the team's order
         self.world = World(opts.scenario, opts.seed, opts.pushes)
         self.pub = Outbox(bus, SIMULATOR)
         disturbed = opts.scenario.disturbed or bool(opts.pushes)
-        self.publish = SimPublisher(
-            self.pub, self.keys, self.world, opts.scenario, disturbed=disturbed
-        )
+        self.lanes = lanes_of(opts.scenario, self.keys, self.world, self.pub, disturbed=disturbed)
+        self.several = len(self.lanes) > 1
+        # one agent per robot, in the team's order (team after team)
+        self.robots = tuple(robot for lane in self.lanes for robot in lane.robots)
+        self.publish = self.lanes[0].publish  # the one team's (pushes, the summary's figures)
         self.inputs = TickInputs(bus)
         # A command arriving and a liveliness change wake the same waiter (the lockstep clock).
         wake = asyncio.Event()
@@ -92,14 +96,13 @@ class Simulator:
         self.clock: LockstepClock | RealtimeClock
         if opts.clock == "lockstep":
             self.clock = LockstepClock(
-                self.commands, self.liveness, self.inputs, self.keys, self.event, wake,
+                self.commands, self.liveness, self.inputs, CommandKeys(self.lanes), self.event,
+                wake,
                 opts.lockstep_deadline_s, reask=self.publish.reask,
                 unseen_limit_s=opts.unseen_limit_s, control_period_ns=self.world.control_period_ns,
             )  # fmt: skip
         else:
             self.clock = RealtimeClock(self.world.control_period_ns, opts.rate)
-        self.roles = RoleBook.of_team(opts.scenario.team)
-        self.stops = StopBook()
         self.collisions_reported = 0
         self.agents_lost: list[str] = []
         self.gave_up: str | None = None  # the run ended on --unseen-limit-s
@@ -120,14 +123,24 @@ class Simulator:
 
     # ---- bus wiring
     def wire(self) -> None:
-        for robot in self.robots:
-            self.bus.subscribe(self.keys.command(robot), self.commands.on_message)
-        self.bus.watch_alive(self.keys.all_alive, self.liveness.on_change)
-        self.roles.wire(self.bus.subscribe, self.keys, self.robots)
-        self.stops.wire(self.bus.subscribe, self.keys, self.robots)
+        for lane in self.lanes:
+            for robot in lane.robots:
+                self.bus.subscribe(lane.keys.command(robot), self.commands.on_message)
+        for keys in self.alive_keys:
+            self.bus.watch_alive(keys.all_alive, self.liveness.on_change)
+        for lane in self.lanes:
+            lane.roles.wire(self.bus.subscribe, lane.keys, lane.robots)
+            lane.stops.wire(self.bus.subscribe, lane.keys, lane.robots)
         if self.nemesis is not None:
             self.nemesis.wire()
-        self.bus.declare_alive(self.keys.alive(SIMULATOR))
+        for keys in self.alive_keys:
+            self.bus.declare_alive(keys.alive(SIMULATOR))
+
+    @property
+    def alive_keys(self) -> list[RunKeys]:
+        """Where tokens are: the run's (recorder, view, launcher) and, with several teams, each
+        team's (its agents, and the simulator's own that they watch)."""
+        return [self.keys, *(lane.keys for lane in self.lanes if lane.name)]
 
     async def wait_for_team(self) -> None:
         """Until every agent (and whatever --wait-for names) holds its liveliness token.
@@ -146,8 +159,9 @@ class Simulator:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self.liveness.changed.wait(), min(1.0, remaining))
             if not needed <= self.liveness.alive:
-                for key in await self.bus.query_alive(self.keys.all_alive):
-                    self.liveness.on_change(key, True)
+                for keys in self.alive_keys:
+                    for key in await self.bus.query_alive(keys.all_alive):
+                        self.liveness.on_change(key, True)
 
     # ---- one tick
     @property
@@ -165,9 +179,10 @@ class Simulator:
         """The run is over, to each agent on a key of its own (``sim/<robot>/end``): an agent
         ends on it, or on the verdict, never on the simulator's token out of sight (a link may
         only be down). Where the ACL keeps ``truth/**`` from the agents this is all they get."""
-        for robot in self.robots:
-            key = self.keys.end(robot)
-            self.pub.event(key, self.world.tick, self.stamp_ns, RUN_OVER, "the run is over")
+        for lane in self.lanes:
+            for robot in lane.robots:
+                key = lane.keys.end(robot)
+                self.pub.event(key, self.world.tick, self.stamp_ns, RUN_OVER, "the run is over")
 
     def process_fault_event(self, kind: str, detail: str) -> None:
         """A kill/restart/freeze/resume step, on faults/sim like every injected fault."""
@@ -193,21 +208,28 @@ class Simulator:
         An agent out of sight (its link may be down) is no different: its newest command drives
         until it is older than the drivers' timeout (sim/drivers.py), in either clock.
         """
+        held = {r for lane in self.lanes if lane.delivered_tick is not None for r in lane.robots}
         for robot in self.robots:
             cmd = self.commands.latest.get(robot)
-            if robot in self.liveness.ended or cmd is None or not self.clock.drives(cmd, tick):
+            # held: its team delivered, so its robots stand still until the run ends
+            drives = cmd is not None and robot not in held and self.clock.drives(cmd, tick)
+            if robot in self.liveness.ended or cmd is None or not drives:
                 self.world.stop(robot)
             else:
                 self.world.set_wheels(robot, cmd.phi_l_radps, cmd.phi_r_radps)
 
     def carry_off_replaced(self, tick: int) -> None:
+        for lane in self.lanes:
+            self._carry_off_replaced(lane, tick)
+
+    def _carry_off_replaced(self, lane: Lane, tick: int) -> None:
         """The roles' holders as said up to ``tick`` (sim_roles.py): the formation's figures
         follow them, and a robot that ended for good and whose role went to another is taken
         out of the world, with an event."""
-        for role, robot, before in self.roles.due(tick):
+        for role, robot, before in lane.roles.due(tick):
             if before is None:
                 continue
-            self.publish.replaced(before, robot)  # the formation's figures follow the holder
+            lane.publish.replaced(before, robot)  # the formation's figures follow the holder
             if before in self.liveness.ended and self.world.carry_off(before):
                 self.event(
                     "robot_carried_off",
@@ -216,32 +238,61 @@ class Simulator:
                 )
 
     def cannot_push(self, tick: int) -> str | None:
-        """A pusher role lost for good with no spare to take it (sim_roles.py): why the run
-        ends here, announced as an event; None: the team can still move the box."""
-        sc = self.opts.scenario
-        grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
-        why = self.roles.cannot_push(tick, sc.team, sc.roles.pushers, grace, self.liveness.ended)
-        if why is not None:
-            self.event("team_cannot_push", why)
-        return why
+        """A pusher role of a team lost for good with no spare to take it (sim_roles.py): why
+        the run ends here, announced as an event; None: every team can still move its box."""
+        for lane in self.lanes:
+            sc = lane.scenario
+            grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
+            ended = self.liveness.ended
+            why = lane.roles.cannot_push(tick, sc.team, sc.roles.pushers, grace, ended)
+            if why is not None:
+                why = lane.label + why
+                self.event("team_cannot_push", why)
+                return why
+        return None
 
     def stopped_for_good(self, tick: int) -> str | None:
+        for lane in self.lanes:
+            why = self._stopped_for_good(lane, tick)
+            if why is not None:
+                return why
+        return None
+
+    def _stopped_for_good(self, lane: Lane, tick: int) -> str | None:
         """The watcher lost for good, no spare left, and every pusher stopped for good
         (sim_stops.py): why the run ends here, announced as an event; None: it goes on."""
-        sc = self.opts.scenario
+        sc = lane.scenario
         grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
         ended = self.liveness.ended
-        watcher = self.roles.lost_for_good(WATCHER_ROLE, tick, sc.team, grace, ended)
+        watcher = lane.roles.lost_for_good(WATCHER_ROLE, tick, sc.team, grace, ended)
         if watcher is None:
             return None
         pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
-        holders = {role: self.roles.holder(role) for role in pushers}
-        stop = team_stopped_for_good(holders, self.stops.said_up_to(tick))
+        holders = {role: lane.roles.holder(role) for role in pushers}
+        stop = team_stopped_for_good(holders, lane.stops.said_up_to(tick))
         if stop is None:
             return None
-        why = f"the pushers stopped for good ({watcher} lost for good): {stop}"
+        why = f"{lane.label}the pushers stopped for good ({watcher} lost for good): {stop}"
         self.event("team_stopped", why)
         return why
+
+    def delivered(self, tick: int) -> bool:
+        """Whether every team's box has reached its truck (each team's, when it did, an event
+        with several teams)."""
+        for lane in self.lanes:
+            if lane.delivered_tick is None and self.world.goal_reached(lane.name):
+                lane.delivered_tick = tick
+                if self.several:
+                    self.event("team_delivered", f"{lane.label}box delivered to its truck")
+        return all(lane.delivered_tick is not None for lane in self.lanes)
+
+    def publish_tick(self) -> None:
+        """Every team's tick on its keys; with several teams then the world's clock on the
+        run's (the recorder's and the launcher's time)."""
+        for lane in self.lanes:
+            lane.publish.tick(self.opts.clock)
+        if self.several:
+            self.publish.clock_on(self.keys.clock)
 
     def report_losses(self) -> None:
         """Tokens lost and back, as events (the order they went and came in)."""
@@ -291,13 +342,16 @@ class Simulator:
                 await self.nemesis.at(self.stamp_ns / 1e9, tick)
                 self.report_losses()
             try:
-                self.publish.tick(self.opts.clock)
+                self.publish_tick()
             except codec.EncodeError as err:  # anything else no receiver would accept
                 reason = f"tick {tick} could not be published: {err}"
                 break
             self.report_pushes()
-            if self.world.goal_reached():
-                success, reason = True, "box delivered to the truck"
+            if self.delivered(tick):
+                success = True
+                reason = (
+                    "every team's box delivered" if self.several else "box delivered to the truck"
+                )
                 break
             if tick >= max_ticks:
                 break
@@ -320,26 +374,64 @@ class Simulator:
         return self.summary(success, reason)
 
     def summary(self, success: bool, reason: str) -> m.RunSummary:
+        """The run's verdict. With several teams: every team's figures taken together (the
+        worst: the largest distance and deviations, the smallest clearance, the sums of the
+        counts); each team's own is :meth:`team_summaries`."""
         key = self.keys.summary
+        lanes = [lane.publish for lane in self.lanes]
+        clearances = [c for c in (p.min_clearance_m for p in lanes) if c is not None]
         return m.RunSummary(
             header=self.pub.header(key, self.world.tick, self.stamp_ns),
             success=success,
             reason=reason,
             scenario=self.opts.scenario.name,
             sim_time_s=self.stamp_ns / 1e9,
-            final_distance_m=self.publish.distance_to_goal_m,  # as last published: finite
-            mean_deviation_m=self.publish.deviation.mean_m,
-            max_deviation_m=self.publish.deviation.max_m,
-            obstacle_collisions=self.world.obstacle_collisions,
+            final_distance_m=max(p.distance_to_goal_m for p in lanes),  # as last published
+            mean_deviation_m=max(p.deviation.mean_m for p in lanes),
+            max_deviation_m=max(p.deviation.max_m for p in lanes),
+            obstacle_collisions=sum(map(self.world.team_collisions, self.world.team_names)),
             wheel_limit_violations=self.world.wheel_limit_violations,
             ticks=self.world.tick,
             seed=self.opts.seed,
             clock=self.opts.clock,
             deterministic=self.deterministic,
             rejected_messages=self.commands.rejected,
-            min_clearance_m=self.publish.min_clearance_m,
-            max_drive_without_box_m=self.publish.without_box.max_m,
+            min_clearance_m=min(clearances) if clearances else None,
+            max_drive_without_box_m=max(p.without_box.max_m for p in lanes),
         )
+
+    def team_summaries(self, run: m.RunSummary) -> list[tuple[str, m.RunSummary]]:
+        """Each team's verdict on its own summary key (with several teams; none for one):
+        delivered or not, when (its box's delivery, else the run's end), its figures."""
+        if not self.several:
+            return []
+        out = []
+        period_ns = self.world.control_period_ns
+        for lane in self.lanes:
+            key, p, done = lane.keys.summary, lane.publish, lane.delivered_tick
+            reason = "box delivered to the truck" if done is not None else run.reason
+            out.append(
+                (
+                    key,
+                    msgspec.structs.replace(
+                        run,
+                        header=self.pub.header(key, self.world.tick, self.stamp_ns),
+                        success=done is not None,
+                        reason=reason,
+                        sim_time_s=(done if done is not None else self.world.tick)
+                        * period_ns
+                        / 1e9,
+                        final_distance_m=p.distance_to_goal_m,
+                        mean_deviation_m=p.deviation.mean_m,
+                        max_deviation_m=p.deviation.max_m,
+                        obstacle_collisions=self.world.team_collisions(lane.name),
+                        wheel_limit_violations=self.world.team_wheel_limit_violations(lane.name),
+                        min_clearance_m=p.min_clearance_m,
+                        max_drive_without_box_m=p.without_box.max_m,
+                    ),
+                )
+            )
+        return out
 
 
 async def serve(
@@ -363,6 +455,8 @@ async def serve(
         link.quiet = True
         process.flush_faults(bus)
         sim.event("run_finished", summary.reason)
+        for key, team_summary in sim.team_summaries(summary):
+            sim.pub.put(key, team_summary)
         sim.pub.put(opts.keys.summary, summary)
         sim.announce_end()
         await bus.settle(SUMMARY_LINGER_S)
@@ -400,6 +494,8 @@ def body(args: argparse.Namespace, opener: process.BusOpener = process.own_bus) 
     scenario = load(args.scenario)
     timeline = None
     pushes: tuple[tuple[str, Push], ...] = ()
+    if args.faults and scenario.teams:
+        raise ConfigError(f"{args.faults}: fault plans with several teams are not built yet")
     if args.faults:
         from pushwatch.faults.plan import load as load_plan
         from pushwatch.faults.plan import plan_pushes_checked

@@ -47,6 +47,7 @@ LINE_BEFORE = (
 # Keys added since, in order: a line of before decodes, and encodes as itself plus these.
 KEYS_ADDED = [
     "recording_error", "unplanned_exits", "min_clearance_m", "max_drive_without_box_m", "stall",
+    "teams",
 ]  # fmt: skip
 KEYS_NOW = [*KEYS_BEFORE, *KEYS_ADDED]
 
@@ -57,7 +58,7 @@ def test_the_line_of_before_decodes_and_encodes_back_to_itself() -> None:
     assert report.peak_rss_mb["pusher_l"] == 53.625 and report.rejected_messages["sim"] == 0
     added = (
         ', "recording_error": null, "unplanned_exits": [], "min_clearance_m": null,'
-        ' "max_drive_without_box_m": null, "stall": null}'
+        ' "max_drive_without_box_m": null, "stall": null, "teams": []}'
     )
     assert encode_report(report) == LINE_BEFORE[:-1] + added
     assert list(json.loads(encode_report(report))) == KEYS_NOW
