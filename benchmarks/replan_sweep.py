@@ -52,10 +52,10 @@ def _worlds_module() -> ModuleType:
 
 def worlds() -> dict[str, Any]:
     """Every world of the sweep by name: the shipped scenarios, then the built ones."""
-    from bus_schemas.scenario import builtin_names, load
+    from bus_schemas.scenario import load, one_team_names
 
     built = _worlds_module()
-    found: dict[str, Any] = {name: load(name) for name in builtin_names()}
+    found: dict[str, Any] = {name: load(name) for name in one_team_names()}
     for width in (2.0, 2.2, 2.4, 2.8):
         sc = built.gap_scenario(width)
         found[sc.name] = sc

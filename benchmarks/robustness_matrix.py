@@ -35,7 +35,7 @@ from typing import Any
 import msgspec
 
 from bus_schemas.scenario import Scenario as ScenarioSpec
-from bus_schemas.scenario import builtin_names, checked, load
+from bus_schemas.scenario import checked, load, one_team_names
 from pushwatch.faults.writer import dumps, dumps_tables
 from pushwatch.launch.report import ReportError, RunReport, last_report
 from pushwatch.launch.spec import RunSpec
@@ -238,7 +238,7 @@ def _names(text: str, known: Sequence[str], what: str) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    shipped = builtin_names()
+    shipped = one_team_names()  # disturbances act on one team's box and robots
     kinds = ["none", *DISTURBANCES]
     parser.add_argument("--scenarios", default=",".join(shipped))
     parser.add_argument("--disturbances", default=",".join(kinds))

@@ -614,6 +614,12 @@ def builtin_names() -> list[str]:
     return SHIPPED.names()
 
 
+def one_team_names() -> list[str]:
+    """The shipped scenarios without ``[[teams]]``: what the tools built for one team (the
+    one-process harness, the robustness matrix, the replanning sweep) iterate over."""
+    return [name for name in SHIPPED.names() if not load(name).teams]
+
+
 def resolve(name_or_path: str) -> Path:
     """A shipped scenario by name, or a file by path."""
     return SHIPPED.resolve(name_or_path)

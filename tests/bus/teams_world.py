@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from bus_schemas.keys import SIMULATOR, RunKeys
-from bus_schemas.scenario import AgentView, Scenario, load, load_agent_view
+from bus_schemas.scenario import AgentView, Scenario, load, load_agent_view, resolve
 from pushwatch.nodes.agent_shell import crew_of
 from pushwatch.nodes.robot import Robot
 
-TWO_TEAMS = Path(__file__).parent / "worlds" / "two_teams.toml"
+TWO_TEAMS = resolve("two_teams")
 
 
 def two_teams() -> Scenario:

@@ -17,9 +17,10 @@ from bus_schemas.scenario import (
     builtin_names,
     load,
     load_agent_view,
+    resolve,
 )
 
-TWO_TEAMS = Path(__file__).parent / "worlds" / "two_teams.toml"
+TWO_TEAMS = resolve("two_teams")
 TEXT = TWO_TEAMS.read_text(encoding="utf-8")
 
 
@@ -64,7 +65,7 @@ def test_a_team_of_the_paper_is_paper_static_shifted_in_its_lane() -> None:
     assert (b.truck.x_m - 12.0, b.truck.y_m) == (paper.truck.x_m, paper.truck.y_m)
 
 
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", [n for n in builtin_names() if not load(n).teams])
 def test_a_scenario_without_teams_is_its_own_one_implicit_team(name: str) -> None:
     sc = load(name)
     ((team, world),) = sc.team_worlds()

@@ -58,7 +58,7 @@ from agents.strategy.wheels import satisfies_eq5
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
 from bus_schemas.keys import PUSHER_LEFT, PUSHER_RIGHT, PUSHERS, SIMULATOR, WATCHER
-from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, builtin_names, load
+from bus_schemas.scenario import NoiseSpec, Scenario, StrategyParams, load, one_team_names
 from bus_schemas.team import find, formation_team, robot_ids
 from pushwatch.faults.engine import Action, FaultEngine
 from pushwatch.faults.plan import NOT_AGENTS, FaultPlan
@@ -451,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--turn-model", default=None)
     parser.add_argument("--gain", type=float, default=None, help="formation_gain")
     args = parser.parse_args(argv)
-    names = args.scenarios or builtin_names()
+    names = args.scenarios or one_team_names()
     print(HEADER)
     for name in names:
         sc = load(name)

@@ -15,7 +15,7 @@ from benchmarks.robustness_matrix import (
     write_plans,
     write_worlds,
 )
-from bus_schemas.scenario import builtin_names, load
+from bus_schemas.scenario import load, one_team_names
 from pushwatch.faults import load as load_plan
 
 
@@ -23,8 +23,8 @@ def test_every_shipped_scenario_takes_every_disturbance_at_its_shipped_level(
     tmp_path: Path,
 ) -> None:
     kinds = ["none", *DISTURBANCES]
-    worlds = write_worlds(builtin_names(), kinds, tmp_path)
-    assert len(worlds) == len(builtin_names()) * len(kinds)
+    worlds = write_worlds(one_team_names(), kinds, tmp_path)
+    assert len(worlds) == len(one_team_names()) * len(kinds)
     for (scenario, kind), path in worlds.items():
         world = load(str(path))  # checked as the launcher checks it
         shipped = load(scenario)

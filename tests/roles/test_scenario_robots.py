@@ -90,13 +90,16 @@ def every_problem(text: str) -> list[str]:
 
 
 TABLE_FORM = [
-    n for n in builtin_names() if isinstance(tomllib.loads(resolve(n).read_text())["robots"], dict)
+    n
+    for n in builtin_names()
+    if isinstance(tomllib.loads(resolve(n).read_text()).get("robots"), dict)
 ]
 
 
 def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenarios() -> None:
     spares = ["paper_static_spare", "paper_static_two_spares"]
-    listed = ["paper_static_3pushers", *spares]  # and k pushers (issue 14.5)
+    # and k pushers (issue 14.5), and several teams (14.6: [[teams]], no top-level robots)
+    listed = ["paper_static_3pushers", *spares, "two_teams"]
     assert sorted(set(builtin_names()) - set(TABLE_FORM)) == listed
     team = load("paper_static_spare").team
     assert [(r.id, r.role) for r in team] == [

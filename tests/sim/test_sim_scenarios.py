@@ -50,17 +50,27 @@ def test_shipped_scenario_loads_and_says_what_it_tests(name: str) -> None:
     assert scenario_file(name).read_text(encoding="utf-8").startswith("#")
 
 
+# Every team of every shipped scenario, as the world its processes see (one for most).
+TEAMS = [(name, team.name) for name in SHIPPED for team in load(name).team_worlds()]
+
+
+def team_world(name: str, team: str) -> Scenario:
+    return next(w.scenario for w in load(name).team_worlds() if w.name == team)
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenario_builds_a_world_that_steps(name: str) -> None:
-    world = World(load(name), seed=0)
+    scenario = load(name)
+    world = World(scenario, seed=0)
     world.advance()
     assert world.obstacle_collisions == 0
-    assert world.truth().box.x_m == 0.0
+    for team in scenario.team_worlds():
+        assert world.truth(team.name).box.x_m == team.scenario.box.x_m
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_start_is_clear_and_pushers_touch_the_rear_edge(name: str) -> None:
-    scenario = load(name)
+@pytest.mark.parametrize(("name", "team_name"), TEAMS)
+def test_start_is_clear_and_pushers_touch_the_rear_edge(name: str, team_name: str) -> None:
+    scenario = team_world(name, team_name)
     box = scenario.box
     corners = box_corners(box.x_m, box.y_m, box.theta_rad, box.width_m, box.depth_m)
     radius = scenario.robot.radius_m
@@ -77,10 +87,10 @@ def test_start_is_clear_and_pushers_touch_the_rear_edge(name: str) -> None:
         assert abs(pusher.y_m - box.y_m) < box.width_m / 2.0
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_the_goal_area_is_free_of_obstacles(name: str) -> None:
+@pytest.mark.parametrize(("name", "team"), TEAMS)
+def test_the_goal_area_is_free_of_obstacles(name: str, team: str) -> None:
     """Constraint 4 (a feasible path): the box can sit at the truck wherever the truck goes."""
-    scenario = load(name)
+    scenario = team_world(name, team)
     truck = scenario.truck
     reach = scenario.sim.goal_distance_m + math.hypot(scenario.box.width_m, scenario.box.depth_m)
     for t in range(0, math.ceil(scenario.sim.max_time_s) + 1, 5):
