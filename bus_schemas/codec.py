@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 import msgspec
 
 from bus_schemas import messages as m
-from bus_schemas.keys import relative_key
+from bus_schemas.keys import TEAM_ROOT, relative_key
 
 T = TypeVar("T", bound=m.Struct)
 
@@ -147,6 +147,8 @@ def type_for_topic(topic: str) -> type[m.Message] | None:
 
 
 def _type_for_chunks(rest: tuple[str, ...]) -> type[m.Message] | None:
+    if len(rest) > 2 and rest[0] == TEAM_ROOT:  # a team's key: its layout under team/<name>/
+        rest = rest[2:]
     for pattern, kind in _BY_SUFFIX.items():
         if len(pattern) == len(rest) and all(
             p in ("*", c) for p, c in zip(pattern, rest, strict=True)

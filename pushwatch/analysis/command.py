@@ -5,6 +5,11 @@ figures, ``run.gif`` (unless ``animate`` is false), ``analysis.json`` (the figur
 with ``--json``) and ``foxglove-layout.json`` (the Foxglove layout for this run's robots: for
 the shipped robots the same for every run, ``deploy/foxglove/pushwatch-layout.json``).
 
+A recording of several teams (a scenario's ``[[teams]]``) is analysed team by team, each from
+its own keys as if it had run alone: each team's figures, plots and layout go into
+``<out_dir>/<team>/``, and ``analysis.json`` holds ``teams``: each team's figures by name, and
+``success``: every team's.
+
 Exit codes: 0 the recording says the run succeeded (its RunSummary, else the recomputed
 verdict), 1 it failed, 2 the input cannot be read or the output cannot be written (one line on
 stderr, ``pushwatch: error: …``, never a traceback).
@@ -26,7 +31,7 @@ from rich.table import Table
 from pushwatch.analysis.metrics import COMPARED_KEYS, Metrics, compute_metrics
 from pushwatch.analysis.roles import RolesTimeline
 from pushwatch.analysis.roles_figure import timeline_roles
-from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline
+from pushwatch.analysis.timeline import AnalysisError, Timeline, load_timeline, recorded_teams
 from pushwatch.terminal import human_console
 
 __all__ = ["EXIT_FAILED", "EXIT_OK", "EXIT_UNREADABLE", "analyze_command", "default_out_dir"]
@@ -49,12 +54,12 @@ def _fail(message: str) -> int:
     return EXIT_UNREADABLE
 
 
-def _load(path: str) -> Timeline:
+def _load(path: str, team: str = "") -> Timeline:
     """The recording, or AnalysisError for anything that makes it unusable (never a traceback)."""
     if Path(path).is_dir():
         raise AnalysisError(f"{path}: is a directory, not a recording")
     try:
-        return load_timeline(path)
+        return load_timeline(path, team)
     except AnalysisError:
         raise
     except Exception as err:  # whatever a damaged file trips: it is unreadable input
@@ -170,15 +175,64 @@ def _roles(timeline: Timeline) -> RolesTimeline:
     return timeline_roles(timeline)
 
 
+def _teams(path: str) -> tuple[str, ...]:
+    if Path(path).is_dir():
+        raise AnalysisError(f"{path}: is a directory, not a recording")
+    try:
+        return recorded_teams(path)
+    except AnalysisError:
+        raise
+    except Exception as err:  # whatever a damaged file trips: it is unreadable input
+        raise AnalysisError(f"{path}: not a readable recording ({err})") from None
+
+
 def analyze_command(path: str, *, out_dir: str | None, as_json: bool, animate: bool) -> int:
     """Analyse one recording: print the figures, write the plots; see the module doc."""
+    try:
+        teams = _teams(path)
+    except AnalysisError as err:
+        return _fail(str(err))
+    directory = Path(out_dir) if out_dir is not None else default_out_dir(path)
+    if teams:
+        return _analyze_teams(path, teams, directory, as_json=as_json, animate=animate)
+    return _analyze_one(path, "", directory, as_json=as_json, animate=animate)
+
+
+def _analyze_teams(
+    path: str, teams: tuple[str, ...], directory: Path, *, as_json: bool, animate: bool
+) -> int:
+    """Each team as a run of its own, into ``directory/<team>/``; the whole in analysis.json."""
+    codes, results = [], {}
+    for team in teams:
+        if not as_json:
+            human_console().print(f"[bold]team {escape(team)}[/bold]")
+        code = _analyze_one(path, team, directory / team, as_json=False, animate=animate,
+                            quiet=as_json)  # fmt: skip
+        if code == EXIT_UNREADABLE:
+            return code
+        codes.append(code)
+        results[team] = json.loads((directory / team / JSON_NAME).read_text())
+    combined = {"recording": path, "success": all(c == EXIT_OK for c in codes), "teams": results}
+    try:
+        (directory / JSON_NAME).write_text(json.dumps(combined, indent=2, allow_nan=False) + "\n")
+    except OSError as err:
+        return _fail(f"{directory}: cannot write: {err.strerror or err}")
+    if as_json:
+        sys.stdout.write(json.dumps(combined, allow_nan=False) + "\n")
+        sys.stdout.flush()
+    return EXIT_OK if combined["success"] else EXIT_FAILED
+
+
+def _analyze_one(
+    path: str, team: str, directory: Path, *, as_json: bool, animate: bool, quiet: bool = False
+) -> int:
+    """One run (or one team of a run of several): print its figures, write its plots."""
     started = time.perf_counter()
     try:
-        timeline = _load(path)
+        timeline = _load(path, team)
     except AnalysisError as err:
         return _fail(str(err))
     metrics = compute_metrics(timeline)
-    directory = Path(out_dir) if out_dir is not None else default_out_dir(path)
     result: dict[str, Any] = {**metrics.as_dict(), "recording": path}
     result["roles"] = _roles(timeline).as_dict()
     try:
@@ -192,7 +246,7 @@ def analyze_command(path: str, *, out_dir: str | None, as_json: bool, animate: b
     if as_json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
         sys.stdout.flush()
-    else:
+    elif not quiet:
         _render(result, metrics, timeline)
     if timeline.undecodable:
         print(

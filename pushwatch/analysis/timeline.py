@@ -22,8 +22,8 @@ import numpy.typing as npt
 
 from bus_schemas import codec
 from bus_schemas import messages as m
-from bus_schemas.keys import PUSHERS, ROBOTS
-from bus_schemas.scenario import ScenarioError, loads
+from bus_schemas.keys import PUSHERS, ROBOTS, TEAM_ROOT, relative_key, team_of_key
+from bus_schemas.scenario import RobotSpec, ScenarioError, loads
 from bus_schemas.team import formation_pushers, formation_team
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import (
@@ -43,6 +43,7 @@ __all__ = [
     "Timeline",
     "TruthSeries",
     "load_timeline",
+    "recorded_teams",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -306,33 +307,61 @@ def _in_order(found: Iterable[str], robots: Sequence[str]) -> list[str]:
     return [r for r in robots if r in names] + sorted(names - set(robots))
 
 
-def recording_pushers(metadata: dict[str, dict[str, str]]) -> tuple[str, str]:
-    """The formation's pushers of a recorded run: its scenario's initial holders of pusher_1
-    and pusher_2 (a team's ids); pusher_l and pusher_r for a recording without its scenario
-    (or one this version cannot read), as every such recording was of the table-form team."""
+def _recorded_team(metadata: dict[str, dict[str, str]], team: str) -> tuple[RobotSpec, ...]:
+    """The robots of team ``team`` of the recording's scenario; ValueError without it."""
     text = metadata.get("scenario", {}).get("toml")
     if not text:
-        return PUSHERS
+        raise ValueError("no scenario in the recording")
+    worlds = loads(text, "the recording's scenario").team_worlds()
+    return next(w.scenario.team for w in worlds if w.name == team)
+
+
+def recording_pushers(metadata: dict[str, dict[str, str]], team: str = "") -> tuple[str, str]:
+    """The formation's pushers of a recorded run (of its team ``team`` with several): its
+    scenario's initial holders of pusher_1 and pusher_2 (a team's ids); pusher_l and pusher_r
+    for a recording without its scenario (or one this version cannot read), as every such
+    recording was of the table-form team."""
     try:
-        return formation_pushers(loads(text, "the recording's scenario").team)
-    except (ScenarioError, ValueError):
+        return formation_pushers(_recorded_team(metadata, team))
+    except (ScenarioError, ValueError, StopIteration):
         return PUSHERS
 
 
-def recording_formation(metadata: dict[str, dict[str, str]]) -> tuple[str, ...]:
+def recording_formation(metadata: dict[str, dict[str, str]], team: str = "") -> tuple[str, ...]:
     """Every pusher of a recorded run's formation at the start, pusher_1 … pusher_k (its
     scenario's initial holders); pusher_l and pusher_r as for :func:`recording_pushers`."""
-    text = metadata.get("scenario", {}).get("toml")
-    if not text:
-        return PUSHERS
     try:
-        return formation_team(loads(text, "the recording's scenario").team)
-    except (ScenarioError, ValueError):
+        return formation_team(_recorded_team(metadata, team))
+    except (ScenarioError, ValueError, StopIteration):
         return PUSHERS
 
 
-def load_timeline(path: str | os.PathLike[str]) -> Timeline:
-    """Read a recording into a :class:`Timeline`.
+def _team_of_topic(topic: str) -> str:
+    rel = relative_key(topic)
+    return "" if rel is None else team_of_key(rel)[0]
+
+
+def recorded_teams(path: str | os.PathLike[str]) -> tuple[str, ...]:
+    """The teams of a recorded run of several (each with its own ground truth on
+    ``/team/<name>/truth/state``), in their names' order; () for a run of one team."""
+    try:
+        channels = read_channels(os.fspath(path))
+    except RecordingError as err:
+        raise AnalysisError(str(err)) from None
+    except OSError as err:
+        raise AnalysisError(f"{os.fspath(path)}: {err.strerror or err}") from None
+    teams = {
+        _team_of_topic(c.topic)
+        for c in channels
+        if codec.type_for_topic(c.topic) is m.GroundTruth
+        and (relative_key(c.topic) or "").startswith(f"{TEAM_ROOT}/")
+    }
+    return tuple(sorted(teams - {""}))
+
+
+def load_timeline(path: str | os.PathLike[str], team: str = "") -> Timeline:
+    """Read a recording into a :class:`Timeline` (of its team ``team`` in a run of several:
+    that team's keys alone, as if it had run by itself).
 
     Raises :class:`AnalysisError` (one line) when the file cannot be read or holds no ground
     truth; validation failures of single messages are skipped and counted in ``undecodable``.
@@ -342,7 +371,11 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         metadata = read_metadata(name)
         channels = read_channels(name)
         run = _run_topics([c.topic for c in channels], metadata)
-        wanted = [t for t in run.keys if codec.type_for_topic(t) in _WANTED_TYPES]
+        wanted = [
+            t
+            for t in run.keys
+            if codec.type_for_topic(t) in _WANTED_TYPES and _team_of_topic(t) == team
+        ]
         decoder = _Decoder()
         truths: list[m.GroundTruth] = []
         cmds: dict[str, list[m.WheelCommand]] = defaultdict(list)
@@ -398,8 +431,8 @@ def load_timeline(path: str | os.PathLike[str]) -> Timeline:
         raise AnalysisError(f"{name}: no ground truth (truth/state) in the recording")
     names = [r.name for r in truths[0].robots]
     robots = tuple(r for r in ROBOTS if r in names) + tuple(r for r in names if r not in ROBOTS)
-    pushers = recording_pushers(metadata)
-    formation = recording_formation(metadata)
+    pushers = recording_pushers(metadata, team)
+    formation = recording_formation(metadata, team)
     if not set(formation) <= set(robots):
         raise AnalysisError(f"{name}: the ground truth has no pushers {', '.join(formation)}")
     if world is not None:

@@ -322,7 +322,8 @@ class Simulator:
     async def run(self) -> m.RunSummary:
         sc = self.opts.scenario
         max_ticks = int(sc.sim.max_time_s * sc.sim.control_hz)
-        self.publish.world_description()
+        for lane in self.lanes:
+            lane.publish.world_description()
         self.event(
             "run_started", f"scenario {sc.name}, seed {self.opts.seed}, clock {self.opts.clock}"
         )
