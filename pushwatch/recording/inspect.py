@@ -3,6 +3,10 @@
 Loss is judged from the publishers' own numbering (each message's ``header.seq``, see
 :mod:`pushwatch.recording.seqcheck`), not from timing, so a slow channel is not a lossy one.
 Only the header of each payload is decoded, with a small Struct that skips every other field.
+A recording of several teams also says each team's verdict, from its summary
+(``/team/<name>/truth/summary``): delivered, when, mean/max deviation, clearance, collisions
+and wheel-limit violations.
+
 Times and rates are in log time: simulated seconds in the files the recorder writes now
 (:mod:`pushwatch.recording.log_time`), the wall clock in older ones; the report says which.
 """
@@ -18,6 +22,9 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from bus_schemas import codec
+from bus_schemas import messages as m
+from bus_schemas.keys import relative_key, team_of_key
 from pushwatch.recording.log_time import LOG_TIME_SIMULATION, TIME_METADATA, log_time_kind
 from pushwatch.recording.mcap_format import RecordingError
 from pushwatch.recording.mcap_reader import is_indexed, iter_messages, read_metadata
@@ -28,6 +35,7 @@ from pushwatch.terminal import human_console
 __all__ = [
     "ChannelInfo",
     "RecordingReport",
+    "TeamVerdict",
     "Totals",
     "build_table",
     "channel_report",
@@ -82,6 +90,51 @@ class Totals(msgspec.Struct, frozen=True):
     duration_s: float
 
 
+class TeamVerdict(msgspec.Struct, frozen=True):
+    """One team's verdict in a recording of several teams, as its summary says."""
+
+    team: str
+    delivered: bool
+    sim_time_s: float  # when it delivered, else the run's end
+    mean_deviation_m: float
+    max_deviation_m: float
+    min_clearance_m: float | None
+    collisions: int
+    wheel_limit_violations: int
+
+    def __str__(self) -> str:
+        said = f"delivered at {self.sim_time_s:.1f} s" if self.delivered else "NOT delivered"
+        gap = "" if self.min_clearance_m is None else f", clearance {self.min_clearance_m:.3f} m"
+        return (
+            f"team {self.team}: {said}, deviation mean {self.mean_deviation_m * 1000:.1f} mm "
+            f"max {self.max_deviation_m * 1000:.1f} mm{gap}, {self.collisions} collisions, "
+            f"{self.wheel_limit_violations} wheel-limit violations"
+        )
+
+
+def team_verdicts(path: str | os.PathLike[str], topics: list[str]) -> list[TeamVerdict]:
+    """Each team's newest summary among ``topics`` (the file's), in the teams' names' order."""
+    summaries = {}
+    for topic in topics:
+        rel = relative_key(topic)
+        team, rest = team_of_key(rel) if rel is not None else ("", "")
+        if team and rest == "truth/summary":
+            summaries[topic] = team
+    found: dict[str, TeamVerdict] = {}
+    for message in iter_messages(path, keys=sorted(summaries)) if summaries else ():
+        try:
+            s = codec.decode(m.RunSummary, message.payload)
+        except codec.DecodeError:
+            continue
+        found[summaries[message.topic]] = TeamVerdict(
+            team=summaries[message.topic], delivered=s.success, sim_time_s=s.sim_time_s,
+            mean_deviation_m=s.mean_deviation_m, max_deviation_m=s.max_deviation_m,
+            min_clearance_m=s.min_clearance_m, collisions=s.obstacle_collisions,
+            wheel_limit_violations=s.wheel_limit_violations,
+        )  # fmt: skip
+    return [found[team] for team in sorted(found)]
+
+
 class RecordingReport(msgspec.Struct, frozen=True):
     path: str
     indexed: bool  # False: unfinished file, read up to its last complete chunk
@@ -90,6 +143,7 @@ class RecordingReport(msgspec.Struct, frozen=True):
     run_id: str | None = None  # the run the file holds (metadata, or older files' topics)
     log_time: str = "receive"  # "simulation" (see pushwatch.recording.log_time) or "receive"
     clock: str = ""  # the run's clock ("lockstep", "realtime"), when the file says
+    teams: list[TeamVerdict] = []  # a run of several teams: each team's verdict
 
 
 class _Tally:
@@ -187,6 +241,7 @@ def recording_report(path: str | os.PathLike[str]) -> RecordingReport:
         run_id=run_id,
         log_time=log_time_kind(metadata),
         clock=clock or "",
+        teams=team_verdicts(path, [c.topic for c in channels]),
     )
 
 
@@ -289,4 +344,7 @@ def build_table(report: RecordingReport) -> Table:
 
 
 def render_table(report: RecordingReport, console: Console | None = None) -> None:
-    (console or human_console()).print(build_table(report))
+    out = console or human_console()
+    out.print(build_table(report))
+    for verdict in report.teams:
+        out.print(Text(str(verdict)))
