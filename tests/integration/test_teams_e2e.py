@@ -75,8 +75,8 @@ def test_two_teams_composed_deliver_and_the_analysis_agrees_per_team(
         capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert info.returncode == 0, info.stderr[-2000:]
-    for team in TEAMS:
-        assert f"team {team}: delivered at" in info.stdout
+    for name in TEAMS:
+        assert f"team {name}: delivered at" in info.stdout
 
 
 def test_two_teams_record_the_same_payloads_in_both_placements(run_id: str, tmp_path: Path) -> None:
