@@ -359,6 +359,20 @@ def recorded_teams(path: str | os.PathLike[str]) -> tuple[str, ...]:
     return tuple(sorted(teams - {""}))
 
 
+def _until(
+    end: int,
+    truths: list[m.GroundTruth],
+    cmds: dict[str, list[m.WheelCommand]],
+    states: dict[str, list[m.AgentState]],
+) -> tuple[list[m.GroundTruth], dict[str, list[m.WheelCommand]], dict[str, list[m.AgentState]]]:
+    """A team's series up to tick ``end``, its delivery (the others may have gone on)."""
+    return (
+        [t for t in truths if t.header.tick <= end],
+        {r: [c for c in v if c.header.tick <= end] for r, v in cmds.items()},
+        {r: [s for s in v if s.header.tick <= end] for r, v in states.items()},
+    )
+
+
 def load_timeline(path: str | os.PathLike[str], team: str = "") -> Timeline:
     """Read a recording into a :class:`Timeline` (of its team ``team`` in a run of several:
     that team's keys alone, as if it had run by itself).
@@ -427,6 +441,8 @@ def load_timeline(path: str | os.PathLike[str], team: str = "") -> Timeline:
         raise AnalysisError(str(err)) from None
     except OSError as err:
         raise AnalysisError(f"{name}: {err.strerror or err}") from None
+    if team and summary is not None:  # a team that delivered first: its run ends there
+        truths, cmds, states = _until(summary.ticks, truths, cmds, states)
     if not truths:
         raise AnalysisError(f"{name}: no ground truth (truth/state) in the recording")
     names = [r.name for r in truths[0].robots]

@@ -61,6 +61,10 @@ class SimPublisher:
         # of them (pusher_1 … pusher_k: the deviation is from their centroid).
         self.formation: tuple[str, ...] = formation_team(robots)
         self.joining: str | None = None  # a pusher role's new holder not at the box yet
+        # The team delivered (a world of several teams goes on for the others): its figures
+        # (deviation, clearance, drive without the box, final distance) stay as at delivery,
+        # as a one-team run's end there; its truth goes on.
+        self.delivered = False
         self.sensor_keys = (
             *(keys.pose(robot) for robot in self.robots),
             *(key for robot in self.watchers for key in (keys.lidar(robot), keys.target(robot))),
@@ -161,11 +165,12 @@ class SimPublisher:
         if self.joining is not None and robots[self.joining].box_contact:
             self.joining = None
         b = truth.box
-        if self.joining is None:
+        if self.joining is None and not self.delivered:
             left, *between, right = (xy[name] for name in self.formation)
             self.deviation.update((b.x_m, b.y_m), left, right, *between)
             self.without_box.update(b.x_m, b.y_m, b.theta_rad, xy)
-        self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
+        if not self.delivered:
+            self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions
         key = self.keys.truth
         distance = self.world.distance_to_goal_m(self.team)
         self.out.put(
@@ -181,7 +186,8 @@ class SimPublisher:
                 carried_off=list(self.world.carried_off),
             ),
         )
-        self.distance_to_goal_m = distance
+        if not self.delivered:
+            self.distance_to_goal_m = distance
 
     def _disturbance(self, tick: int, stamp: int) -> None:
         state = self.world.disturbance()

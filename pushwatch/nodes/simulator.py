@@ -282,6 +282,7 @@ class Simulator:
         for lane in self.lanes:
             if lane.delivered_tick is None and self.world.goal_reached(lane.name):
                 lane.delivered_tick = tick
+                lane.publish.delivered = True  # its figures stand as at delivery
                 if self.several:
                     self.event("team_delivered", f"{lane.label}box delivered to its truck")
         return all(lane.delivered_tick is not None for lane in self.lanes)
@@ -410,6 +411,7 @@ class Simulator:
         period_ns = self.world.control_period_ns
         for lane in self.lanes:
             key, p, done = lane.keys.summary, lane.publish, lane.delivered_tick
+            end = done if done is not None else self.world.tick  # its run ends at delivery
             reason = "box delivered to the truck" if done is not None else run.reason
             out.append(
                 (
@@ -419,9 +421,8 @@ class Simulator:
                         header=self.pub.header(key, self.world.tick, self.stamp_ns),
                         success=done is not None,
                         reason=reason,
-                        sim_time_s=(done if done is not None else self.world.tick)
-                        * period_ns
-                        / 1e9,
+                        sim_time_s=end * period_ns / 1e9,
+                        ticks=end,
                         final_distance_m=p.distance_to_goal_m,
                         mean_deviation_m=p.deviation.mean_m,
                         max_deviation_m=p.deviation.max_m,

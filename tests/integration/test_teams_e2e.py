@@ -1,7 +1,9 @@
 """Several teams in one world, end to end (issue 14, item 6): the shipped two_teams scenario
-(paper_static twice, lanes 12 m apart) is delivered by both teams with 0 collisions and 0
-wheel-limit violations; the report, the recording and the analysis say so per team; each
-team's messages are on its own prefix; and the two placements record the same payloads."""
+(paper_static twice, lanes 12 m apart) and two_teams_dynamic (team b's truck moving) are
+delivered by both teams with 0 collisions and 0 wheel-limit violations; the report, the
+recording and the analysis say so per team (a team that delivered first: its figures as at
+its delivery); each team's messages are on its own prefix; and the two placements record the
+same payloads."""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from pushwatch.launch.report import RunReport
 from tests.integration.runs import figures
@@ -49,11 +53,15 @@ def assert_keys_per_team(keys: dict[str, list[bytes]]) -> None:
         assert f"team/{team}/agent/{team}_pusher_l/cmd" in keys
 
 
+@pytest.mark.parametrize("scenario", ["two_teams", "two_teams_dynamic"])
 def test_two_teams_composed_deliver_and_the_analysis_agrees_per_team(
-    run_id: str, tmp_path: Path
+    scenario: str, run_id: str, tmp_path: Path
 ) -> None:
-    report, keys, _ = placed_run("composed", "two_teams", run_id, tmp_path)
+    report, keys, _ = placed_run("composed", scenario, run_id, tmp_path)
     assert_both_delivered_safely(report)
+    if scenario == "two_teams_dynamic":  # b follows its moving truck: a is done first
+        a, b = report.teams
+        assert a.sim_time_s < b.sim_time_s == report.sim_time_s
     assert_keys_per_team(keys)
     out = tmp_path / "analysis"
     done = subprocess.run(
@@ -66,7 +74,8 @@ def test_two_teams_composed_deliver_and_the_analysis_agrees_per_team(
     assert analysis["success"] is True and sorted(analysis["teams"]) == list(TEAMS)
     for team in report.teams:
         mine = analysis["teams"][team.team]
-        assert mine["success"] is True
+        assert mine["success"] is True and mine["agrees_with_run"] is True, mine["differences"]
+        assert mine["sim_time_s"] == team.sim_time_s
         assert mine["obstacle_collisions"] == 0 and mine["wheel_limit_violations"] == 0
         assert mine["max_deviation_m"] == team.max_deviation_m
         assert (out / team.team / "analysis.json").is_file()

@@ -7,7 +7,7 @@ import re
 from rich.console import Console
 
 from pushwatch.launch.progress import ProgressView
-from pushwatch.launch.report import RunReport, UnplannedExit
+from pushwatch.launch.report import RunReport, TeamReport, UnplannedExit
 from pushwatch.launch.summary import summary
 
 
@@ -89,3 +89,24 @@ def test_a_stalled_run_says_when_and_why_the_formation_stopped() -> None:
     assert "stalled" in rows
     assert rows["stalled"].split(None, 1)[1].rstrip() == f"at sim 22.3 s (pusher_l): {why}"
     assert "stalled" not in text_of(summary(report()))
+
+
+def test_a_run_of_several_teams_has_a_line_per_team() -> None:
+    def team(name: str, success: bool, at_s: float) -> TeamReport:
+        return TeamReport(
+            team=name, success=success, reason="r", sim_time_s=at_s, final_distance_m=0.99,
+            mean_deviation_m=0.0001, max_deviation_m=0.0024, min_clearance_m=0.395,
+            collisions=0 if success else 2, wheel_limit_violations=0,
+        )  # fmt: skip
+
+    teams = [team("a", True, 43.8), team("b", False, 60.0)]
+    text = text_of(summary(report(teams=teams, success=False, reason="time limit reached")))
+    lines = text.splitlines()
+    labels = [line.split()[0] for line in lines[1:6]]
+    assert labels == ["outcome", "formation", "safety", "team", "team"]
+    assert lines[4].split()[:3] == ["team", "a", "DELIVERED"]
+    assert "DELIVERED at 43.8 s, 0.99 m from its truck, deviation mean 0.1 mm, max 2.4 mm" in text
+    assert "clearance 39.5 cm, 0 collisions, 0 wheel-limit violations" in text
+    assert lines[5].split()[:4] == ["team", "b", "NOT", "delivered,"]
+    assert "2 collisions" in lines[5]
+    assert "team" not in text_of(summary(report()))  # one team: no team lines

@@ -99,7 +99,7 @@ TABLE_FORM = [
 def test_the_shipped_teams_are_the_table_form_ones_and_the_spare_scenarios() -> None:
     spares = ["paper_static_spare", "paper_static_two_spares"]
     # and k pushers (issue 14.5), and several teams (14.6: [[teams]], no top-level robots)
-    listed = ["paper_static_3pushers", *spares, "two_teams"]
+    listed = ["paper_static_3pushers", *spares, "two_teams", "two_teams_dynamic"]
     assert sorted(set(builtin_names()) - set(TABLE_FORM)) == listed
     team = load("paper_static_spare").team
     assert [(r.id, r.role) for r in team] == [
