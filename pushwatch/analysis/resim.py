@@ -61,6 +61,10 @@ def read_recording(path: Path, scenario_override: str | None) -> Recorded:
         if problem is not None:  # recorded before today's checks: re-run what ran
             print(f"pushwatch resim: note: {problem} (today's checks would refuse it; "
                   "re-simulated as recorded)", file=sys.stderr)  # fmt: skip
+    if scenario.teams:
+        raise RecordingError(
+            f"{path}: a run of several teams (`$.teams`): re-simulation is built for one team"
+        )
     seed = int(meta.get("run", {}).get("seed", "0"))
     pushes: tuple[tuple[str, Push], ...] = ()
     plan_text = meta.get("faults", {}).get("toml")

@@ -335,7 +335,13 @@ def _push_rule_problem(rule: Rule, at: str) -> Problem | None:
 
 def checked_against(plan: FaultPlan, scenario: Scenario, source: str | Path) -> FaultPlan:
     """``plan`` if every process it names is one of the scenario's run (the simulator, the
-    recorder, a robot of its team); FaultPlanError naming the field if not."""
+    recorder, a robot of its team); FaultPlanError naming the field if not. A scenario of
+    several teams takes no plan yet (the fault layer's keys are one team's)."""
+    if scenario.teams:
+        raise FaultPlanError(
+            f"{source}: scenario {scenario.name} has several teams (`$.teams`): fault plans "
+            "are built for one team's keys; expected a scenario of one team"
+        )
     robots = tuple(robot.id for robot in scenario.team)
     known = (*NOT_AGENTS, *OTHER_SENDERS, *robots)
     for i, rule in enumerate(plan.rules):

@@ -106,6 +106,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _inputs(args: argparse.Namespace) -> tuple[Space, Scenario, frozenset[str]]:
     space = load_space(args.space)
     scenario = load_scenario(args.scenario)
+    if scenario.teams:  # its fault plans and drawn worlds are one team's
+        raise ScenarioError(
+            f"{args.scenario}: a scenario of several teams (`$.teams`) cannot be hunted yet: "
+            "fault plans and drawn worlds are built for one team"
+        )
     if args.worlds and space.worlds is None:
         raise SpaceError(f"{args.space}: --worlds needs a [worlds] table in the space")
     space = for_scenario(space, scenario, args.space)  # @watcher, @pushers, ... as its team's
