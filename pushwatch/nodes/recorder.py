@@ -138,6 +138,9 @@ class Recorder:
     received: int = 0
     summary_seen: asyncio.Event = field(default_factory=asyncio.Event)
     scene: SceneStream | None = None  # the derived Foxglove 3D view; None: not written
+    # A run of several teams: the other teams' views, each on its own topic (``scene`` is
+    # the first team's); a view that fails is dropped alone.
+    more_scenes: list[SceneStream] = field(default_factory=list)
     closed: bool = False
     # on_batch may run on another thread than the loop: then the events are set through it
     loop: asyncio.AbstractEventLoop | None = None
@@ -178,8 +181,9 @@ class Recorder:
             now = log_time(stamp, wall)
             write(key, payload, log_time_ns=now, publish_time_ns=wall)
             if key in special:
-                if self.scene is not None:
-                    self.write_scene(key, payload, now, wall)
+                for scene in self.scenes():
+                    if key in scene.keys:
+                        self.write_scene(key, payload, now, wall, scene)
                 if key == self.summary_key:
                     self._notify(self.summary_seen)
                 elif key == self.clock_key:
@@ -219,37 +223,46 @@ class Recorder:
         keys = {self.summary_key}
         if self.clock_key is not None and not self.clock_mode:
             keys.add(self.clock_key)
-        if self.scene is not None:
-            keys |= self.scene.keys
+        for scene in self.scenes():
+            keys |= scene.keys
         return frozenset(keys)
 
+    def scenes(self) -> list[SceneStream]:
+        """Every derived view still written: the run's (or first team's), then each team's."""
+        return [s for s in (self.scene, *self.more_scenes) if s is not None]
+
     # --- derived channel: /foxglove/scene (pushwatch/viz/scene.py), after GroundTruth
-    def write_scene(self, key: str, payload: bytes, now_ns: int, wall_ns: int) -> None:
-        """Write the SceneUpdates that ``key``/``payload`` completes, if any (same log time
-        ``now_ns`` and receive time ``wall_ns`` as the message that completed them).
+    def write_scene(
+        self, key: str, payload: bytes, now_ns: int, wall_ns: int, stream: SceneStream
+    ) -> None:
+        """Write the SceneUpdates of ``stream`` that ``key``/``payload`` completes, if any
+        (same log time ``now_ns`` and receive time ``wall_ns`` as the message that completed
+        them), on the stream's topic.
 
         The view must never cost the recording: if building it fails, it is switched off. A
         write that fails is the recording's failure, not the view's: it is raised.
         """
-        assert self.scene is not None
+        topic = stream.topic
         try:
-            scenes = self.scene.feed(key, payload)
-            if scenes and not self.writer.has_channel(scene_topic):
+            scenes = stream.feed(key, payload)
+            if scenes and not self.writer.has_channel(topic):
                 self.writer.add_channel(
-                    scene_topic, schema_name=SCENE_SCHEMA_NAME, schema_data=scene_schema_bytes()
+                    topic, schema_name=SCENE_SCHEMA_NAME, schema_data=scene_schema_bytes()
                 )
         except (OSError, WriterBroken):
             raise
         except Exception as err:  # a bug in the view: keep recording the bus without it
-            self.scene = None
+            if stream is self.scene:
+                self.scene = None
+            else:
+                self.more_scenes.remove(stream)
             print(
-                f"pushwatch record: warning: no Foxglove scene from now on: {err}", file=sys.stderr
+                f"pushwatch record: warning: no Foxglove scene on {topic} from now on: {err}",
+                file=sys.stderr,
             )
             return
         for scene in scenes:
-            self.writer.write(
-                scene_topic, scene.payload, log_time_ns=now_ns, publish_time_ns=wall_ns
-            )
+            self.writer.write(topic, scene.payload, log_time_ns=now_ns, publish_time_ns=wall_ns)
 
     async def close_idle_chunks(self) -> None:
         """Every :data:`CHUNK_TIMER_S` of wall time, write out a chunk that was already open at
@@ -401,21 +414,34 @@ def _meta_value(args: argparse.Namespace, name: str) -> str:
     return values[-1] if values else ""
 
 
-def _scene_stream(keys: RunKeys, args: argparse.Namespace) -> SceneStream:
+def _scene_streams(keys: RunKeys, args: argparse.Namespace) -> list[SceneStream]:
     """The derived scene of the run: of its scenario's team, if the recorder was told the
-    scenario (the launcher tells it), else of the table-form team's ids."""
+    scenario (the launcher tells it), else of the table-form team's ids. A run of several
+    teams has one per team, of the team's keys, on ``/foxglove/team/<name>/scene``."""
     if not args.scenario:
-        return SceneStream(keys)
+        return [SceneStream(keys)]
     from bus_schemas.scenario import ScenarioError, load
     from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
 
     try:
-        team = load(args.scenario).team
-        watcher = initial_watcher(team)
-        pushers = formation_pushers(team)
+        worlds = load(args.scenario).team_worlds()
+        streams = []
+        for world in worlds:
+            team = world.scenario.team
+            own = keys if not world.name else RunKeys(keys.run_id, world.name)
+            topic = scene_topic if not world.name else f"/foxglove/team/{world.name}/scene"
+            streams.append(
+                SceneStream(
+                    own,
+                    watcher=initial_watcher(team) or WATCHER,
+                    topic=topic,
+                    pushers=formation_pushers(team),
+                    robots=robot_ids(team),
+                )
+            )
     except (ScenarioError, ValueError):
-        return SceneStream(keys)  # the recording still goes on; the metadata says why not
-    return SceneStream(keys, watcher=watcher or WATCHER, pushers=pushers, robots=robot_ids(team))
+        return [SceneStream(keys)]  # the recording still goes on; the metadata says why not
+    return streams
 
 
 def _read_scenario(name_or_path: str) -> str:
@@ -466,10 +492,12 @@ async def serve(
             result.line = f"{path}: recording failed before it started: {why}"
             await _say_failed(bus, keys, why)
             return
+        scenes = _scene_streams(keys, args)
         recorder = Recorder(
             writer,
             keys.summary,
-            scene=_scene_stream(keys, args),
+            scene=scenes[0],
+            more_scenes=scenes[1:],
             loop=loop,
             clock_key=keys.clock,
             clock_mode=_meta_value(args, "clock"),

@@ -478,12 +478,15 @@ class SceneStream:
         watcher: str | None = None,
         pushers: tuple[str, str] | None = None,
         robots: tuple[str, ...] | None = None,
+        topic: str = scene_topic,
     ) -> None:
-        """``watcher`` and ``pushers`` are the team's (bus_schemas/team.py): whose perception
-        is drawn, whose midpoint is the virtual robot; ``robots`` every robot of the team,
-        whose roles are shown. Not given (a viewer not told the scenario), the team is the one
-        the run's WorldDescription names, once it comes (:meth:`_learn_team`); until then, and
-        for a recording from before it named one, the table-form team's."""
+        """``topic``: where its scenes go (one per team in a run of several, each team's
+        stream of its keys). ``watcher`` and ``pushers`` are the team's (bus_schemas/team.py):
+        whose perception is drawn, whose midpoint is the virtual robot; ``robots`` every robot
+        of the team, whose roles are shown. Not given (a viewer not told the scenario), the
+        team is the one the run's WorldDescription names, once it comes (:meth:`_learn_team`);
+        until then, and for a recording from before it named one, the table-form team's."""
+        self.topic = topic
         self._run_keys = keys
         self._world_key = keys.world
         self._truth_key = keys.truth

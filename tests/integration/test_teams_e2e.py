@@ -21,6 +21,17 @@ from tests.integration.test_placements import VOLATILE, placed_run
 TEAMS = ("a", "b")
 
 
+def team_scenes(path: Path) -> dict[str, list[bytes]]:
+    """Each team's derived Foxglove scene (``/foxglove/team/<name>/scene``), in order."""
+    from pushwatch.recording.mcap_reader import iter_messages
+
+    topics = {f"/foxglove/team/{team}/scene": team for team in TEAMS}
+    scenes: dict[str, list[bytes]] = {team: [] for team in TEAMS}
+    for msg in iter_messages(path, keys=list(topics)):
+        scenes[topics[msg.topic]].append(msg.payload)
+    return scenes
+
+
 def assert_both_delivered_safely(report: RunReport) -> None:
     assert report.success is True and report.deterministic is True, report.reason
     assert report.reason == "every team's box delivered"
@@ -63,6 +74,10 @@ def test_two_teams_composed_deliver_and_the_analysis_agrees_per_team(
         a, b = report.teams
         assert a.sim_time_s < b.sim_time_s == report.sim_time_s
     assert_keys_per_team(keys)
+    scenes = team_scenes(tmp_path / "composed.mcap")
+    for name in TEAMS:  # each team's box and truck drawn in a scene of its own
+        assert len(scenes[name]) > 100
+        assert b'"id":"box"' in scenes[name][0] and b'"id":"truck"' in scenes[name][0]
     out = tmp_path / "analysis"
     done = subprocess.run(
         [sys.executable, "-m", "pushwatch", "analyze", str(tmp_path / "composed.mcap"),
@@ -100,3 +115,4 @@ def test_two_teams_record_the_same_payloads_in_both_placements(run_id: str, tmp_
     different = [key for key in sorted(keys_p) if keys_p[key] != keys_c[key]]
     assert different == [], f"payloads differ on {different}"
     assert_keys_per_team(keys_p)
+    assert team_scenes(tmp_path / "processes.mcap") == team_scenes(tmp_path / "composed.mcap")
