@@ -142,9 +142,12 @@ def test_a_team_name_is_one_key_chunk(tmp_path: Path) -> None:
 
 
 def test_a_team_lists_its_robots_not_the_fixed_three(tmp_path: Path) -> None:
-    text = TEXT.replace('[[teams]]\nname = "b"', '[[teams]]\nname = "b"\nrobots = { watcher = {} }')
-    message = refusal(tmp_path, text.split('[[teams.robots]]\nid = "b_watcher"')[0])
-    assert "`$.teams[1].robots`" in message
+    """The table form's ids (watcher, pusher_l, pusher_r) cannot be unique across teams."""
+    b_as_table = TEXT.split('[[teams.robots]]\nid = "b_watcher"')[0].replace(
+        '[[teams]]\nname = "b"', '[[teams]]\nname = "b"\nrobots = { watcher = {} }'
+    )
+    message = refusal(tmp_path, b_as_table)
+    assert "Expected `array`, got `object` - at `$.teams[1].robots`" in message
 
 
 def test_a_problem_of_one_team_names_the_field_in_that_team(tmp_path: Path) -> None:
