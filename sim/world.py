@@ -369,6 +369,7 @@ class World:
             robot.id: t for t, world in enumerate(self._teams) for robot in world.scenario.team
         }
         self._collisions_by_team = [0] * len(self._teams)
+        self._teams_contacts = 0  # contact begins between two teams' bodies
         self._violations_by_team = [0] * len(self._teams)
         self.scenario = scenario
         self.seed = seed
@@ -634,6 +635,7 @@ class World:
     def _on_teams_contact(
         self, _arbiter: pymunk.Arbiter, _space: pymunk.Space, teams: tuple[int, int]
     ) -> None:
+        self._teams_contacts += 1
         for team in teams:
             self._collisions_by_team[team] += 1
 
@@ -1109,6 +1111,12 @@ class World:
         if not self._several:
             return self._obstacle_collisions
         return self._collisions_by_team[self._team_index[team]]
+
+    @property
+    def collisions(self) -> int:
+        """Every contact begin with an obstacle (obstacle_collisions) and, with several teams,
+        between two teams' bodies, each counted once (a team's count has its own share)."""
+        return self._obstacle_collisions + self._teams_contacts
 
     def team_wheel_limit_violations(self, team: str = "") -> int:
         return self._violations_by_team[self._team_index[team]]

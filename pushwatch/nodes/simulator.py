@@ -377,8 +377,9 @@ class Simulator:
 
     def summary(self, success: bool, reason: str) -> m.RunSummary:
         """The run's verdict. With several teams: every team's figures taken together (the
-        worst: the largest distance and deviations, the smallest clearance, the sums of the
-        counts); each team's own is :meth:`team_summaries`."""
+        worst: the largest distance and deviations, the smallest clearance; every contact and
+        violation of the world, a contact between two teams once); each team's own is
+        :meth:`team_summaries`."""
         key = self.keys.summary
         lanes = [lane.publish for lane in self.lanes]
         clearances = [c for c in (p.min_clearance_m for p in lanes) if c is not None]
@@ -391,7 +392,7 @@ class Simulator:
             final_distance_m=max(p.distance_to_goal_m for p in lanes),  # as last published
             mean_deviation_m=max(p.deviation.mean_m for p in lanes),
             max_deviation_m=max(p.deviation.max_m for p in lanes),
-            obstacle_collisions=sum(map(self.world.team_collisions, self.world.team_names)),
+            obstacle_collisions=self.world.collisions,  # one team: its obstacle contacts
             wheel_limit_violations=self.world.wheel_limit_violations,
             ticks=self.world.tick,
             seed=self.opts.seed,

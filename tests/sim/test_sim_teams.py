@@ -79,6 +79,8 @@ def test_a_contact_between_two_teams_is_a_collision_of_both() -> None:
         world.advance()
     assert world.team_collisions("a") >= 1 and world.team_collisions("b") >= 1
     assert world.obstacle_collisions == 0  # no static obstacle was touched
+    # the world counts each contact between the teams once; each team has it in its own count
+    assert 1 <= world.collisions <= min(world.team_collisions("a"), world.team_collisions("b"))
     assert world.truth("a").box.x_m < 0.0  # team a's box was pushed back: a body, not a ghost
     pusher = next(r for r in world.truth("b").robots if r.name == "b_pusher_l")
     assert not pusher.box_contact  # touching another team's box is not touching its own
@@ -89,4 +91,4 @@ def test_a_one_team_world_is_one_team() -> None:
     world = World(load("paper_static"), seed=0)
     assert world.team_names == ("",)
     assert world.truth() == world.truth("")
-    assert world.team_collisions() == world.obstacle_collisions
+    assert world.team_collisions() == world.collisions == world.obstacle_collisions
