@@ -522,7 +522,11 @@ def _start_avoidance(scene: _Scene, passing: frozenset[Point] = frozenset()) -> 
     # with the smallest turn to a corridor that is clear now (ahead to the turn look-ahead).
     spent = anchor in passing
     planner = replace(scene, allowance_m=0.0, plan_ahead_m=scene.lookahead_m) if spent else scene
-    plans = {side: plan_turn(planner, side) for side in (turn, Turn(-int(turn)))}
+    # A correction starts with a point already within η margin of the box (that is why the
+    # corridor closed): its sweep need keep only the clearance target, as the turn guard's
+    # does, or no turn away from that point would ever be found (gap_noisy + wheel noise).
+    sweep = _guard_margin_m(scene.params) if spent else scene.params.eta_margin_m
+    plans = {side: plan_turn(planner, side, sweep) for side in (turn, Turn(-int(turn)))}
     found = [(angle, k, side) for k, (side, angle) in enumerate(plans.items()) if angle is not None]
     if found:  # the side that reaches a clear corridor with the smaller turn (Eq. (11)'s on ties)
         _, _, side = min(found)
@@ -543,16 +547,17 @@ PLAN_STEP_RAD = math.radians(1.0)  # the resolution of plan_turn's search
 PLAN_MAX_RAD = math.pi / 2.0  # a clear corridor farther round than this is no slip
 
 
-def plan_turn(scene: _Scene, turn: Turn) -> float | None:
+def plan_turn(scene: _Scene, turn: Turn, sweep_margin_m: float | None = None) -> float | None:
     """The smallest rotation (multiple of PLAN_STEP_RAD, up to PLAN_MAX_RAD) of this turn after
-    which Eq. (10)'s corridor is clear of every mapped point, with the turn's sweep the η margin
-    clear of them all the way; None if there is none.
+    which Eq. (10)'s corridor is clear of every mapped point, with the turn's sweep
+    ``sweep_margin_m`` (default: the η margin) clear of them all the way; None if there is none.
 
     Rotating the formation by α about the turning centre C (virtual frame) shows a fixed point
     q at Rot(−s·α)(q − C) + C, s = ±1 the turn's sign."""
     margin = scene.params.eta_margin_m
+    sweep = margin if sweep_margin_m is None else sweep_margin_m
     clear = turn_clear_angle(
-        _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
+        _sweep_points(scene, turn, sweep), turn, scene.radius_m, scene.fp, sweep
     )
     # The corridor must be clear with the allowance to spare, out to the planning range: the
     # map's edges may still come nearer by the allowance while the formation drives through.
@@ -637,13 +642,20 @@ def _avoidance_event(scene: _Scene, avoidance: Avoidance) -> Event:
     return Event.START_TURN_L if avoidance.turn is Turn.LEFT else Event.START_TURN_R
 
 
+def _guard_margin_m(params: StrategyParams) -> float:
+    """How far the turn guard grows the box: a point outside the box grown by this is no
+    nearer it than η margin − CLEARANCE_TOLERANCE_M (at the grown rectangle's corners, √2
+    times the growth), the clearance target."""
+    return (params.eta_margin_m - CLEARANCE_TOLERANCE_M) / math.sqrt(2.0)
+
+
 def _turn_can_go_on(scene: _Scene, turn: Turn) -> bool:
     """Whether the next steps of this turn keep every mapped point out of the box grown by
     (η margin − CLEARANCE_TOLERANCE_M)/√2: the sweep's clear angle exceeds TURN_GUARD_STEPS
     steps of rotation. A point inside that grown rectangle is nearer the box than η margin −
     tolerance (at the rectangle's corners, √2 times the growth), and one farther than that
     never is: the guard never stops a turn that keeps the target clearance."""
-    margin = (scene.params.eta_margin_m - CLEARANCE_TOLERANCE_M) / math.sqrt(2.0)
+    margin = _guard_margin_m(scene.params)
     clear = turn_clear_angle(
         _sweep_points(scene, turn, margin), turn, scene.radius_m, scene.fp, margin
     )

@@ -19,7 +19,8 @@ from agents.strategy.formation import (
     WatchLimits,
     formation_step,
 )
-from agents.strategy.geometry import Point
+from agents.strategy.geometry import Point, Pose
+from agents.strategy.mapping import PerceptionView
 from agents.strategy.modes import Mode
 from agents.strategy.pusher import MAX_SLOW
 from agents.strategy.wheels import Turn
@@ -186,3 +187,31 @@ def test_a_pass_that_stops_gaining_gives_the_avoidance_up_and_tracks_again() -> 
     event, avoidance, reason = _expired(Mode.AVOID_PASS, None, "avoid_pass: no progress")
     assert (event, avoidance, reason) == (Event.PASSED, None, "")
     assert next_mode(Mode.AVOID_PASS, event, Mode.AVOID_TURN_L) is Mode.TRACK_FORWARD
+
+
+def _gap_pass_off_centre() -> tuple[FormationState, Pose, Pose, PerceptionView]:
+    """gap_noisy + wheel noise, seed 7, at 23.0 s (the harness): the formation passes the gap
+    8.6 cm left of its centre, heading 2.7° left; the left obstacle's mapped edge (x 7.5-8.5)
+    runs at 1.09 m from its axis, one noisy cell at 1.0 m, 0.87 m ahead: 1 mm inside the
+    corridor, i.e. already within η margin of the box. The right obstacle's edge is 1.2 m off."""
+    theta = math.radians(2.7)
+    left_edge = [Point(x_m=7.5 + 0.05 * k, y_m=1.09 + 0.086 + 0.05 * k * theta) for k in range(21)]
+    noisy = Point(x_m=7.6 + 0.87, y_m=0.086 + 0.999 + 0.87 * theta)
+    right_edge = [Point(x_m=7.5 + 0.05 * k, y_m=-1.15) for k in range(21)]
+    points = (*left_edge, noisy, *right_edge)
+    passing = Avoidance(Turn.RIGHT, left_edge[18], frozenset(points), slip=True, correction=True)
+    state = FormationState(Mode.AVOID_PASS, Mode.AVOID_TURN_R, SPACING, avoidance=passing)
+    left, right = pushers_at(7.6, 0.086, theta)
+    return state, left, right, view(Point(x_m=20.0, y_m=0.0), *points)
+
+
+def test_a_pass_whose_corridor_closes_inside_a_gap_corrects_away_from_the_nearer_side() -> None:
+    """The correction's sweep must keep the clearance target (η margin − 2 cm), not the η
+    margin itself: the point that closed the corridor is within η margin already, so with
+    the full margin every turn was 'blocked' at 0°, the paper's manoeuvre round both
+    obstacles started from inside the gap, its turn guard stopped it, and the formation
+    stalled there for good (gap_noisy + wheel noise, seeds 7 and 8: not delivered)."""
+    state, left, right, seen = _gap_pass_off_centre()
+    after = formation_step(state, left, right, seen, PARAMS, ROBOT, BOX, map_allowance_m=0.081)
+    assert after.mode is Mode.AVOID_TURN_R  # away from the left obstacle
+    assert after.avoidance is not None and after.avoidance.slip and after.avoidance.correction
