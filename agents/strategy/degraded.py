@@ -145,19 +145,24 @@ class StopSaid:
     tick: int
     final: bool
     reason: str = ""
+    # The progress watchdog's stall held for good (pusher_tick's ``stalled_for_good``), not a
+    # degraded stop: it holds whatever the watcher does.
+    stalled: bool = False
 
 
 def team_stopped_for_good(
-    holders: Mapping[str, str | None], said: Mapping[str, StopSaid]
+    holders: Mapping[str, str | None], said: Mapping[str, StopSaid], *, stalled: bool = False
 ) -> str | None:
     """Why the degraded team has stopped for good, if it has: every pusher role held, and each
     holder's newest announcement says it stopped for good (a ``go`` since takes it back).
     ``holders``: each pusher role's holder (None: nobody), ``said``: each robot's newest
-    announcement. The reason is the earliest announcement's (the first role's on a tie)."""
+    announcement. The reason is the earliest announcement's (the first role's on a tie).
+    ``stalled``: only announcements of the progress watchdog's stall count (StopSaid.stalled),
+    the verdict on a team stalled for good with its watcher still there."""
     finals = []
     for robot in holders.values():
         last = None if robot is None else said.get(robot)
-        if last is None or not last.final:
+        if last is None or not last.final or (stalled and not last.stalled):
             return None
         finals.append(last)
     if not finals:

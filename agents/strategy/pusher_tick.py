@@ -45,7 +45,10 @@ gathers inputs and publishes outputs, and the one-process harness runs the very 
   static and the map young enough; else the formation halts, with a ``formation_stalled``
   event saying why (the run's ``stall``), and a ``degraded_go`` event when it may go on again;
   a stop held ``FINAL_STOP_S`` with no go between is announced once more, ``stopped_for_good``
-  (degraded.py says why it cannot undo itself; the simulator ends the run on it).
+  (degraded.py says why it cannot undo itself; the simulator ends the run on it);
+* **stalled for good**: a watchdog stall (STALLED) that has stood ``FINAL_STOP_S`` is announced
+  once more, ``stalled_for_good``, with the stall's reason; the simulator ends the run on it
+  once every pusher said so (the stall cannot undo itself; no watcher is needed to say so).
 """
 
 from __future__ import annotations
@@ -203,6 +206,9 @@ class PusherMemory:
     degraded_go: bool | None = None
     degraded_stops: int = 0
     degraded_why: str = ""
+    # Decisions in a row its formation has stood stalled by the progress watchdog (STALLED, or
+    # a fail-safe STOP that resumes into it): STALLED_FOR_GOOD_EVENT once FINAL_STOP_S long.
+    stalled_ticks: int = 0
 
 
 def initial_pusher_memory(config: PusherConfig) -> PusherMemory:
@@ -293,6 +299,8 @@ STALLED_EVENT = "formation_stalled"  # the event kind the run's report keys its 
 DEGRADED_GO_EVENT = "degraded_go"  # no watcher, no spare: going on with the last map
 # No watcher, no spare: a degraded stop held FINAL_STOP_S, on which the simulator ends the run.
 STOPPED_FOR_GOOD_EVENT = "stopped_for_good"
+# The progress watchdog's stall held FINAL_STOP_S, on which the simulator ends the run too.
+STALLED_FOR_GOOD_EVENT = "stalled_for_good"
 # No watcher: a perception is never too old to be *chosen* (degraded.py bounds its age itself).
 _NEVER_STALE = 1 << 40
 
@@ -359,6 +367,8 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
     degraded = None if acting.verdict is None else acting.verdict.go
     stops, why = _stops_in_a_row(memory, acting.verdict)
     stalled += _for_good(config, stops, why)
+    stalled_ticks = memory.stalled_ticks + 1 if stands_stalled(formation) else 0
+    stalled += _stalled_for_good(config, stalled_ticks, formation.stall_reason)
     decided = replace(
         memory, formation=formation, agreed_before=acting.agreed_before, confirmed=confirmed
     )
@@ -378,6 +388,7 @@ def pusher_tick(config: PusherConfig, inputs: PusherInputs, memory: PusherMemory
         degraded_go=degraded,
         degraded_stops=stops,
         degraded_why=why,
+        stalled_ticks=stalled_ticks,
     )
     return PusherOutput(memory, wheels, events, acting.perception_tick)
 
@@ -626,6 +637,28 @@ def _stalled(before: FormationState, after: FormationState) -> tuple[PusherEvent
     if after.mode is Mode.STALLED and before.mode is not Mode.STALLED:
         return (PusherEvent(STALLED_EVENT, after.stall_reason),)
     return ()
+
+
+def stands_stalled(formation: FormationState) -> bool:
+    """The progress watchdog has stopped the formation: STALLED, or a fail-safe STOP that
+    resumes into STALLED (modes.py: a stall is never undone by the formation itself)."""
+    return formation.mode is Mode.STALLED or (
+        formation.mode is Mode.STOP and formation.previous is Mode.STALLED
+    )
+
+
+def _stalled_for_good(
+    config: PusherConfig, stalled_ticks: int, why: str
+) -> tuple[PusherEvent, ...]:
+    """Once, at the decision that makes the watchdog's stall FINAL_STOP_S old: by then the
+    formation stands (as for a degraded stop, degraded.py), and nothing the pushers decide
+    can move it again — STALLED ignores every perception, so unlike a degraded stop no
+    watcher coming back undoes it. Only what the pushers do not decide could (a pusher
+    restarted or replaced, which starts from the initial formation state). The simulator ends
+    the run on it, with the stall's reason (sim_stops.py)."""
+    if stalled_ticks != final_stop_ticks(config.control_hz):
+        return ()
+    return (PusherEvent(STALLED_FOR_GOOD_EVENT, why),)
 
 
 def _newest_held(perceptions: Mapping[int, PerceptionView], tick: int) -> int | None:

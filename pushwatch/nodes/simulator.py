@@ -226,17 +226,24 @@ class Simulator:
         return why
 
     def stopped_for_good(self, tick: int) -> str | None:
-        """The watcher lost for good, no spare left, and every pusher stopped for good
-        (sim_stops.py): why the run ends here, announced as an event; None: it goes on."""
+        """Every pusher stalled for good by the progress watchdog, or the watcher lost for
+        good, no spare left, and every pusher stopped for good (sim_stops.py): why the run
+        ends here, announced as an event; None: it goes on."""
         sc = self.opts.scenario
+        pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
+        holders = {role: self.roles.holder(role) for role in pushers}
+        said = self.stops.said_up_to(tick)
+        stall = team_stopped_for_good(holders, said, stalled=True)
+        if stall is not None:
+            why = f"the formation stalled for good: {stall}"
+            self.event("team_stopped", why)
+            return why
         grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
         ended = self.liveness.ended
         watcher = self.roles.lost_for_good(WATCHER_ROLE, tick, sc.team, grace, ended)
         if watcher is None:
             return None
-        pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
-        holders = {role: self.roles.holder(role) for role in pushers}
-        stop = team_stopped_for_good(holders, self.stops.said_up_to(tick))
+        stop = team_stopped_for_good(holders, said)
         if stop is None:
             return None
         why = f"the pushers stopped for good ({watcher} lost for good): {stop}"

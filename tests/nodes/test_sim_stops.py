@@ -43,3 +43,11 @@ def test_it_listens_on_each_robots_events_and_counts_what_it_cannot_read() -> No
     assert list(handlers) == [KEYS.events("pusher_l"), KEYS.events("pusher_r")]
     handlers[KEYS.events("pusher_r")]("", b"not a message")
     assert book.rejected == 1 and book.said_up_to(1000) == {}
+
+
+def test_a_watchdog_stall_for_good_is_heard_as_final_and_stalled() -> None:
+    from agents.strategy.pusher_tick import STALLED_FOR_GOOD_EVENT
+
+    book, handlers = _wired()
+    handlers[KEYS.events("pusher_r")]("", _event("pusher_r", 137, STALLED_FOR_GOOD_EVENT, "bl"))
+    assert book.said_up_to(137) == {"pusher_r": StopSaid(137, True, "bl", stalled=True)}

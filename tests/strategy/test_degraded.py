@@ -279,3 +279,56 @@ def test_a_degraded_pause_that_goes_on_again_is_not_for_good_and_counts_afresh()
     assert kinds.count(DEGRADED_GO_EVENT) == 1 and kinds.count(STALLED_EVENT) == 2
     assert _for_good(outs) == []
     assert outs[-1].memory.degraded_stops == n - 1
+
+
+# ---------------------------------------------------------------------- a watchdog stall for good
+
+
+def test_a_team_stalled_for_good_needs_every_pusher_stalled_not_merely_stopped() -> None:
+    stalled = {
+        "pusher_l": StopSaid(130, True, "avoid_turn_r: blocked", stalled=True),
+        "pusher_r": StopSaid(130, True, "avoid_turn_r: blocked", stalled=True),
+    }
+    assert team_stopped_for_good(HOLDERS, stalled, stalled=True) == "avoid_turn_r: blocked"
+    assert team_stopped_for_good(HOLDERS, stalled) == "avoid_turn_r: blocked"  # final as well
+    degraded = {**stalled, "pusher_r": StopSaid(131, True, "no watcher, no spare: not mapped")}
+    assert team_stopped_for_good(HOLDERS, degraded, stalled=True) is None
+    assert team_stopped_for_good(HOLDERS, {"pusher_l": stalled["pusher_l"]}, stalled=True) is None
+
+
+def _stalled_run(ticks: int, halt_at: int | None = None) -> list[PusherOutput]:
+    """pusher_tick over ``ticks`` decisions of a formation the watchdog has stalled (the state
+    as formation_step leaves it); ``halt_at``: that decision's perception is stale (STOP)."""
+    from agents.strategy.formation import FormationState
+
+    config = _config()
+    stall = FormationState(Mode.STALLED, Mode.AVOID_TURN_R, 1.2, stall_reason="blocked")
+    memory = PusherMemory(formation=stall)
+    outs = []
+    for tick in range(NOW, NOW + ticks):
+        fresh = tick - 1 if tick != halt_at else OLD
+        held = HeldPerceptions(fresh, 0)
+        box = mk_box(-math.radians(24.0), math.radians(12.0), 1.0, [0.0] * 5, True)
+        inputs = PusherInputs(
+            tick=tick, own=LEFT, box=box, own_previous=LEFT, partner=TimedPose(tick - 1, RIGHT),
+            partner_gone=False, joined_tick=0, perceptions={fresh: view(DEST)},
+            own_held=held, partner_held=held,
+        )  # fmt: skip
+        out = pusher_tick(config, inputs, memory)
+        memory = out.memory
+        outs.append(out)
+    return outs
+
+
+def test_a_watchdog_stall_that_stood_final_stop_s_is_announced_for_good_once() -> None:
+    """The simulator ends the run on it (sim_stops.py); before, a stall idled to the time
+    limit. A fail-safe STOP between (it resumes into STALLED) does not start the count afresh."""
+    from agents.strategy.pusher_tick import STALLED_FOR_GOOD_EVENT
+
+    n = final_stop_ticks(10)
+    for halt_at in (None, NOW + 3):
+        outs = _stalled_run(2 * n, halt_at)
+        assert all(o.wheels == STOPPED for o in outs)
+        said = [(i, e.detail) for i, o in enumerate(outs) for e in o.events
+                if e.kind == STALLED_FOR_GOOD_EVENT]  # fmt: skip
+        assert said == [(n - 1, "blocked")]
