@@ -137,6 +137,20 @@ AGAINST_TURN_FACTOR = 2.0
 # as long as the offset lasts kept the formation from ever turning to the truck.
 AGAINST_TURN_BUDGET_S = 3.0
 
+
+def corner_offset_m(box: BoxSpec, spacing_m: float) -> float:
+    """The box's offset at which the pusher on the other side pushes at its corner (the
+    box's edge at that pusher's centre): (W_box − D)/2, 0.2 m for the paper's pair.
+
+    Beyond it that pusher's push turns the box against the pair's turn, so the box no longer
+    turns with the pair: target_behind + wheel slip, seed 5, slid 0.25 m outward in its > 180°
+    tracking turn once the budget was spent and turned 38° in 70 s (time limit). A box slid
+    this far is re-centred against a tracking turn whatever the budget: the turn cannot go on
+    anyway. Below it the budget holds (re-centring against the turn from 6 cm, budget or not,
+    kept the pair from ever completing the U-turn: 0 of 10 seeds, harness)."""
+    return max(box.width_m - spacing_m, 0.0) / 2.0
+
+
 # Tracking modes a re-centring turn may act in, and the turn each already drives (None: none).
 _RECENTRE_MODES: dict[Mode, Turn | None] = {
     Mode.TRACK_FORWARD: None,
@@ -146,7 +160,11 @@ _RECENTRE_MODES: dict[Mode, Turn | None] = {
 
 
 def recentre_turn(
-    mode: Mode, offset: Interval | None, params: StrategyParams, against_ok: bool = True
+    mode: Mode,
+    offset: Interval | None,
+    params: StrategyParams,
+    against_ok: bool = True,
+    corner_m: float = math.inf,
 ) -> Turn | None:
     """The re-centring turn, if any: toward the side the box has slid to.
 
@@ -163,14 +181,15 @@ def recentre_turn(
     Against a tracking turn it needs AGAINST_TURN_FACTOR times the offset, and only while
     ``against_ok`` (the turn's budget of AGAINST_TURN_BUDGET_S is not spent): a tracking turn
     that slides the box out as fast as the re-centring slides it back would otherwise never
-    end, and one whose box does not slide back would never turn.
+    end, and one whose box does not slide back would never turn. A box surely beyond
+    ``corner_m`` (corner_offset_m) is re-centred against the turn, budget spent or not.
     """
     if not params.recentre or offset is None or mode not in _RECENTRE_MODES:
         return None
     driving = _RECENTRE_MODES[mode]
     for turn, beyond_m in ((Turn.LEFT, offset.lo_m), (Turn.RIGHT, -offset.hi_m)):
         against = driving is not None and driving is not turn
-        if against and not against_ok:
+        if against and not against_ok and beyond_m <= corner_m:
             continue
         limit_m = params.recentre_offset_m * (AGAINST_TURN_FACTOR if against else 1.0)
         if beyond_m > limit_m:
@@ -255,7 +274,8 @@ def turns_against(
     if params.formation_gain <= 0.0:
         return False
     driving = _RECENTRE_MODES.get(state.mode)
-    turn = recentre_turn(state.mode, _offset(state, side, box_view, params, robot, box), params)
+    offset = _offset(state, side, box_view, params, robot, box)
+    turn = recentre_turn(state.mode, offset, params)
     return driving is not None and turn is not None and turn is not driving
 
 
@@ -275,7 +295,8 @@ def base_wheels(
     if turn is None:
         radius_m = params.recentre_radius_m
         offset = _offset(state, side, box_view, params, robot, box)
-        turn = recentre_turn(state.mode, offset, params, against_ok)
+        corner = corner_offset_m(box, state.spacing_m)
+        turn = recentre_turn(state.mode, offset, params, against_ok, corner)
     if turn is None:
         return mode_wheels(state.mode, side, params, robot, state.spacing_m)
     wheels = common_centre_turn_wheels(

@@ -35,3 +35,13 @@ def test_gap_noisy_with_wheel_noise_passes_the_gap(seed: int) -> None:
     assert r.sim_time_s < 60.0  # through the gap, not round it
     assert r.min_box_clearance_m >= CLEARANCE_GOAL_M
     assert r.mean_deviation_m <= 0.005
+
+
+def test_target_behind_with_wheel_noise_seed_5_finishes_its_u_turn() -> None:
+    """Before: in the > 180° tracking turn the box slid 0.25 m outward once the 3 s budget for
+    re-centring against the turn was spent; at the far pusher's corner the box no longer
+    turned with the pair (38° in 70 s): time limit. Now a box beyond the corner is re-centred
+    whatever the budget (pusher.corner_offset_m)."""
+    r = run(world("target_behind", "wheels"), 5)
+    assert r.success and r.wheel_limit_violations == 0
+    assert r.sim_time_s < 90.0

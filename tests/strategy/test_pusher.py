@@ -271,6 +271,23 @@ def test_recentre_against_a_tracking_turn_only_while_its_budget_lasts() -> None:
     assert recentre_turn(Mode.TRACK_FORWARD, far_left, RC, against_ok=False) is Turn.LEFT
 
 
+def test_a_box_slid_to_the_far_pushers_corner_is_recentred_against_the_turn_budget_or_not() -> None:
+    """Beyond (W_box − D)/2 the pusher on the other side pushes at the box's corner and the
+    box no longer turns with the pair (target_behind + wheel slip, seed 5: 0.25 m out, the
+    U-turn never finished): the spent budget no longer holds the re-centring back. Up to it,
+    it does."""
+    from agents.strategy.pusher import corner_offset_m
+
+    corner = corner_offset_m(BOX, SPACING)
+    assert corner == pytest.approx((1.6 - 1.2) / 2.0)
+    beyond = Interval(-corner - 0.04, -corner - 0.001)  # slid right, out of a left turn
+    short = Interval(-corner - 0.04, -corner + 0.001)  # not surely beyond it
+    assert recentre_turn(Mode.TRACK_TURN_L, beyond, RC, False, corner) is Turn.RIGHT
+    assert recentre_turn(Mode.TRACK_TURN_L, short, RC, False, corner) is None
+    assert recentre_turn(Mode.TRACK_TURN_L, beyond, RC, False) is None  # no corner given
+    assert recentre_turn(Mode.TRACK_TURN_L, beyond, OFF, False, corner) is None  # switched off
+
+
 def test_turns_against_says_when_the_budget_is_being_spent() -> None:
     view = _slid_box("left", 0.12)
     for mode, against in (
