@@ -241,6 +241,8 @@ class Simulator:
         """A pusher role of a team lost for good with no spare to take it (sim_roles.py): why
         the run ends here, announced as an event; None: every team can still move its box."""
         for lane in self.lanes:
+            if lane.delivered_tick is not None:
+                continue  # delivered: a pusher lost now costs it nothing
             sc = lane.scenario
             grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
             ended = self.liveness.ended
@@ -253,23 +255,32 @@ class Simulator:
 
     def stopped_for_good(self, tick: int) -> str | None:
         for lane in self.lanes:
+            if lane.delivered_tick is not None:
+                continue  # its work is done: held still, whatever its pushers now say
             why = self._stopped_for_good(lane, tick)
             if why is not None:
                 return why
         return None
 
     def _stopped_for_good(self, lane: Lane, tick: int) -> str | None:
-        """The watcher lost for good, no spare left, and every pusher stopped for good
-        (sim_stops.py): why the run ends here, announced as an event; None: it goes on."""
+        """Every pusher of the team stalled for good by the progress watchdog, or the watcher
+        lost for good, no spare left, and every pusher stopped for good (sim_stops.py): why
+        the run ends here, announced as an event; None: it goes on."""
         sc = lane.scenario
+        pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
+        holders = {role: lane.roles.holder(role) for role in pushers}
+        said = lane.stops.said_up_to(tick)
+        stall = team_stopped_for_good(holders, said, stalled=True)
+        if stall is not None:
+            why = f"{lane.label}the formation stalled for good: {stall}"
+            self.event("team_stopped", why)
+            return why
         grace = max(1, round(sc.roles.grace_s * sc.sim.control_hz))
         ended = self.liveness.ended
         watcher = lane.roles.lost_for_good(WATCHER_ROLE, tick, sc.team, grace, ended)
         if watcher is None:
             return None
-        pushers = (pusher_role(i) for i in range(1, sc.roles.pushers + 1))
-        holders = {role: lane.roles.holder(role) for role in pushers}
-        stop = team_stopped_for_good(holders, lane.stops.said_up_to(tick))
+        stop = team_stopped_for_good(holders, said)
         if stop is None:
             return None
         why = f"{lane.label}the pushers stopped for good ({watcher} lost for good): {stop}"
