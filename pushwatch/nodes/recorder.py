@@ -54,7 +54,7 @@ from pushwatch.bus.zenoh_bus import Bus
 from pushwatch.recording.destination import DestinationError, check_destination
 from pushwatch.recording.log_time import TIME_METADATA, SimLogClock
 from pushwatch.recording.mcap_writer import RecordingWriter, WriterBroken
-from pushwatch.viz.scene import SceneStream, scene_topic
+from pushwatch.viz.scene import SceneStream, scene_topic, team_scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 RECORDER = "recorder"
@@ -429,7 +429,7 @@ def _scene_streams(keys: RunKeys, args: argparse.Namespace) -> list[SceneStream]
         for world in worlds:
             team = world.scenario.team
             own = keys if not world.name else RunKeys(keys.run_id, world.name)
-            topic = scene_topic if not world.name else f"/foxglove/team/{world.name}/scene"
+            topic = scene_topic if not world.name else team_scene_topic(world.name)
             streams.append(
                 SceneStream(
                     own,

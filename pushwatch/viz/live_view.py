@@ -12,7 +12,9 @@ recorder builds it (:class:`~pushwatch.viz.scene.SceneStream`, of the team the r
 description names: spares and k pushers labelled by role as in the recording) — but only
 while a client is subscribed to it, and at most :data:`SCENE_MAX_HZ` times per wall-clock
 second: a lockstep run makes hundreds of ticks a second, a screen shows a few dozen frames.
-The last ground truth is shown when the run ends.
+The last ground truth is shown when the run ends. A run of several teams has one scene per
+team, as its recording does (``/foxglove/team/<name>/scene``, of the team's keys), each
+advertised when its team's world description comes.
 
 Latching: a client that subscribes to a channel gets its latest message right away (the scene:
 built from the latest ground truth), so one that opens late still sees the world description,
@@ -30,8 +32,8 @@ from collections.abc import Sequence
 from typing import Protocol
 
 from bus_schemas import codec
-from bus_schemas.keys import RunKeys, topic_of
-from pushwatch.viz.scene import SceneStream, scene_topic
+from bus_schemas.keys import RunKeys, team_of_key, topic_of
+from pushwatch.viz.scene import SceneStream, scene_topic, team_scene_topic
 from pushwatch.viz.scene_schema import SCENE_SCHEMA_NAME, scene_schema_bytes
 
 __all__ = ["SCENE_MAX_HZ", "LiveView", "Sink"]
@@ -49,30 +51,62 @@ class Sink(Protocol):
     def log(self, channel_id: int, payload: bytes, log_time_ns: int) -> None: ...
 
 
+class _SceneLane:
+    """One scene channel and what it is built from: a team's keys (the run's, for one team)."""
+
+    def __init__(self, keys: RunKeys, channel: int, topic: str) -> None:
+        self.stream = SceneStream(keys, topic=topic)
+        self.channel = channel
+        self.truth_key = keys.truth
+        self.summary_key = keys.summary
+        self.next_scene_ns = 0  # wall clock: no scene before this
+        self.truth: bytes | None = None  # the newest ground truth
+        self.truth_shown = True  # ... is in the latest scene
+
+
 class LiveView:
     def __init__(self, keys: RunKeys, sink: Sink, *, scene_max_hz: float = SCENE_MAX_HZ) -> None:
         self._sink = sink
-        self._truth_key = keys.truth
+        self._run = keys
         self._summary_key = keys.summary
-        self._scene = SceneStream(keys)
-        self._scene_keys = self._scene.keys
         self._scene_gap_ns = int(1e9 / scene_max_hz) if scene_max_hz > 0 else 0
-        self._next_scene_ns = 0  # wall clock: no scene before this
-        self._truth: bytes | None = None  # the newest ground truth
-        self._truth_shown = True  # ... is in the latest scene
         self._channels: dict[str, int] = {}  # key (or the scene's topic) -> channel id
         self._topics: list[str] = []  # as advertised
         self._latest: dict[int, bytes] = {}  # channel id -> its newest message
         self._subscribers: dict[int, set[int]] = {}  # channel id -> client ids
         self._clients: dict[int, set[int]] = {}  # client id -> channel ids
-        self.scene_channel = sink.add_channel(
-            scene_topic, schema_name=SCENE_SCHEMA_NAME, schema=scene_schema_bytes()
-        )
-        self._channels[scene_topic] = self.scene_channel
-        self._topics.append(scene_topic)
+        self._lanes: dict[int, _SceneLane] = {}  # scene channel id -> its lane
+        self._scene_keys: dict[str, _SceneLane] = {}  # key -> the lane that reads it
+        self._teams: set[str] = set()  # the teams whose scene is advertised
+        self.scene_channel = self._add_lane(keys, scene_topic).channel
         self.messages = 0  # bus messages logged
         self.scenes = 0  # scenes built and logged
         self.summary_seen = False
+
+    def _add_lane(self, keys: RunKeys, topic: str) -> _SceneLane:
+        channel = self._sink.add_channel(
+            topic, schema_name=SCENE_SCHEMA_NAME, schema=scene_schema_bytes()
+        )
+        self._channels[topic] = channel
+        self._topics.append(topic)
+        lane = _SceneLane(keys, channel, topic)
+        self._lanes[channel] = lane
+        self._index(lane)
+        return lane
+
+    def _index(self, lane: _SceneLane) -> None:
+        """The keys the lane's stream reads (the world it has read may name more)."""
+        for key in lane.stream.keys:
+            self._scene_keys[key] = lane
+
+    def _team_lane(self, key: str) -> _SceneLane | None:
+        """A team's first world description in a run of several: its scene channel, now."""
+        rel = key[len(self._run.prefix) + 1 :] if key.startswith(self._run.prefix + "/") else ""
+        team, rest = team_of_key(rel)
+        if not team or team in self._teams or rest != "truth/world":
+            return None
+        self._teams.add(team)
+        return self._add_lane(RunKeys(self._run.run_id, team), team_scene_topic(team))
 
     @property
     def topics(self) -> list[str]:
@@ -87,11 +121,15 @@ class LiveView:
             channel = channels.get(key)
             if channel is None:
                 channel = self._open(key)
+                self._team_lane(key)
             latest[channel] = payload
             log(channel, payload, now_ns)
-            if key in scene_keys:
-                self._scene_input(key, payload, now_ns)
-                scene_keys = self._scene_keys = self._scene.keys  # the world names the team
+            if key == self._summary_key:
+                self.summary_seen = True
+            lane = scene_keys.get(key)
+            if lane is not None:
+                self._scene_input(lane, key, payload, now_ns)
+                self._index(lane)  # the world names the team: its keys
         self.messages += len(batch)
 
     def on_subscription(self, client: int, channel: int, subscribed: bool, now_ns: int) -> None:
@@ -106,9 +144,10 @@ class LiveView:
             return
         clients.add(client)
         mine.add(channel)
-        if channel == self.scene_channel:
-            if self._truth is not None:
-                self._log_scene(self._scene.scene_of(self._truth), now_ns)
+        lane = self._lanes.get(channel)
+        if lane is not None:
+            if lane.truth is not None:
+                self._log_scene(lane, lane.stream.scene_of(lane.truth), now_ns)
         elif channel in self._latest:
             self._sink.log(channel, self._latest[channel], now_ns)
 
@@ -131,25 +170,24 @@ class LiveView:
         self._topics.append(topic)
         return channel
 
-    def _scene_input(self, key: str, payload: bytes, now_ns: int) -> None:
-        if key == self._truth_key:
-            self._truth, self._truth_shown = payload, False
-            if self._subscribers.get(self.scene_channel) and now_ns >= self._next_scene_ns:
-                self._log_scene(self._scene.scene_of(payload), now_ns)  # now: live, not lagged
+    def _scene_input(self, lane: _SceneLane, key: str, payload: bytes, now_ns: int) -> None:
+        wanted = self._subscribers.get(lane.channel)
+        if key == lane.truth_key:
+            lane.truth, lane.truth_shown = payload, False
+            if wanted and now_ns >= lane.next_scene_ns:
+                self._log_scene(lane, lane.stream.scene_of(payload), now_ns)  # live, not lagged
             return
-        if key == self._summary_key:
-            self.summary_seen = True
-            wanted = self._subscribers.get(self.scene_channel)
-            if wanted and self._truth is not None and not self._truth_shown:
-                self._log_scene(self._scene.scene_of(self._truth), now_ns)  # the final state
+        if key == lane.summary_key:
+            if wanted and lane.truth is not None and not lane.truth_shown:
+                self._log_scene(lane, lane.stream.scene_of(lane.truth), now_ns)  # the final state
             return
-        self._scene.feed(key, payload)  # the world, the watcher's map
+        lane.stream.feed(key, payload)  # the world, the watcher's map
 
-    def _log_scene(self, scene: bytes | None, now_ns: int) -> None:
+    def _log_scene(self, lane: _SceneLane, scene: bytes | None, now_ns: int) -> None:
         if scene is None:
             return
-        self._truth_shown = True
-        self._next_scene_ns = now_ns + self._scene_gap_ns
-        self._latest[self.scene_channel] = scene
-        self._sink.log(self.scene_channel, scene, now_ns)
+        lane.truth_shown = True
+        lane.next_scene_ns = now_ns + self._scene_gap_ns
+        self._latest[lane.channel] = scene
+        self._sink.log(lane.channel, scene, now_ns)
         self.scenes += 1

@@ -59,6 +59,13 @@ __all__ = [
 ]
 
 scene_topic = "/foxglove/scene"
+
+
+def team_scene_topic(team: str) -> str:
+    """Where a team's scenes go in a run of several teams (each team's own stream)."""
+    return f"/foxglove/team/{team}/scene"
+
+
 SCENE_TOPIC = scene_topic
 FRAME_ID = "world"
 SCENE_INTERVAL_NS = 100_000_000  # ~10 Hz of simulation time

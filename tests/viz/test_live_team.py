@@ -18,7 +18,7 @@ from bus_schemas.keys import RunKeys, key_of
 from bus_schemas.scenario import resolve
 from pushwatch.recording.mcap_reader import iter_messages
 from pushwatch.viz.live_view import LiveView
-from pushwatch.viz.scene import scene_topic
+from pushwatch.viz.scene import scene_topic, team_scene_topic
 from tests.integration.runs import run, spec_for
 from tests.viz.test_live_view import FakeSink
 
@@ -90,3 +90,46 @@ def test_live_scenes_equal_the_recorded_ones(
              if e["id"].startswith("robot/")}  # fmt: skip
     for robot, text in labels.items():
         assert texts[robot].startswith(text), texts
+
+
+def test_live_scenes_of_several_teams_equal_the_recorded_ones(
+    tmp_path: Path, run_id: str, endpoint: str
+) -> None:
+    """Each team's scene channel is advertised when its world description comes, and shows
+    what the recording's scene of that team shows, byte for byte."""
+    recording = tmp_path / "run.mcap"
+    spec = spec_for(str(_short(tmp_path, "two_teams")), run_id, endpoint,
+                    recording_path=str(recording), placement="composed")  # fmt: skip
+    result = run(spec)
+    assert result.summary.ticks == 40, result.stderr
+    keys = RunKeys(run_id)
+    topics = {team: team_scene_topic(team) for team in ("a", "b")}
+    recorded: dict[str, list[bytes]] = {topic: [] for topic in topics.values()}
+    bus: list[tuple[tuple[int, int], str, bytes]] = []
+    for msg in iter_messages(recording):
+        if msg.topic in recorded:
+            recorded[msg.topic].append(msg.payload)
+            continue
+        key = key_of(msg.topic, run_id)
+        if key is None:
+            continue
+        tick = msgspec.json.decode(msg.payload, type=_Stamped).header.tick
+        first = -1 if key.endswith("/truth/world") else tick  # the worlds come before tick 0
+        bus.append(((first, 0 if key.endswith("/truth/state") else 1), key, msg.payload))
+    bus.sort(key=lambda item: item[0])
+    sink = FakeSink()
+    view = LiveView(keys, sink, scene_max_hz=0)
+    subscribed: set[int] = set()
+    for _, key, payload in bus:
+        view.on_batch([(key, payload)], 0)
+        for channel, (topic, _, _) in sink.channels.items():
+            if topic in recorded and channel not in subscribed:  # a client takes it at once
+                view.on_subscription(1, channel, True, 0)
+                subscribed.add(channel)
+    assert len(subscribed) == 2
+    for topic, payloads in recorded.items():
+        live = {_scene_stamp(p): p for p in sink.on(topic)}
+        assert len(payloads) >= 10, topic
+        for payload in payloads:
+            assert live[_scene_stamp(payload)] == payload, topic
+    assert sink.on(scene_topic) == []  # the run's own keys hold no truth: no scene of its own
