@@ -734,7 +734,12 @@ def _after_hold(
     if not memory.held:
         return memory, ()
     memory = replace(
-        memory, formation=config.initial_formation(), agreed_before=False, held="", docking=False
+        memory,
+        formation=config.initial_formation(),
+        agreed_before=False,
+        confirmed=None,
+        held="",
+        docking=False,
     )
     return memory, (PusherEvent(REFORM_EVENT, "every pusher role held at the box"),)
 

@@ -46,11 +46,18 @@ def announces_docked(mode: str | None) -> bool:
     return mode is not None and mode not in TAKEOVER_MODES
 
 
-def formation_hold(own_acting: bool, others: Sequence[PusherRoleStatus]) -> Hold:
+def formation_hold(
+    own_acting: bool, others: Sequence[PusherRoleStatus], own_mode: str | None = None
+) -> Hold:
     """Whether this pusher must hold the formation this tick, and why (the first reason, in
-    the order of ``others``)."""
+    the order of ``others``). ``own_mode``: what its own state of tick−1 said (None: the shell
+    does not say). A new pusher whose state of tick−1 still said it was taking the role over
+    holds too: the others see it at the box only from its state of this tick, so they re-form
+    at tick+1, and it re-forms with them, from the same snapshot (tick), not a tick ahead."""
     if not own_acting:
         return Hold(True, "not acting in its role")
+    if own_mode in TAKEOVER_MODES:
+        return Hold(True, "docked: the team re-forms from its state of this tick")
     for status in others:
         if status.holder is None:
             return Hold(True, f"{status.role} vacant")

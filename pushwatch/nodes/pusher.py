@@ -139,6 +139,7 @@ class Pusher:
             self.side, 0.0, self.view.robot, self.view.box
         )  # the spacing is the formation's, set below with the config
         self.own_joined: int | None = None  # the tick after it docked (a takeover)
+        self.docking_mode: str | None = None  # the mode its state of the docking tick said
         if self.shared is not None:
             self.members = self.shared.members
         else:
@@ -566,9 +567,11 @@ class Pusher:
                     mode = found[1].mode
             statuses.append(PusherRoleStatus(role, holder, mode))
             from_start = from_start and holder is not None and claim == 0
-        if from_start:
+        # Docked last tick: its state of tick-1 said it was taking the role over.
+        own_mode = self.docking_mode if self.own_joined == tick else None
+        if from_start and own_mode is None:
             return None
-        return formation_hold(True, tuple(statuses))
+        return formation_hold(True, tuple(statuses), own_mode)
 
     def _view(self, p: m.Perception) -> core.PerceptionView:
         # The message's own points, as decoded: the strategy's Point is the contract's, and its
@@ -613,6 +616,7 @@ class Pusher:
             self.out.event(self.keys.events(self.name), tick, stamp, note.kind, note.detail)
         self.taking = out.memory
         if out.memory.docked_tick is not None:  # a pusher from the next tick on
+            self.docking_mode = str(taking.mode)  # what its state of this tick said
             self.taking, self.own_joined = None, tick + 1
             self.memory = core.initial_pusher_memory(self.config)
         return out.wheels

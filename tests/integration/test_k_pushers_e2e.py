@@ -143,3 +143,16 @@ def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
         assert between and all(c.phi_l_radps == c.phi_r_radps == 0.0 for c in between)
     spare = [codec.decode(m.WheelCommand, p) for p in keys_p["agent/spare_1/cmd"]]
     assert any(c.phi_l_radps > 0.0 for c in spare if c.header.tick < found.at_work_tick)
+    # Re-formed, the three decide alike: the outer two from the initial formation state, not
+    # their chain of before the hold, and the new one not a tick ahead of them (it holds the
+    # tick after it docked, so all three step the same snapshots from the same state).
+    docked_first = [c for c in spare if found.at_work_tick < c.header.tick < found.reformed_tick]
+    assert docked_first and all(c.phi_l_radps == c.phi_r_radps == 0.0 for c in docked_first)
+    modes: dict[int, dict[str, str]] = defaultdict(dict)
+    for robot in ("pusher_1", "spare_1", "pusher_3"):
+        for payload in keys_p[f"agent/{robot}/state"]:
+            state = codec.decode(m.AgentState, payload)
+            if state.header.tick > found.reformed_tick:
+                modes[state.header.tick][robot] = state.mode
+    apart = [tick for tick, by in sorted(modes.items()) if len(set(by.values())) > 1]
+    assert modes and apart == [], f"modes apart after re-forming at ticks {apart[:10]}"
