@@ -4,6 +4,9 @@
   midpoint of the two pushers (k pushers: their centroid, :func:`virtual_robot_xy`); d(t) is its
   distance from the box centre; the deviation is |d(t) − d(0)|. The paper reports its mean over
   the run: 0.0316 m (static), 0.0211 m (moving).
+* :class:`FormationMembers`: which robots the formation's figures are taken from: the start's
+  pushers, and a pusher role's new holder in its predecessor's place from the tick it touches
+  the box (the simulator and ``pushwatch analyze`` follow the same rule).
 * :class:`ClearanceTracker`: the smallest gap seen between the box / each robot and any obstacle,
   0 when touching or overlapping.
 * :class:`DriveWithoutBoxTracker`: the longest distance a pusher drove while away from the box
@@ -81,6 +84,29 @@ class DeviationTracker:
     @property
     def samples(self) -> int:
         return self._samples
+
+
+class FormationMembers:
+    """The robots the formation's figures (deviation, drive without the box) are taken from:
+    pusher_1 … pusher_k's holders, in that order. A robot that took a pusher role over stands
+    in its predecessor's place once told (:meth:`replaced`); until it first touches the box
+    there is no formation to measure, so no tick is sampled (:meth:`sampled`)."""
+
+    def __init__(self, members: Sequence[str]) -> None:
+        self.members: tuple[str, ...] = tuple(members)
+        self.joining: str | None = None  # a pusher role's new holder not at the box yet
+
+    def replaced(self, gone: str, robot: str) -> None:
+        """``gone``'s pusher role went to ``robot`` (nothing to do if it held no pusher role)."""
+        if gone in self.members:
+            self.members = tuple(robot if r == gone else r for r in self.members)
+            self.joining = robot
+
+    def sampled(self, contact: Mapping[str, bool]) -> bool:
+        """Whether this tick is measured, given every robot's box contact at it."""
+        if self.joining is not None and contact[self.joining]:
+            self.joining = None
+        return self.joining is None
 
 
 # ---------------------------------------------------------------------- planar geometry

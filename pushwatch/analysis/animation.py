@@ -206,7 +206,12 @@ def render_frames(timeline: Timeline, picks: list[int], *, dpi: int = DPI) -> li
             trail.set_data(truth.robots[robot][: i + 1, 0], truth.robots[robot][: i + 1, 1])
         if timeline.perception is not None:
             mapped.set_offsets(timeline.perception.at_tick(tick))
-        lines = [f"t = {t[i]:5.1f} s", f"dev {deviation[i] * 1000:5.2f} mm"]
+        dev = (
+            "dev  –  (a pusher docking)"
+            if np.isnan(deviation[i])
+            else (f"dev {deviation[i] * 1000:5.2f} mm")
+        )
+        lines = [f"t = {t[i]:5.1f} s", dev]
         for robot, (ticks, names) in mode_at.items():
             j = int(np.searchsorted(ticks, tick, side="right")) - 1
             lines.append(f"{robot}: {names[j] if j >= 0 else '-'}")

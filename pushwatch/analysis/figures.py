@@ -281,7 +281,7 @@ def plot_deviation(timeline: Timeline, metrics: Metrics) -> Figure:
         lw=1.2,
         label=f"mean {mean_mm:.3f} mm ({metrics.mean_deviation_m:.5f} m)",
     )
-    i_max = int(np.argmax(deviation))
+    i_max = int(np.nanargmax(deviation))
     ax.plot(
         t[i_max],
         deviation[i_max] * mm,
@@ -310,7 +310,7 @@ def plot_deviation(timeline: Timeline, metrics: Metrics) -> Figure:
         )
     style.mark_events(ax, timeline, label=True, text=True)
     ax.set_xlim(float(t[0]), float(t[-1]))
-    ax.set_ylim(bottom=0.0, top=max(float(deviation.max()) * mm * 1.15, 1e-3))
+    ax.set_ylim(bottom=0.0, top=max(float(np.nanmax(deviation)) * mm * 1.15, 1e-3))
     ax.set_xlabel(TIME_LABEL)
     ax.set_ylabel("deviation |d(t) − d(0)| [mm]")
     ax.grid(True, color="#dddddd", lw=0.6)

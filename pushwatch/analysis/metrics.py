@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,6 +33,7 @@ import numpy as np
 
 from bus_schemas import messages as m
 from pushwatch.analysis.geometry import box_polygon_clearance, circle_polygon_clearance
+from pushwatch.analysis.holders import FormationRow, formation_rows
 from pushwatch.analysis.timeline import FloatArray, Timeline
 from sim.metrics import virtual_robot_xy
 
@@ -135,13 +136,16 @@ class Metrics:
 # ------------------------------------------------------------------------------ the pieces
 
 
-def virtual_robot_series(timeline: Timeline) -> FloatArray:
+def virtual_robot_series(
+    timeline: Timeline, rows: Sequence[FormationRow] | None = None
+) -> FloatArray:
     """The virtual robot's (x, y) per ground-truth tick: the centroid of every pusher of the
-    formation (two: their midpoint), by the simulator's own arithmetic (sim/metrics.py)."""
+    formation then (two: their midpoint) — the role holders, who change with a takeover
+    (holders.py) — by the simulator's own arithmetic (sim/metrics.py)."""
     robots = timeline.truth.robots
-    first, *between, last = (robots[p] for p in timeline.formation)
     out = np.empty((len(timeline.truth), 2))
-    for i in range(len(out)):
+    for i, row in enumerate(formation_rows(timeline) if rows is None else rows):
+        first, *between, last = (robots[p] for p in row.members)
         more = ((float(p[i, 0]), float(p[i, 1])) for p in between)
         out[i] = virtual_robot_xy(
             (float(first[i, 0]), float(first[i, 1])), (float(last[i, 0]), float(last[i, 1])),
@@ -151,19 +155,25 @@ def virtual_robot_series(timeline: Timeline) -> FloatArray:
 
 
 def deviation_series(timeline: Timeline) -> tuple[FloatArray, FloatArray, float]:
-    """(d(t), |d(t) − d(0)|, d(0)) per ground-truth tick, from the poses.
+    """(d(t), |d(t) − d(0)|, d(0)) per ground-truth tick, from the poses of the formation's
+    pushers then; NaN at the ticks the simulator does not sample (a new pusher not at the box
+    yet: holders.py), which the mean and max leave out as it does.
 
     Scalar ``math.hypot`` per tick, as the simulator computes it, so the figures agree to the
     last bit and not only within tolerance.
     """
     box = timeline.truth.box
-    virtual = virtual_robot_series(timeline)
+    rows = formation_rows(timeline)
+    virtual = virtual_robot_series(timeline, rows)
+    sampled = [row.sampled for row in rows]
     distance = np.empty(len(virtual))
     for i in range(len(virtual)):
         mid_x, mid_y = float(virtual[i, 0]), float(virtual[i, 1])
         distance[i] = math.hypot(float(box[i, 0]) - mid_x, float(box[i, 1]) - mid_y)
     d0 = float(distance[0])
-    deviation = np.array([abs(float(d) - d0) for d in distance])
+    deviation = np.array(
+        [abs(float(d) - d0) if ok else math.nan for d, ok in zip(distance, sampled, strict=True)]
+    )
     return distance, deviation, d0
 
 
@@ -341,8 +351,8 @@ def compute_metrics(timeline: Timeline) -> Metrics:
         "reason": _reason(timeline, success),
         "sim_time_s": int(truth.stamp_ns[-1]) / 1e9,
         "final_distance_m": final_distance,
-        "mean_deviation_m": _mean_in_order(float(d) for d in deviation),
-        "max_deviation_m": float(deviation.max()),
+        "mean_deviation_m": _mean_in_order(float(d) for d in deviation if not math.isnan(d)),
+        "max_deviation_m": float(np.nanmax(deviation)),
         "obstacle_collisions": events[COLLISION],
         "wheel_limit_violations": len(wheel_violations(timeline)) if world is not None else None,
         "seed": _seed(timeline),

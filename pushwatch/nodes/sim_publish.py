@@ -16,7 +16,12 @@ from bus_schemas.keys import RunKeys
 from bus_schemas.scenario import Scenario
 from bus_schemas.team import formation_team, robot_ids, with_capability
 from pushwatch.bus.outbox import Outbox
-from sim.metrics import ClearanceTracker, DeviationTracker, DriveWithoutBoxTracker
+from sim.metrics import (
+    ClearanceTracker,
+    DeviationTracker,
+    DriveWithoutBoxTracker,
+    FormationMembers,
+)
 from sim.world import AppliedPush, World
 
 
@@ -49,8 +54,7 @@ class SimPublisher:
         self.pushers = with_capability(team, "push")
         # The formation's figures (deviation, drive without the box) are the pushers', all k
         # of them (pusher_1 … pusher_k: the deviation is from their centroid).
-        self.formation: tuple[str, ...] = formation_team(team)
-        self.joining: str | None = None  # a pusher role's new holder not at the box yet
+        self.formation = FormationMembers(formation_team(team))
         self.sensor_keys = (
             *(keys.pose(robot) for robot in self.robots),
             *(key for robot in self.watchers for key in (keys.lidar(robot), keys.target(robot))),
@@ -136,19 +140,16 @@ class SimPublisher:
     def replaced(self, gone: str, robot: str) -> None:
         """``gone``'s pusher role went to ``robot``: the formation's figures are taken from
         it, once it touches the box (until then there is no formation to measure)."""
-        if gone in self.formation:
-            self.formation = tuple(robot if r == gone else r for r in self.formation)
-            self.joining = robot
+        self.formation.replaced(gone, robot)
 
     def _truth(self, tick: int, stamp: int) -> None:
         truth = self.world.truth()
         robots = {r.name: r for r in truth.robots}
-        xy = {name: (robots[name].pose.x_m, robots[name].pose.y_m) for name in self.formation}
-        if self.joining is not None and robots[self.joining].box_contact:
-            self.joining = None
+        members = self.formation.members
+        xy = {name: (robots[name].pose.x_m, robots[name].pose.y_m) for name in members}
         b = truth.box
-        if self.joining is None:
-            left, *between, right = (xy[name] for name in self.formation)
+        if self.formation.sampled({name: r.box_contact for name, r in robots.items()}):
+            left, *between, right = (xy[name] for name in members)
             self.deviation.update((b.x_m, b.y_m), left, right, *between)
             self.without_box.update(b.x_m, b.y_m, b.theta_rad, xy)
         self.clearance.update(b.x_m, b.y_m, b.theta_rad, {})  # the box's; robots: collisions

@@ -25,32 +25,20 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
+from agents.roles.book import HolderBook
 from agents.roles.unfilled import Said, unfilled_for_good, unfilled_roles
 from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import RunKeys
-from bus_schemas.roles import SPARE, pusher_role
+from bus_schemas.roles import pusher_role
 from bus_schemas.scenario import RobotSpec
 
 
-@dataclass(frozen=True, slots=True)
-class Claim:
-    """That ``robot`` holds ``role`` by the award of ``claim_tick``, as said at ``tick``."""
-
-    tick: int
-    role: str
-    claim_tick: int
-    robot: str
-
-
 @dataclass
-class RoleBook:
-    """Who holds which role as the awards and renewals say, by the auction's own rule: a newer
-    award fills the role anew (its holder was lost), and of two claims by one award tick the
-    lower robot id stands (agents/roles/claims.py), as every robot decides after a partition."""
+class RoleBook(HolderBook):
+    """Who holds which role as the awards and renewals say (agents/roles/book.py: the rule
+    ``pushwatch analyze`` replays too), and what every robot last said of itself."""
 
-    holders: dict[str, tuple[int, str]]  # role → (claim tick, robot)
-    pending: list[Claim] = field(default_factory=list)
     rejected: int = 0
     # Every robot's renewals heard, (tick, role), and its newest applied (:meth:`said_up_to`).
     renewals: list[tuple[int, str, str]] = field(default_factory=list)
@@ -58,7 +46,7 @@ class RoleBook:
 
     @classmethod
     def of_team(cls, team: Iterable[RobotSpec]) -> RoleBook:
-        return cls({robot.role: (0, robot.id) for robot in team if robot.role != SPARE})
+        return cls.of_holders({robot.role: robot.id for robot in team})
 
     def wire(self, subscribe: Callable[[str, Callable[[str, bytes], None]], None], keys: RunKeys,
              robots: Iterable[str]) -> None:  # fmt: skip
@@ -72,8 +60,7 @@ class RoleBook:
         except codec.DecodeError:
             self.rejected += 1
             return
-        for grant in award.grants:
-            self.pending.append(Claim(award.award_tick, grant.role, award.award_tick, grant.robot))
+        self.heard_award(award)
 
     def _on_renewal(self, _key: str, payload: bytes) -> None:
         try:
@@ -82,28 +69,7 @@ class RoleBook:
             self.rejected += 1
             return
         self.renewals.append((renewal.header.tick, renewal.robot, renewal.role))
-        if renewal.role != SPARE and renewal.claim_tick > 0:  # the start's claims are known
-            self.pending.append(
-                Claim(renewal.header.tick, renewal.role, renewal.claim_tick, renewal.robot)
-            )
-
-    def due(self, tick: int) -> list[tuple[str, str, str | None]]:
-        """The claims said at ticks up to ``tick``, in a canonical order, applied to the book:
-        each change as (role, new holder, previous holder)."""
-        due = sorted(
-            (c for c in self.pending if c.tick <= tick),
-            key=lambda c: (c.tick, c.role, c.claim_tick, c.robot),
-        )
-        self.pending = [c for c in self.pending if c.tick > tick]
-        changes = []
-        for claim in due:
-            before = self.holders.get(claim.role)
-            if before is not None and not _replaces((claim.claim_tick, claim.robot), before):
-                continue
-            self.holders[claim.role] = (claim.claim_tick, claim.robot)
-            if before is None or before[1] != claim.robot:
-                changes.append((claim.role, claim.robot, None if before is None else before[1]))
-        return changes
+        self.heard_renewal(renewal)
 
     def said_up_to(self, tick: int) -> dict[str, Said]:
         """Each robot's newest renewal of a tick up to ``tick`` (whatever order they came in)."""
@@ -160,12 +126,3 @@ class RoleBook:
         ):
             return None
         return held[1]
-
-    def holder(self, role: str) -> str | None:
-        held = self.holders.get(role)
-        return None if held is None else held[1]
-
-
-def _replaces(new: tuple[int, str], old: tuple[int, str]) -> bool:
-    """A newer award fills the role anew; of one award tick, the lower robot id stands."""
-    return new[0] > old[0] or (new[0] == old[0] and new[1] < old[1])

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
+import pytest
 from PIL import Image
 
 from pushwatch.analysis.command import analyze_command
@@ -102,3 +103,50 @@ def test_analysis_of_a_k_pusher_run_takes_the_centroid_of_all_k_as_the_run_does(
     assert analysed["mean_deviation_m"] == summary["mean_deviation_m"]
     assert analysed["max_deviation_m"] == summary["max_deviation_m"]
     assert set(analysed["contact_ratio"]) == {"pusher_1", "pusher_2", "pusher_3"}
+
+
+THREE_AND_A_SPARE = (
+    Path(__file__).resolve().parents[1] / "integration/k_pushers/three_and_a_spare.toml"
+)
+MIDDLE_KILLED = (
+    'description = "pusher_2 of 3 killed at 15 s, for good"\n[[rule]]\nname = "pusher_death"\n'
+    'kill = { process = "pusher_2", at_s = 15.0 }\n'
+)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "plan", "holder"),
+    [
+        ("paper_static_spare", "spare_takes_pusher", "spare_1"),
+        (str(THREE_AND_A_SPARE), "middle_killed", "spare_1"),
+    ],
+)
+def test_analysis_after_a_takeover_follows_the_role_holders_as_the_run_does(
+    scenario: str, plan: str, holder: str, run_id: str, endpoint: str, tmp_path: Path,
+    capsys: Any,
+) -> None:  # fmt: skip
+    """A pusher killed for good and its role taken over: the run's deviation follows the new
+    holder from the tick it touches the box (the simulator's FormationMembers); analyze must
+    follow the same holders, replayed from the recorded awards and renewals (holders.py), and
+    agree to the last bit — not measure the dead robot left behind (1.14 m before)."""
+    if plan == "middle_killed":
+        (tmp_path / "middle_killed.toml").write_text(MIDDLE_KILLED)
+        plan = str(tmp_path / "middle_killed.toml")
+    recording = tmp_path / "takeover.mcap"
+    spec = spec_for(
+        scenario, run_id, endpoint, recording_path=str(recording), faults=plan,
+        placement="composed",
+    )  # fmt: skip
+    result = run(spec)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert wait_until_gone(run_id) == []
+    summary = msgspec.structs.asdict(result.summary)
+    code = analyze_command(str(recording), out_dir=str(tmp_path / "a"), as_json=True,
+                           animate=False)  # fmt: skip
+    analysed = _last_json(capsys.readouterr().out)
+    assert code == 0
+    assert any(h["after"] == holder for h in analysed["roles"]["hand_overs"]), analysed["roles"]
+    assert analysed["agrees_with_run"] is True, analysed["differences"]
+    assert analysed["mean_deviation_m"] == summary["mean_deviation_m"]
+    assert analysed["max_deviation_m"] == summary["max_deviation_m"]
+    assert (tmp_path / "a" / "deviation.png").stat().st_size > 0

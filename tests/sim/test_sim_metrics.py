@@ -11,6 +11,7 @@ from sim.metrics import (
     ClearanceTracker,
     DeviationTracker,
     DriveWithoutBoxTracker,
+    FormationMembers,
     convex_polygons_overlap,
     point_polygon_distance,
     polygon_distance,
@@ -128,3 +129,16 @@ def test_a_pusher_that_stays_on_the_box_never_drives_without_it() -> None:
     for k in range(20):  # box and pusher move together along x
         tracker.update(0.1 * k, 0.0, 0.0, {"pusher_l": (0.1 * k - 0.55, 0.6)})
     assert tracker.max_m == 0.0
+
+
+def test_the_formation_follows_a_new_holder_from_the_tick_it_touches_the_box() -> None:
+    follow = FormationMembers(("pusher_1", "pusher_2", "pusher_3"))
+    touching = {"pusher_1": True, "pusher_2": False, "pusher_3": True, "spare_1": False}
+    assert follow.sampled(touching)
+    follow.replaced("watcher", "spare_2")  # not a pusher: nothing changes
+    assert follow.members == ("pusher_1", "pusher_2", "pusher_3") and follow.sampled(touching)
+    follow.replaced("pusher_2", "spare_1")
+    assert follow.members == ("pusher_1", "spare_1", "pusher_3")
+    assert not follow.sampled(touching)  # not at the box yet: no formation to measure
+    assert follow.sampled({**touching, "spare_1": True})
+    assert follow.sampled({**touching, "spare_1": False})  # once joined, measured from then on
