@@ -1,6 +1,8 @@
 """Do two source trees record the same run? Payload for payload, key by key.
 
     python -m benchmarks.same_payloads /work/main . --scenario paper_static --scenario paper_dynamic
+    python -m benchmarks.same_payloads /work/main . --scenario paper_static_spare \
+        --faults spare_takes_pusher
 
 Runs each scenario once per tree (lockstep, the same run id and seed, one after the other),
 each tree's code taking precedence by PYTHONPATH in every child process, and compares the
@@ -24,11 +26,18 @@ from tests.integration.runs import recorded_payloads
 ROLE_KEYS = "agent/*/role/*"
 
 
-def record(tree: Path, scenario: str, run_id: str, path: Path, seed: int) -> None:
+def record(
+    tree: Path, scenario: str, run_id: str, path: Path, seed: int, faults: str | None = None
+) -> None:
     env = {**os.environ, "PYTHONPATH": str(tree.resolve())}
     argv = [sys.executable, "-m", "pushwatch.cli", "run", scenario, "--run-id", run_id]
     argv += ["--seed", str(seed), "--record", str(path), "--json"]
-    done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600, check=False)
+    argv += [] if faults is None else ["--faults", faults]
+    # From inside the tree: `python -m` puts the working directory before PYTHONPATH, so a
+    # run started from the other tree (or this script's) would run that tree's code.
+    done = subprocess.run(
+        argv, env=env, cwd=tree, capture_output=True, text=True, timeout=600, check=False
+    )
     if done.returncode != 0:
         raise SystemExit(f"{tree}: {scenario} exited {done.returncode}: {done.stderr[-2000:]}")
 
@@ -57,23 +66,25 @@ def main() -> int:
     parser.add_argument("new", type=Path, help="the tree under test")
     parser.add_argument("--scenario", action="append", default=[])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--faults", default=None, help="a fault plan for every scenario's run")
     parser.add_argument("--ignore", action="append", default=None, metavar="PATTERN")
     args = parser.parse_args()
     ignore = args.ignore or [ROLE_KEYS]
     differ = False
+    plan = "" if args.faults is None else f" + {args.faults}"
     with tempfile.TemporaryDirectory() as folder:
         for scenario in args.scenario or ["paper_static", "paper_dynamic"]:
             run_id = f"same-{scenario}".replace("_", "-")
             files = [Path(folder) / f"{scenario}-{i}.mcap" for i in (0, 1)]
             for tree, path in zip((args.base, args.new), files, strict=True):
-                record(tree, scenario, run_id, path, args.seed)
+                record(tree, scenario, run_id, path, args.seed, args.faults)
             base, new = (recorded_payloads(path, run_id) for path in files)
             diffs, ignored = compare(base, new, ignore)
             total = sum(len(v) for k, v in base.items() if k not in ignored)
             extra = sum(len(new.get(k, [])) for k in ignored)
             verdict = "DIFFERENT" if diffs else "identical"
             print(
-                f"{scenario} seed {args.seed}: {verdict} ({total} payloads compared; "
+                f"{scenario} seed {args.seed}{plan}: {verdict} ({total} payloads compared; "
                 f"{extra} on {len(ignored)} ignored keys, {ignore})"
             )
             print("\n".join(diffs)) if diffs else None
