@@ -190,6 +190,12 @@ class PusherMemory:
     acted_wheels: WheelSpeeds = STOPPED
     blind_ticks: int = 0
     contact_tick: int | None = None  # the last tick the box was at contact distance
+    # The last tick it stood of its own accord off contact — held, or stopped by the
+    # formation —, not by the box-lost stop; a blind tick (no decision: memory unchanged) is
+    # one too, told by the gap it leaves before this tick's decision (_driven_since). The
+    # off-contact clock counts only ticks it drove since, so a pusher cut off while the others
+    # pushed on docks again when it hears again, not "box lost" by the ticks it stood.
+    stood_tick: int | None = None
     docking: bool = False
     held: str = ""  # why it holds the formation for a pusher role's takeover ("": it does not)
     # Ticks of the current mode in which a re-centring turn went against its tracking turn
@@ -718,6 +724,8 @@ def _held(
     memory, events = _box_watch(config.params, inputs, inputs.box, memory)
     if at_contact(inputs.box, config.params, config.robot):
         memory = replace(memory, contact_tick=inputs.tick)
+    else:
+        memory = _stood(memory, inputs.tick)
     if reason != memory.held:
         events = (PusherEvent(HOLD_EVENT, reason), *events)
     memory = replace(
@@ -776,6 +784,32 @@ def _resquaring(config: PusherConfig, memory: PusherMemory, view: BoxSensing) ->
     return resquare_turn(memory.formation.mode, view, config.params, config.robot) is not None
 
 
+def _after_blind(memory: PusherMemory, tick: int) -> PusherMemory:
+    """Ticks with no decision between its last one (``acted_pose``) and this one were blind:
+    it stood (wheels 0) through tick−1."""
+    acted = memory.acted_pose
+    if acted is not None and acted.tick < tick - 1:
+        return _stood(memory, tick - 1)
+    return memory
+
+
+def _driven_since(memory: PusherMemory, inputs: PusherInputs) -> int:
+    """The tick the off-contact clock runs from: its last contact (none yet: the tick it
+    joined), or the last tick it stood since (held, stopped, blind: ``stood_tick``)."""
+    since = memory.contact_tick if memory.contact_tick is not None else inputs.joined_tick
+    if memory.stood_tick is not None:
+        since = max(since, memory.stood_tick)
+    return since
+
+
+def _stood(memory: PusherMemory, tick: int) -> PusherMemory:
+    """It stands this tick of its own accord (not by the box-lost stop): the off-contact clock
+    starts afresh when it drives again."""
+    if memory.stood_tick == tick:
+        return memory
+    return replace(memory, stood_tick=tick)
+
+
 def _contact_watch(
     config: PusherConfig, inputs: PusherInputs, memory: PusherMemory, wheels: WheelSpeeds
 ) -> tuple[PusherMemory, WheelSpeeds, tuple[PusherEvent, ...]]:
@@ -783,6 +817,7 @@ def _contact_watch(
     (see the module docstring); the wheels it drives and an event when docking starts/ends."""
     params, view, tick = config.params, inputs.box, inputs.tick
     assert view is not None
+    memory = _after_blind(memory, tick)
     resquare_ticks = memory.resquare_ticks + 1 if _resquaring(config, memory, view) else 0
     memory = replace(memory, resquare_ticks=resquare_ticks)
     if 0 < resquare_ticks <= RESQUARE_BUDGET_S * config.control_hz:  # following the spun face
@@ -790,9 +825,11 @@ def _contact_watch(
     if at_contact(view, params, config.robot):
         events = (PusherEvent("box_docked", "at the box again"),) if memory.docking else ()
         return replace(memory, contact_tick=tick, docking=False), wheels, events
-    since = memory.contact_tick if memory.contact_tick is not None else inputs.joined_tick
+    since = _driven_since(memory, inputs)
     away = tick - since
-    if wheels == STOPPED or away <= params.box_lost_ticks:
+    if wheels == STOPPED:
+        return _stood(memory, tick), wheels, ()
+    if away <= params.box_lost_ticks:
         return memory, wheels, ()
     if away > 3 * params.box_lost_ticks or not box_seen(view):
         lost = (

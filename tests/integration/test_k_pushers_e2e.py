@@ -8,6 +8,8 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 from bus_schemas import codec
 from bus_schemas import messages as m
 from pushwatch.analysis.takeover import takeover
@@ -156,3 +158,38 @@ def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
                 modes[state.header.tick][robot] = state.mode
     apart = [tick for tick, by in sorted(modes.items()) if len(set(by.values())) > 1]
     assert modes and apart == [], f"modes apart after re-forming at ticks {apart[:10]}"
+
+
+# `pushwatch hunt paper_static_3pushers --runs 20` (survivable space, seed 0) found 2 of 20 not
+# delivered, each shrunk to one partition of pusher_3 (6.4–9.0 s; 2.4–5.1 s): cut off, it stood
+# while the other two pushed on, and when it heard again its off-contact clock held every tick
+# it had stood (no box reading while cut off) as driven: "box lost" at once, though its fan saw
+# the box, parked for good; the team stalled in track_turn_l and ran to the time limit.
+PUSHER_3_CUT = (
+    'description = "the hunt\'s shrunk case: pusher_3 cut off"\n[[rule]]\nname = "partition1"\n'
+    'start_s = {start}\nend_s = {end}\npartition = {{ process = "pusher_3" }}\n'
+)
+
+
+@pytest.mark.parametrize(("start_s", "end_s"), [(6.4, 9.0), (2.4, 5.1)])
+def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
+    start_s: float, end_s: float, run_id: str, tmp_path: Path
+) -> None:
+    plan = tmp_path / "cut.toml"
+    plan.write_text(PUSHER_3_CUT.format(start=start_s, end=end_s))
+    recording = tmp_path / "run.mcap"
+    spec = spec_for(
+        SCENARIO, run_id, f"tcp/127.0.0.1:{free_port()}", seed=0, placement="composed",
+        recording_path=str(recording), faults=str(plan),
+    )  # fmt: skip
+    result = run(spec)
+    assert wait_until_gone(run_id) == []
+    report = result.summary
+    assert result.returncode == 0 and report.success is True, (report.reason, report.stall)
+    assert report.deterministic is True and report.stall is None
+    assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
+    assert report.max_drive_without_box_m < 0.3  # the survivable space's bound
+    payloads = recorded_payloads(recording, run_id)
+    assert any(key.startswith("faults/") for key in payloads)  # the cut happened
+    kinds = [codec.decode(m.Event, p).kind for p in payloads.get("events/pusher_3", [])]
+    assert "box_lost" not in kinds, kinds

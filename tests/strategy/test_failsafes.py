@@ -11,6 +11,7 @@ import msgspec
 
 from agents.strategy import (
     PusherConfig,
+    PusherMemory,
     WatcherOutput,
     initial_pusher_memory,
     initial_watcher_memory,
@@ -114,24 +115,49 @@ def box_far() -> BoxSensing:
     return mk_box(-math.pi / 6, math.pi / 15, 1.0, (1.0, 1.0, 0.6, 0.6, 0.6), False)
 
 
+def _off_contact(memory: PusherMemory, first: int, last: int) -> PusherMemory:
+    """Decided every tick from ``first`` to ``last``, the box in the fan off contact."""
+    for tick in range(first, last + 1):
+        memory = pusher_tick(CONFIG, inputs(tick, box=box_far()), memory).memory
+    return memory
+
+
 def test_a_pusher_driving_off_contact_docks_then_stops_though_the_fan_sees_the_box() -> None:
     memory = _decided(CONFIG, tick=1).memory  # at contact at tick 1
     limit = PARAMS.box_lost_ticks
-    near = pusher_tick(CONFIG, inputs(1 + limit, box=box_far()), memory)
+    near = pusher_tick(CONFIG, inputs(1 + limit, box=box_far()), _off_contact(memory, 2, limit))
     assert near.wheels != STOPPED and near.events == ()  # a short loss of contact is normal
     docking = pusher_tick(CONFIG, inputs(2 + limit, box=box_far()), near.memory)
     assert [e.kind for e in docking.events] == ["box_docking"]
     assert docking.wheels.phi_l_radps < docking.wheels.phi_r_radps  # steers left, at the box
     assert docking.wheels.phi_r_radps == ROBOT.phi_max_radps
-    still = pusher_tick(CONFIG, inputs(1 + 3 * limit, box=box_far()), docking.memory)
+    on = _off_contact(docking.memory, 3 + limit, 3 * limit)
+    still = pusher_tick(CONFIG, inputs(1 + 3 * limit, box=box_far()), on)
     assert still.wheels != STOPPED and still.events == ()
     stopped = pusher_tick(CONFIG, inputs(2 + 3 * limit, box=box_far()), still.memory)
     assert stopped.wheels == STOPPED and [e.kind for e in stopped.events] == ["box_lost"]
 
 
+def test_ticks_a_pusher_stood_blind_do_not_count_as_driven_off_contact() -> None:
+    """Cut off (no box reading, no decision: memory unchanged) while the others pushed the
+    box away: heard again, it drives off contact and docks, not "box lost" by the ticks it
+    stood (the hunt's paper_static_3pushers case: parked for good, the team stalled)."""
+    memory = _decided(CONFIG, tick=1).memory  # at contact at tick 1
+    limit = PARAMS.box_lost_ticks
+    for tick in range(2, 2 + 4 * limit):  # blind: withheld fan
+        assert pusher_tick(CONFIG, inputs(tick, box=None), memory).memory is memory
+    back = 2 + 4 * limit
+    heard = pusher_tick(CONFIG, inputs(back, box=box_far()), memory)
+    assert heard.wheels != STOPPED and heard.events == ()
+    memory = _off_contact(heard.memory, back + 1, back + limit - 1)
+    docking = pusher_tick(CONFIG, inputs(back + limit, box=box_far()), memory)
+    assert [e.kind for e in docking.events] == ["box_docking"] and not docking.memory.box_lost
+
+
 def test_a_docking_pusher_at_the_box_again_goes_on_and_says_so() -> None:
     memory = _decided(CONFIG, tick=1).memory
     limit = PARAMS.box_lost_ticks
+    memory = _off_contact(memory, 2, 1 + limit)
     docking = pusher_tick(CONFIG, inputs(2 + limit, box=box_far()), memory)
     assert docking.memory.docking
     back = pusher_tick(CONFIG, inputs(3 + limit), docking.memory)
