@@ -188,7 +188,8 @@ def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
     assert result.returncode == 0 and report.success is True, (report.reason, report.stall)
     assert report.deterministic is True and report.stall is None
     assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
-    assert report.max_drive_without_box_m < 0.3  # the survivable space's bound
+    drove = report.max_drive_without_box_m
+    assert drove is not None and drove < 0.3  # the survivable space's bound
     payloads = recorded_payloads(recording, run_id)
     assert any(key.startswith("faults/") for key in payloads)  # the cut happened
     kinds = [codec.decode(m.Event, p).kind for p in payloads.get("events/pusher_3", [])]

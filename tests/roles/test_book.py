@@ -42,7 +42,7 @@ def test_the_start_holds_until_an_award_is_due_then_the_newer_award_fills_the_ro
 
 
 def test_two_awards_of_one_tick_the_lower_id_stands_in_whatever_order_they_came() -> None:
-    messages = [
+    messages: list[m.RoleAward | m.RoleRenewal] = [
         award("spare_1", 50, ("pusher_2", "spare_1")),
         award("pusher_l", 50, ("pusher_2", "spare_2")),
         renewal("spare_2", 51, "pusher_2", 50),
