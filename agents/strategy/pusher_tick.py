@@ -439,8 +439,9 @@ def _peer_at(
 ) -> _PeerAt:
     """Pusher ``slot`` in the snapshot of ``snap.tick``: its state of that tick; else its
     newest before, carried by this pusher's own motion since (snapshots.predicted_pose: the k
-    push one rigid box), its announcement standing in (agreement.py); else its start posture,
-    not fresh (the formation halts)."""
+    push one rigid box) while it may just be late, as it last said once silent for longer, its
+    announcement standing in (agreement.py); else its start posture, not fresh (the formation
+    halts)."""
     peer = inputs.peers.get(slot)
     gone = peer is not None and peer.gone
     record = records.get(snap.tick)
@@ -452,7 +453,14 @@ def _peer_at(
         if record is None:
             continue
         mine = own.get(then)
-        pose = record.pose if mine is None else predicted_pose(record.pose, mine.pose, snap.own)
+        # Silent for longer than a late state may be: as it last said, as the partner is
+        # (_partner_pose): its robot stops at its drivers' timeout, it does not drive on.
+        silent = snap.tick - then > _wait_ticks(config)
+        pose = (
+            record.pose
+            if mine is None or silent
+            else predicted_pose(record.pose, mine.pose, snap.own)
+        )
         return _PeerAt(pose, record.held, False, not gone and snap.tick - then <= stale)
     return _PeerAt(config.start_of(slot), None, False, False)
 

@@ -31,6 +31,7 @@ from agents.strategy.k_pushers import (
     outer_side,
     station_error,
 )
+from agents.strategy.pusher_tick import decide
 from agents.strategy.snapshots import snapshot_plan
 from agents.strategy.wheels import (
     STOPPED,
@@ -332,6 +333,43 @@ def test_a_peer_silent_too_long_halts_the_formation() -> None:
     memory = replace(initial_pusher_memory(CONFIGS[1]), formation=replace(FORWARD, spacing_m=WIDE))
     out = pusher_tick(CONFIGS[1], replace(inputs, peers=stale), memory)
     assert out.memory.formation.mode is Mode.STOP and out.wheels == STOPPED
+
+
+def _moving(slot: int, ticks: range) -> dict[int, Pose]:
+    start = STARTS[slot - 1]
+    return {t: Pose(x_m=start.x_m, y_m=start.y_m + 0.04 * t, theta_rad=start.theta_rad)
+            for t in ticks}  # fmt: skip
+
+
+@pytest.mark.parametrize(("last_heard", "as_said"), [(17, False), (12, True)])
+def test_a_silent_peer_is_carried_on_while_late_then_taken_as_it_last_said(
+    last_heard: int, as_said: bool
+) -> None:
+    """The middle pusher's view of pusher_3, whose states stopped at ``last_heard``: carried
+    by its own motion while it may just be late (LATE_STATE_WAIT_S), then as it last said,
+    as an outer pusher takes its silent partner — its robot stops at the drivers' timeout;
+    modelled driving on, the middle one pushed on alone while the cut-off one stood."""
+    tick, held = 20, HeldPerceptions(18, FULL)
+    own, left = _moving(2, range(10, tick)), _moving(1, range(10, tick))
+    right = _moving(3, range(10, last_heard + 1))
+    config = CONFIGS[2]
+    inputs = replace(
+        _inputs(2, tick, {i: held for i in (1, 2, 3)}),
+        own=own[tick - 1], own_previous=own[tick - 1],
+        partner=TimedPose(tick - 1, left[tick - 1]),
+        own_states={t: StateRecord(p, held) for t, p in own.items()},
+        partner_states={t: StateRecord(p, held) for t, p in left.items()},
+        peers={3: PeerInputs(TimedPose(last_heard, right[last_heard]), held,
+                             {t: StateRecord(p, held) for t, p in right.items()})},
+    )  # fmt: skip
+    memory = replace(initial_pusher_memory(config), formation=replace(FORWARD, spacing_m=WIDE))
+    _, _, _, team = decide(config, inputs, memory)
+    assert team is not None
+    carried = _moving(3, range(tick - 1, tick))[tick - 1]
+    want = right[last_heard] if as_said else carried
+    assert (team[3].x_m, team[3].y_m, team[3].theta_rad) == pytest.approx(
+        (want.x_m, want.y_m, want.theta_rad), abs=1e-9
+    )
 
 
 def test_k2_formation_step_without_peers_is_unchanged() -> None:
