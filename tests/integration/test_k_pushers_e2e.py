@@ -165,18 +165,20 @@ def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
 # while the other two pushed on, and when it heard again its off-contact clock held every tick
 # it had stood (no box reading while cut off) as driven: "box lost" at once, though its fan saw
 # the box, parked for good; the team stalled in track_turn_l and ran to the time limit.
+# The hunt's plan.toml of each (failures/00008-delivered, 00015-delivered), as it wrote them.
 PUSHER_3_CUT = (
-    'description = "the hunt\'s shrunk case: pusher_3 cut off"\n[[rule]]\nname = "partition1"\n'
-    'start_s = {start}\nend_s = {end}\npartition = {{ process = "pusher_3" }}\n'
+    'description = "pushwatch hunt case {case}"\nseed_offset = 0\n\n[[rule]]\n'
+    'name = "partition2"\nstart_s = {start}\nend_s = {end}\n'
+    'partition = {{ process = "pusher_3" }}\n'
 )
 
 
-@pytest.mark.parametrize(("start_s", "end_s"), [(6.4, 9.0), (2.4, 5.1)])
+@pytest.mark.parametrize(("case", "start_s", "end_s"), [(8, 6.4, 9.0), (15, 2.4, 5.1)])
 def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
-    start_s: float, end_s: float, run_id: str, tmp_path: Path
+    case: int, start_s: float, end_s: float, run_id: str, tmp_path: Path
 ) -> None:
     plan = tmp_path / "cut.toml"
-    plan.write_text(PUSHER_3_CUT.format(start=start_s, end=end_s))
+    plan.write_text(PUSHER_3_CUT.format(case=case, start=start_s, end=end_s))
     recording = tmp_path / "run.mcap"
     spec = spec_for(
         SCENARIO, run_id, f"tcp/127.0.0.1:{free_port()}", seed=0, placement="composed",
