@@ -407,12 +407,12 @@ def _scene_stream(keys: RunKeys, args: argparse.Namespace) -> SceneStream:
     if not args.scenario:
         return SceneStream(keys)
     from bus_schemas.scenario import ScenarioError, load
-    from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
+    from bus_schemas.team import formation_team, initial_watcher, robot_ids
 
     try:
         team = load(args.scenario).team
         watcher = initial_watcher(team)
-        pushers = formation_pushers(team)
+        pushers = formation_team(team)
     except (ScenarioError, ValueError):
         return SceneStream(keys)  # the recording still goes on; the metadata says why not
     return SceneStream(keys, watcher=watcher or WATCHER, pushers=pushers, robots=robot_ids(team))

@@ -20,8 +20,9 @@ stay encoded; benchmarks/bench_scene.py). The scene holds:
 - ``roles``: each open auction as a ring at the vacant role's station (its last holder's last
   pose) labelled with the role, the announcer and the close; for 2 s after an award, what it
   granted (or "no bidder") at the same place (roles.py; issue 14);
-- ``virtual_robot``: the pushers' midpoint and its line to the box centre (the distance d whose
-  deviation the paper reports);
+- ``virtual_robot``: the pushers' centroid (two: their midpoint; the simulator's and the
+  analysis's arithmetic, sim.metrics.virtual_robot_xy) and its line to the box centre (the
+  distance d whose deviation the paper reports);
 - ``mapped_obstacles``: the watcher's shared obstacle cells (its newest Perception of a tick
   before the scene's), as flat cubes.
 
@@ -43,8 +44,9 @@ from bus_schemas import codec
 from bus_schemas import messages as m
 from bus_schemas.keys import PUSHERS, ROBOTS, WATCHER, RunKeys
 from bus_schemas.roles import WATCHER_ROLE, pusher_index
-from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
+from bus_schemas.team import formation_team, initial_watcher, robot_ids
 from pushwatch.viz.roles import RoleBoard, RolesAt
+from sim.metrics import virtual_robot_xy
 
 __all__ = [
     "FRAME_ID",
@@ -325,9 +327,11 @@ def _robot_entity(
     )
 
 
-def _virtual_robot_entity(left: m.Pose2, right: m.Pose2, truth: m.GroundTruth) -> Json:
+def _virtual_robot_entity(pushers: Sequence[m.Pose2], truth: m.GroundTruth) -> Json:
+    """At the centroid of ``pushers`` (pusher_1 … pusher_k), summed as the simulator sums."""
     b = truth.box
-    vx, vy = (left.x_m + right.x_m) / 2, (left.y_m + right.y_m) / 2
+    first, *between, last = ((p.x_m, p.y_m) for p in pushers)
+    vx, vy = virtual_robot_xy(first, last, *between)
     sphere = {"pose": _pose(vx, vy, 0.1), "size": _vec(0.12, 0.12, 0.12), "color": _VIRTUAL}
     link = _line([(vx, vy, 0.1), (b.x_m, b.y_m, 0.1)], _VIRTUAL, False, 0.02)
     text = {
@@ -386,14 +390,14 @@ def scene_update(
     truth: m.GroundTruth,
     perception: m.Perception | None = None,
     fragments: Fragments | None = None,
-    pushers: tuple[str, str] = PUSHERS,
+    pushers: tuple[str, ...] = PUSHERS,
     roles: RolesAt | None = None,
 ) -> Json:
     """The whole scene at one ground-truth instant, as a ``foxglove.SceneUpdate`` object.
 
     With ``fragments``, the rarely changing parts come from there (as encoded JSON): the
-    encoded scene is the same bytes, built in a fraction of the time. ``pushers`` (left,
-    right) are the formation's, whose midpoint is the virtual robot. ``roles``: the roles the
+    encoded scene is the same bytes, built in a fraction of the time. ``pushers`` are the
+    formation's, pusher_1 … pusher_k, whose centroid is the virtual robot. ``roles``: the roles the
     scene shows (roles.py); None: none known (robots labelled by name alone).
     """
     part: Fragments | _Afresh = fragments if fragments is not None else _Afresh()
@@ -417,9 +421,8 @@ def scene_update(
     if roles is not None:
         entities.append(_roles_entity(roles, stamp, hz))
     poses = {r.name: r.pose for r in truth.robots}
-    if all(p in poses for p in pushers):
-        left, right = (poses[p] for p in pushers)
-        entities.append(_virtual_robot_entity(left, right, truth))
+    if len(pushers) >= 2 and all(p in poses for p in pushers):
+        entities.append(_virtual_robot_entity([poses[p] for p in pushers], truth))
     cells_key = b"" if perception is None else _ENCODER.encode(
         (perception.map_resolution_m, perception.obstacle_points)
     )  # fmt: skip
@@ -476,14 +479,15 @@ class SceneStream:
         interval_ns: int = SCENE_INTERVAL_NS,
         lag_ticks: int = SCENE_LAG_TICKS,
         watcher: str | None = None,
-        pushers: tuple[str, str] | None = None,
+        pushers: tuple[str, ...] | None = None,
         robots: tuple[str, ...] | None = None,
     ) -> None:
         """``watcher`` and ``pushers`` are the team's (bus_schemas/team.py): whose perception
-        is drawn, whose midpoint is the virtual robot; ``robots`` every robot of the team,
-        whose roles are shown. Not given (a viewer not told the scenario), the team is the one
-        the run's WorldDescription names, once it comes (:meth:`_learn_team`); until then, and
-        for a recording from before it named one, the table-form team's."""
+        is drawn, whose centroid is the virtual robot (pusher_1 … pusher_k: formation_team);
+        ``robots`` every robot of the team, whose roles are shown. Not given (a viewer not
+        told the scenario), the team is the one the run's WorldDescription names, once it
+        comes (:meth:`_learn_team`); until then, and for a recording from before it named one,
+        the table-form team's."""
         self._run_keys = keys
         self._world_key = keys.world
         self._truth_key = keys.truth
@@ -501,7 +505,7 @@ class SceneStream:
         self._fragments = Fragments()
         self.emitted = 0
 
-    def _team(self, watcher: str, pushers: tuple[str, str], robots: tuple[str, ...]) -> None:
+    def _team(self, watcher: str, pushers: tuple[str, ...], robots: tuple[str, ...]) -> None:
         keys = self._run_keys
         self._perception_key = keys.perception_of(watcher)
         self._pushers = pushers
@@ -520,7 +524,7 @@ class SceneStream:
         if self._told or not world.team:
             return
         try:
-            pushers = formation_pushers(world.team)
+            pushers = formation_team(world.team)
         except ValueError:
             return
         watcher = initial_watcher(world.team) or WATCHER

@@ -394,3 +394,28 @@ def test_a_stream_fed_no_truths_holds_a_bounded_number_of_perceptions() -> None:
         stream.feed(keys.perception, codec.encode(_perception(h, [(2.0, 2.0)])))
     assert len(stream._perceptions) == MAX_HELD_PERCEPTIONS
     assert min(stream._perceptions) == 9 * MAX_HELD_PERCEPTIONS  # the newest are kept
+
+
+def test_the_virtual_robot_of_k_pushers_is_their_centroid() -> None:
+    """Three pushers not in a line: the scene's virtual robot is the centroid of all three,
+    as the simulator and the analysis take it (sim.metrics.virtual_robot_xy), not the outer
+    pair's midpoint; two pushers: their midpoint, as before."""
+    header = m.Header(sender="sim", seq=0, tick=0, stamp_ns=0)
+    truth = syn.truth_at(header, 0, 5.75)
+    at = {"pusher_1": (-0.55, 0.9), "pusher_2": (-0.40, 0.0), "pusher_3": (-0.55, -0.9)}
+    three = [
+        m.RobotTruth(name=n, pose=syn.pose(x, y), box_contact=True) for n, (x, y) in at.items()
+    ]
+    truth = msgspec.structs.replace(truth, robots=[*truth.robots, *three])
+    world = syn.world_description(header)
+
+    def sphere(pushers: tuple[str, ...]) -> dict[str, float]:
+        scene = scene_update(world, truth, pushers=pushers)
+        entity = next(e for e in scene["entities"] if e["id"] == "virtual_robot")
+        return entity["spheres"][0]["pose"]["position"]  # type: ignore[no-any-return]
+
+    centre = sphere(("pusher_1", "pusher_2", "pusher_3"))
+    assert (centre["x"], centre["y"]) == pytest.approx((-1.5 / 3, 0.0))
+    left, right = at["pusher_1"], at["pusher_3"]
+    pair = sphere(("pusher_1", "pusher_3"))
+    assert (pair["x"], pair["y"]) == ((left[0] + right[0]) / 2, (left[1] + right[1]) / 2)
