@@ -19,14 +19,26 @@ from pushwatch.launch.spec import RunSpec
 from tests.conftest import free_port
 from tests.integration.runs import recorded_messages, run, spec_for
 
-# (scenario, plan, lost robot, its role); plan None: the baseline
-CASES: tuple[tuple[str, str | None, str, str], ...] = (
-    ("paper_static_spare", None, "", ""),
-    ("paper_static_spare", "spare_takes_watcher", "watcher", "watcher"),
-    ("paper_static_spare", "spare_takes_pusher", "pusher_r", "pusher_2"),
-    ("paper_static_two_spares", "two_deaths", "pusher_r", "pusher_2"),
-    ("paper_static_two_spares", "spare_killed_docking", "spare_1", "pusher_2"),
-    ("paper_static_two_spares", "partition_in_auction", "pusher_r", "pusher_2"),
+# k = 3: paper_static_3pushers with a spare behind (the k-pusher end-to-end tests' team), one
+# pusher killed for good at 15 s (a plan of its own, written for the run: KILLED).
+THREE_AND_A_SPARE = str(
+    Path(__file__).resolve().parents[1] / "tests/integration/k_pushers/three_and_a_spare.toml"
+)
+KILLED = '[[rule]]\nname = "pusher_death"\nkill = {{ process = "{robot}", at_s = 15.0 }}\n'
+PAIR = ("pusher_l", "pusher_r")
+THREE = ("pusher_1", "pusher_2", "pusher_3")
+
+# (scenario, plan, lost robot, its role, the start's pushers); plan None: the baseline;
+# "killed:<robot>": KILLED for that robot
+CASES: tuple[tuple[str, str | None, str, str, tuple[str, ...]], ...] = (
+    ("paper_static_spare", None, "", "", PAIR),
+    ("paper_static_spare", "spare_takes_watcher", "watcher", "watcher", PAIR),
+    ("paper_static_spare", "spare_takes_pusher", "pusher_r", "pusher_2", PAIR),
+    ("paper_static_two_spares", "two_deaths", "pusher_r", "pusher_2", PAIR),
+    ("paper_static_two_spares", "spare_killed_docking", "spare_1", "pusher_2", PAIR),
+    ("paper_static_two_spares", "partition_in_auction", "pusher_r", "pusher_2", PAIR),
+    (THREE_AND_A_SPARE, "killed:pusher_2", "pusher_2", "pusher_2", THREE),
+    (THREE_AND_A_SPARE, "killed:pusher_3", "pusher_3", "pusher_3", THREE),
 )
 
 
@@ -49,18 +61,23 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
-        for scenario, plan, lost, role in CASES:
+        for scenario, plan, lost, role, pushers in CASES:
             run_id = f"bench-takeover-{secrets.token_hex(3)}"
             path = Path(folder) / f"{run_id}.mcap"
             fields: dict[str, object] = {"seed": args.seed, "placement": args.placement}
-            if plan is not None:
+            if plan is not None and plan.startswith("killed:"):
+                written = Path(folder) / f"{plan.replace(':', '_')}.toml"
+                written.write_text(KILLED.format(robot=plan.removeprefix("killed:")))
+                fields["faults"] = str(written)
+            elif plan is not None:
                 fields["faults"] = plan
             spec: RunSpec = spec_for(
                 scenario, run_id, f"tcp/127.0.0.1:{free_port()}", recording_path=str(path),
                 **fields,
             )  # fmt: skip
             report = run(spec).summary
-            row = [scenario, plan or "(none)", "yes" if report.success else "no"]
+            name = Path(scenario).stem if scenario.endswith(".toml") else scenario
+            row = [name, plan or "(none)", "yes" if report.success else "no"]
             row.append(_s(report.sim_time_s))
             if plan is None:
                 row += ["–", "–", "–", f"{_mm(report.mean_deviation_m)} / "
@@ -76,7 +93,7 @@ def main() -> int:
                     messages = [
                         (k, p) for k, p in messages if not (k == "faults/sim" and b"pusher_" in p)
                     ]
-                f = takeover(messages, lost, role, hz, ("pusher_l", "pusher_r"))
+                f = takeover(messages, lost, role, hz, pushers)
                 row += [
                     _s(f.seconds(f.loss_tick, f.award_tick)),
                     _s(f.seconds(f.loss_tick, f.at_work_tick)),
