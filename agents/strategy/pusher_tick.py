@@ -461,7 +461,12 @@ def _peer_at(
             if mine is None or silent
             else predicted_pose(record.pose, mine.pose, snap.own)
         )
-        return _PeerAt(pose, record.held, False, not gone and snap.tick - then <= stale)
+        # No feedback holds a pusher between the outer two (the outer pair's law holds only
+        # their own shape): silent that long, it halts the formation instead of being left
+        # behind while the others push on until it is stale.
+        between = 1 < slot < config.pushers
+        fresh = snap.tick - then <= stale and not (between and silent)
+        return _PeerAt(pose, record.held, False, not gone and fresh)
     return _PeerAt(config.start_of(slot), None, False, False)
 
 

@@ -165,20 +165,33 @@ def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
 # while the other two pushed on, and when it heard again its off-contact clock held every tick
 # it had stood (no box reading while cut off) as driven: "box lost" at once, though its fan saw
 # the box, parked for good; the team stalled in track_turn_l and ran to the time limit.
-# The hunt's plan.toml of each (failures/00008-delivered, 00015-delivered), as it wrote them.
-PUSHER_3_CUT = (
+# The same hunt once that was fixed found 2 of 20 breaking drove_without_box (1.20 m), each
+# shrunk to one partition of pusher_2, the middle one (26.4–28.9 s; 20.0–21.9 s): the outer
+# two pushed on until it was stale (2 s), leaving it ~1 m behind, and heard again it drove
+# after the box; no feedback of theirs holds a pusher between. Before the clock's fix it was
+# parked instead, and the two delivered the box alone, 0.46 m mean deviation.
+# The hunt's plan.toml of each (failures/<case>-…), as it wrote them.
+CUT_OFF = (
     'description = "pushwatch hunt case {case}"\nseed_offset = 0\n\n[[rule]]\n'
-    'name = "partition2"\nstart_s = {start}\nend_s = {end}\n'
-    'partition = {{ process = "pusher_3" }}\n'
+    'name = "{rule}"\nstart_s = {start}\nend_s = {end}\n'
+    'partition = {{ process = "{robot}" }}\n'
 )
 
 
-@pytest.mark.parametrize(("case", "start_s", "end_s"), [(8, 6.4, 9.0), (15, 2.4, 5.1)])
+@pytest.mark.parametrize(
+    ("case", "rule", "robot", "start_s", "end_s"),
+    [
+        (8, "partition2", "pusher_3", 6.4, 9.0),
+        (15, "partition2", "pusher_3", 2.4, 5.1),
+        (6, "partition1", "pusher_2", 26.4, 28.9),
+        (16, "partition2", "pusher_2", 20.0, 21.9),
+    ],
+)
 def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
-    case: int, start_s: float, end_s: float, run_id: str, tmp_path: Path
+    case: int, rule: str, robot: str, start_s: float, end_s: float, run_id: str, tmp_path: Path
 ) -> None:
     plan = tmp_path / "cut.toml"
-    plan.write_text(PUSHER_3_CUT.format(case=case, start=start_s, end=end_s))
+    plan.write_text(CUT_OFF.format(case=case, rule=rule, robot=robot, start=start_s, end=end_s))
     recording = tmp_path / "run.mcap"
     spec = spec_for(
         SCENARIO, run_id, f"tcp/127.0.0.1:{free_port()}", seed=0, placement="composed",
@@ -194,5 +207,6 @@ def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
     assert drove is not None and drove < 0.3  # the survivable space's bound
     payloads = recorded_payloads(recording, run_id)
     assert any(key.startswith("faults/") for key in payloads)  # the cut happened
-    kinds = [codec.decode(m.Event, p).kind for p in payloads.get("events/pusher_3", [])]
+    kinds = [codec.decode(m.Event, p).kind for p in payloads.get(f"events/{robot}", [])]
     assert "box_lost" not in kinds, kinds
+    assert report.mean_deviation_m is not None and report.mean_deviation_m < 0.05  # all three

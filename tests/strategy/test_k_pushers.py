@@ -372,6 +372,33 @@ def test_a_silent_peer_is_carried_on_while_late_then_taken_as_it_last_said(
     )
 
 
+@pytest.mark.parametrize(("last_heard", "halts"), [(17, False), (12, True)])
+def test_a_pusher_between_silent_beyond_the_late_wait_halts_the_outer_ones(
+    last_heard: int, halts: bool
+) -> None:
+    """pusher_1's view of pusher_2 (between), whose states stopped at ``last_heard``: late, it
+    is carried on and pusher_1 pushes on; silent longer than a late state may be, it halts the
+    formation — no feedback of the outer pair holds a pusher between, so pushing on until it
+    is stale (2 s) left it 1.2 m behind (the hunt: a partition of pusher_2, 26.4–28.9 s)."""
+    tick, held = 20, HeldPerceptions(18, FULL)
+    own, right = _moving(1, range(10, tick)), _moving(3, range(10, tick))
+    middle = _moving(2, range(10, last_heard + 1))
+    config = CONFIGS[1]
+    inputs = replace(
+        _inputs(1, tick, {i: held for i in (1, 2, 3)}),
+        own=own[tick - 1], own_previous=own[tick - 1],
+        partner=TimedPose(tick - 1, right[tick - 1]),
+        own_states={t: StateRecord(p, held) for t, p in own.items()},
+        partner_states={t: StateRecord(p, held) for t, p in right.items()},
+        peers={2: PeerInputs(TimedPose(last_heard, middle[last_heard]), held,
+                             {t: StateRecord(p, held) for t, p in middle.items()})},
+    )  # fmt: skip
+    memory = replace(initial_pusher_memory(config), formation=replace(FORWARD, spacing_m=WIDE))
+    out = pusher_tick(config, inputs, memory)
+    assert (out.memory.formation.mode is Mode.STOP) is halts
+    assert (out.wheels == STOPPED) is halts
+
+
 def test_k2_formation_step_without_peers_is_unchanged() -> None:
     left, _, right = _line()
     state = replace(initial_formation_state(left, right), mode=Mode.TRACK_FORWARD)
