@@ -1,7 +1,8 @@
 """Do two source trees record the same run? Payload for payload, key by key.
 
     python -m benchmarks.same_payloads /work/main . --scenario paper_static --scenario paper_dynamic
-    python -m benchmarks.same_payloads /work/main . --faults perception_loss_30
+    python -m benchmarks.same_payloads /work/main . --scenario paper_static_spare \
+        --faults spare_takes_pusher
 
 Runs each scenario once per tree (lockstep, the same run id and seed, one after the other),
 each tree's code taking precedence by PYTHONPATH in every child process, and compares the
@@ -31,8 +32,12 @@ def record(
     env = {**os.environ, "PYTHONPATH": str(tree.resolve())}
     argv = [sys.executable, "-m", "pushwatch.cli", "run", scenario, "--run-id", run_id]
     argv += ["--seed", str(seed), "--record", str(path), "--json"]
-    argv += ["--faults", faults] if faults else []
-    done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600, check=False)
+    argv += [] if faults is None else ["--faults", faults]
+    # From inside the tree: `python -m` puts the working directory before PYTHONPATH, so a
+    # run started from the other tree (or this script's) would run that tree's code.
+    done = subprocess.run(
+        argv, env=env, cwd=tree, capture_output=True, text=True, timeout=600, check=False
+    )
     if done.returncode != 0:
         raise SystemExit(f"{tree}: {scenario} exited {done.returncode}: {done.stderr[-2000:]}")
 
@@ -61,12 +66,13 @@ def main() -> int:
     parser.add_argument("new", type=Path, help="the tree under test")
     parser.add_argument("--scenario", action="append", default=[])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--faults", default=None, help="a fault plan for every scenario's run")
     parser.add_argument("--ignore", action="append", default=None, metavar="PATTERN")
-    parser.add_argument("--faults", default=None, metavar="PLAN", help="a fault plan for both")
     args = parser.parse_args()
     # ``--ignore none``: compare every key
     ignore = [p for p in args.ignore or [ROLE_KEYS] if p != "none"]
     differ = False
+    plan = "" if args.faults is None else f" + {args.faults}"
     with tempfile.TemporaryDirectory() as folder:
         for scenario in args.scenario or ["paper_static", "paper_dynamic"]:
             run_id = f"same-{scenario}".replace("_", "-")
@@ -79,8 +85,7 @@ def main() -> int:
             extra = sum(len(new.get(k, [])) for k in ignored)
             verdict = "DIFFERENT" if diffs else "identical"
             print(
-                f"{scenario} seed {args.seed}{' with ' + args.faults if args.faults else ''}: "
-                f"{verdict} ({total} payloads compared; "
+                f"{scenario} seed {args.seed}{plan}: {verdict} ({total} payloads compared; "
                 f"{extra} on {len(ignored)} ignored keys, {ignore})"
             )
             print("\n".join(diffs)) if diffs else None

@@ -421,7 +421,7 @@ def _scene_streams(keys: RunKeys, args: argparse.Namespace) -> list[SceneStream]
     if not args.scenario:
         return [SceneStream(keys)]
     from bus_schemas.scenario import ScenarioError, load
-    from bus_schemas.team import formation_pushers, initial_watcher, robot_ids
+    from bus_schemas.team import formation_team, initial_watcher, robot_ids
 
     try:
         worlds = load(args.scenario).team_worlds()
@@ -435,7 +435,7 @@ def _scene_streams(keys: RunKeys, args: argparse.Namespace) -> list[SceneStream]
                     own,
                     watcher=initial_watcher(team) or WATCHER,
                     topic=topic,
-                    pushers=formation_pushers(team),
+                    pushers=formation_team(team),
                     robots=robot_ids(team),
                 )
             )

@@ -8,6 +8,8 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 from bus_schemas import codec
 from bus_schemas import messages as m
 from pushwatch.analysis.takeover import takeover
@@ -143,3 +145,68 @@ def test_a_spare_takes_the_middle_pusher_over_and_the_three_reform(
         assert between and all(c.phi_l_radps == c.phi_r_radps == 0.0 for c in between)
     spare = [codec.decode(m.WheelCommand, p) for p in keys_p["agent/spare_1/cmd"]]
     assert any(c.phi_l_radps > 0.0 for c in spare if c.header.tick < found.at_work_tick)
+    # Re-formed, the three decide alike: the outer two from the initial formation state, not
+    # their chain of before the hold, and the new one not a tick ahead of them (it holds the
+    # tick after it docked, so all three step the same snapshots from the same state).
+    docked_first = [c for c in spare if found.at_work_tick < c.header.tick < found.reformed_tick]
+    assert docked_first and all(c.phi_l_radps == c.phi_r_radps == 0.0 for c in docked_first)
+    modes: dict[int, dict[str, str]] = defaultdict(dict)
+    for robot in ("pusher_1", "spare_1", "pusher_3"):
+        for payload in keys_p[f"agent/{robot}/state"]:
+            state = codec.decode(m.AgentState, payload)
+            if state.header.tick > found.reformed_tick:
+                modes[state.header.tick][robot] = state.mode
+    apart = [tick for tick, by in sorted(modes.items()) if len(set(by.values())) > 1]
+    assert modes and apart == [], f"modes apart after re-forming at ticks {apart[:10]}"
+
+
+# `pushwatch hunt paper_static_3pushers --runs 20` (survivable space, seed 0) found 2 of 20 not
+# delivered, each shrunk to one partition of pusher_3 (6.4–9.0 s; 2.4–5.1 s): cut off, it stood
+# while the other two pushed on, and when it heard again its off-contact clock held every tick
+# it had stood (no box reading while cut off) as driven: "box lost" at once, though its fan saw
+# the box, parked for good; the team stalled in track_turn_l and ran to the time limit.
+# The same hunt once that was fixed found 2 of 20 breaking drove_without_box (1.20 m), each
+# shrunk to one partition of pusher_2, the middle one (26.4–28.9 s; 20.0–21.9 s): the outer
+# two pushed on until it was stale (2 s), leaving it ~1 m behind, and heard again it drove
+# after the box; no feedback of theirs holds a pusher between. Before the clock's fix it was
+# parked instead, and the two delivered the box alone, 0.46 m mean deviation.
+# The hunt's plan.toml of each (failures/<case>-…), as it wrote them.
+CUT_OFF = (
+    'description = "pushwatch hunt case {case}"\nseed_offset = 0\n\n[[rule]]\n'
+    'name = "{rule}"\nstart_s = {start}\nend_s = {end}\n'
+    'partition = {{ process = "{robot}" }}\n'
+)
+
+
+@pytest.mark.parametrize(
+    ("case", "rule", "robot", "start_s", "end_s"),
+    [
+        (8, "partition2", "pusher_3", 6.4, 9.0),
+        (15, "partition2", "pusher_3", 2.4, 5.1),
+        (6, "partition1", "pusher_2", 26.4, 28.9),
+        (16, "partition2", "pusher_2", 20.0, 21.9),
+    ],
+)
+def test_a_pusher_cut_off_docks_again_when_it_hears_again_and_the_three_deliver(
+    case: int, rule: str, robot: str, start_s: float, end_s: float, run_id: str, tmp_path: Path
+) -> None:
+    plan = tmp_path / "cut.toml"
+    plan.write_text(CUT_OFF.format(case=case, rule=rule, robot=robot, start=start_s, end=end_s))
+    recording = tmp_path / "run.mcap"
+    spec = spec_for(
+        SCENARIO, run_id, f"tcp/127.0.0.1:{free_port()}", seed=0, placement="composed",
+        recording_path=str(recording), faults=str(plan),
+    )  # fmt: skip
+    result = run(spec)
+    assert wait_until_gone(run_id) == []
+    report = result.summary
+    assert result.returncode == 0 and report.success is True, (report.reason, report.stall)
+    assert report.deterministic is True and report.stall is None
+    assert report.obstacle_collisions == 0 and report.wheel_limit_violations == 0
+    drove = report.max_drive_without_box_m
+    assert drove is not None and drove < 0.3  # the survivable space's bound
+    payloads = recorded_payloads(recording, run_id)
+    assert any(key.startswith("faults/") for key in payloads)  # the cut happened
+    kinds = [codec.decode(m.Event, p).kind for p in payloads.get(f"events/{robot}", [])]
+    assert "box_lost" not in kinds, kinds
+    assert report.mean_deviation_m is not None and report.mean_deviation_m < 0.05  # all three
