@@ -16,6 +16,9 @@ name ("the *same* invariant still fails").
 | ``deterministic`` | no lockstep deadline tripped, and (where checked) a second run recorded
   the same payloads, bit for bit |
 | ``delivered`` | (survivable spaces) the box reached the truck within the time limit |
+| ``formation`` | (where the space sets ``max_mean_deviation_m``) the formation held: the mean
+  deviation of the box from the pushers' virtual robot stayed within it (a run "delivered" by
+  two pushers of three, the third left behind, is no survival) |
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ NAMES = (
     "box_clearance",
     "deterministic",
     "delivered",
+    "formation",
 )
 _DIVERGED = ("physics diverged", "could not be published")
 DEADLINE_TRIPPED = "a lockstep deadline tripped"  # seen in one run's report: can be shrunk
@@ -82,7 +86,16 @@ def violations(report: RunReport | None, error: str | None, limits: Invariants) 
         found.append(Violation("deterministic", DEADLINE_TRIPPED))
     if limits.delivered and report.ticks is not None and not report.success:
         found.append(Violation("delivered", f"not delivered: {report.reason}"))
+    found += _formation(report, limits)
     return sorted(found, key=lambda v: NAMES.index(v.name))
+
+
+def _formation(report: RunReport, limits: Invariants) -> list[Violation]:
+    bound, mean = limits.max_mean_deviation_m, report.mean_deviation_m
+    if bound is None or mean is None or not math.isfinite(mean) or mean <= bound:
+        return []
+    detail = f"the formation did not hold: mean deviation {mean * 1000:.1f} mm (limit {bound:g} m)"
+    return [Violation("formation", detail)]
 
 
 def _finite(report: RunReport) -> list[Violation]:

@@ -211,6 +211,8 @@ class Invariants(Spec, frozen=True, kw_only=True):
     delivered: bool = True
     max_drive_without_box_m: Metres = 1.0
     min_box_clearance_m: Metres = 0.0
+    # The formation held: the run's mean deviation |d − d0| at most this (None: not checked).
+    max_mean_deviation_m: Metres | None = None
 
 
 class Space(Spec, frozen=True, kw_only=True):

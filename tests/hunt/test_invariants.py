@@ -62,3 +62,13 @@ def test_within_the_limits_is_fine() -> None:
     near = msgspec.structs.replace(FINE, max_drive_without_box_m=0.9, min_clearance_m=0.06)
     assert names(near) == []
     assert names(msgspec.structs.replace(FINE, min_clearance_m=None)) == []  # no obstacles
+
+
+def test_a_formation_that_fell_apart_is_named_where_the_space_bounds_it() -> None:
+    abandoned = msgspec.structs.replace(FINE, mean_deviation_m=0.46)  # delivered by two of three
+    assert names(abandoned) == []  # not bounded: delivered is all the space asks
+    bounded = msgspec.structs.replace(SURVIVE, max_mean_deviation_m=0.1)
+    assert names(abandoned, bounded) == ["formation"]
+    assert names(msgspec.structs.replace(FINE, mean_deviation_m=0.1), bounded) == []
+    late = msgspec.structs.replace(abandoned, success=False, reason="time limit reached")
+    assert names(late, bounded) == ["delivered", "formation"]
