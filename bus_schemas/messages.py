@@ -31,6 +31,10 @@ MAX_RAYS = 4096
 MAX_POINTS = 20000
 MAX_OBSTACLES = 1024  # a WorldDescription's polygons, hence a scenario's obstacles
 MAX_POLYGON_VERTICES = 1024
+# The coverage runs a perception carries: 12 bytes or so each on the wire (``[j,i,n]``), so at
+# most ~200 KB; a 60 m × 60 m area scanned at 0.25 m cells is a few hundred runs.
+MAX_COVERAGE_RUNS = 16384
+CellIndex = Annotated[int, Meta(ge=-(2**31), le=2**31 - 1)]
 
 
 class Struct(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -114,8 +118,27 @@ class BoxSensing(Message, frozen=True, kw_only=True):
     in_contact: bool
 
 
+class CoverageRun(Struct, frozen=True, kw_only=True, array_like=True):
+    """Cells ``first_column`` … ``first_column + cells - 1`` of grid row ``row`` were scanned.
+    On the wire an array ``[row, first_column, cells]``: a perception carries hundreds."""
+
+    row: CellIndex
+    first_column: CellIndex
+    cells: Annotated[int, Meta(ge=1, le=2**31)]
+
+
+class Coverage(Struct, frozen=True, kw_only=True):
+    """The ground the watcher's lidar has covered (agents/strategy/coverage.py): cell (i, j) is
+    [i·cell_m, (i+1)·cell_m) × [j·cell_m, (j+1)·cell_m) of the world frame; a cell in no run
+    is ground nobody scanned, whatever the obstacle points say."""
+
+    cell_m: Annotated[float, Meta(gt=0.0, le=100.0)]
+    runs: Annotated[tuple[CoverageRun, ...], Meta(max_length=MAX_COVERAGE_RUNS)]
+
+
 class Perception(Message, frozen=True, kw_only=True):
-    """What the watcher shares: the destination and the obstacle points it has mapped (world)."""
+    """What the watcher shares: the destination, the obstacle points it has mapped (world)
+    and the ground its lidar has covered."""
 
     destination_valid: bool
     destination: Point
@@ -124,6 +147,9 @@ class Perception(Message, frozen=True, kw_only=True):
     # A tuple (on the wire an array, as a list is): decoded, it is what the strategy takes.
     obstacle_points: Annotated[tuple[Point, ...], Meta(max_length=MAX_POINTS)]
     map_resolution_m: Range
+    # None: the sender says nothing of where it scanned (recordings made before issue 12); a
+    # receiver then treats the map as it always did, as the whole truth.
+    coverage: Coverage | None = None
 
 
 class WheelCommand(Message, frozen=True, kw_only=True):
@@ -150,6 +176,10 @@ class AgentState(Message, frozen=True, kw_only=True):
     # ``pose`` is then its start posture and ``pose_tick`` 0, placeholders nobody acts on. The
     # state still leaves, because the partner waits for it (and its announcement).
     has_pose: bool = True
+    # A pusher whose formation holds for ground nobody scanned (mode wait_scan): the nearest
+    # such point it holds for, which the watcher scouts first (agents/strategy/scouting.py).
+    # None otherwise, and in recordings made before issue 12.
+    scout_request: Point | None = None
 
 
 class RobotTruth(Struct, frozen=True, kw_only=True):

@@ -32,6 +32,7 @@ from agents.strategy.agreement import (
     perception_tick_to_use,
 )
 from agents.strategy.clusters import cluster_points
+from agents.strategy.coverage import CoverageView, coverage_message, coverage_view
 from agents.strategy.formation import (
     Avoidance,
     FormationState,
@@ -87,6 +88,7 @@ __all__ = [
     "NOTHING_HELD",
     "STATE_RECORD_TICKS",
     "Avoidance",
+    "CoverageView",
     "DestinationEstimate",
     "Event",
     "FormationState",
@@ -115,6 +117,8 @@ __all__ = [
     "box_lost",
     "box_seen",
     "cluster_points",
+    "coverage_message",
+    "coverage_view",
     "formation_step",
     "held_perceptions",
     "initial_formation_state",

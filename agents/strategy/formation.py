@@ -76,6 +76,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from agents.strategy.clusters import Cluster
+from agents.strategy.coverage import Corridor, CoverageView, first_unscanned, unscanned_near
 from agents.strategy.geometry import (
     Frame,
     Point,
@@ -106,6 +107,13 @@ SHAPE_FILTER_ALPHA = 0.15  # smoothing of the pair's shape estimate (time consta
 
 AVOID_TURNS = (Mode.AVOID_TURN_L, Mode.AVOID_TURN_R)
 TRACKING = (Mode.TRACK_FORWARD, Mode.TRACK_TURN_L, Mode.TRACK_TURN_R)
+MOVING = (*TRACKING, Mode.AVOID_APPROACH, *AVOID_TURNS, Mode.AVOID_PASS)
+STARTS = (Event.START_TURN_L, Event.START_TURN_R)
+HOLDS = (Mode.STOP, Mode.WAIT_SCAN)  # stand still, and resume where they began (PREVIOUS)
+# The longest the formation waits for the watcher to scan the ground ahead before it stops for
+# good (STALLED, saying where): a watcher on the far side of a 12 m wall, at 0.3 m/s on a
+# detour twice the wall's length, needs 80 s.
+SCAN_WAIT_MAX_S = 90.0
 
 
 # ---------------------------------------------------------------------- state
@@ -125,6 +133,7 @@ class Avoidance:
     # A slip turn that corrects a pass whose corridor closed (the map crept by more than the
     # allowance): it ends as soon as the plain corridor (no allowance) is clear.
     correction: bool = False
+    plan_rad: float = 0.0  # a slip's planned turn (plan_turn): whose corridor must be known
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,7 +165,7 @@ class ShapeEstimate:
 @dataclass(frozen=True, slots=True)
 class FormationState:
     mode: Mode
-    previous: Mode  # the last mode other than STOP: where STOP resumes
+    previous: Mode  # the last mode other than STOP and WAIT_SCAN: where those resume
     spacing_m: float  # the pushers' nominal centre distance D, from the start postures
     avoidance: Avoidance | None = None
     handled: frozenset[Point] = frozenset()  # obstacle points already passed
@@ -169,6 +178,10 @@ class FormationState:
     # Derived from the last perception's points and ``handled``, kept for the next step (most
     # steps see the same points): a cache, so not part of the state's value.
     index: PointIndex | None = field(default=None, repr=False, compare=False)
+    # WAIT_SCAN (issue 12): the unscanned point of the corridor ahead it waits for, and for
+    # how many steps in a row it has waited (bounded by SCAN_WAIT_MAX_S).
+    unscanned: Point | None = None
+    scan_wait_steps: int = 0
 
 
 def measure_shape(left: Pose, right: Pose) -> ShapeEstimate:
@@ -396,6 +409,7 @@ class _Scene:
     turn_step_rad: float  # how far a turn rotates the formation in one step
     params: StrategyParams
     box: BoxSpec
+    coverage: CoverageView | None = None  # the ground the watcher scanned (None: not said)
 
     def local(self, p: Point) -> Point:
         return self.frame.local(p)  # to_local(self.vir, p), without its cos/sin per point
@@ -475,6 +489,7 @@ def _scene(
         turn_step_rad=cruise * dt_s / (radius + state.spacing_m / 2.0 + robot.axle_m / 2.0),
         params=params,
         box=box,
+        coverage=perception.coverage,
     )
 
 
@@ -515,8 +530,10 @@ def _start_avoidance(scene: _Scene, passing: frozenset[Point] = frozenset()) -> 
     plans = {side: plan_turn(planner, side) for side in (turn, Turn(-int(turn)))}
     found = [(angle, k, side) for k, (side, angle) in enumerate(plans.items()) if angle is not None]
     if found:  # the side that reaches a clear corridor with the smaller turn (Eq. (11)'s on ties)
-        _, _, side = min(found)
-        return Avoidance(side, anchor, frozenset(cluster), slip=True, correction=spent)
+        angle, _, side = min(found)
+        return Avoidance(
+            side, anchor, frozenset(cluster), slip=True, correction=spent, plan_rad=angle
+        )
     avoidance = Avoidance(turn, anchor, frozenset(cluster))
     margin = scene.params.sweep_margin_m
     if turn_due(avoidance.cluster, scene.vir, turn, scene.radius_m, scene.fp, margin):
@@ -775,6 +792,96 @@ def _observe(
     return Event.NONE, avoidance, handled
 
 
+# ---------------------------------------------------------------------- unscanned ground
+
+
+def scan_corridor(scene: _Scene) -> Corridor:
+    """The ground that must be known before the formation moves: Eq. (10)'s corridor (box
+    width + η margin) from the box's front out to the planning range, or the destination if
+    nearer: what the formation decides its avoidance over."""
+    half = scene.box.width_m / 2.0 + scene.params.eta_margin_m
+    return Corridor(scene.fp.x_front_m, min(scene.plan_ahead_m, scene.dest_dist_m), half)
+
+
+TURNING: dict[Mode, tuple[Turn, bool]] = {  # the turn, and whether it is Eq. (15)'s
+    Mode.AVOID_TURN_L: (Turn.LEFT, False),
+    Mode.AVOID_TURN_R: (Turn.RIGHT, False),
+}
+
+
+def unscanned_ahead(scene: _Scene, mode: Mode) -> Point | None:
+    """Ground nobody scanned where the formation is about to drive in ``mode``, or None: the
+    map there is known. Going straight on, the nearest unscanned point of scan_corridor (up
+    to the first mapped point in it). Turning, the heading only passes: an unscanned cell the
+    turn's next TURN_GUARD_STEPS steps would sweep (its centre standing for the whole cell, so
+    the footprint grown by half a cell's diagonal). A perception that says nothing of its
+    coverage (older watcher or recording) is taken as the whole truth, as before."""
+    coverage = scene.coverage
+    if coverage is None or mode not in MOVING:
+        return None
+    if mode not in TURNING:
+        corridor = scan_corridor(scene)
+        return first_unscanned(coverage, scene.vir, corridor, scene.index.by_x)
+    turn, tracking = TURNING[mode]
+    radius = scene.track_radius_m if tracking else scene.radius_m
+    margin = coverage.cell_m * math.sqrt(0.5)
+    a, b, h, rho_max = _sweep_bounds(radius, scene.fp, margin)
+    centre = turn_centre(scene.vir, turn, radius)
+    swept = []
+    for p in unscanned_near(coverage, centre, rho_max, radius - h):
+        q = scene.local(p)
+        if not (a <= q.x_m <= b and abs(q.y_m) <= h):  # under the formation: it is there
+            swept.append((q, p))
+    if not swept:
+        return None
+    local = tuple(q for q, _ in swept)
+    clear = turn_clear_angle(local, turn, radius, scene.fp, margin)
+    if clear > TURN_GUARD_STEPS * scene.turn_step_rad:
+        return None
+    return min(swept, key=lambda qp: (distance(scene.vir, qp[1]), qp[1]))[1]
+
+
+def unscanned_after(scene: _Scene, turn: Turn, alpha_rad: float) -> Point | None:
+    """The nearest unscanned point of the corridor (scan_corridor's) the formation would face
+    after turning ``alpha_rad`` about this turn's centre, or None: known ground. A corridor
+    plan_turn found clear of mapped points is clear only where somebody looked (a wall whose
+    middle nobody scanned shows a gap in the map)."""
+    if scene.coverage is None:
+        return None
+    s = int(turn)
+    centre = turn_centre(scene.vir, turn, scene.radius_m)
+    c, sn = math.cos(s * alpha_rad), math.sin(s * alpha_rad)
+    dx, dy = scene.vir.x_m - centre.x_m, scene.vir.y_m - centre.y_m
+    after = Pose(
+        x_m=centre.x_m + c * dx - sn * dy,
+        y_m=centre.y_m + sn * dx + c * dy,
+        theta_rad=scene.vir.theta_rad + s * alpha_rad,
+    )
+    return first_unscanned(scene.coverage, after, scan_corridor(scene), scene.index.by_x)
+
+
+def _observe_known(
+    state: FormationState, scene: _Scene
+) -> tuple[Event, Avoidance | None, frozenset[Point], Point | None]:
+    """_observe, held where the ground is unknown: UNSCANNED (and the point) when the mode it
+    is in — or, holding, the mode it would go on in — would drive into ground nobody scanned
+    (unscanned_ahead), or would start a turn to a corridor nobody scanned (a slip plan,
+    unscanned_after); a hold whose ground is known goes on (SCANNED, then the mode it held
+    in). Everything the hold needs is recomputed each step from the perception."""
+    held = state.mode is Mode.WAIT_SCAN
+    looking = replace(state, mode=state.previous) if held else state
+    unscanned = unscanned_ahead(scene, looking.mode)
+    if unscanned is None:
+        event, avoidance, handled = _observe(looking, scene)
+        if avoidance is not None and avoidance.slip and event in STARTS:
+            unscanned = unscanned_after(scene, avoidance.turn, avoidance.plan_rad)
+    if unscanned is not None:
+        return Event.UNSCANNED, state.avoidance, state.handled, unscanned
+    if held:
+        return Event.SCANNED, state.avoidance, state.handled, None
+    return event, avoidance, handled, None
+
+
 # ---------------------------------------------------------------------- the progress watchdog
 
 PROGRESS_STEP_M = 0.5  # what counts as progress: the leg's cost down by this (see below)
@@ -937,6 +1044,7 @@ def formation_step(
     index = state.index
     scene: _Scene | None = None
     progress, reason = state.progress, state.stall_reason
+    unscanned: Point | None = None
     if perception is None or not partner_ok or perception.destination is None:
         event, avoidance, handled = Event.HALT, state.avoidance, state.handled
     elif state.mode is Mode.STOP:
@@ -946,9 +1054,17 @@ def formation_step(
             state, left, right, perception, perception.destination, params, robot, box,
             control_dt_s, map_allowance_m, heading_sigma_rad,
         )  # fmt: skip
-        event, avoidance, handled = _observe(state, scene)
         index = scene.index
+        event, avoidance, handled, unscanned = _observe_known(state, scene)
     mode = next_mode(state.mode, event, state.previous)
+    waited = state.scan_wait_steps + 1 if mode is Mode.WAIT_SCAN else 0
+    if waited * control_dt_s > SCAN_WAIT_MAX_S and unscanned is not None:
+        reason = (
+            f"wait_scan: the ground ahead at ({unscanned.x_m:.2f}, {unscanned.y_m:.2f}) m "
+            f"unscanned for {waited * control_dt_s:.0f} s (bound {SCAN_WAIT_MAX_S:.0f} s)"
+        )
+        event = Event.NO_PROGRESS
+        mode = next_mode(mode, event, state.previous)
     if scene is not None and mode in (
         *TRACKING,
         Mode.AVOID_APPROACH,
@@ -963,12 +1079,12 @@ def formation_step(
             event, avoidance, reason = _expired(mode, avoidance, why)
             mode = next_mode(mode, event, state.previous)
             progress = None  # the re-planned leg starts afresh
-    elif scene is not None:
-        progress = None  # DONE or STALLED: no leg to watch
+    elif scene is not None and mode is not Mode.WAIT_SCAN:
+        progress = None  # DONE or STALLED: no leg to watch (a hold keeps its leg's)
     if event is Event.NO_PROGRESS and not reason:
         reason = f"{state.mode}: the turn would touch an obstacle and the way ahead is blocked"
-    previous = state.mode if state.mode is not Mode.STOP else state.previous
-    if mode not in (Mode.STOP, Mode.AVOID_APPROACH, Mode.AVOID_PASS, *AVOID_TURNS):
+    previous = state.mode if state.mode not in HOLDS else state.previous
+    if mode not in (*HOLDS, Mode.AVOID_APPROACH, Mode.AVOID_PASS, *AVOID_TURNS):
         avoidance = None
     measured = (
         measure_shape(left, right) if scene is None else _shape(left, right, scene.q2, scene.q3)
@@ -977,6 +1093,7 @@ def formation_step(
     return FormationState(
         mode, previous, state.spacing_m, avoidance, handled, shape, progress, reason,
         _last_track_turn(state.last_track_turn, mode), index,
+        unscanned if mode is Mode.WAIT_SCAN else None, waited,
     )  # fmt: skip
 
 
@@ -986,4 +1103,4 @@ def _last_track_turn(before: Turn | None, mode: Mode) -> Turn | None:
         return Turn.LEFT
     if mode is Mode.TRACK_TURN_R:
         return Turn.RIGHT
-    return before if mode in (Mode.TRACK_FORWARD, Mode.STOP) else None
+    return before if mode in (Mode.TRACK_FORWARD, *HOLDS) else None

@@ -12,6 +12,7 @@ import math
 from bisect import bisect_left
 from dataclasses import InitVar, dataclass, field
 
+from agents.strategy.coverage import CoverageView
 from agents.strategy.geometry import Point, Pose
 from bus_schemas.messages import LidarScan, TargetSighting
 from bus_schemas.scenario import NoiseSpec, SensorSpec
@@ -213,3 +214,6 @@ class PerceptionView:
     destination_vx_mps: float
     destination_vy_mps: float
     obstacle_points: tuple[Point, ...]
+    # The ground the watcher's lidar covered (coverage.py); None: not said (an older watcher
+    # or recording), and the map is taken as the whole truth, as before issue 12.
+    coverage: CoverageView | None = None

@@ -4,7 +4,8 @@ Each step of the formation (and of the watcher) first reduces its inputs to exac
 :class:`Event` (by geometry, in formation.py / watcher.py), then looks up (mode, event) here.
 A pair that is not listed keeps the current mode: events that mean nothing in a mode (say
 TURN_END while tracking) are ignored rather than guessed at. ``PREVIOUS`` means "the mode that
-was active before STOP", which is how a fail-safe stop resumes an avoidance where it left off.
+was active before STOP" (or WAIT_SCAN), which is how a fail-safe stop resumes an avoidance
+where it left off.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class Mode(StrEnum):
     STOP = "stop"  # fail safe: stale perception, lost partner, no destination yet
     DONE = "done"  # the box is at the destination
     STALLED = "stalled"  # the progress watchdog gave up: stopped for good, the state says why
+    WAIT_SCAN = "wait_scan"  # held: ground in the corridor ahead nobody scanned (issue 12)
 
 
 class Event(StrEnum):
@@ -44,6 +46,8 @@ class Event(StrEnum):
     DEST_AHEAD = "dest_ahead"  # Eq. (15) Forward
     DEST_LEFT = "dest_left"  # Eq. (15) TurnL
     DEST_RIGHT = "dest_right"  # Eq. (15) TurnR
+    UNSCANNED = "unscanned"  # ground nobody scanned in the corridor ahead: hold (formation.py)
+    SCANNED = "scanned"  # ... all of it scanned now: go on where the hold began
     NONE = "none"  # nothing new
 
 
@@ -62,8 +66,16 @@ _MOVING = (*_TRACKING, Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R
 TRANSITIONS: Final[dict[tuple[Mode, Event], Mode | _Previous]] = {
     # Fail safe from anywhere (STOP itself included: it stays STOP).
     # STALLED too: STOP then resumes into STALLED (PREVIOUS), so a stall is never undone.
-    **{(m, Event.HALT): Mode.STOP for m in (*_MOVING, Mode.STOP, Mode.DONE, Mode.STALLED)},
+    **{
+        (m, Event.HALT): Mode.STOP
+        for m in (*_MOVING, Mode.STOP, Mode.DONE, Mode.STALLED, Mode.WAIT_SCAN)
+    },
     (Mode.STOP, Event.RESUME): PREVIOUS,
+    # Unscanned ground ahead (issue 12): hold until the watcher has scanned it, then go on in
+    # the mode the hold began in (PREVIOUS, as after STOP); held too long, stop for good.
+    **{(m, Event.UNSCANNED): Mode.WAIT_SCAN for m in _MOVING},
+    (Mode.WAIT_SCAN, Event.SCANNED): PREVIOUS,
+    (Mode.WAIT_SCAN, Event.NO_PROGRESS): Mode.STALLED,
     # Arrival wins over everything else that moves.
     **{(m, Event.ARRIVED): Mode.DONE for m in _MOVING},
     (Mode.DONE, Event.DEPARTED): Mode.TRACK_FORWARD,

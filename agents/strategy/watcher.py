@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from agents.strategy.coverage import ScannedArea, empty_area, update_area
 from agents.strategy.formation import eq11_turn
 from agents.strategy.geometry import Point, Pose, distance, to_local
 from agents.strategy.mapping import (
@@ -56,6 +57,7 @@ WATCHER_PIVOT_MARGIN_M = 0.05  # beyond the pivot's swept disc
 WATCHER_BAND_FACTOR = 0.6  # band widening, see the module docstring
 ARRIVED_HYSTERESIS_M = 0.2  # leave ARRIVED only when the destination is this much farther
 DEFAULT_DT_S = 0.05  # until the first perceive call says otherwise
+EMPTY_AREA = empty_area()
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +74,10 @@ class WatcherMemory:
     acted_pose: Pose | None = None
     acted_wheels: WheelSpeeds = STOPPED
     blind_ticks: int = 0
+    # The ground its lidar has covered (coverage.py), shared with the map; and the unscanned
+    # point of the formation's corridor it is scouting (scouting.py), None while it is not.
+    scanned: ScannedArea = EMPTY_AREA
+    scouting: Point | None = None
 
 
 def initial_watcher_memory(params: StrategyParams) -> WatcherMemory:
@@ -97,6 +103,7 @@ def watcher_perceive(
     return replace(
         memory,
         obstacle_map=update_map(memory.obstacle_map, pose, scan),
+        scanned=update_area(memory.scanned, pose, scan),
         destination=destination,
         tick=tick,
         dt_s=dt_s,
@@ -117,6 +124,7 @@ def watcher_perception(memory: WatcherMemory) -> PerceptionView:
         estimate.vx_mps if estimate else 0.0,
         estimate.vy_mps if estimate else 0.0,
         map_points(memory.obstacle_map),
+        memory.scanned.view,
     )
 
 
@@ -181,7 +189,8 @@ def _event(
     robot: RobotParams,
     sensors: SensorSpec,
 ) -> WatcherEvent:
-    destination = destination_now(memory)
+    scouting = memory.scouting is not None
+    destination = memory.scouting if scouting else destination_now(memory)
     if destination is None:
         # *Choice:* never seen (in paper_dynamic the obstacle hides the truck from the start
         # posture): drive forward, avoiding obstacles, until the truck comes into view, rather
@@ -191,8 +200,9 @@ def _event(
     local = to_local(pose, destination)
     x, y = local.x_m, local.y_m
     dist = math.hypot(x, y)
-    standoff = max(params.watcher_standoff_m, params.delta_p_m)
-    if memory.mode is WatcherMode.ARRIVED:
+    # Scouting (scouting.py), it drives towards the unscanned point until it has scanned it.
+    standoff = params.delta_p_m if scouting else max(params.watcher_standoff_m, params.delta_p_m)
+    if memory.mode is WatcherMode.ARRIVED and not scouting:
         standoff += ARRIVED_HYSTERESIS_M
     if dist <= standoff:
         return WatcherEvent.AT_DESTINATION

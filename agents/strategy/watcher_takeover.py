@@ -155,5 +155,5 @@ def _output(
     """What it says: its map, and the destination only once it is at its station."""
     view = watcher_perception(watcher)
     if not ready:
-        view = PerceptionView(None, 0.0, 0.0, view.obstacle_points)
+        view = PerceptionView(None, 0.0, 0.0, view.obstacle_points, view.coverage)
     return WatcherOutput(watcher, wheels, view, TAKEOVER_MODE, pose)

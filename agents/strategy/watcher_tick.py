@@ -12,26 +12,30 @@ perception out.
   memory unchanged; it still shares what it knows (the pushers wait for its perception);
 * otherwise it maps and tracks the destination (watcher_perceive), then decides its own wheels
   (Eqs. (6)–(9), (12));
+* **scouting** (issue 12, scouting.py): ground nobody scanned in the formation's corridor
+  ahead is its destination before the truck; its state's mode then reads ``scout_<mode>``;
 * **a pusher gone** (liveliness lost) ⇒ it stops: leading the formation on alone would only lose
   it. It keeps mapping meanwhile.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from agents.strategy.dead_reckoning import dead_reckoned
-from agents.strategy.geometry import Pose
+from agents.strategy.geometry import Point, Pose
 from agents.strategy.mapping import PerceptionView
+from agents.strategy.scouting import FormationSeen, scout_target
 from agents.strategy.watcher import (
     WatcherMemory,
+    destination_now,
     watcher_perceive,
     watcher_perception,
     watcher_step,
 )
 from agents.strategy.wheels import STOPPED, WheelSpeeds
 from bus_schemas.messages import LidarScan, TargetSighting
-from bus_schemas.scenario import RobotParams, SensorSpec, StrategyParams
+from bus_schemas.scenario import BoxSpec, RobotParams, SensorSpec, StrategyParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +43,7 @@ class WatcherConfig:
     params: StrategyParams
     robot: RobotParams
     sensors: SensorSpec
+    box: BoxSpec = field(default_factory=BoxSpec)  # the formation's corridor (scouting.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,8 +84,11 @@ def watcher_tick(
     readings: WatcherReadings | None,
     pushers_gone: tuple[str, ...],
     memory: WatcherMemory,
+    formation: FormationSeen | None = None,
 ) -> WatcherOutput:
-    """The watcher's decision at ``tick``; ``readings`` None = a blind tick."""
+    """The watcher's decision at ``tick``; ``readings`` None = a blind tick. ``formation``:
+    the pushers' poses and mode as their states of tick−1 said (None: not heard), whose
+    corridor it scouts (scouting.py)."""
     if readings is None:
         return WatcherOutput(memory, STOPPED, watcher_perception(memory), str(memory.mode))
     pose, blind_ticks = readings.pose, 0
@@ -98,9 +106,22 @@ def watcher_tick(
         wheels = STOPPED
         mode = f"hold ({', '.join(pushers_gone)} gone)"
     else:
+        memory = replace(memory, scouting=_scouting(config, memory, formation))
         wheels, memory = watcher_step(memory, pose, config.params, config.robot, config.sensors)
-        mode = str(memory.mode)
+        mode = str(memory.mode) if memory.scouting is None else f"scout_{memory.mode}"
     memory = replace(
         memory, acted_tick=tick, acted_pose=pose, acted_wheels=wheels, blind_ticks=blind_ticks
     )
     return WatcherOutput(memory, wheels, watcher_perception(memory), mode, pose)
+
+
+def _scouting(
+    config: WatcherConfig, memory: WatcherMemory, formation: FormationSeen | None
+) -> Point | None:
+    return scout_target(
+        formation,
+        destination_now(memory),
+        memory.scanned.view,
+        memory.obstacle_map.points,
+        (config.params, config.robot, config.box),
+    )

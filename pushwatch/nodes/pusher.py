@@ -409,6 +409,7 @@ class Pusher:
                 perception_tick=self.used_perception_tick,
                 held_perception_tick=held.newest_tick,
                 held_perception_mask=held.mask,
+                scout_request=self._scout_request(),
             ),
         )
 
@@ -433,6 +434,12 @@ class Pusher:
             has_pose=False,
         )
         self.out.put(key, state)
+
+    def _scout_request(self) -> core.Point | None:
+        """The ground its formation holds for (mode wait_scan), for the watcher to scout."""
+        if self.taking is not None:
+            return None
+        return self.memory.formation.unscanned
 
     def _mode(self) -> str:
         """What its state says: taking the role over, else the formation's mode."""
@@ -506,6 +513,7 @@ class Pusher:
             destination_vx_mps=p.destination_vx_mps,
             destination_vy_mps=p.destination_vy_mps,
             obstacle_points=p.obstacle_points,
+            coverage=None if p.coverage is None else core.coverage_view(p.coverage),
         )
 
     def _take_over(self, tick: int) -> core.WheelSpeeds:

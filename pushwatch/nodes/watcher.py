@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from agents import strategy as core
+from agents.strategy.scouting import FormationSeen
 from agents.strategy.vacancy import announces_docked
 from agents.strategy.watcher_takeover import (
     initial_watcher_takeover_memory,
@@ -76,7 +77,9 @@ class Watcher:
         self.sightings: TickBuffer[m.TargetSighting] = inputs.buffer(k.target(name))
         self.clocks: TickBuffer[m.ClockTick] = inputs.buffer(k.clock)
         v = self.view
-        self.config = core.WatcherConfig(params=v.strategy, robot=v.robot, sensors=v.sensors)
+        self.config = core.WatcherConfig(
+            params=v.strategy, robot=v.robot, sensors=v.sensors, box=v.box
+        )
         self.memory = core.initial_watcher_memory(v.strategy)
         self.takeover = initial_watcher_takeover_memory(v.strategy) if self.taking_over else None
         # The pushers' states: whether a pusher role's new holder is at the box yet, and (a
@@ -195,17 +198,15 @@ class Watcher:
 
     # ---- the pushers, as the role auction says who they are
     def _awaited(self) -> list[str]:
-        """The pusher roles' holders whose state of the tick before this one is read: each
-        awarded its role (a claim after tick 0) and not yet seen at the box; all of them for
-        a new watcher (it drives round them)."""
+        """The pusher roles' holders whose state of the tick before this one is read: all of
+        them (the watcher scouts the formation's corridor from their poses, scouting.py; a new
+        holder's state says whether it is at the box; a new watcher drives round them)."""
         awaited = []
         for role in self.pusher_roles:
             holder = self.seat.holder(role)
             if holder is None or holder not in self.pusher_states:
                 continue
-            claim = self.seat.claim_of(role)
-            if self.takeover is not None or (claim > 0 and (holder, claim) not in self.docked):
-                awaited.append(holder)
+            awaited.append(holder)
         return awaited
 
     def _pushers_settled(self, tick: int) -> bool:
@@ -260,6 +261,23 @@ class Watcher:
                 poses.append(found[1].pose)
         return tuple(poses)
 
+    def _formation(self, tick: int) -> FormationSeen | None:
+        """The formation as the pusher roles' holders' states of tick-1 (or the newest
+        before) said it, whose corridor the watcher scouts (agents/strategy/scouting.py);
+        None with a pusher role vacant, gone or not at the box yet, or a state missing."""
+        if self._pushers_gone(tick) or len(self.pusher_roles) != 2:
+            return None
+        states = []
+        for role in self.pusher_roles:
+            holder = self.seat.holder(role)
+            buffer = None if holder is None else self.pusher_states.get(holder)
+            found = None if buffer is None else buffer.latest_at_or_before(tick - 1)
+            if found is None:
+                return None
+            states.append(found[1])
+        request = next((st.scout_request for st in states if st.scout_request), None)
+        return FormationSeen(states[0].pose, states[1].pose, states[0].mode, request)
+
     def _take_over(self, tick: int, readings: core.WatcherReadings | None) -> core.WatcherOutput:
         """A new watcher's tick: to its station ahead of the formation, mapping from an empty
         map; from the tick it is there, the watcher's own ticks with the map it made."""
@@ -291,7 +309,8 @@ class Watcher:
             result = self._take_over(tick, readings)
         else:
             gone = self._pushers_gone(tick)
-            result = core.watcher_tick(self.config, tick, readings, gone, self.memory)
+            seen = self._formation(tick)
+            result = core.watcher_tick(self.config, tick, readings, gone, self.memory, seen)
             self.memory = result.memory
         if result.pose is None:  # stop, and still share what it knows: pushers wait for it
             self.publish_perception(tick, tick * (1_000_000_000 // hz), result.perception)
@@ -364,6 +383,8 @@ class Watcher:
 
     def publish_perception(self, tick: int, stamp: int, view: core.PerceptionView) -> None:
         dest = view.destination
+        acted = self.memory.acted_pose
+        near_y_m = self.crew.me.y_m if acted is None else acted.y_m  # coverage kept near it
         key = self.perception_key
         self.out.put(
             key,
@@ -375,5 +396,8 @@ class Watcher:
                 destination_vy_mps=view.destination_vy_mps,
                 obstacle_points=view.obstacle_points,  # the map's own tuple, as it is
                 map_resolution_m=self.view.strategy.map_resolution_m,
+                coverage=None
+                if view.coverage is None
+                else core.coverage_message(view.coverage, near_y_m),
             ),
         )

@@ -53,6 +53,7 @@ from agents.strategy import (
     pusher_tick,
     watcher_tick,
 )
+from agents.strategy.scouting import FormationSeen
 from agents.strategy.wheels import satisfies_eq5
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
@@ -202,7 +203,7 @@ def run(
     clearance = ClearanceTracker(
         world.obstacle_polygons(), box.width_m, box.depth_m, robot.radius_m
     )
-    watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors)
+    watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors, box=box)
     memory = initial_watcher_memory(params)
     start = sc.robots
     configs = {
@@ -270,7 +271,12 @@ def run(
 
         # --- watcher: own pose and sensors of this tick
         seen_now = WatcherReadings(poses[WATCHER].pose, scan, seen, dt_s)
-        watched = watcher_tick(watcher_config, tick, seen_now, (), memory)
+        # The formation as the pushers' states of the last tick said it (scouting.py).
+        pushers_then = None if tick == 0 else FormationSeen(
+            own_states[PUSHER_LEFT][tick - 1].pose, own_states[PUSHER_RIGHT][tick - 1].pose,
+            last_mode, pushers[PUSHER_LEFT].formation.unscanned,
+        )  # fmt: skip
+        watched = watcher_tick(watcher_config, tick, seen_now, (), memory, pushers_then)
         memory = watched.memory
         world.set_wheels(WATCHER, *watched.wheels)
         eq5_bad += not satisfies_eq5(watched.wheels, robot.phi_max_radps)

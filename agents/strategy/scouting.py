@@ -1,0 +1,130 @@
+"""The watcher scouts the formation's way (issue 12): ground nobody scanned in the corridor the
+formation is about to drive goes before the truck.
+
+The formation does not drive into ground nobody scanned (formation.py, "Unscanned ground"): it
+holds in WAIT_SCAN. The pushers cannot see obstacles (the paper's constraint 1), so only the
+watcher can make that ground known. From the pushers' poses (their states of the tick before)
+it derives the formation's corridor as the formation does — Eq. (10)'s width, from the box's
+front to the planning range — SCOUT_LEAD_M longer, so that it usually scans the ground before
+the formation has to hold for it. While a point of that corridor (up to the first mapped point
+in it) is unscanned, that point is the watcher's destination (Eqs. (6)–(9) and its own Eq. (12)
+obstacle layer, unchanged): it drives towards it and scans it on the way, usually from its
+lidar's range. Once the corridor is known, the truck is its destination again.
+
+*Choice:* scout rather than wait. Waiting alone never ends when the unscanned ground is where
+the watcher's own route never passes (the long wall's near side, when the watcher went round
+the far end), and the formation would stop for good with the box short of the truck. Waiting is
+still what the formation does meanwhile, and all it does when no watcher scouts (an older
+watcher, or one that cannot reach the ground): bounded, then STALLED, saying where.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from agents.strategy.coverage import Corridor, CoverageView, corridor_end_m, first_unscanned
+from agents.strategy.formation import (
+    PLAN_AHEAD_M,
+    formation_footprint,
+    swept_radius_m,
+)
+from agents.strategy.geometry import Point, Pose, distance, virtual_robot
+from agents.strategy.modes import Mode
+from agents.strategy.wheels import turn_radius_about_virtual_m
+from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
+
+# On a detour round an obstacle the formation's way on is not the way to the truck, so the
+# watcher stays ahead of it (escorts it) rather than go on to the truck: the ground round the
+# obstacle's far side is what the formation will need next, and nobody else can scan it.
+DETOURING = frozenset(
+    {Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R, Mode.AVOID_PASS, Mode.WAIT_SCAN}
+)
+ESCORT_SHORT_M = 1.0  # the escort point stays this far short of a mapped point in the way
+SCOUT_LEAD_M = 5.0  # the way to the destination is scouted this much farther than needed
+
+
+def formation_corridor(
+    left: Pose, right: Pose, params: StrategyParams, robot: RobotParams, box: BoxSpec
+) -> tuple[Pose, Corridor]:
+    """The formation's virtual robot and the corridor ahead of it that the formation needs
+    known (formation.scan_corridor, with the spacing measured from the poses)."""
+    vir = virtual_robot(left, right)
+    spacing = distance(left, right)
+    fp = formation_footprint(robot, box, spacing)
+    radius = turn_radius_about_virtual_m(params, robot, spacing)
+    plan_ahead = swept_radius_m(radius, fp) + params.sweep_margin_m + PLAN_AHEAD_M
+    half = box.width_m / 2.0 + params.eta_margin_m
+    return vir, Corridor(fp.x_front_m, plan_ahead, half)
+
+
+@dataclass(frozen=True, slots=True)
+class FormationSeen:
+    """The formation as the pushers' states of the tick before say it: the left and right
+    pushers' poses and the left pusher's mode (both decide the same, agreement.py)."""
+
+    left: Pose
+    right: Pose
+    mode: str
+    request: Point | None = None  # the ground the formation holds for (AgentState.scout_request)
+
+
+# Modes in which the formation keeps its heading for a while: the corridor ahead of it is
+# scouted SCOUT_LEAD_M farther than it needs. Turning (or standing at the start, before its
+# first turn) the heading is no guide to where it goes: only what it needs now is scouted.
+STRAIGHT_ON = frozenset({Mode.TRACK_FORWARD, Mode.AVOID_APPROACH, Mode.AVOID_PASS, Mode.WAIT_SCAN})
+
+
+def scout_target(
+    formation: FormationSeen | None,
+    destination: Point | None,
+    coverage: CoverageView,
+    points_by_x: tuple[Point, ...],
+    config: tuple[StrategyParams, RobotParams, BoxSpec],
+) -> Point | None:
+    """What the formation asked for (it holds for it, and it is still unscanned); else the
+    nearest unscanned point (up to the first mapped point, never beyond the destination) of,
+    first, the corridor ahead of the formation's heading (SCOUT_LEAD_M
+    longer than the formation needs when it goes straight on, see STRAIGHT_ON), then the
+    corridor towards the destination, SCOUT_LEAD_M longer: the way Eq. (15) is turning it,
+    scouted before the formation faces it. None when there is nothing to
+    scout: no formation heard, no destination yet (the formation stands still), or both
+    corridors are known."""
+    if formation is None or destination is None:
+        return None
+    if formation.request is not None and not coverage.scanned(
+        formation.request.x_m, formation.request.y_m
+    ):
+        return formation.request
+    params, robot, box = config
+    vir, corridor = formation_corridor(formation.left, formation.right, params, robot, box)
+    to_go = distance(vir, destination)
+    lead = SCOUT_LEAD_M if formation.mode in STRAIGHT_ON else 0.0
+    needed = _up_to(replace(corridor, x_to_m=corridor.x_to_m + lead), to_go)
+    found = None if needed is None else first_unscanned(coverage, vir, needed, points_by_x)
+    if found is not None:
+        return found
+    bearing = math.atan2(destination.y_m - vir.y_m, destination.x_m - vir.x_m)
+    toward = Pose(x_m=vir.x_m, y_m=vir.y_m, theta_rad=bearing)
+    ahead = _up_to(replace(corridor, x_to_m=corridor.x_to_m + SCOUT_LEAD_M), to_go)
+    found = None if ahead is None else first_unscanned(coverage, toward, ahead, points_by_x)
+    if found is not None or formation.mode not in DETOURING:
+        return found
+    return _escort_point(vir, corridor, points_by_x)
+
+
+def _escort_point(vir: Pose, corridor: Corridor, points_by_x: tuple[Point, ...]) -> Point:
+    """Ahead of a formation on a detour, where it will need the ground known next: at the
+    far end of its corridor, or short of the first mapped point in it."""
+    end = corridor_end_m(points_by_x, vir, corridor) - ESCORT_SHORT_M
+    reach = max(end, corridor.x_from_m)
+    return Point(
+        x_m=vir.x_m + reach * math.cos(vir.theta_rad), y_m=vir.y_m + reach * math.sin(vir.theta_rad)
+    )
+
+
+def _up_to(corridor: Corridor, x_m: float) -> Corridor | None:
+    """The corridor cut at ``x_m`` (the destination), None if nothing of it is left."""
+    if x_m <= corridor.x_from_m:
+        return None
+    return replace(corridor, x_to_m=min(corridor.x_to_m, x_m))
