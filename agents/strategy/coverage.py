@@ -6,10 +6,12 @@ the cells its rays covered, on a coarse grid (COVERAGE_CELL_M), and shares them 
 perception; the formation treats a cell nobody scanned in its corridor ahead as unknown ground
 (formation.py, "Unscanned ground") and the watcher scouts it (scouting.py).
 
-A cell counts as scanned when its centre lies in the lidar's free space — nearer than what both
-rays bracketing its bearing measured (a ray without a return measured its full range) — or when
-a ray's hit falls in it. Both bracketing rays: a cell just past a wall's end, where one ray went
-on and the next hit the wall, is not free for sure. Cells are never removed (the world is static
+A cell counts as scanned when its centre lies in the lidar's free space — nearer than what the
+ray nearest its bearing measured (a ray without a return measured its full range) — or when a
+ray's hit falls in it. *Choice:* the nearest ray, not both rays bracketing the bearing: with
+both, every cell whose centre lies a few centimetres in front of an obstacle's face stayed
+unscanned wherever the next ray hit the face (72 rays, 5° apart), and the formation held for
+ground next to obstacles the watcher had plainly seen. Cells are never removed (the world is static
 apart from the truck, which the lidar does not see).
 
 Two forms: :class:`ScannedArea` (the watcher's memory: the set of cells, and the runs it shares,
@@ -108,15 +110,14 @@ def scanned_cells(pose: Pose, scan: LidarScan, cell_m: float) -> dict[int, list[
     else:
         bearing = np.mod(bearing + math.pi, 2.0 * math.pi) - math.pi
     u = bearing / scan.angle_increment_rad
-    k0 = np.floor(u).astype(int)
-    k1 = k0 + 1
+    k = np.rint(u).astype(int)  # the ray nearest the centre's bearing
     if full_circle:
-        inside = np.ones(k0.shape, dtype=bool)
-        k0, k1 = np.mod(k0, n), np.mod(k1, n)
+        inside = np.ones(k.shape, dtype=bool)
+        k = np.mod(k, n)
     else:
-        inside = (k0 >= 0) & (k1 < n)
-        k0, k1 = np.clip(k0, 0, n - 1), np.clip(k1, 0, n - 1)
-    free = inside & (dist <= np.minimum(ranges[k0], ranges[k1]))
+        inside = (k >= 0) & (k < n)
+        k = np.clip(k, 0, n - 1)
+    free = inside & (dist <= ranges[k])
     hit_i, hit_j = _hit_cells(pose, scan, ranges, cell_m)
     columns = np.concatenate((ii[free], hit_i))
     rows = np.concatenate((jj[free], hit_j))

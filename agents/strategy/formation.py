@@ -804,6 +804,8 @@ def scan_corridor(scene: _Scene) -> Corridor:
 
 
 TURNING: dict[Mode, tuple[Turn, bool]] = {  # the turn, and whether it is Eq. (15)'s
+    Mode.TRACK_TURN_L: (Turn.LEFT, True),
+    Mode.TRACK_TURN_R: (Turn.RIGHT, True),
     Mode.AVOID_TURN_L: (Turn.LEFT, False),
     Mode.AVOID_TURN_R: (Turn.RIGHT, False),
 }
@@ -811,18 +813,33 @@ TURNING: dict[Mode, tuple[Turn, bool]] = {  # the turn, and whether it is Eq. (1
 
 def unscanned_ahead(scene: _Scene, mode: Mode) -> Point | None:
     """Ground nobody scanned where the formation is about to drive in ``mode``, or None: the
-    map there is known. Going straight on, the nearest unscanned point of scan_corridor (up
+    map there is known. Going straight on: the nearest unscanned point of scan_corridor (up
     to the first mapped point in it). Turning, the heading only passes: an unscanned cell the
     turn's next TURN_GUARD_STEPS steps would sweep (its centre standing for the whole cell, so
-    the footprint grown by half a cell's diagonal). A perception that says nothing of its
-    coverage (older watcher or recording) is taken as the whole truth, as before."""
+    the footprint grown by half a cell's diagonal); and in Eq. (15)'s tracking turns also
+    scan_corridor ahead out to the turn look-ahead only (what an avoidance turn started now
+    would sweep): without it a turn towards a wall nobody mapped brought the box too near it
+    to go round once it was mapped; out to the planning range, as going straight on, the
+    U-turn of target_behind held 15 times, the box sliding off the pushers at each (40 mm). A
+    perception that says nothing of its coverage (older watcher or recording) is taken as
+    the whole truth, as before."""
     coverage = scene.coverage
     if coverage is None or mode not in MOVING:
         return None
     if mode not in TURNING:
-        corridor = scan_corridor(scene)
-        return first_unscanned(coverage, scene.vir, corridor, scene.index.by_x)
+        return first_unscanned(coverage, scene.vir, scan_corridor(scene), scene.index.by_x)
     turn, tracking = TURNING[mode]
+    swept = _unscanned_swept(scene, coverage, turn, tracking)
+    if swept is not None or not tracking:
+        return swept
+    near = replace(scan_corridor(scene), x_to_m=min(scene.lookahead_m, scene.dest_dist_m))
+    return first_unscanned(coverage, scene.vir, near, scene.index.by_x)
+
+
+def _unscanned_swept(
+    scene: _Scene, coverage: CoverageView, turn: Turn, tracking: bool
+) -> Point | None:
+    """The nearest unscanned cell centre the turn's next TURN_GUARD_STEPS steps sweep."""
     radius = scene.track_radius_m if tracking else scene.radius_m
     margin = coverage.cell_m * math.sqrt(0.5)
     a, b, h, rho_max = _sweep_bounds(radius, scene.fp, margin)

@@ -41,7 +41,7 @@ DETOURING = frozenset(
     {Mode.AVOID_APPROACH, Mode.AVOID_TURN_L, Mode.AVOID_TURN_R, Mode.AVOID_PASS, Mode.WAIT_SCAN}
 )
 ESCORT_SHORT_M = 1.0  # the escort point stays this far short of a mapped point in the way
-SCOUT_LEAD_M = 5.0  # the way to the destination is scouted this much farther than needed
+SCOUT_LEAD_M = 1.0  # the way to the destination is scouted this much farther than needed
 
 
 def formation_corridor(
@@ -82,14 +82,19 @@ def scout_target(
     points_by_x: tuple[Point, ...],
     config: tuple[StrategyParams, RobotParams, BoxSpec],
 ) -> Point | None:
-    """What the formation asked for (it holds for it, and it is still unscanned); else the
-    nearest unscanned point (up to the first mapped point, never beyond the destination) of,
-    first, the corridor ahead of the formation's heading (SCOUT_LEAD_M
-    longer than the formation needs when it goes straight on, see STRAIGHT_ON), then the
-    corridor towards the destination, SCOUT_LEAD_M longer: the way Eq. (15) is turning it,
-    scouted before the formation faces it. None when there is nothing to
-    scout: no formation heard, no destination yet (the formation stands still), or both
-    corridors are known."""
+    """Where the watcher goes instead of the truck (None: nowhere, the truck it is):
+
+    1. the point the formation holds for (its request), while unscanned;
+    2. the nearest unscanned ground (up to the first mapped point, never beyond the
+       destination) of the corridor ahead of the formation's heading, SCOUT_LEAD_M longer
+       than the formation needs when it goes straight on (STRAIGHT_ON), then of the corridor
+       towards the destination, SCOUT_LEAD_M longer (the way Eq. (15) turns it);
+    3. on a detour (DETOURING), a point ahead of the formation (escort). *Choice:* always,
+       not only when the watcher is far (a leash of 8 m was tried: on the long wall the
+       watcher then went on round the far end while the formation went round the near one,
+       and the formation waited for it twice, 30 s, and ran out of time).
+
+    None also with no formation heard or no destination yet (the formation stands still)."""
     if formation is None or destination is None:
         return None
     if formation.request is not None and not coverage.scanned(
@@ -99,18 +104,25 @@ def scout_target(
     params, robot, box = config
     vir, corridor = formation_corridor(formation.left, formation.right, params, robot, box)
     to_go = distance(vir, destination)
-    lead = SCOUT_LEAD_M if formation.mode in STRAIGHT_ON else 0.0
-    needed = _up_to(replace(corridor, x_to_m=corridor.x_to_m + lead), to_go)
-    found = None if needed is None else first_unscanned(coverage, vir, needed, points_by_x)
-    if found is not None:
-        return found
     bearing = math.atan2(destination.y_m - vir.y_m, destination.x_m - vir.x_m)
     toward = Pose(x_m=vir.x_m, y_m=vir.y_m, theta_rad=bearing)
-    ahead = _up_to(replace(corridor, x_to_m=corridor.x_to_m + SCOUT_LEAD_M), to_go)
-    found = None if ahead is None else first_unscanned(coverage, toward, ahead, points_by_x)
-    if found is not None or formation.mode not in DETOURING:
-        return found
-    return _escort_point(vir, corridor, points_by_x)
+    lead = SCOUT_LEAD_M if formation.mode in STRAIGHT_ON else 0.0
+    for facing, extra_m in ((vir, lead), (toward, SCOUT_LEAD_M)):
+        cut = _up_to(replace(corridor, x_to_m=corridor.x_to_m + extra_m), to_go)
+        found = None if cut is None else first_unscanned(coverage, facing, cut, points_by_x)
+        if found is not None:
+            return _on_centreline(facing, found)
+    if formation.mode in DETOURING:
+        return _escort_point(vir, corridor, points_by_x)
+    return None
+
+
+def _on_centreline(facing: Pose, p: Point) -> Point:
+    """The corridor's centreline point abeam ``p``: where the watcher aims to scan it (from the
+    centreline it sees both edges)."""
+    c, s = math.cos(facing.theta_rad), math.sin(facing.theta_rad)
+    along = c * (p.x_m - facing.x_m) + s * (p.y_m - facing.y_m)
+    return Point(x_m=facing.x_m + along * c, y_m=facing.y_m + along * s)
 
 
 def _escort_point(vir: Pose, corridor: Corridor, points_by_x: tuple[Point, ...]) -> Point:

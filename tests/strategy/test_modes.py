@@ -49,6 +49,10 @@ EXPECTED: dict[tuple[Mode, Event], Mode | object] = {
     (Mode.AVOID_TURN_L, Event.REPLAN_R): Mode.AVOID_TURN_R,
     (Mode.AVOID_TURN_R, Event.REPLAN_L): Mode.AVOID_TURN_L,
     **{(m, Event.NO_PROGRESS): Mode.STALLED for m in MOVING},
+    # Issue 12: hold for ground nobody scanned, resume where the hold began, bounded.
+    **{(m, Event.UNSCANNED): Mode.WAIT_SCAN for m in MOVING},
+    (Mode.WAIT_SCAN, Event.SCANNED): PREVIOUS,
+    (Mode.WAIT_SCAN, Event.NO_PROGRESS): Mode.STALLED,
 }
 
 
@@ -79,6 +83,7 @@ def test_modes_stringify_for_agent_state() -> None:
         "stop",
         "done",
         "stalled",
+        "wait_scan",
     }
     assert all(len(str(m)) <= 32 for m in (*Mode, *WatcherMode))  # AgentState.mode limit
 
