@@ -148,17 +148,25 @@ class LinkFaults:
 
     def __init__(self, plan: FaultPlan | str, seed: int) -> None:
         plan = load_plan(plan) if isinstance(plan, str) else plan
-        self._engines = {name: FaultEngine(plan, seed, name) for name in PUSHERS}
+        self._engines = {name: FaultEngine(plan, seed, name) for name in (*PUSHERS, WATCHER)}
 
     def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
         """Whether ``receiver`` loses the perception of ``tick``."""
         return self.state_due(receiver, WATCHER, tick, stamp_ns, PERCEPTION_KEY) is None
 
     def state_due(
-        self, receiver: str, sender: str, tick: int, stamp_ns: int, key: str | None = None
+        self,
+        receiver: str,
+        sender: str,
+        tick: int,
+        stamp_ns: int,
+        key: str | None = None,
+        lag: int = 1,
     ) -> int | None:
         """The decision tick of ``receiver`` at which the message of ``tick`` (by default the
-        partner state of ``sender``) is there; None: dropped."""
+        partner state of ``sender``) is there; None: dropped. ``lag``: the consume lag of a
+        held message (a pusher's, 1: it decides tick k from what its peers said at k-1; the
+        watcher's 0, faults/inbox.py)."""
         key = key or f"agent/{sender}/state"
         decision = self._engines[receiver].on_message(key, sender, tick, tick, stamp_ns / 1e9)
         plain = decision.copies == 1 and not decision.reorder
@@ -169,7 +177,7 @@ class LinkFaults:
         if decision.action is Action.HOLD and plain and decision.release_tick is not None:
             if key == PERCEPTION_KEY:
                 raise ValueError("the harness does not delay perceptions")
-            return decision.release_tick + 1  # the consume lag of agent/*/state (faults/inbox)
+            return max(decision.release_tick + lag, tick + 1)  # consume lag (faults/inbox)
         raise ValueError("the harness models drops and tick delays only, not " + str(decision))
 
 
@@ -234,6 +242,10 @@ def run(
     own_states: dict[str, dict[int, StateRecord]] = {name: {} for name in PUSHERS}
     sent: dict[str, dict[int, tuple[int, StateRecord]]] = {name: {} for name in PUSHERS}
     modes: Counter[str] = Counter()
+    # Each pusher's states as the watcher receives them: tick -> (due tick, (pose, mode, request)).
+    to_watcher: dict[str, dict[int, tuple[int, tuple[m.Pose2, str, m.Point | None]]]] = {
+        name: {} for name in PUSHERS
+    }
     trace: list[tuple[int, str, str]] = []
     switches = 0
     eq5_bad = 0
@@ -271,11 +283,23 @@ def run(
 
         # --- watcher: own pose and sensors of this tick
         seen_now = WatcherReadings(poses[WATCHER].pose, scan, seen, dt_s)
-        # The formation as the pushers' states of the last tick said it (scouting.py).
-        pushers_then = None if tick == 0 else FormationSeen(
-            own_states[PUSHER_LEFT][tick - 1].pose, own_states[PUSHER_RIGHT][tick - 1].pose,
-            last_mode, pushers[PUSHER_LEFT].formation.unscanned,
-        )  # fmt: skip
+        # The formation as the pushers' states said it (scouting.py): the newest state of
+        # each that has reached the watcher by this tick (a fault may drop or hold it, as on
+        # the bus); a state leaves before its tick's decision, so it says the mode (and the
+        # request) decided the tick before. The left pusher's mode, the first request.
+        newest = {
+            name: max((t for t, (due, _) in to_watcher[name].items() if due <= tick and t < tick),
+                      default=None)
+            for name in PUSHERS
+        }  # fmt: skip
+        pushers_then = None
+        left_t, right_t = newest[PUSHER_LEFT], newest[PUSHER_RIGHT]
+        if left_t is not None and right_t is not None:
+            left_said = to_watcher[PUSHER_LEFT][left_t][1]
+            right_said = to_watcher[PUSHER_RIGHT][right_t][1]
+            pushers_then = FormationSeen(
+                left_said[0], right_said[0], left_said[1], left_said[2] or right_said[2]
+            )
         watched = watcher_tick(watcher_config, tick, seen_now, (), memory, pushers_then)
         memory = watched.memory
         world.set_wheels(WATCHER, *watched.wheels)
@@ -304,6 +328,14 @@ def run(
             if due is not None:
                 sent[partner][tick] = (due, record)
             sent[partner].pop(tick - 2 * STATE_RECORD_TICKS, None)
+            formation = pushers[name].formation  # as decided up to the last tick
+            said = (poses[name].pose, str(formation.mode), formation.unscanned)
+            seen_due = (
+                tick + 1 if drops is None else drops.state_due(WATCHER, name, tick, stamp_ns, lag=0)
+            )
+            if seen_due is not None:
+                to_watcher[name][tick] = (seen_due, said)
+            to_watcher[name].pop(tick - 2 * STATE_RECORD_TICKS, None)
         used: set[int | None] = set()
         for name, config in configs.items():
             received = {t: r for t, (due, r) in sent[name].items() if due <= tick and t < tick}
