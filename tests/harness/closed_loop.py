@@ -287,13 +287,13 @@ def run(
         # each that has reached the watcher by this tick (a fault may drop or hold it, as on
         # the bus); a state leaves before its tick's decision, so it says the mode (and the
         # request) decided the tick before. The left pusher's mode, the first request.
-        newest = {
+        heard = {
             name: max((t for t, (due, _) in to_watcher[name].items() if due <= tick and t < tick),
                       default=None)
             for name in PUSHERS
         }  # fmt: skip
         pushers_then = None
-        left_t, right_t = newest[PUSHER_LEFT], newest[PUSHER_RIGHT]
+        left_t, right_t = heard[PUSHER_LEFT], heard[PUSHER_RIGHT]
         if left_t is not None and right_t is not None:
             left_said = to_watcher[PUSHER_LEFT][left_t][1]
             right_said = to_watcher[PUSHER_RIGHT][right_t][1]
