@@ -72,7 +72,7 @@ def test_shipped_scenarios(name: str, turn: str | None) -> None:
     # target_behind's U-turn (≈ 200°, radius ≈ 4 m) sweeps ground beyond the 5 m the lidar
     # covered from the start while the watcher heads for the truck behind: the formation
     # holds there (WAIT_SCAN, issue 12) until the watcher has scouted it, and each stop lets
-    # the box slide on off the pushers (max 40 mm; 1.6 mm mean; 61.1 s instead of 58.9 s).
+    # the box slide on off the pushers (max 40 mm; 1.5 mm mean; 60.9 s instead of 58.9 s).
     _ok(r, mean_m=0.006, max_m=0.045 if name == "target_behind" else 0.015)
     if turn is not None:
         assert r.modes[turn] > 0  # the side Eq. (11) had to choose
