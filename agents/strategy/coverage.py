@@ -150,6 +150,13 @@ class CoverageView:
     cell_m: float
     rows: Mapping[int, tuple[int, ...]]
     runs: tuple[Run, ...] = field(init=False, compare=False, repr=False)
+    # The same cells as a dense boolean grid (first row, first column, grid[row, column]),
+    # made on the first query (:func:`_known`): a receiver queries one perception's coverage
+    # a few thousand cells a tick, and a look-up per row with searchsorted was most of a
+    # pusher's tick (cProfile, harness paper_static: 0.35 s of 2.7 s).
+    _grid: tuple[int, int, np.ndarray] | None = field(
+        default=None, init=False, compare=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         runs = [
@@ -230,13 +237,30 @@ def corridor_end_m(points_by_x: tuple[Point, ...], pose: Pose, corridor: Corrido
 
 def _known(coverage: CoverageView, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Per cell (i[k], j[k]): whether it was scanned."""
+    j0, i0, grid = _grid_of(coverage)
+    rows, columns = j - j0, i - i0
+    inside = (rows >= 0) & (rows < grid.shape[0]) & (columns >= 0) & (columns < grid.shape[1])
     known = np.zeros(i.shape, dtype=bool)
-    for row in np.unique(j):
-        bounds = coverage.rows.get(int(row))
-        if bounds:
-            sel = j == row
-            known[sel] = np.searchsorted(np.asarray(bounds), i[sel], side="right") % 2 == 1
+    known[inside] = grid[rows[inside], columns[inside]]
     return known
+
+
+def _grid_of(coverage: CoverageView) -> tuple[int, int, np.ndarray]:
+    """The view's cells as a dense grid (made once per view: CoverageView._grid)."""
+    if coverage._grid is None:
+        runs = coverage.runs
+        if not runs:
+            made: tuple[int, int, np.ndarray] = (0, 0, np.zeros((0, 0), dtype=bool))
+        else:
+            j0, j1 = min(r[0] for r in runs), max(r[0] for r in runs)
+            i0, i1 = min(r[1] for r in runs), max(r[1] + r[2] for r in runs)
+            grid = np.zeros((j1 - j0 + 1, i1 - i0), dtype=bool)
+            for j, first, n in runs:
+                grid[j - j0, first - i0 : first - i0 + n] = True
+            made = (j0, i0, grid)
+        object.__setattr__(coverage, "_grid", made)
+    assert coverage._grid is not None
+    return coverage._grid
 
 
 def unscanned_near(
