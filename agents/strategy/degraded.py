@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from agents.strategy.coverage import Corridor, first_unscanned
 from agents.strategy.geometry import Point, Pose, to_local, to_world, virtual_robot
 from agents.strategy.mapping import PerceptionView
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
@@ -104,6 +105,16 @@ def degraded_verdict(
             return DegradedVerdict(
                 False,
                 f"{PREFIX}: a mapped obstacle {q.x_m - front:.2f} m ahead of the box",
+            )
+    if perception.coverage is not None:  # where the last map is known (coverage.py)
+        ahead = Corridor(x_from_m=front, x_to_m=front + length, half_width_m=half)
+        points = tuple(sorted(perception.obstacle_points))
+        unknown = first_unscanned(perception.coverage, vir, ahead, points)
+        if unknown is not None:  # no watcher to scout it: a stop, not a wait
+            return DegradedVerdict(
+                False,
+                f"{PREFIX}: the way ahead at ({unknown.x_m:.1f}, {unknown.y_m:.1f}) m was"
+                " never scanned (not mapped)",
             )
     corners = (
         to_world(vir, Point(x_m=x, y_m=y)) for x in (front, front + length) for y in (-half, half)

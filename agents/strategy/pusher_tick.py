@@ -58,6 +58,7 @@ from agents.strategy.agreement import (
     perception_tick_to_use,
 )
 from agents.strategy.dead_reckoning import dead_reckoned
+from agents.strategy.degraded import PREFIX as DEGRADED_PREFIX
 from agents.strategy.degraded import DegradedVerdict, LastWatch, degraded_verdict
 from agents.strategy.formation import FormationState, formation_step, initial_formation_state
 from agents.strategy.geometry import Pose
@@ -532,8 +533,24 @@ def _step(
         heading_sigma_rad=config.heading_sigma_rad,
         between=tuple(poses[slot] for slot in range(2, k)),
     )  # fmt: skip
+    if verdict is not None and verdict.go:
+        verdict = _unscannable(verdict, formation)
     agreed = decided.agreed_before or choice.agreed
     return Decided(snap.tick, formation, agreed, choice.tick, verdict)
+
+
+def _unscannable(verdict: DegradedVerdict, formation: FormationState) -> DegradedVerdict:
+    """No watcher, no spare: a formation holding for ground nobody scanned (WAIT_SCAN) waits
+    for a scout that cannot come; that is a stop, and the verdict says where (else the hold
+    ran until the last map was too old, and the reason said only that)."""
+    spot = formation.unscanned
+    if formation.mode is not Mode.WAIT_SCAN or spot is None:
+        return verdict
+    return DegradedVerdict(
+        False,
+        f"{DEGRADED_PREFIX}: the way at ({spot.x_m:.1f}, {spot.y_m:.1f}) m was never scanned,"
+        " and no watcher is left to scan it (not mapped)",
+    )
 
 
 def own_records(config: PusherConfig, inputs: PusherInputs) -> Mapping[int, StateRecord]:

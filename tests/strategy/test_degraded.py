@@ -197,3 +197,20 @@ def test_no_watcher_no_spare_and_unsafe_the_pair_stops_and_says_why(
     stalls = [e for o in outs for e in o.events if e.kind == STALLED_EVENT]
     assert len(stalls) == 1 and why in stalls[0].detail
     assert outs[-1].memory.degraded_go is False
+
+
+def test_no_watcher_a_hold_for_unscanned_ground_is_a_stop_that_says_where() -> None:
+    """With no watcher left, WAIT_SCAN (holding for ground nobody scanned) would wait for a
+    scout that cannot come; the verdict turns it into a stop naming the spot."""
+    from agents.strategy.formation import FormationState
+    from agents.strategy.pusher_tick import _unscannable
+
+    go = DegradedVerdict(True, "no watcher: last map, 1.00 m ahead clear and mapped")
+    holding = FormationState(
+        Mode.WAIT_SCAN, Mode.TRACK_FORWARD, 0.7, unscanned=Point(x_m=2.0, y_m=9.5)
+    )
+    stop = _unscannable(go, holding)
+    assert not stop.go and stop.reason.startswith("no watcher, no spare: the way at (2.0, 9.5) m")
+    assert "not mapped" in stop.reason
+    moving = FormationState(Mode.TRACK_FORWARD, Mode.TRACK_FORWARD, 0.7)
+    assert _unscannable(go, moving) is go
