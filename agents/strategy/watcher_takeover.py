@@ -59,6 +59,9 @@ class WatcherTakeoverMemory:
     watcher: WatcherMemory
     started_tick: int | None = None
     ready_tick: int | None = None
+    # The pushers' poses (left, right) of the last tick both were at the box: where the
+    # formation stands while a pusher role is vacant or its new holder not docked yet.
+    pair: tuple[Pose, Pose] | None = None
 
 
 def initial_watcher_takeover_memory(params: StrategyParams) -> WatcherTakeoverMemory:
@@ -80,6 +83,32 @@ def watcher_station(pushers: tuple[Pose, ...], box: BoxSpec, robot_radius_m: flo
     return Pose(x_m=at.x_m, y_m=at.y_m, theta_rad=vir.theta_rad)
 
 
+def takeover_station(
+    pushers: tuple[Pose, ...],
+    box: BoxSpec,
+    robot_radius_m: float,
+    memory: WatcherTakeoverMemory,
+    fallback: Pose,
+    *,
+    at_box: bool = True,
+) -> Pose:
+    """Where the new watcher drives to: ahead of the pair (``watcher_station``) while both
+    pushers are at the box (``at_box``: their poses are the pair's); else ahead of the pair
+    as it last was at the box (the formation holds meanwhile); ``fallback`` (the role's
+    RoleStation) only before it ever knew a pair at the box.
+
+    *Why:* the fallback is the watcher role's holder's newest pose, which after the award is
+    the new watcher's own: with a pusher role vacant it was "at its station" at once, wherever
+    it was (``two_deaths``: at (−0.7, 2.8), 4 m behind the box; it then had to scout the
+    formation's whole corridor from behind it), and a pose of a holder still on its way to
+    the box put the station anywhere."""
+    if at_box and len(pushers) == 2:
+        return watcher_station(pushers, box, robot_radius_m)
+    if memory.pair is not None:
+        return watcher_station(memory.pair, box, robot_radius_m)
+    return fallback
+
+
 def _centroid(pushers: tuple[Pose, ...]) -> Pose:
     if len(pushers) == 2:
         return virtual_robot(pushers[0], pushers[1])
@@ -94,12 +123,17 @@ def watcher_takeover_tick(
     station: Pose,
     pushers: tuple[Pose, ...],
     memory: WatcherTakeoverMemory,
+    *,
+    at_box: bool = True,
 ) -> WatcherTakeoverOutput:
-    """One tick of the new watcher (see the module docstring); ``pushers``: their newest poses."""
+    """One tick of the new watcher (see the module docstring); ``pushers``: their newest poses,
+    ``at_box``: both are at the box (a pusher role's new holder may still be on its way)."""
     if memory.ready_tick is not None:
         out = watcher_tick(config, tick, readings, (), memory.watcher)
         return WatcherTakeoverOutput(replace(memory, watcher=out.memory), out)
     events: tuple[tuple[str, str], ...] = ()
+    if at_box and len(pushers) == 2:
+        memory = replace(memory, pair=(pushers[0], pushers[1]))
     if memory.started_tick is None:
         memory = replace(memory, started_tick=tick)
         events = (("watcher_takeover_started", f"at tick {tick}, empty map"),)
@@ -116,7 +150,7 @@ def watcher_takeover_tick(
         return WatcherTakeoverOutput(
             memory, _output(watcher, STOPPED, pose, ready=True), (*events, ready)
         )
-    obstacles = _obstacles(config, box, pushers, watcher)
+    obstacles = _obstacles(config, box, pushers, memory.pair, watcher)
     route = plan_route(
         Point(x_m=pose.x_m, y_m=pose.y_m), Point(x_m=station.x_m, y_m=station.y_m), obstacles
     )
@@ -129,12 +163,18 @@ def watcher_takeover_tick(
 
 
 def _obstacles(
-    config: WatcherConfig, box: BoxSpec, pushers: tuple[Pose, ...], watcher: WatcherMemory
+    config: WatcherConfig,
+    box: BoxSpec,
+    pushers: tuple[Pose, ...],
+    pair: tuple[Pose, Pose] | None,
+    watcher: WatcherMemory,
 ) -> tuple[Polygon, ...]:
+    """The box's footprint ahead of the pair at the box (as it last was there, ``pair``; else
+    ahead of the pushers' centroid), a disc round every pusher where it is, the clusters."""
     radius = config.robot.radius_m
     polygons: list[Polygon] = []
     if pushers:
-        vir = _centroid(pushers)
+        vir = virtual_robot(*pair) if pair is not None else _centroid(pushers)
         centre = to_world(vir, Point(x_m=radius + box.depth_m / 2.0, y_m=0.0))
         footprint = rectangle(
             Pose(x_m=centre.x_m, y_m=centre.y_m, theta_rad=vir.theta_rad),

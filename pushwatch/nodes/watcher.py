@@ -17,7 +17,7 @@ from agents.strategy.scouting import FormationSeen
 from agents.strategy.vacancy import announces_docked
 from agents.strategy.watcher_takeover import (
     initial_watcher_takeover_memory,
-    watcher_station,
+    takeover_station,
     watcher_takeover_tick,
 )
 from bus_schemas import messages as m
@@ -251,6 +251,11 @@ class Watcher:
         self.docked.add((holder, claim))
         return True
 
+    def _pair_at_box(self, tick: int) -> bool:
+        """Every pusher role held, by a holder at the box (not one still on its way there)."""
+        holders = [(self.seat.holder(role), role) for role in self.pusher_roles]
+        return all(h is not None and self._at_box(h, role, tick) for h, role in holders)
+
     def _pusher_poses(self, tick: int) -> tuple[core.Pose, ...]:
         poses = []
         for role in self.pusher_roles:
@@ -285,12 +290,14 @@ class Watcher:
         assert takeover is not None
         pushers = self._pusher_poses(tick)
         v = self.view
-        station = (
-            watcher_station(pushers, v.box, v.robot.radius_m)
-            if len(pushers) == 2
-            else self.seat.station(WATCHER_ROLE)
+        at_box = len(pushers) == 2 and self._pair_at_box(tick)
+        fallback = self.seat.station(WATCHER_ROLE)
+        station = takeover_station(
+            pushers, v.box, v.robot.radius_m, takeover, fallback, at_box=at_box
         )
-        out = watcher_takeover_tick(self.config, v.box, tick, readings, station, pushers, takeover)
+        out = watcher_takeover_tick(
+            self.config, v.box, tick, readings, station, pushers, takeover, at_box=at_box
+        )
         stamp = tick * (1_000_000_000 // v.sim.control_hz)
         for kind, detail in out.events:
             self.out.event(self.keys.events(self.name), tick, stamp, kind, detail)

@@ -41,12 +41,20 @@ from agents.strategy.vacancy import (
     announces_docked,
     formation_hold,
 )
+from agents.strategy.watcher_takeover import (
+    WatcherTakeoverMemory,
+    initial_watcher_takeover_memory,
+    takeover_station,
+    watcher_station,
+    watcher_takeover_tick,
+)
+from agents.strategy.watcher_tick import WatcherConfig, WatcherReadings
 from agents.strategy.wheels import STOPPED, satisfies_eq5
-from bus_schemas.scenario import InitialPose
+from bus_schemas.scenario import InitialPose, SensorSpec
 from tests.harness.closed_loop import MODERATE_NOISE
 from tests.harness.takeover_loop import run_pusher_takeover, run_watcher_takeover, turned
 from tests.strategy.conftest import BOX, PARAMS, PHI_MAX, ROBOT, SPACING, pushers_at
-from tests.strategy.readings import mk_box, mk_pose
+from tests.strategy.readings import mk_box, mk_pose, mk_scan, mk_sighting
 
 # ---------------------------------------------------------------------- routes
 
@@ -252,3 +260,63 @@ def test_a_spare_docks_at_a_formation_facing_another_way(start: InitialPose) -> 
     assert r.strategy_eq5_violations == 0 and r.wheel_limit_violations == 0
     assert r.success and r.obstacle_collisions == 0
     assert r.mean_deviation_after_m < 0.005
+
+
+# two_deaths (paper_static_two_spares): the pair as it stood when the watcher's role went to
+# spare_1 (the formation held for the vacancy), and spare_1 where it was when pusher_r's role
+# fell vacant: 4 m behind the box.
+TWO_DEATHS_PAIR = (mk_pose(2.42, 3.49, 1.41), mk_pose(3.62, 3.31, 1.41))
+NEW_WATCHER_AT = mk_pose(-0.7, 2.8, 1.0)
+OPEN_SCAN = mk_scan(-math.pi, 2.0 * math.pi / 72, 5.0, (5.0,) * 72)  # nothing in reach
+UNSEEN = mk_sighting(False, 0.0, 0.0)
+
+
+def _takeover_memory_knowing_the_pair() -> WatcherTakeoverMemory:
+    out = watcher_takeover_tick(
+        WatcherConfig(params=PARAMS, robot=ROBOT, sensors=SensorSpec()), BOX, 200,
+        WatcherReadings(mk_pose(-2.0, 1.0, 1.0), OPEN_SCAN, UNSEEN, 0.1),
+        watcher_station(TWO_DEATHS_PAIR, BOX, ROBOT.radius_m), TWO_DEATHS_PAIR,
+        initial_watcher_takeover_memory(PARAMS),
+    )  # fmt: skip
+    return out.memory
+
+
+def test_with_a_pusher_role_vacant_the_new_watchers_station_stays_ahead_of_the_pair() -> None:
+    """The role's RoleStation after the award is the new watcher's own pose: it was "at its
+    station" at once, 4 m behind the box (two_deaths), and had to scout the whole corridor
+    from behind the formation. The station is where the pair last stood at the box."""
+    memory = _takeover_memory_knowing_the_pair()
+    assert memory.pair == TWO_DEATHS_PAIR
+    ahead = watcher_station(TWO_DEATHS_PAIR, BOX, ROBOT.radius_m)
+    alone = (TWO_DEATHS_PAIR[0],)  # pusher_2 vacant: one pose
+    assert takeover_station(alone, BOX, ROBOT.radius_m, memory, NEW_WATCHER_AT) == ahead
+    # A new holder still on its way to the box: its pose says nothing of where the box is.
+    on_its_way = (TWO_DEATHS_PAIR[0], mk_pose(-3.0, -1.5, 0.0))
+    station = takeover_station(
+        on_its_way, BOX, ROBOT.radius_m, memory, NEW_WATCHER_AT, at_box=False
+    )
+    assert station == ahead
+    # Before it ever knew a pair at the box: the RoleStation.
+    fresh = initial_watcher_takeover_memory(PARAMS)
+    assert takeover_station(alone, BOX, ROBOT.radius_m, fresh, NEW_WATCHER_AT) == NEW_WATCHER_AT
+
+
+def test_a_new_watcher_routes_round_the_box_where_the_pair_left_it() -> None:
+    """With a holder on its way (not at the box), the box's footprint on the route stays where
+    the pair left it, not ahead of the midpoint of the partner and the newcomer (two_deaths:
+    the new watcher, routed round a box placed there, drove into the real one and turned it
+    from 1.41 to 0.80 rad)."""
+    from agents.strategy.watcher_takeover import _obstacles
+
+    memory = _takeover_memory_knowing_the_pair()
+    on_its_way = (TWO_DEATHS_PAIR[0], mk_pose(-3.0, -1.5, 0.0))
+    config = WatcherConfig(params=PARAMS, robot=ROBOT, sensors=SensorSpec())
+    out = watcher_takeover_tick(
+        config, BOX, 300, WatcherReadings(mk_pose(1.6, 3.2, 0.6), OPEN_SCAN, UNSEEN, 0.1),
+        takeover_station(on_its_way, BOX, ROBOT.radius_m, memory, NEW_WATCHER_AT, at_box=False),
+        on_its_way, memory, at_box=False,
+    )  # fmt: skip
+    assert out.memory.pair == TWO_DEATHS_PAIR  # kept, not replaced by the newcomer's pose
+    box_footprint = _obstacles(config, BOX, on_its_way, out.memory.pair, out.memory.watcher)[0]
+    box_centre = Point(x_m=3.11, y_m=3.98)  # ground truth at the time
+    assert inside(box_centre, box_footprint)
