@@ -31,6 +31,7 @@ from agents.strategy.formation import (
 )
 from agents.strategy.geometry import Point, Pose, distance, virtual_robot
 from agents.strategy.modes import Mode
+from agents.strategy.scout_route import clear_of_formation, formation_shape
 from agents.strategy.wheels import turn_radius_about_virtual_m
 from bus_schemas.scenario import BoxSpec, RobotParams, StrategyParams
 
@@ -94,9 +95,27 @@ def scout_target(
        watcher then went on round the far end while the formation went round the near one,
        and the formation waited for it twice, 30 s, and ran out of time).
 
-    None also with no formation heard or no destination yet (the formation stands still)."""
+    None also with no formation heard or no destination yet (the formation stands still).
+    A point in the formation's keep-out (the box, the pushers and the ground the box drives
+    over next) is moved to just beyond it on the formation's heading (scout_route.py): the
+    watcher scans it from there and does not park in the box's way."""
     if formation is None or destination is None:
         return None
+    target = _scout_point(formation, destination, coverage, points_by_x, config)
+    if target is None:
+        return None
+    _, robot, box = config
+    return clear_of_formation(target, formation_shape(formation.left, formation.right, robot, box))
+
+
+def _scout_point(
+    formation: FormationSeen,
+    destination: Point,
+    coverage: CoverageView,
+    points_by_x: tuple[Point, ...],
+    config: tuple[StrategyParams, RobotParams, BoxSpec],
+) -> Point | None:
+    """scout_target's 1.–3., before it is moved out of the box's path."""
     if formation.request is not None and not coverage.scanned(
         formation.request.x_m, formation.request.y_m
     ):

@@ -13,7 +13,10 @@ perception out.
 * otherwise it maps and tracks the destination (watcher_perceive), then decides its own wheels
   (Eqs. (6)–(9), (12));
 * **scouting** (issue 12, scouting.py): ground nobody scanned in the formation's corridor
-  ahead is its destination before the truck; its state's mode then reads ``scout_<mode>``;
+  ahead is its destination before the truck; its state's mode then reads ``scout_<mode>``.
+  While the straight way there runs through the formation or the box's path, it follows a
+  route round them instead (scout_route.py; mode ``scout_route``, or ``scout_wait`` with no
+  route: it stands rather than cut through);
 * **a pusher gone** (liveliness lost) ⇒ it stops: leading the formation on alone would only lose
   it. It keeps mapping meanwhile.
 """
@@ -25,6 +28,9 @@ from dataclasses import dataclass, field, replace
 from agents.strategy.dead_reckoning import dead_reckoned
 from agents.strategy.geometry import Point, Pose
 from agents.strategy.mapping import PerceptionView
+from agents.strategy.modes import WatcherMode
+from agents.strategy.routes import drive_wheels
+from agents.strategy.scout_route import formation_shape, scout_waypoint
 from agents.strategy.scouting import FormationSeen, scout_target
 from agents.strategy.watcher import (
     WatcherMemory,
@@ -107,8 +113,13 @@ def watcher_tick(
         mode = f"hold ({', '.join(pushers_gone)} gone)"
     else:
         memory = replace(memory, scouting=_scouting(config, memory, formation))
-        wheels, memory = watcher_step(memory, pose, config.params, config.robot, config.sensors)
-        mode = str(memory.mode) if memory.scouting is None else f"scout_{memory.mode}"
+        routed = _round_the_formation(config, memory, pose, formation)
+        if routed is not None:
+            wheels, mode = routed
+            memory = replace(memory, mode=WatcherMode.FORWARD)  # a route's leg: no turn kept
+        else:
+            wheels, memory = watcher_step(memory, pose, config.params, config.robot, config.sensors)
+            mode = str(memory.mode) if memory.scouting is None else f"scout_{memory.mode}"
     memory = replace(
         memory, acted_tick=tick, acted_pose=pose, acted_wheels=wheels, blind_ticks=blind_ticks
     )
@@ -125,3 +136,21 @@ def _scouting(
         memory.obstacle_map.points,
         (config.params, config.robot, config.box),
     )
+
+
+def _round_the_formation(
+    config: WatcherConfig, memory: WatcherMemory, pose: Pose, formation: FormationSeen | None
+) -> tuple[WheelSpeeds, str] | None:
+    """The wheels and mode of a scouting watcher whose straight way to its scout point runs
+    through the formation (scout_route.py); None: the way is clear (or it is not scouting),
+    Eqs. (6)–(9), (12) drive it."""
+    target = memory.scouting
+    if target is None or formation is None:
+        return None
+    shape = formation_shape(formation.left, formation.right, config.robot, config.box)
+    waypoint = scout_waypoint(pose, target, shape, memory.obstacle_map.points, config.robot)
+    if waypoint == target:
+        return None
+    if waypoint is None:
+        return STOPPED, "scout_wait"
+    return drive_wheels(pose, waypoint, config.robot), "scout_route"
