@@ -50,7 +50,10 @@ def _box_centre() -> Point:
 
 def _gap_to_box_m(p: Pose) -> float:
     """The watcher's surface gap to the box (a rectangle), from its centre."""
-    local = to_local(Pose(x_m=_box_centre().x_m, y_m=_box_centre().y_m, theta_rad=1.41), p)
+    centre = _box_centre()
+    local = to_local(
+        Pose(x_m=centre.x_m, y_m=centre.y_m, theta_rad=1.41), Point(x_m=p.x_m, y_m=p.y_m)
+    )
     dx = max(abs(local.x_m) - BOX.depth_m / 2.0, 0.0)
     dy = max(abs(local.y_m) - BOX.width_m / 2.0, 0.0)
     return math.hypot(dx, dy) - ROBOT.radius_m
