@@ -71,10 +71,11 @@ def test_paper_dynamic_reaches_the_moving_truck_far_below_the_papers_deviation()
 def test_shipped_scenarios(name: str, turn: str | None) -> None:
     r = run(name)
     # target_behind's U-turn (≈ 200°, radius ≈ 4 m) sweeps ground beyond the 5 m the lidar
-    # covered from the start while the watcher heads for the truck behind: the formation
-    # holds there (WAIT_SCAN, issue 12) until the watcher has scouted it, and each stop lets
-    # the box slide on off the pushers (max 40 mm; 1.5 mm mean; 60.9 s instead of 58.9 s).
-    _ok(r, mean_m=0.006, max_m=0.045 if name == "target_behind" else 0.015)
+    # covered from the start. The watcher scouts it on a route round the formation
+    # (scout_route.py) and has it scanned before the formation gets there: no WAIT_SCAN hold
+    # (scouting straight through the formation: a 2 s hold, the box slid on off the pushers,
+    # 29 mm max).
+    _ok(r, mean_m=0.006, max_m=0.015)
     if turn is not None:
         assert r.modes[turn] > 0  # the side Eq. (11) had to choose
         other = "avoid_turn_l" if turn == "avoid_turn_r" else "avoid_turn_r"
