@@ -5,10 +5,12 @@ A watcher scouting the formation's corridor (scouting.py) drives to a point ahea
 When it starts from behind or beside the formation — a spare that took the watcher's role over
 (watcher_takeover.py) starts wherever it was — the straight way there runs through the box's
 path, and Eqs. (6)–(9) with the watcher's own Eq. (12) see only mapped obstacles, never the box
-or the pushers (the lidar's hits on them are not mapped as obstacles it may pass close to).
-Measured before this module (``two_deaths``): the new watcher cut in front of the box 0.9 m
-from it as the formation moved off, turned the box from 1.48 to 1.22 rad and the formation
-never recovered (442 mm mean deviation, time limit).
+or the pushers (the lidar sees obstacles only). A robot that only watches drives through the
+formation (sim/world.py); a spare that became the watcher can push, so it meets the box.
+Measured before this module (``two_deaths``, the new watcher behind the formation): it struck
+the box's side as the formation moved off, the box slid 0.25 m along the pushers and turned
+from 1.48 to 1.22 rad, and the formation never recovered (442 mm mean deviation, time
+limit).
 
 So the formation is, for a scouting watcher, two convex obstacles in the virtual robot's frame
 (formation_footprint: from the pushers' backs to the box's front, its half-width):
