@@ -54,6 +54,7 @@ from agents.strategy import (
     watcher_tick,
 )
 from agents.strategy.pusher_tick import PeerInputs
+from agents.strategy.scouting import FormationSeen
 from agents.strategy.wheels import satisfies_eq5
 from bus_schemas import messages as m
 from bus_schemas.header import Sequencer
@@ -157,10 +158,11 @@ class LinkFaults:
         team: tuple[str, ...] | None = None,
     ) -> None:
         plan = load_plan(plan) if isinstance(plan, str) else plan
-        # The run's processes, as the bus runtime gives its engine (bus/process.py).
+        # The run's processes, as the bus runtime gives its engine (bus/process.py); the
+        # watcher receives the pushers' states too (scouting.py).
         processes = (*NOT_AGENTS, *(team if team is not None else (WATCHER, *pushers)))
         self._engines = {
-            name: FaultEngine(plan, seed, name, processes=processes) for name in pushers
+            name: FaultEngine(plan, seed, name, processes=processes) for name in (*pushers, WATCHER)
         }
 
     def dropped(self, receiver: str, tick: int, stamp_ns: int) -> bool:
@@ -168,10 +170,18 @@ class LinkFaults:
         return self.state_due(receiver, WATCHER, tick, stamp_ns, PERCEPTION_KEY) is None
 
     def state_due(
-        self, receiver: str, sender: str, tick: int, stamp_ns: int, key: str | None = None
+        self,
+        receiver: str,
+        sender: str,
+        tick: int,
+        stamp_ns: int,
+        key: str | None = None,
+        lag: int = 1,
     ) -> int | None:
         """The decision tick of ``receiver`` at which the message of ``tick`` (by default the
-        partner state of ``sender``) is there; None: dropped."""
+        partner state of ``sender``) is there; None: dropped. ``lag``: the consume lag of a
+        held message (a pusher's, 1: it decides tick k from what its peers said at k-1; the
+        watcher's 0, faults/inbox.py)."""
         key = key or f"agent/{sender}/state"
         decision = self._engines[receiver].on_message(key, sender, tick, tick, stamp_ns / 1e9)
         plain = decision.copies == 1 and not decision.reorder
@@ -182,7 +192,7 @@ class LinkFaults:
         if decision.action is Action.HOLD and plain and decision.release_tick is not None:
             if key == PERCEPTION_KEY:
                 raise ValueError("the harness does not delay perceptions")
-            return decision.release_tick + 1  # the consume lag of agent/*/state (faults/inbox)
+            return max(decision.release_tick + lag, tick + 1)  # consume lag (faults/inbox)
         raise ValueError("the harness models drops and tick delays only, not " + str(decision))
 
 
@@ -221,7 +231,7 @@ def run(
     clearance = ClearanceTracker(
         world.obstacle_polygons(), box.width_m, box.depth_m, robot.radius_m
     )
-    watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors)
+    watcher_config = WatcherConfig(params=params, robot=robot, sensors=sc.sensors, box=box)
     memory = initial_watcher_memory(params)
     # The pushers by slot, pusher_1 … pusher_k from the left (k = 2: pusher_l, pusher_r).
     slots = formation_team(sc.team)
@@ -257,6 +267,10 @@ def run(
         name: {other: {} for other in slots if other != name} for name in slots
     }
     modes: Counter[str] = Counter()
+    # Each pusher's states as the watcher receives them: tick -> (due tick, (pose, mode, request)).
+    to_watcher: dict[str, dict[int, tuple[int, tuple[m.Pose2, str, m.Point | None]]]] = {
+        name: {} for name in slots
+    }
     trace: list[tuple[int, str, str]] = []
     switches = 0
     eq5_bad = 0
@@ -295,7 +309,26 @@ def run(
 
         # --- watcher: own pose and sensors of this tick
         seen_now = WatcherReadings(poses[WATCHER].pose, scan, seen, dt_s)
-        watched = watcher_tick(watcher_config, tick, seen_now, (), memory)
+        # The formation as the pushers' states said it (scouting.py): the newest state of
+        # each that has reached the watcher by this tick (a fault may drop or hold it, as on
+        # the bus); a state leaves before its tick's decision, so it says the mode (and the
+        # request) decided the tick before. The left pusher's mode, the first request.
+        # A pair only, as the watcher node (nodes/watcher.py _formation): k > 2 pushers are not
+        # escorted.
+        watcher_heard = {
+            name: max((t for t, (due, _) in to_watcher[name].items() if due <= tick and t < tick),
+                      default=None)
+            for name in slots
+        }  # fmt: skip
+        pushers_then = None
+        left_t, right_t = watcher_heard[slots[0]], watcher_heard[slots[-1]]
+        if len(slots) == 2 and left_t is not None and right_t is not None:
+            left_said = to_watcher[slots[0]][left_t][1]
+            right_said = to_watcher[slots[-1]][right_t][1]
+            pushers_then = FormationSeen(
+                left_said[0], right_said[0], left_said[1], left_said[2] or right_said[2]
+            )
+        watched = watcher_tick(watcher_config, tick, seen_now, (), memory, pushers_then)
         memory = watched.memory
         world.set_wheels(WATCHER, *watched.wheels)
         eq5_bad += not satisfies_eq5(watched.wheels, robot.phi_max_radps)
@@ -325,6 +358,14 @@ def run(
                 if due is not None:
                     sent[other][name][tick] = (due, record)
                 sent[other][name].pop(tick - 2 * STATE_RECORD_TICKS, None)
+            formation = pushers[name].formation  # as decided up to the last tick
+            said = (poses[name].pose, str(formation.mode), formation.unscanned)
+            seen_due = (
+                tick + 1 if drops is None else drops.state_due(WATCHER, name, tick, stamp_ns, lag=0)
+            )
+            if seen_due is not None:
+                to_watcher[name][tick] = (seen_due, said)
+            to_watcher[name].pop(tick - 2 * STATE_RECORD_TICKS, None)
         used: set[int | None] = set()
         for name, config in configs.items():
             heard = {
