@@ -44,4 +44,6 @@ def test_target_behind_with_wheel_noise_seed_5_finishes_its_u_turn() -> None:
     whatever the budget (pusher.corner_offset_m)."""
     r = run(world("target_behind", "wheels"), 5)
     assert r.success and r.wheel_limit_violations == 0
-    assert r.sim_time_s < 90.0
+    # 78.5 s when fixed; 93.9 s since the formation also holds 3 s for ground nobody had
+    # scanned (Where the map is known): either way far from the 180 s limit it used to reach.
+    assert r.sim_time_s < 120.0
