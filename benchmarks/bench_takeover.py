@@ -62,7 +62,7 @@ def with_noise(scenario: str, folder: Path) -> str:
     """The scenario with noisy_static's ``[noise]`` table, as a file the launcher reads."""
     tables = msgspec.to_builtins(load(scenario))
     tables["noise"] = msgspec.to_builtins(load("noisy_static").noise)
-    tables["name"] = f"{scenario}.noisy"
+    tables["name"] = f"{Path(scenario).stem}.noisy"  # a name, also for a scenario's path
     checked(msgspec.convert(tables, Scenario), f"{scenario} + noise")
     path = folder / f"{tables['name']}.toml"
     path.write_text(dumps_tables(tables, comment=f"bench_takeover: {scenario} with noise"))
