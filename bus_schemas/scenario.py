@@ -411,6 +411,12 @@ class StrategyParams(Spec, frozen=True, kw_only=True):
     # at its corner is squared again first (pusher.resquare_turn). Off: the box stays where
     # pushes and turns slide it (9-15 cm, README "Re-centring").
     recentre: bool = True
+    # Holds for ground nobody scanned (README "Where the map is known"): the watcher shares
+    # where its lidar has scanned, the formation holds before unscanned ground and the watcher
+    # scouts it. Off by default: it costs about half a composed run's speed (RTF 53 → 25 on
+    # paper_static), and every shipped world delivers without it; on for worlds whose
+    # obstacles the watcher's route may leave unseen (a long wall across the way).
+    scan_holds: bool = False
     recentre_offset_m: NonNegative = 0.02
     recentre_radius_m: Positive = 1.5
     # A pusher stops when the newest perception / partner state is older than this (2 s at 10 Hz).

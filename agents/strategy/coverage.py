@@ -26,12 +26,14 @@ import math
 from bisect import bisect_right
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from agents.strategy.geometry import Frame, Point, Pose
 from agents.strategy.point_index import near
 from bus_schemas.messages import MAX_COVERAGE_RUNS, Coverage, CoverageRun, LidarScan
+
+if TYPE_CHECKING:  # at run time numpy is imported in the functions that use it
+    import numpy as np
 
 # 0.25 m: a twentieth of the lidar's range, under a third of the box's width: a cell nobody
 # scanned is never hidden inside the corridor's margin (0.2 m). The map's own 5 cm cells would
@@ -91,6 +93,8 @@ def _merge(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, ...]:
 
 def scanned_cells(pose: Pose, scan: LidarScan, cell_m: float) -> dict[int, list[int]]:
     """The cells one scan from ``pose`` covered (see the module docstring): row → columns."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     n = len(scan.ranges_m)
     if n < 2 or scan.angle_increment_rad <= 0.0:
         return {}
@@ -131,6 +135,8 @@ def _hit_cells(
     pose: Pose, scan: LidarScan, ranges: np.ndarray, cell_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The columns and rows of the cells the scan's hits fall in."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     k = np.nonzero(ranges < scan.range_max_m)[0]
     angle = pose.theta_rad + scan.angle_min_rad + k * scan.angle_increment_rad
     x = pose.x_m + ranges[k] * np.cos(angle)
@@ -237,6 +243,8 @@ def corridor_end_m(points_by_x: tuple[Point, ...], pose: Pose, corridor: Corrido
 
 def _known(coverage: CoverageView, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Per cell (i[k], j[k]): whether it was scanned."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     j0, i0, grid = _grid_of(coverage)
     rows, columns = j - j0, i - i0
     inside = (rows >= 0) & (rows < grid.shape[0]) & (columns >= 0) & (columns < grid.shape[1])
@@ -247,6 +255,8 @@ def _known(coverage: CoverageView, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 def _grid_of(coverage: CoverageView) -> tuple[int, int, np.ndarray]:
     """The view's cells as a dense grid (made once per view: CoverageView._grid)."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     if coverage._grid is None:
         runs = coverage.runs
         if not runs:
@@ -269,6 +279,8 @@ def unscanned_near(
     """The centres (world frame) of the unscanned cells whose centre is within the annulus
     inner_m ≤ ρ ≤ outer_m about ``centre``, by cell index: what a turn about that centre may
     sweep (formation.py takes each as a point standing for its cell)."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     c = coverage.cell_m
     i0, i1 = math.floor((centre.x_m - outer_m) / c), math.floor((centre.x_m + outer_m) / c)
     j0, j1 = math.floor((centre.y_m - outer_m) / c), math.floor((centre.y_m + outer_m) / c)
@@ -287,6 +299,8 @@ def first_unscanned(
 ) -> Point | None:
     """The nearest point (world frame; sampled every half cell, along x first) of the
     corridor's free part whose cell nobody scanned, or None: all of it is known ground."""
+    import numpy as np  # here: an agent without scan holds never imports numpy
+
     x_to = corridor_end_m(points_by_x, pose, corridor)
     if x_to <= corridor.x_from_m:
         return None

@@ -96,14 +96,15 @@ def watcher_perceive(
     params: StrategyParams,
 ) -> WatcherMemory:
     """Map update from the scan, destination update from the sighting (if visible)."""
-    del params  # the map resolution is fixed at initial_watcher_memory
+    # The map resolution is fixed at initial_watcher_memory; the scanned area is kept only
+    # where the formation holds for unscanned ground (StrategyParams.scan_holds).
     destination = memory.destination
     if sighting.visible:
         destination = update_destination(destination, sighting_to_world(pose, sighting), tick, dt_s)
     return replace(
         memory,
         obstacle_map=update_map(memory.obstacle_map, pose, scan),
-        scanned=update_area(memory.scanned, pose, scan),
+        scanned=update_area(memory.scanned, pose, scan) if params.scan_holds else memory.scanned,
         destination=destination,
         tick=tick,
         dt_s=dt_s,
@@ -117,14 +118,16 @@ def destination_now(memory: WatcherMemory) -> Point | None:
     return predict_destination(memory.destination, memory.tick, memory.dt_s)
 
 
-def watcher_perception(memory: WatcherMemory) -> PerceptionView:
+def watcher_perception(memory: WatcherMemory, coverage: bool = True) -> PerceptionView:
+    """What the watcher shares; ``coverage``: with where its lidar has scanned (None: not
+    said, so the pushers hold for no unscanned ground)."""
     estimate = memory.destination
     return PerceptionView(
         destination_now(memory),
         estimate.vx_mps if estimate else 0.0,
         estimate.vy_mps if estimate else 0.0,
         map_points(memory.obstacle_map),
-        memory.scanned.view,
+        memory.scanned.view if coverage else None,
     )
 
 

@@ -96,12 +96,19 @@ def watcher_tick(
     the pushers' poses and mode as their states of tick−1 said (None: not heard), whose
     corridor it scouts (scouting.py)."""
     if readings is None:
-        return WatcherOutput(memory, STOPPED, watcher_perception(memory), str(memory.mode))
+        return WatcherOutput(
+            memory, STOPPED, watcher_perception(memory, config.params.scan_holds), str(memory.mode)
+        )
     pose, blind_ticks = readings.pose, 0
     if pose is None:
         pose = watcher_pose_estimate(config, memory, tick, readings.dt_s)
         if pose is None:
-            return WatcherOutput(memory, STOPPED, watcher_perception(memory), str(memory.mode))
+            return WatcherOutput(
+                memory,
+                STOPPED,
+                watcher_perception(memory, config.params.scan_holds),
+                str(memory.mode),
+            )
         blind_ticks = memory.blind_ticks + 1
         memory = replace(memory, tick=tick, dt_s=readings.dt_s)  # nothing mapped from it
     else:
@@ -123,12 +130,16 @@ def watcher_tick(
     memory = replace(
         memory, acted_tick=tick, acted_pose=pose, acted_wheels=wheels, blind_ticks=blind_ticks
     )
-    return WatcherOutput(memory, wheels, watcher_perception(memory), mode, pose)
+    return WatcherOutput(
+        memory, wheels, watcher_perception(memory, config.params.scan_holds), mode, pose
+    )
 
 
 def _scouting(
     config: WatcherConfig, memory: WatcherMemory, formation: FormationSeen | None
 ) -> Point | None:
+    if not config.params.scan_holds:
+        return None  # no holds for unscanned ground, so nothing to scout for
     return scout_target(
         formation,
         destination_now(memory),

@@ -116,5 +116,6 @@ def long_wall_scenario(
             "width_m": 0.3, "height_m": length_m, "theta_rad": math.atan2(uy, ux),
         }],
         "robots": ROBOTS,
+        "strategy": {"scan_holds": True},  # the wall's far part: ground nobody scanned
     }  # fmt: skip
     return checked(msgspec.convert(data, Scenario), name)

@@ -71,10 +71,8 @@ def test_paper_dynamic_reaches_the_moving_truck_far_below_the_papers_deviation()
 def test_shipped_scenarios(name: str, turn: str | None) -> None:
     r = run(name)
     # target_behind's U-turn (≈ 200°, radius ≈ 4 m) sweeps ground beyond the 5 m the lidar
-    # covered from the start. The watcher scouts it on a route round the formation
-    # (scout_route.py) and has it scanned before the formation gets there: no WAIT_SCAN hold
-    # (scouting straight through the formation: a 2 s hold, the box slid on off the pushers,
-    # 29 mm max).
+    # covered from the start; the shipped worlds run without holds for it (scan_holds off),
+    # and with them the watcher scouts it on a route round the formation (scout_route.py).
     _ok(r, mean_m=0.006, max_m=0.015)
     if turn is not None:
         assert r.modes[turn] > 0  # the side Eq. (11) had to choose

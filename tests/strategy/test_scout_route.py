@@ -28,7 +28,7 @@ from agents.strategy.wheels import satisfies_eq5
 from bus_schemas.scenario import BoxSpec, RobotParams, SensorSpec, StrategyParams
 from tests.strategy.readings import mk_pose, mk_scan, mk_sighting
 
-PARAMS, ROBOT, BOX = StrategyParams(), RobotParams(), BoxSpec()
+PARAMS, ROBOT, BOX = StrategyParams(scan_holds=True), RobotParams(), BoxSpec()  # it scouts
 CONFIG = WatcherConfig(params=PARAMS, robot=ROBOT, sensors=SensorSpec(), box=BOX)
 LEFT, RIGHT = mk_pose(2.42, 3.49, 1.41), mk_pose(3.62, 3.31, 1.41)
 TRUCK = Point(x_m=5.0, y_m=15.0)
