@@ -136,9 +136,11 @@ class Coverage(Struct, frozen=True, kw_only=True):
     runs: Annotated[tuple[CoverageRun, ...], Meta(max_length=MAX_COVERAGE_RUNS)]
 
 
-class Perception(Message, frozen=True, kw_only=True):
+class Perception(Message, frozen=True, kw_only=True, omit_defaults=True):
     """What the watcher shares: the destination, the obstacle points it has mapped (world)
-    and the ground its lidar has covered."""
+    and the ground its lidar has covered. (``omit_defaults``: a perception that says nothing
+    of its coverage is the bytes it was before coverage existed; every other field is
+    required.)"""
 
     destination_valid: bool
     destination: Point

@@ -52,6 +52,8 @@ Json = Any  # a JSON-shaped Python value
 def valid_value(t: mi.Type, rng: random.Random) -> Json:
     """A random JSON value that ``t`` accepts."""
     if isinstance(t, mi.StructType):
+        if t.array_like:  # on the wire an array of its fields (CoverageRun)
+            return [valid_value(f.type, rng) for f in t.fields]
         return {f.encode_name: valid_value(f.type, rng) for f in t.fields}
     if isinstance(t, mi.BoolType):
         return rng.random() < 0.5
@@ -65,15 +67,25 @@ def valid_value(t: mi.Type, rng: random.Random) -> Json:
             return hi
         return rng.randint(lo, min(hi, lo + 100_000))
     if isinstance(t, mi.FloatType):
-        low = float(t.ge) if t.ge is not None else -1e6
-        high = float(t.le) if t.le is not None else 1e6
+        # An exclusive bound (gt, lt: Coverage.cell_m > 0) is met by the next float inside it.
+        low = (
+            float(t.ge)
+            if t.ge is not None
+            else (math.nextafter(float(t.gt), math.inf) if t.gt is not None else -1e6)
+        )
+        high = (
+            float(t.le)
+            if t.le is not None
+            else (math.nextafter(float(t.lt), -math.inf) if t.lt is not None else 1e6)
+        )
         edge = rng.random()
         if edge < 0.05:
             return low
         if edge < 0.1:
             return high
         if edge < 0.2:
-            return rng.choice([0.0, -0.0, 5e-324, 1e-300]) if low <= 0.0 <= high else low
+            specials = [v for v in (0.0, -0.0, 5e-324, 1e-300) if low <= v <= high]
+            return rng.choice(specials) if specials else low
         return rng.uniform(low, high)
     if isinstance(t, mi.StrType):
         return _valid_str(t, rng)
