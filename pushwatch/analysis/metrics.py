@@ -106,7 +106,8 @@ class Metrics:
     time_in_mode_s: dict[str, dict[str, float]]
     mode_switches: dict[str, int]
     min_clearance_m: dict[str, float | None]  # box and each robot; None without obstacles
-    contact_ratio: dict[str, float]  # per pusher: share of ticks touching the box
+    # per robot that held a pusher role: share of the ticks it held one touching the box
+    contact_ratio: dict[str, float]
     event_counts: dict[str, int]
     agrees_with_run: bool | None  # None: no RunSummary in the recording to compare with
     differences: dict[str, dict[str, Any]]  # key -> {"recording": ours, "run": summary's}
@@ -152,6 +153,17 @@ def virtual_robot_series(
             *more,
         )  # fmt: skip
     return out
+
+
+def contact_ratios(timeline: Timeline) -> dict[str, float]:
+    """Per robot that held a pusher role (the start's pushers first, then each newcomer as it
+    came): the share of the ground-truth ticks it was in the formation (holders.py) at which it
+    touched the box. Without a takeover: the start's pushers over the whole run."""
+    held: dict[str, list[bool]] = {}
+    for i, row in enumerate(formation_rows(timeline)):
+        for robot in row.members:
+            held.setdefault(robot, []).append(bool(timeline.truth.contact[robot][i]))
+    return {robot: float(np.mean(touching)) for robot, touching in held.items()}
 
 
 def deviation_series(timeline: Timeline) -> tuple[FloatArray, FloatArray, float]:
@@ -375,7 +387,7 @@ def compute_metrics(timeline: Timeline) -> Metrics:
         time_in_mode_s=times,
         mode_switches=switches,
         min_clearance_m=_clearances(timeline),
-        contact_ratio={p: float(np.mean(truth.contact[p])) for p in timeline.formation},
+        contact_ratio=contact_ratios(timeline),
         event_counts=dict(sorted(events.items())),
         agrees_with_run=agrees,
         differences=diffs,

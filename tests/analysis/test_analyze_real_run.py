@@ -146,6 +146,14 @@ def test_analysis_after_a_takeover_follows_the_role_holders_as_the_run_does(
     analysed = _last_json(capsys.readouterr().out)
     assert code == 0
     assert any(h["after"] == holder for h in analysed["roles"]["hand_overs"]), analysed["roles"]
+    # The box contact of each pusher role's holders, each over its own tenure: the newcomer's
+    # is counted from its award on, and the dead robot's tenure ended with the hand-over.
+    ratio = analysed["contact_ratio"]
+    assert 0.0 < ratio[holder] < 1.0, ratio  # it drove to the box first
+    killed = next(h["before"] for h in analysed["roles"]["hand_overs"] if h["after"] == holder)
+    assert ratio[killed] > 0.6, (
+        ratio
+    )  # pushing until it died (over the whole run at most 15 s of 70 s)
     assert analysed["agrees_with_run"] is True, analysed["differences"]
     assert analysed["mean_deviation_m"] == summary["mean_deviation_m"]
     assert analysed["max_deviation_m"] == summary["max_deviation_m"]
