@@ -29,6 +29,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
 from pushwatch.analysis import style
+from pushwatch.analysis.holders import formation_rows
 from pushwatch.analysis.metrics import (
     Metrics,
     deviation_series,
@@ -245,8 +246,9 @@ def plot_trajectories(timeline: Timeline, metrics: Metrics) -> Figure:
 
 def plot_deviation(timeline: Timeline, metrics: Metrics) -> Figure:
     truth = timeline.truth
-    distance, deviation, d0 = deviation_series(timeline)
-    virtual = virtual_robot_series(timeline)
+    rows = formation_rows(timeline)
+    distance, deviation, d0 = deviation_series(timeline, rows)
+    virtual = virtual_robot_series(timeline, rows)
     fig = _new_figure(13.0, 5.5)
     grid = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.6))
     ax_map = fig.add_subplot(grid[0, 0])

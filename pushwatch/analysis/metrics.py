@@ -155,27 +155,32 @@ def virtual_robot_series(
     return out
 
 
-def contact_ratios(timeline: Timeline) -> dict[str, float]:
+def contact_ratios(
+    timeline: Timeline, rows: Sequence[FormationRow] | None = None
+) -> dict[str, float]:
     """Per robot that held a pusher role (the start's pushers first, then each newcomer as it
     came): the share of the ground-truth ticks it was in the formation (holders.py) at which it
     touched the box. Without a takeover: the start's pushers over the whole run."""
     held: dict[str, list[bool]] = {}
-    for i, row in enumerate(formation_rows(timeline)):
+    for i, row in enumerate(formation_rows(timeline) if rows is None else rows):
         for robot in row.members:
             held.setdefault(robot, []).append(bool(timeline.truth.contact[robot][i]))
     return {robot: float(np.mean(touching)) for robot, touching in held.items()}
 
 
-def deviation_series(timeline: Timeline) -> tuple[FloatArray, FloatArray, float]:
+def deviation_series(
+    timeline: Timeline, rows: Sequence[FormationRow] | None = None
+) -> tuple[FloatArray, FloatArray, float]:
     """(d(t), |d(t) − d(0)|, d(0)) per ground-truth tick, from the poses of the formation's
     pushers then; NaN at the ticks the simulator does not sample (a new pusher not at the box
     yet: holders.py), which the mean and max leave out as it does.
 
     Scalar ``math.hypot`` per tick, as the simulator computes it, so the figures agree to the
-    last bit and not only within tolerance.
+    last bit and not only within tolerance. ``rows``: formation_rows(timeline), if the caller
+    has them already (replaying the role messages is the work).
     """
     box = timeline.truth.box
-    rows = formation_rows(timeline)
+    rows = formation_rows(timeline) if rows is None else rows
     virtual = virtual_robot_series(timeline, rows)
     sampled = [row.sampled for row in rows]
     distance = np.empty(len(virtual))
@@ -345,7 +350,8 @@ def compute_metrics(timeline: Timeline) -> Metrics:
         success = timeline.summary.success if timeline.summary is not None else False
     else:
         success = final_distance <= goal
-    _, deviation, d0 = deviation_series(timeline)
+    rows = formation_rows(timeline)  # once: the deviation, the paths and the contact follow them
+    _, deviation, d0 = deviation_series(timeline, rows)
     events = Counter(e.kind for e in timeline.events)
     clock = _clock(timeline)
     deterministic = (
@@ -353,7 +359,7 @@ def compute_metrics(timeline: Timeline) -> Metrics:
     )
     paths = {"box": _path_length(truth.box)}
     paths.update({robot: _path_length(truth.robots[robot]) for robot in timeline.robots})
-    paths["virtual_robot"] = _path_length(virtual_robot_series(timeline))
+    paths["virtual_robot"] = _path_length(virtual_robot_series(timeline, rows))
     times, switches = _mode_times(timeline)
     scenario = (
         world.scenario if world is not None else timeline.metadata.get("scenario", {}).get("name")
@@ -387,7 +393,7 @@ def compute_metrics(timeline: Timeline) -> Metrics:
         time_in_mode_s=times,
         mode_switches=switches,
         min_clearance_m=_clearances(timeline),
-        contact_ratio=contact_ratios(timeline),
+        contact_ratio=contact_ratios(timeline, rows),
         event_counts=dict(sorted(events.items())),
         agrees_with_run=agrees,
         differences=diffs,
