@@ -91,4 +91,4 @@ def test_cut_off_names_who_a_partition_keeps_from_the_receiver_while_it_lasts() 
     assert timeline.cut_off("sim", team, 14.0) == {"spare_1"}
     assert timeline.cut_off("sim", team, 17.9) == {"spare_1"}
     assert timeline.cut_off("sim", team, 18.0) == set()  # [start, end): healed
-    assert timeline.cut_off("spare_1", team, 15.0) == {"sim", "watcher", "pusher_l", "pusher_r"}
+    assert timeline.cut_off("spare_1", team, 15.0) == {"sim", "pusher_l", "pusher_r"}
